@@ -1,0 +1,46 @@
+# wheelchair_control: the two Quick start commands are `make demo` and `make test`.
+# Both create .venv, install the pinned dependencies and the package, then run.
+
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+# DDS stays on this machine; every run gets its own domain so that two runs do not talk.
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export ROS_DOMAIN_ID ?= $(shell $(PYTHON) -c 'import random; print(random.randint(1, 100))')
+export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
+
+.PHONY: all venv demo test test-fast bench lint colcon clean
+
+all: test
+
+$(STAMP): requirements.txt setup.py setup.cfg package.xml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -r requirements.txt
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+demo: $(STAMP)
+	mkdir -p out
+	$(BIN)/wheelchair-sim --scenario paper-table1 --seeds 20 --json out/paper-table1.json --plot out/paper-table1.png
+
+test: $(STAMP)
+	$(PY) -m pytest -q -p no:cacheprovider
+
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -p no:cacheprovider -m 'not slow'
+
+bench: $(STAMP)
+	$(PY) bench/run_all.py
+
+lint: $(STAMP)
+	$(PY) -m flake8 wheelchair_control test bench
+	$(PY) -m mypy wheelchair_control/core
+
+clean:
+	rm -rf $(VENV) build install log out *.egg-info
