@@ -1,0 +1,1 @@
+"""can layer of wheelchair_control (see the package docstring)."""

@@ -1,0 +1,1 @@
+"""cli layer of wheelchair_control (see the package docstring)."""

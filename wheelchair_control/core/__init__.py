@@ -1,0 +1,1 @@
+"""core layer of wheelchair_control (see the package docstring)."""

@@ -1,0 +1,1 @@
+"""nodes layer of wheelchair_control (see the package docstring)."""

@@ -1,0 +1,1 @@
+"""offline layer of wheelchair_control (see the package docstring)."""
