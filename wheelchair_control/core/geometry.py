@@ -1,0 +1,72 @@
+"""
+Planar geometry of the platform: angle wrapping, the C and G points, exact arc integration.
+
+C is the mid-point of the driving-wheel axle (``base_link``); G, the gravity centre, lies at
+distance ``a`` ahead of C on the platform x axis: ``G = C + a (cos theta, sin theta)``.
+All angles in radians, lengths in metres, ENU world frame (REP 103).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+TWO_PI = 2.0 * math.pi
+
+
+class Pose(NamedTuple):
+    """Planar pose: position [m] and heading [rad] of a point of the platform."""
+
+    x: float
+    y: float
+    theta: float
+
+
+def wrap_angle(angle_rad: float) -> float:
+    """Wrap an angle to [-pi, pi)."""
+    return (angle_rad + math.pi) % TWO_PI - math.pi
+
+
+def g_from_c(x_c: float, y_c: float, theta: float, a_m: float) -> tuple[float, float]:
+    """Return the position of G [m] from the pose of C and the offset ``a_m``."""
+    return x_c + a_m * math.cos(theta), y_c + a_m * math.sin(theta)
+
+
+def c_from_g(x_g: float, y_g: float, theta: float, a_m: float) -> tuple[float, float]:
+    """Return the position of C [m] from the pose of G and the offset ``a_m``."""
+    return x_g - a_m * math.cos(theta), y_g - a_m * math.sin(theta)
+
+
+def error_in_body_frame(x_ref: float, y_ref: float, x: float, y: float, theta: float
+                        ) -> tuple[float, float]:
+    """
+    Rotate the world-frame position error into the platform frame (the paper's eq. 10).
+
+    Returns ``(x_e, y_e)`` [m]: ``R(theta)^T [x_ref - x, y_ref - y]``.
+    """
+    dx = x_ref - x
+    dy = y_ref - y
+    c = math.cos(theta)
+    s = math.sin(theta)
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+def integrate_arc(x: float, y: float, theta: float, v_mps: float, omega_radps: float,
+                  dt_s: float) -> tuple[float, float, float]:
+    """
+    Move a unicycle exactly along the arc of constant ``v_mps`` and ``omega_radps`` for ``dt_s``.
+
+    Exact for constant velocities (no Euler error on circles); falls back to the second-order
+    series when ``|omega dt|`` is tiny.
+    """
+    dtheta = omega_radps * dt_s
+    if abs(dtheta) < 1e-6:
+        # sin(d)/d and (1-cos d)/d to second order
+        mid = theta + 0.5 * dtheta
+        ds = v_mps * dt_s * (1.0 - dtheta * dtheta / 24.0)
+        return x + ds * math.cos(mid), y + ds * math.sin(mid), theta + dtheta
+    radius = v_mps / omega_radps
+    new_theta = theta + dtheta
+    return (x + radius * (math.sin(new_theta) - math.sin(theta)),
+            y - radius * (math.cos(new_theta) - math.cos(theta)),
+            new_theta)
