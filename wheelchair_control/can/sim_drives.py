@@ -1,0 +1,199 @@
+"""
+Run simulated CiA 402 drives on a python-can bus: a library entry point and an executable.
+
+:func:`start_sim_drives` builds one canopen network on its own bus connection, one
+:class:`~wheelchair_control.can.sim_drive.SimDrive` per node id, and (unless a platform model
+steps them itself) a physics thread that calls :meth:`SimDrive.step` at ``physics_rate_hz``.
+It returns a :class:`SimDrivesHandle`; the same in-process set-up serves the tests, the
+benchmark and a full-stack simulation.
+
+The executable ``sim_drives`` runs two drives until SIGINT::
+
+    sim_drives --interface virtual --channel wheelchair --node-ids 1 2
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+import logging
+import signal
+import threading
+import time
+from typing import Any, Sequence
+
+import can
+import canopen
+
+from wheelchair_control.can import od as objects
+from wheelchair_control.can.errors import BusError
+from wheelchair_control.can.sim_drive import SimDrive, SimDriveParams
+
+logger = logging.getLogger(__name__)
+
+#: Default rate of the physics thread [Hz].
+PHYSICS_RATE_HZ = 500.0
+#: Time to wait for the physics thread to stop [s].
+THREAD_STOP_TIMEOUT_S = 2.0
+
+
+@dataclass
+class SimDrivesHandle:
+    """
+    Running simulated drives.
+
+    Attributes
+    ----------
+    network:
+        The simulator's canopen network (its own bus connection).
+    drives:
+        The drives by node id, in the order given.
+    """
+
+    network: canopen.Network
+    drives: dict[int, SimDrive]
+    _stop: threading.Event = field(default_factory=threading.Event)
+    _thread: threading.Thread | None = None
+    _last_step_s: float | None = None
+
+    def step(self, dt_s: float) -> None:
+        """Advance every drive by ``dt_s`` [s] (for a platform model that owns the clock)."""
+        for drive in self.drives.values():
+            drive.step(dt_s)
+
+    def _run(self, period_s: float) -> None:
+        last = time.monotonic()
+        while not self._stop.wait(period_s):
+            now = time.monotonic()
+            self.step(now - last)
+            last = now
+
+    def stop(self) -> None:
+        """Stop the physics thread and the drives, and close the bus (idempotent)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(THREAD_STOP_TIMEOUT_S)
+            self._thread = None
+        for drive in self.drives.values():
+            drive.close()
+        if self.network.bus is not None:
+            self.network.disconnect()
+            self.network.bus = None
+
+    def __enter__(self) -> SimDrivesHandle:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.stop()
+
+
+def start_sim_drives(channel: str, node_ids: Sequence[int], *, interface: str = 'virtual',
+                     bitrate: int = 500000, params: Sequence[SimDriveParams] | None = None,
+                     physics_rate_hz: float | None = PHYSICS_RATE_HZ,
+                     encoder_counts_per_rev: int | None = None,
+                     gear_ratio: int | None = None) -> SimDrivesHandle:
+    """
+    Start simulated drives on ``interface``/``channel``.
+
+    Parameters
+    ----------
+    channel:
+        python-can channel (a unique name per test on ``virtual``).
+    node_ids:
+        One drive per node id.
+    interface:
+        python-can interface.
+    bitrate:
+        Bit rate [bit/s] (ignored by ``virtual`` and ``socketcan``).
+    params:
+        One :class:`SimDriveParams` per drive; defaults otherwise.
+    physics_rate_hz:
+        Rate of the physics thread [Hz]; ``None`` when the caller steps the drives itself.
+    encoder_counts_per_rev, gear_ratio:
+        Override the EDS values of 0x608F:1 [inc/rev] and 0x6091:1 [motor rev per wheel rev].
+    """
+    kwargs: dict[str, Any] = {}
+    if interface == 'virtual':
+        kwargs['receive_own_messages'] = False
+    elif interface != 'socketcan':
+        kwargs['bitrate'] = bitrate
+    try:
+        bus = can.Bus(interface=interface, channel=channel, **kwargs)
+    except (can.CanError, OSError, ValueError, ImportError) as err:
+        raise BusError(f'cannot open CAN interface {interface!r} channel {channel!r}: '
+                       f'{err}') from err
+    network = canopen.Network(bus)
+    network.connect()
+    drives: dict[int, SimDrive] = {}
+    for i, node_id in enumerate(node_ids):
+        drive_params = params[i] if params is not None else SimDriveParams()
+        drive = SimDrive(network, node_id, drive_params)
+        if encoder_counts_per_rev is not None:
+            drive.node.sdo[objects.ENCODER_RESOLUTION][1].raw = encoder_counts_per_rev
+        if gear_ratio is not None:
+            drive.node.sdo[0x6091][1].raw = gear_ratio
+        drives[node_id] = drive
+    handle = SimDrivesHandle(network, drives)
+    if physics_rate_hz:
+        handle._thread = threading.Thread(target=handle._run, args=(1.0 / physics_rate_hz,),
+                                          name='sim-drives-physics', daemon=True)
+        handle._thread.start()
+    return handle
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of ``sim_drives``."""
+    parser = argparse.ArgumentParser(prog='sim_drives', description=__doc__.split('\n')[1])
+    parser.add_argument('--interface', default='virtual',
+                        help='python-can interface (virtual, socketcan, ...)')
+    parser.add_argument('--channel', default='wheelchair', help='python-can channel')
+    parser.add_argument('--bitrate', type=int, default=500000, help='bit rate [bit/s]')
+    parser.add_argument('--node-ids', type=int, nargs='+', default=[1, 2],
+                        help='CANopen node ids, left then right')
+    parser.add_argument('--physics-rate', type=float, default=PHYSICS_RATE_HZ,
+                        help='physics step rate [Hz]')
+    parser.add_argument('--time-constant', type=float, default=0.02,
+                        help='velocity loop time constant [s]')
+    parser.add_argument('--gain', type=float, default=1.0, help='velocity loop gain [-]')
+    parser.add_argument('--encoder-counts', type=int, default=None,
+                        help='encoder increments per motor revolution (0x608F:1)')
+    parser.add_argument('--gear-ratio', type=int, default=None,
+                        help='motor revolutions per wheel revolution (0x6091:1)')
+    parser.add_argument('--invert-right', action='store_true',
+                        help='the right drive counts backwards for a forward wheel')
+    parser.add_argument('--log-level', default='INFO', help='Python logging level')
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the simulated drives until SIGINT or SIGTERM."""
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=args.log_level.upper(),
+                        format='%(asctime)s %(name)s %(levelname)s: %(message)s')
+    params = []
+    for i, _ in enumerate(args.node_ids):
+        params.append(SimDriveParams(velocity_time_constant_s=args.time_constant,
+                                     velocity_gain=args.gain,
+                                     mounted_inverted=bool(args.invert_right and i == 1)))
+    try:
+        handle = start_sim_drives(args.channel, args.node_ids, interface=args.interface,
+                                  bitrate=args.bitrate, params=params,
+                                  physics_rate_hz=args.physics_rate,
+                                  encoder_counts_per_rev=args.encoder_counts,
+                                  gear_ratio=args.gear_ratio)
+    except BusError as err:
+        logger.error('%s', err)
+        return 1
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    logger.info('simulated drives %s on %s/%s', args.node_ids, args.interface, args.channel)
+    try:
+        stop.wait()
+    finally:
+        handle.stop()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,115 @@
+"""
+Unit conversions between the platform, the wheels and the drives.
+
+Three levels, SI first:
+
+- body: linear velocity ``v`` [m/s] and angular velocity ``omega`` [rad/s] at the axle mid-point C;
+- wheel: wheel angular velocity [rad/s] and angle [rad], left and right, positive forward;
+- drive: motor encoder increments [inc] and increments per second [inc/s], the units of 0x6064,
+  0x606C and 0x60FF in this package's EDS.  A drive mounted mirrored (``inverted``) counts
+  backwards when its wheel turns forward.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+from wheelchair_control.core.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class DriveGeometry:
+    """
+    Wheel and drive-train geometry.
+
+    Attributes
+    ----------
+    left_wheel_radius_m, right_wheel_radius_m:
+        Rolling radii [m] (measured separately: tyre wear and pressure differ).
+    wheel_separation_m:
+        Distance between the two wheel contact points [m].
+    gear_ratio:
+        Motor revolutions per wheel revolution [-].
+    encoder_counts_per_rev:
+        Encoder increments per motor revolution [inc/rev].
+    left_inverted, right_inverted:
+        True when the drive counts backwards for a forward-turning wheel.
+    """
+
+    left_wheel_radius_m: float
+    right_wheel_radius_m: float
+    wheel_separation_m: float
+    gear_ratio: float
+    encoder_counts_per_rev: int
+    left_inverted: bool = False
+    right_inverted: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ('left_wheel_radius_m', 'right_wheel_radius_m', 'wheel_separation_m',
+                     'gear_ratio'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f'geometry: {name} must be finite and > 0, got {value!r}')
+        if self.encoder_counts_per_rev <= 0:
+            raise ConfigError('geometry: encoder_counts_per_rev must be > 0, got '
+                              f'{self.encoder_counts_per_rev!r}')
+
+    @property
+    def counts_per_wheel_rad(self) -> float:
+        """Return the encoder increments per wheel radian [inc/rad]."""
+        return self.gear_ratio * self.encoder_counts_per_rev / (2.0 * math.pi)
+
+    def body_to_wheels(self, v_m_s: float, omega_rad_s: float) -> tuple[float, float]:
+        """
+        Return the (left, right) wheel angular velocities [rad/s] for a body velocity.
+
+        Parameters
+        ----------
+        v_m_s:
+            Linear velocity at C [m/s].
+        omega_rad_s:
+            Angular velocity [rad/s], positive counter-clockwise (REP 103).
+        """
+        half = 0.5 * self.wheel_separation_m
+        return ((v_m_s - half * omega_rad_s) / self.left_wheel_radius_m,
+                (v_m_s + half * omega_rad_s) / self.right_wheel_radius_m)
+
+    def wheels_to_body(self, left_rad_s: float, right_rad_s: float) -> tuple[float, float]:
+        """Return (v [m/s], omega [rad/s]) for (left, right) wheel velocities [rad/s]."""
+        left_m_s = left_rad_s * self.left_wheel_radius_m
+        right_m_s = right_rad_s * self.right_wheel_radius_m
+        return 0.5 * (left_m_s + right_m_s), (right_m_s - left_m_s) / self.wheel_separation_m
+
+    def _sign(self, side: str) -> float:
+        if side == 'left':
+            return -1.0 if self.left_inverted else 1.0
+        if side == 'right':
+            return -1.0 if self.right_inverted else 1.0
+        raise ValueError(f'side must be left or right, got {side!r}')
+
+    def wheel_to_drive_velocity(self, side: str, wheel_rad_s: float) -> int:
+        """Return the target velocity [inc/s] (0x60FF) for a wheel speed [rad/s], rounded."""
+        return int(round(self._sign(side) * wheel_rad_s * self.counts_per_wheel_rad))
+
+    def drive_to_wheel_velocity(self, side: str, drive_inc_s: int) -> float:
+        """Return the wheel speed [rad/s] for a drive velocity [inc/s] (0x606C)."""
+        return self._sign(side) * drive_inc_s / self.counts_per_wheel_rad
+
+    def drive_to_wheel_angle(self, side: str, drive_inc: int) -> float:
+        """Return the wheel angle [rad] for a drive position [inc] (0x6064)."""
+        return self._sign(side) * drive_inc / self.counts_per_wheel_rad
+
+
+def position_delta_inc(new_inc: int, old_inc: int, bits: int = 32) -> int:
+    """
+    Return ``new - old`` for a wrapping signed position counter [inc].
+
+    A 32-bit position actual value wraps after 2**31 increments; the delta between two readings
+    one SYNC period apart is always far smaller, so the shortest signed difference is the motion.
+    """
+    span = 1 << bits
+    delta = (new_inc - old_inc) % span
+    if delta >= span // 2:
+        delta -= span
+    return delta
