@@ -28,6 +28,9 @@ from wheelchair_control.core.errors import ConfigError
 
 ParamValue = bool | int | float | str | list[float] | list[int] | list[str]
 
+#: Parameters that rclpy declares on every node; params files may set them.
+ROS_BUILTIN_PARAMS = frozenset({'use_sim_time', 'start_type_description_service'})
+
 #: Type names of the spec, matching the ROS 2 parameter types that the node layer declares.
 TYPES = ('bool', 'int', 'double', 'string', 'double_array', 'int_array', 'string_array')
 
@@ -173,7 +176,7 @@ class NodeSpec:
         out = self.defaults()
         for name, value in values.items():
             if name not in specs:
-                if allow_unknown:
+                if allow_unknown or name in ROS_BUILTIN_PARAMS:
                     continue
                 raise ConfigError(f'unknown parameter {name!r} for node {self.node_name!r}')
             out[name] = check_value(specs[name], value)

@@ -1,0 +1,258 @@
+"""
+The parameter specs of the nodes: controller, trajectory_publisher, sim_platform.
+
+Defaults are the paper's simulation values (section 4.1); ``config/*_chair.yaml`` holds the
+experimental ones (Table 2).  Cross-parameter checks reject combinations that the sampled loop
+cannot run (control-notes: the loop diverges once ``dt |v_R| / a`` passes about 1.5-2.3, or at
+``K_x dt > 2.4`` or ``a K_y dt > 1.4``); the limits below keep a margin under those.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+from wheelchair_control.core.errors import ConfigError
+from wheelchair_control.core.params import NodeSpec, ParamSpec
+
+#: Largest ``dt |v| / offset`` accepted (divergence starts at about 1.5) [-].
+MAX_DT_V_OVER_A = 1.0
+#: Largest ``K_x dt`` accepted (divergence at about 2.4) [-].
+MAX_KX_DT = 2.0
+#: Largest ``a K_y dt`` accepted (divergence at about 1.4) [-].
+MAX_A_KY_DT = 1.2
+
+P = ParamSpec
+
+_GEOMETRY = (
+    P('geometry.a_m', 'double', 0.25, 'Offset of the gravity centre G ahead of the wheel-axle '
+      'centre C', 'm', 0.01, 2.0, read_only=True),
+)
+
+CONTROLLER = NodeSpec('controller', _GEOMETRY + (
+    P('controller_type', 'string', 'itc', 'Kinematic law in front of the adaptive controller',
+      choices=('itc', 'ktc')),
+    P('control_period_s', 'double', 0.1, 'Nominal control period: dt of the first step and of '
+      'the stability checks', 's', 0.001, 0.5),
+    P('itc.k_x', 'double', 1.0, 'ITC longitudinal gain K_x', '1/s', 0.0, 50.0),
+    P('itc.k_y', 'double', 1.0, 'ITC lateral gain K_y', '1/(m s)', 0.0, 200.0),
+    P('itc.theta_init', 'double_array', [1.0, 0.0, 1.0, 0.0], 'MRAC theta(0) with ITC: '
+      'theta_v1, theta_v2, theta_w1, theta_w2', '', -10.0, 50.0, length=4),
+    P('ktc.k_x', 'double', 1.0, 'Kanayama gain K_x', '1/s', 0.0, 50.0),
+    P('ktc.k_y', 'double', 1.0, 'Kanayama gain K_y', '1/m^2', 0.0, 200.0),
+    P('ktc.k_theta', 'double', 1.0, 'Kanayama gain K_theta', '1/m', 0.0, 200.0),
+    P('ktc.theta_init', 'double_array', [1.0, 1.0, 1.0, 1.0], 'MRAC theta(0) with KTC: '
+      'theta_v1, theta_v2, theta_w1, theta_w2', '', -10.0, 50.0, length=4),
+    P('bias.v_b_mps', 'double', 0.0, 'Known linear bias velocity mean subtracted by ITC',
+      'm/s', -0.5, 0.5),
+    P('bias.omega_b_radps', 'double', 0.1, 'Known angular bias velocity mean subtracted by '
+      'ITC', 'rad/s', -1.0, 1.0),
+    P('bias_estimator.enabled', 'bool', False, 'Estimate the bias velocities online (ITC)'),
+    P('bias_estimator.gamma_v', 'double', 0.5, 'Linear bias adaptation rate', '1/s^2', 0.0,
+      20.0),
+    P('bias_estimator.gamma_omega', 'double', 0.5, 'Angular bias adaptation rate',
+      '1/(m s^2)', 0.0, 20.0),
+    P('bias_estimator.max_v_mps', 'double', 0.2, 'Bound of the linear bias estimate', 'm/s',
+      0.0, 0.5),
+    P('bias_estimator.max_omega_radps', 'double', 0.5, 'Bound of the angular bias estimate',
+      'rad/s', 0.0, 1.0),
+    P('mrac.mode', 'string', 'paper', 'Adaptation law: the paper\'s, or normalised with '
+      'projection and leakage', choices=('paper', 'robust')),
+    P('mrac.linear.lambda', 'double', 1.0, 'Linear reference-model bandwidth lambda_v', '1/s',
+      0.01, 50.0),
+    P('mrac.linear.gamma', 'double', 1.0, 'Linear adaptation rate gamma_v', '', 0.0, 100.0),
+    P('mrac.angular.lambda', 'double', 1.0, 'Angular reference-model bandwidth lambda_w',
+      '1/s', 0.01, 50.0),
+    P('mrac.angular.gamma', 'double', 1.0, 'Angular adaptation rate gamma_w', '', 0.0, 100.0),
+    P('mrac.theta_min', 'double_array', [0.05, 0.0], 'Robust mode: lower bounds of theta1, '
+      'theta2', '', -10.0, 50.0, length=2),
+    P('mrac.theta_max', 'double_array', [10.0, 20.0], 'Robust mode: upper bounds of theta1, '
+      'theta2', '', -10.0, 50.0, length=2),
+    P('mrac.leakage', 'double', 0.0, 'Robust mode: leakage of theta towards theta(0)', '1/s',
+      0.0, 10.0),
+    P('limits.linear.max_velocity', 'double', 1.5, 'Largest forward velocity', 'm/s', 0.01,
+      3.0),
+    P('limits.linear.min_velocity', 'double', -0.6, 'Largest reverse velocity (negative)',
+      'm/s', -3.0, 0.0),
+    P('limits.linear.max_acceleration', 'double', 10.0, 'Largest linear acceleration command',
+      'm/s^2', 0.01, 20.0),
+    P('limits.linear.max_deceleration', 'double', 10.0, 'Largest linear deceleration command',
+      'm/s^2', 0.01, 20.0),
+    P('limits.angular.max_velocity', 'double', 1.5, 'Largest angular velocity', 'rad/s', 0.01,
+      5.0),
+    P('limits.angular.max_acceleration', 'double', 10.0, 'Largest angular acceleration '
+      'command', 'rad/s^2', 0.01, 30.0),
+    P('reverse.offset_m', 'double', 0.25, 'Distance behind C of the point tracked while '
+      'reversing', 'm', 0.01, 2.0, read_only=True),
+    P('reverse.hysteresis_mps', 'double', 0.02, 'v_R past which the driving direction '
+      'switches', 'm/s', 0.0, 0.5),
+    P('input_timeout_s', 'double', 0.5, 'Pose, odometry or reference older than this stops '
+      'the chair (cannot be disabled)', 's', 0.01, 5.0),
+    P('braking_timeout_s', 'double', 5.0, 'Braking commands stop after this long even if the '
+      'chair is not seen to stand still', 's', 0.1, 60.0),
+    P('standstill_velocity', 'double', 0.01, 'Encoder speed under which the chair stands '
+      'still', 'm/s', 0.0, 0.5),
+    P('max_step_s', 'double', 0.5, 'Largest accepted time between two pose messages; longer '
+      'gaps restart the controller', 's', 0.001, 5.0),
+    P('resume_position_tolerance_m', 'double', 0.3, 'After a stop, control resumes only when '
+      'the pose is within this distance of the reference', 'm', 0.01, 10.0),
+    P('enabled', 'bool', True, 'Start with control enabled (~/enable switches it)'),
+    P('diagnostics_period_s', 'double', 1.0, 'Period of /diagnostics', 's', 0.05, 10.0),
+))
+
+
+def _check_controller(values: Mapping[str, Any]) -> None:
+    dt = values['control_period_s']
+    a = values['geometry.a_m']
+    v_max = values['limits.linear.max_velocity']
+    if dt * v_max / a > MAX_DT_V_OVER_A:
+        raise ConfigError(
+            f'parameter \'limits.linear.max_velocity\' = {v_max:g} m/s is too fast for '
+            f'control_period_s = {dt:g} s and geometry.a_m = {a:g} m: dt v_max / a = '
+            f'{dt * v_max / a:.2f} > {MAX_DT_V_OVER_A} (the sampled loop diverges)')
+    d = values['reverse.offset_m']
+    v_rev = -values['limits.linear.min_velocity']
+    if dt * v_rev / d > MAX_DT_V_OVER_A:
+        raise ConfigError(
+            f'parameter \'limits.linear.min_velocity\' = {-v_rev:g} m/s is too fast for '
+            f'control_period_s = {dt:g} s and reverse.offset_m = {d:g} m: dt |v_min| / d = '
+            f'{dt * v_rev / d:.2f} > {MAX_DT_V_OVER_A}')
+    for prefix in ('itc', 'ktc'):
+        k_x = values[f'{prefix}.k_x']
+        if k_x * dt > MAX_KX_DT:
+            raise ConfigError(
+                f'parameter \'{prefix}.k_x\' = {k_x:g} 1/s is past the sampled-loop limit: '
+                f'k_x dt = {k_x * dt:.2f} > {MAX_KX_DT}')
+    k_y = values['itc.k_y']
+    if a * k_y * dt > MAX_A_KY_DT:
+        raise ConfigError(
+            f'parameter \'itc.k_y\' = {k_y:g} is past the sampled-loop limit: a k_y dt = '
+            f'{a * k_y * dt:.2f} > {MAX_A_KY_DT}')
+    lo, hi = values['mrac.theta_min'], values['mrac.theta_max']
+    if not all(low < high for low, high in zip(lo, hi)):
+        raise ConfigError('parameter \'mrac.theta_min\' must be below \'mrac.theta_max\' '
+                          'element by element')
+    if values['itc.k_x'] <= 0.0 or values['itc.k_y'] <= 0.0:
+        if values['controller_type'] == 'itc':
+            raise ConfigError('parameters \'itc.k_x\' and \'itc.k_y\' must be > 0 for ITC '
+                              '(the Lyapunov proof needs positive gains)')
+
+
+CONTROLLER = NodeSpec(CONTROLLER.node_name, CONTROLLER.params, (_check_controller,))
+
+TRAJECTORY_TYPES = ('line', 'arc', 'line_then_circle', 'figure_eight', 'waypoints',
+                    'reversing')
+
+TRAJECTORY_PUBLISHER = NodeSpec('trajectory_publisher', _GEOMETRY + (
+    P('trajectory.type', 'string', 'line_then_circle', 'Reference trajectory',
+      choices=TRAJECTORY_TYPES),
+    P('trajectory.speed_mps', 'double', 0.4, 'Reference linear velocity v_R', 'm/s', 0.01,
+      2.0),
+    P('trajectory.omega_radps', 'double', 0.4, 'Reference angular velocity omega_R (arc, '
+      'circle)', 'rad/s', -2.0, 2.0),
+    P('trajectory.length_m', 'double', 7.0, 'Length of a line', 'm', 0.1, 1000.0),
+    P('trajectory.duration_s', 'double', 20.0, 'Duration of an arc', 's', 0.1, 3600.0),
+    P('trajectory.line_s', 'double', 10.0, 'Line duration before the circle', 's', 0.1,
+      3600.0),
+    P('trajectory.circles', 'double', 1.0, 'Number of turns of the circle', '', 0.01, 100.0),
+    P('trajectory.radius_m', 'double', 1.5, 'Radius of the figure-eight loops', 'm', 0.2,
+      100.0),
+    P('trajectory.ramp_s', 'double', 0.0, 'Time to reach the reference velocity from rest '
+      '(0: the paper\'s start step)', 's', 0.0, 60.0),
+    P('trajectory.blend_s', 'double', 1.0, 'Time over which the figure-eight reverses its '
+      'turn', 's', 0.1, 60.0),
+    P('trajectory.forward_m', 'double', 2.0, 'Reversing: forward leg', 'm', 0.1, 100.0),
+    P('trajectory.reverse_m', 'double', 1.5, 'Reversing: backward leg', 'm', 0.1, 100.0),
+    P('trajectory.pause_s', 'double', 1.0, 'Reversing: stop between the legs', 's', 0.0,
+      60.0),
+    P('trajectory.waypoints_x', 'double_array', [0.0, 2.0, 4.0, 6.0], 'Waypoint x '
+      'coordinates of the C path', 'm', -1e4, 1e4),
+    P('trajectory.waypoints_y', 'double_array', [0.0, 0.5, -0.5, 0.0], 'Waypoint y '
+      'coordinates of the C path', 'm', -1e4, 1e4),
+    P('trajectory.start_pose', 'double_array', [0.0, 0.0, 0.0], 'Start pose of the reference '
+      'C point: x, y, theta', 'm, m, rad', -1e4, 1e4, length=3),
+    P('publish_rate_hz', 'double', 10.0, 'Rate of the reference topic', 'Hz', 1.0, 1000.0),
+    P('wait_for_start', 'bool', False, 'Wait for ~/start before moving the reference'),
+    P('frame_id', 'string', 'odom', 'Frame of the reference'),
+))
+
+
+def _check_trajectory(values: Mapping[str, Any]) -> None:
+    if values['trajectory.type'] == 'waypoints':
+        if len(values['trajectory.waypoints_x']) != len(values['trajectory.waypoints_y']):
+            raise ConfigError('parameters \'trajectory.waypoints_x\' and '
+                              '\'trajectory.waypoints_y\' must have the same length')
+        if len(values['trajectory.waypoints_x']) < 2:
+            raise ConfigError('parameter \'trajectory.waypoints_x\' needs at least 2 points')
+
+
+TRAJECTORY_PUBLISHER = NodeSpec(TRAJECTORY_PUBLISHER.node_name, TRAJECTORY_PUBLISHER.params,
+                                (_check_trajectory,))
+
+SIM_PLATFORM = NodeSpec('sim_platform', _GEOMETRY + (
+    P('model', 'string', 'paper', 'Platform model: the paper\'s unicycle with bias, or the '
+      'physical differential drive', choices=('paper', 'physical')),
+    P('rate_hz', 'double', 10.0, 'Simulation (and odometry) rate', 'Hz', 1.0, 1000.0),
+    P('seed', 'int', 0, 'Seed of every random process', '', 0, 2 ** 31 - 1),
+    P('initial_pose', 'double_array', [0.0, 0.0, 0.0], 'Start pose of C: x, y, theta',
+      'm, m, rad', -1e4, 1e4, length=3),
+    P('lockstep', 'bool', False, 'Advance only when the command for the published state has '
+      'arrived (deterministic, with /clock)'),
+    P('publish_clock', 'bool', False, 'Publish /clock and run as fast as the loop allows'),
+    P('lockstep_timeout_s', 'double', 2.0, 'Wall time to wait for a command in lockstep '
+      'before advancing without one (reported)', 's', 0.01, 60.0),
+    P('cmd_timeout_s', 'double', 0.5, 'Real time: a command older than this is replaced by '
+      'braking', 's', 0.01, 5.0),
+    P('duration_s', 'double', 0.0, 'Stop publishing after this much simulated time (0: '
+      'run until shut down)', 's', 0.0, 1e6),
+    P('wheel_radius_m', 'double', 0.17, 'Nominal drive-wheel radius', 'm', 0.05, 0.5,
+      read_only=True),
+    P('wheel_separation_m', 'double', 0.56, 'Distance between the drive wheels', 'm', 0.2,
+      1.5, read_only=True),
+    P('paper.k_v', 'double', 1.0, 'Linear actuator gain k_v (paper model)', '', 0.1, 10.0),
+    P('paper.k_w', 'double', 1.0, 'Angular actuator gain k_w (paper model)', '', 0.1, 10.0),
+    P('bias.kind', 'string', 'white', 'Bias velocity process',
+      choices=('none', 'white', 'held', 'ou', 'constant')),
+    P('bias.mean_v_mps', 'double', 0.0, 'Mean linear bias v_b', 'm/s', -0.5, 0.5),
+    P('bias.mean_omega_radps', 'double', 0.1, 'Mean angular bias omega_b', 'rad/s', -1.0,
+      1.0),
+    P('bias.std_v_mps', 'double', 0.1, 'Standard deviation of v_b', 'm/s', 0.0, 1.0),
+    P('bias.std_omega_radps', 'double', 0.1, 'Standard deviation of omega_b', 'rad/s', 0.0,
+      2.0),
+    P('bias.hold_s', 'double', 1.0, 'Held bias: time between draws', 's', 0.001, 100.0),
+    P('bias.ou_tau_s', 'double', 2.0, 'Ornstein-Uhlenbeck bias: correlation time', 's',
+      0.001, 1000.0),
+    P('physical.user_mass_kg', 'double', 77.0, 'Mass of the user', 'kg', 0.0, 200.0),
+    P('physical.chair_mass_kg', 'double', 60.0, 'Mass of the chair', 'kg', 10.0, 300.0),
+    P('physical.inertia_kgm2', 'double', 12.0, 'Yaw inertia about G', 'kg m^2', 0.1, 100.0),
+    P('physical.wheel_radius_left_m', 'double', 0.1695, 'True left wheel radius', 'm', 0.05,
+      0.5),
+    P('physical.wheel_radius_right_m', 'double', 0.1705, 'True right wheel radius', 'm',
+      0.05, 0.5),
+    P('physical.motor_gain_left', 'double', 0.97, 'Left drive velocity-loop gain', '', 0.1,
+      2.0),
+    P('physical.motor_gain_right', 'double', 1.03, 'Right drive velocity-loop gain', '', 0.1,
+      2.0),
+    P('physical.motor_tau_left_s', 'double', 0.15, 'Left drive velocity-loop time constant',
+      's', 0.005, 2.0),
+    P('physical.motor_tau_right_s', 'double', 0.12, 'Right drive velocity-loop time constant',
+      's', 0.005, 2.0),
+    P('physical.max_wheel_force_n', 'double', 400.0, 'Largest traction force per wheel', 'N',
+      1.0, 5000.0),
+    P('physical.viscous_n_per_mps', 'double', 8.0, 'Viscous rolling resistance', 'N s/m',
+      0.0, 500.0),
+    P('physical.coulomb_n', 'double', 15.0, 'Coulomb rolling resistance', 'N', 0.0, 500.0),
+    P('physical.caster_torque_nm', 'double', 6.0, 'Yaw torque of casters set perpendicular '
+      'at start', 'N m', 0.0, 200.0),
+    P('physical.caster_decay_m', 'double', 0.3, 'Distance over which the casters swivel into '
+      'line', 'm', 0.01, 10.0),
+    P('physical.encoder_counts_per_rev', 'int', 4096, 'Encoder counts per wheel revolution',
+      '', 16, 10 ** 7),
+    P('physical.encoder_noise_counts', 'double', 0.5, 'Standard deviation of encoder count '
+      'noise', 'counts', 0.0, 100.0),
+    P('physical.course', 'string', 'flat', 'Ground: flat, or the paper\'s inclined course '
+      '(section 4.2.4)', choices=('flat', 'incline')),
+    P('physical.substep_s', 'double', 0.002, 'Integration step of the physical model', 's',
+      1e-4, 0.01),
+))
+
+NODE_SPECS = {spec.node_name: spec for spec in (CONTROLLER, TRAJECTORY_PUBLISHER, SIM_PLATFORM)}
