@@ -1,0 +1,193 @@
+"""
+``wheelchair-sim``: run a scenario closed loop and compare controllers side by side.
+
+Example::
+
+    wheelchair-sim --scenario paper-table1 --seeds 20 --json out.json --plot out.png
+
+Prints, per controller, the mean and standard deviation over seeds of MSE_x, MSE_y, MSE_theta
+with the paper's figures beside them where the paper has them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+import sys
+from typing import Any, Sequence
+
+import numpy as np
+
+from wheelchair_control.cli.common import fail, ProgressBar, refuse_overwrite
+from wheelchair_control.core.errors import WheelchairControlError
+from wheelchair_control.core.runner import control_period, run_once
+from wheelchair_control.core.scenarios import (get_scenario, resolve_scenario, Scenario,
+                                               SCENARIOS)
+from wheelchair_control.core.simulate import SimResult
+
+MSE_KEYS = ('mse_x', 'mse_y', 'mse_theta')
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog='wheelchair-sim', description='Run a scenario closed loop and compare controllers.')
+    parser.add_argument('--scenario', default='paper-table1', choices=sorted(SCENARIOS),
+                        help='scenario to run (default: paper-table1)')
+    parser.add_argument('--controllers', default='itc,ktc',
+                        help='comma-separated controller types (default: itc,ktc)')
+    parser.add_argument('--seeds', type=int, default=1, help='number of seeds (default: 1)')
+    parser.add_argument('--first-seed', type=int, default=0, help='first seed (default: 0)')
+    parser.add_argument('--dt', type=float, default=None, help='control period [s]')
+    parser.add_argument('--params', action='append', default=[], metavar='FILE.yaml',
+                        help='ROS 2 params file (repeatable; later files win)')
+    parser.add_argument('--initial-pose', default=None, metavar='X,Y,THETA',
+                        help='initial pose of C [m, m, rad]')
+    parser.add_argument('--json', default=None, metavar='OUT.json', help='write a summary')
+    parser.add_argument('--plot', default=None, metavar='OUT.png',
+                        help='plot paths and errors of the first seed')
+    parser.add_argument('--force', action='store_true', help='overwrite existing outputs')
+    parser.add_argument('--quiet', action='store_true', help='no progress bar')
+    return parser.parse_args(argv)
+
+
+def parse_pose(text: str | None) -> tuple[float, float, float] | None:
+    """Parse ``X,Y,THETA`` into floats, or None."""
+    if text is None:
+        return None
+    parts = text.split(',')
+    if len(parts) != 3:
+        raise WheelchairControlError(f'--initial-pose needs X,Y,THETA, got {text!r}')
+    try:
+        pose = tuple(float(p) for p in parts)
+    except ValueError:
+        raise WheelchairControlError(f'--initial-pose needs numbers, got {text!r}') from None
+    if not all(math.isfinite(p) for p in pose):
+        raise WheelchairControlError('--initial-pose must be finite')
+    return pose  # type: ignore[return-value]
+
+
+def summarise(results: list[SimResult]) -> dict[str, Any]:
+    """Return means over seeds (and per-seed figures) in the JSON schema."""
+    per_seed = [r.metrics.as_dict() for r in results]
+    out: dict[str, Any] = {}
+    for key in MSE_KEYS + ('max_lateral_error',):
+        values = np.array([m[key] for m in per_seed])
+        out[key] = float(values.mean())
+        out[key + '_std'] = float(values.std())
+    for key in ('rms_accel', 'rms_jerk', 'final_pose_error'):
+        out[key] = np.mean([m[key] for m in per_seed], axis=0).tolist()
+    out['per_seed'] = per_seed
+    return out
+
+
+def format_table(scenario: Scenario, summary: dict[str, dict[str, Any]]) -> str:
+    """Return the comparison table, paper figures beside ours."""
+    lines = [f'scenario {scenario.name}: {scenario.description}',
+             f'{"":6s} {"metric":10s} {"mean":>10s} {"std":>10s} {"paper":>10s} {"ratio":>7s}']
+    for ctrl, figures in summary.items():
+        paper = scenario.paper.get(ctrl, {})
+        for key in MSE_KEYS:
+            mean, std = figures[key], figures[key + '_std']
+            ref = paper.get(key)
+            ref_text = f'{ref:10.3e}' if ref is not None else f'{"-":>10s}'
+            ratio = f'{mean / ref:7.2f}' if ref else f'{"-":>7s}'
+            lines.append(f'{ctrl:6s} {key:10s} {mean:10.3e} {std:10.3e} {ref_text} {ratio}')
+        lines.append(f'{ctrl:6s} {"max_lat":10s} {figures["max_lateral_error"]:10.3e} '
+                     f'{figures["max_lateral_error_std"]:10.3e}')
+    if len(summary) >= 2 and 'itc' in summary and 'ktc' in summary:
+        ratios = ', '.join(f'{k}: {summary["ktc"][k] / summary["itc"][k]:.1f}' for k in MSE_KEYS)
+        lines.append(f'KTC/ITC  {ratios}')
+    if scenario.paper_source:
+        lines.append(f'paper figures: {scenario.paper_source}')
+    return '\n'.join(lines)
+
+
+def plot(path: str, scenario: Scenario, runs: dict[str, SimResult]) -> None:
+    """Draw reference and tracked G paths and the errors over time (paper Figures 4 and 5)."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(11, 7))
+    ax_path = fig.add_subplot(1, 2, 1)
+    first = next(iter(runs.values()))
+    ax_path.plot(first.column('ref_x'), first.column('ref_y'), color='0.6', lw=3,
+                 label='reference (G)')
+    for ctrl, res in runs.items():
+        ax_path.plot(res.column('x_g'), res.column('y_g'), lw=1.4, label=ctrl.upper())
+    ax_path.set_xlabel('X [m]')
+    ax_path.set_ylabel('Y [m]')
+    ax_path.set_aspect('equal', adjustable='datalim')
+    ax_path.set_title(f'{scenario.name}: paths of G')
+    ax_path.legend()
+    for row, (name, unit) in enumerate((('x_e', 'm'), ('y_e', 'm'), ('theta_e', 'rad'))):
+        ax = fig.add_subplot(3, 2, 2 * row + 2)
+        for ctrl, res in runs.items():
+            ax.plot(res.column('t'), res.column(name), lw=1.0, label=ctrl.upper())
+        ax.set_ylabel(f'{name} [{unit}]')
+        ax.grid(True, alpha=0.3)
+        if row == 2:
+            ax.set_xlabel('t [s]')
+        if row == 0:
+            ax.legend()
+            ax.set_title('tracking errors (platform frame)')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run(args: argparse.Namespace) -> int:
+    scenario = get_scenario(args.scenario)
+    controllers = [c.strip().lower() for c in args.controllers.split(',') if c.strip()]
+    for ctrl in controllers:
+        if ctrl not in ('itc', 'ktc'):
+            raise WheelchairControlError(f'--controllers: unknown controller {ctrl!r}')
+    if args.seeds < 1:
+        raise WheelchairControlError('--seeds must be >= 1')
+    if args.dt is not None and not (math.isfinite(args.dt) and args.dt > 0.0):
+        raise WheelchairControlError('--dt must be a positive number of seconds')
+    for out in (args.json, args.plot):
+        if out:
+            refuse_overwrite(out, args.force)
+    params = resolve_scenario(scenario, args.params, args.dt, parse_pose(args.initial_pose))
+    dt = control_period(params)
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    bar = None if args.quiet or len(controllers) * args.seeds < 4 else ProgressBar(
+        len(controllers) * args.seeds, 'simulating')
+    summary: dict[str, dict[str, Any]] = {}
+    first_runs: dict[str, SimResult] = {}
+    for ctrl in controllers:
+        results = []
+        for seed in seeds:
+            results.append(run_once(params, ctrl, seed))
+            if bar:
+                bar.advance()
+        first_runs[ctrl] = results[0]
+        summary[ctrl] = summarise(results)
+    if bar:
+        bar.close()
+    print(format_table(scenario, summary))
+    if args.json:
+        doc = {'scenario': scenario.name, 'dt': dt, 'seeds': args.seeds,
+               'first_seed': args.first_seed, 'params': [str(p) for p in args.params],
+               'results': summary, 'paper': dict(scenario.paper)}
+        Path(args.json).write_text(json.dumps(doc, indent=2) + '\n', encoding='utf-8')
+    if args.plot:
+        plot(args.plot, scenario, first_runs)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        return run(args)
+    except (WheelchairControlError, OSError) as err:
+        return fail(err)
+    except KeyboardInterrupt:
+        return fail('interrupted')
+
+
+if __name__ == '__main__':
+    sys.exit(main())
