@@ -119,9 +119,11 @@ class AxisLimiter:
         low, high = self._accel_bounds(v0)
         accel = _clip(accel, low, high)
         velocity = v0 + accel * dt_s
-        # Do not cross zero within a step: a decelerating axis stops at zero.
+        # Do not cross zero within a step: a decelerating axis stops at zero, and stays there
+        # until asked to move (its acceleration is reset, not carried through zero).
         if v0 > 0.0 > velocity or v0 < 0.0 < velocity:
-            velocity = 0.0
+            self.state = AxisState(0.0, 0.0)
+            return self.state
         clipped = _clip(velocity, lim.min_velocity, lim.max_velocity)
         if clipped != velocity:
             accel = (clipped - v0) / dt_s

@@ -25,6 +25,8 @@ logger = logging.getLogger(__name__)
 MASTER_NMT_STATE = 0x05
 #: Time to stop the notifier thread on close [s].
 NOTIFIER_STOP_TIMEOUT_S = 1.0
+#: Longest blocking receive of the notifier thread [s] (bounds the time to close).
+NOTIFIER_CYCLE_S = 0.1
 
 
 class _ErrorFrameCounter(can.Listener):
@@ -83,6 +85,7 @@ class CanMaster:
                            f'{err}') from err
         self.network = canopen.Network(self.bus)
         self.network.NOTIFIER_SHUTDOWN_TIMEOUT = NOTIFIER_STOP_TIMEOUT_S
+        self.network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
         self.network.listeners.append(self._errors)
         self.network.connect()
 

@@ -33,6 +33,8 @@ logger = logging.getLogger(__name__)
 
 #: Default rate of the physics thread [Hz].
 PHYSICS_RATE_HZ = 500.0
+#: Longest blocking receive of the notifier thread [s] (bounds the time to stop).
+NOTIFIER_CYCLE_S = 0.1
 #: Time to wait for the physics thread to stop [s].
 THREAD_STOP_TIMEOUT_S = 2.0
 
@@ -123,6 +125,7 @@ def start_sim_drives(channel: str, node_ids: Sequence[int], *, interface: str = 
         raise BusError(f'cannot open CAN interface {interface!r} channel {channel!r}: '
                        f'{err}') from err
     network = canopen.Network(bus)
+    network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
     network.connect()
     drives: dict[int, SimDrive] = {}
     for i, node_id in enumerate(node_ids):

@@ -113,3 +113,51 @@ def position_delta_inc(new_inc: int, old_inc: int, bits: int = 32) -> int:
     if delta >= span // 2:
         delta -= span
     return delta
+
+
+@dataclass(frozen=True)
+class TorqueModel:
+    """
+    Nominal rigid-body model that maps accelerations to wheel torques (profile torque, mode 4).
+
+    An approximation: it ignores rolling resistance, caster drag, slope and the offset of the
+    centre of mass from the axle, and uses a nominal mass and yaw inertia.  The velocity loop of
+    the controller closes around it; it is a feed-forward, not a model of the chair.
+
+    Attributes
+    ----------
+    mass_kg:
+        Nominal mass of chair and user [kg].
+    yaw_inertia_kg_m2:
+        Nominal inertia about the vertical axis through C [kg m^2].
+    motor_rated_torque_nm:
+        Rated torque of the motor (0x6076, here in N m) [N m].
+    """
+
+    mass_kg: float
+    yaw_inertia_kg_m2: float
+    motor_rated_torque_nm: float
+
+    def __post_init__(self) -> None:
+        for name in ('mass_kg', 'yaw_inertia_kg_m2', 'motor_rated_torque_nm'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f'torque model: {name} must be finite and > 0, got {value!r}')
+
+    def wheel_torques_nm(self, geometry: DriveGeometry, accel_m_s2: float,
+                         alpha_rad_s2: float) -> tuple[float, float]:
+        """
+        Return the (left, right) wheel torques [N m] for a body acceleration.
+
+        From ``F_l + F_r = m a`` and ``(F_r - F_l) b / 2 = I alpha``.
+        """
+        half_force = 0.5 * self.mass_kg * accel_m_s2
+        turn_force = self.yaw_inertia_kg_m2 * alpha_rad_s2 / geometry.wheel_separation_m
+        return ((half_force - turn_force) * geometry.left_wheel_radius_m,
+                (half_force + turn_force) * geometry.right_wheel_radius_m)
+
+    def drive_torque_permille(self, geometry: DriveGeometry, side: str,
+                              wheel_torque_nm: float) -> int:
+        """Return the target torque (0x6071) [per mille of rated motor torque], rounded."""
+        motor_nm = wheel_torque_nm / geometry.gear_ratio
+        return int(round(geometry._sign(side) * 1000.0 * motor_nm / self.motor_rated_torque_nm))

@@ -1,0 +1,274 @@
+"""
+Parameters of the ``can_bridge`` node: the spec (one source of truth) and the typed config.
+
+:data:`CAN_BRIDGE` is the :class:`~wheelchair_control.core.params.NodeSpec` that the node turns
+into ROS parameter descriptors and that ``config/can_bridge*.yaml`` are checked against.
+:func:`bridge_config` turns resolved values into a frozen :class:`BridgeConfig` of the CAN
+layer's own types, or raises :class:`ConfigError` naming the parameter.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from wheelchair_control.can.cia402 import Mode
+from wheelchair_control.can.drive import DriveConfig
+from wheelchair_control.can.limiter import AxisLimits, BodyLimits
+from wheelchair_control.can.odometry import OdometryNoise
+from wheelchair_control.can.units import DriveGeometry, TorqueModel
+from wheelchair_control.core.errors import ConfigError
+from wheelchair_control.core.params import NodeSpec, ParamSpec, ParamValue
+
+NODE_NAME = 'can_bridge'
+
+INTERFACES = ('socketcan', 'virtual', 'pcan', 'kvaser', 'slcan', 'ixxat', 'vector')
+MODES = {'profile_velocity': Mode.PROFILE_VELOCITY,
+         'cyclic_sync_velocity': Mode.CYCLIC_SYNC_VELOCITY,
+         'profile_torque': Mode.PROFILE_TORQUE}
+
+
+def _axis(prefix: str, unit: str, vmax: float, vmin: float, amax: float, dmax: float,
+          jmax: float) -> tuple[ParamSpec, ...]:
+    what = 'linear velocity' if unit == 'm' else 'angular velocity'
+    return (
+        ParamSpec(f'{prefix}.max_velocity', 'double', vmax, f'highest {what}', f'{unit}/s',
+                  min_value=1e-3, max_value=10.0),
+        ParamSpec(f'{prefix}.min_velocity', 'double', vmin,
+                  f'lowest {what} (reverse limit, <= 0; 0 forbids reversing)', f'{unit}/s',
+                  min_value=-10.0, max_value=0.0),
+        ParamSpec(f'{prefix}.max_acceleration', 'double', amax,
+                  f'highest rate of increase of |{what}|', f'{unit}/s^2',
+                  min_value=1e-3, max_value=50.0),
+        ParamSpec(f'{prefix}.max_deceleration', 'double', dmax,
+                  f'highest rate of decrease of |{what}|, also the watchdog ramp',
+                  f'{unit}/s^2', min_value=1e-3, max_value=50.0),
+        ParamSpec(f'{prefix}.max_jerk', 'double', jmax, f'highest jerk of the {what}',
+                  f'{unit}/s^3', min_value=1e-3, max_value=1000.0),
+    )
+
+
+PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec('autostart', 'bool', False,
+              'configure and activate the lifecycle node at start-up', read_only=True),
+    ParamSpec('can.interface', 'string', 'socketcan', 'python-can interface',
+              choices=INTERFACES, read_only=True),
+    ParamSpec('can.channel', 'string', 'can0', 'python-can channel (can0, a virtual name)',
+              read_only=True),
+    ParamSpec('can.bitrate', 'int', 500000,
+              'CAN bit rate (set on the link for socketcan)', 'bit/s',
+              min_value=10000, max_value=1000000, read_only=True),
+    ParamSpec('can.master_node_id', 'int', 127,
+              'node id of the heartbeat that the bridge produces', min_value=1, max_value=127,
+              read_only=True),
+    ParamSpec('can.sync_rate_hz', 'double', 100.0,
+              'SYNC and setpoint rate (the control period of the drives)', 'Hz',
+              min_value=10.0, max_value=1000.0, read_only=True),
+    ParamSpec('can.heartbeat_period_s', 'double', 0.05, 'period of the bridge heartbeat', 's',
+              min_value=0.01, max_value=1.0, read_only=True),
+    ParamSpec('drives.left.node_id', 'int', 1, 'CANopen node id of the left drive',
+              min_value=1, max_value=127, read_only=True),
+    ParamSpec('drives.right.node_id', 'int', 2, 'CANopen node id of the right drive',
+              min_value=1, max_value=127, read_only=True),
+    ParamSpec('drives.left.inverted', 'bool', False,
+              'the left drive counts backwards when its wheel turns forward', read_only=True),
+    ParamSpec('drives.right.inverted', 'bool', False,
+              'the right drive counts backwards when its wheel turns forward', read_only=True),
+    ParamSpec('drives.mode', 'string', 'cyclic_sync_velocity',
+              'CiA 402 mode of operation; profile_torque maps acceleration to torque with the '
+              'nominal torque.* model (an approximation)', choices=tuple(MODES), read_only=True),
+    ParamSpec('drives.heartbeat_period_ms', 'int', 50, 'heartbeat period of each drive (0x1017)',
+              'ms', min_value=10, max_value=1000, read_only=True),
+    ParamSpec('drives.heartbeat_timeout_s', 'double', 0.2,
+              'a drive whose heartbeat is older than this is lost (both drives stop)', 's',
+              min_value=0.02, max_value=5.0, read_only=True),
+    ParamSpec('drives.master_heartbeat_timeout_ms', 'int', 200,
+              'the drives stop by themselves when the bridge heartbeat is older (0x1016)', 'ms',
+              min_value=20, max_value=5000, read_only=True),
+    ParamSpec('drives.profile_acceleration', 'double', 30.0,
+              'wheel acceleration and deceleration of profile velocity mode (0x6083/0x6084)',
+              'rad/s^2', min_value=0.1, max_value=500.0, read_only=True),
+    ParamSpec('drives.quick_stop_deceleration', 'double', 40.0,
+              'wheel deceleration of a quick stop (0x6085)', 'rad/s^2', min_value=0.1,
+              max_value=500.0, read_only=True),
+    ParamSpec('drives.boot_timeout_s', 'double', 2.0,
+              'time for a drive to send its boot-up message after an NMT reset', 's',
+              min_value=0.1, max_value=30.0, read_only=True),
+    ParamSpec('drives.enable_timeout_s', 'double', 1.0,
+              'time for both drives to reach Operation Enabled after a request', 's',
+              min_value=0.05, max_value=10.0),
+    ParamSpec('geometry.left_wheel_radius', 'double', 0.17, 'rolling radius of the left wheel',
+              'm', min_value=0.02, max_value=1.0, read_only=True),
+    ParamSpec('geometry.right_wheel_radius', 'double', 0.17,
+              'rolling radius of the right wheel', 'm', min_value=0.02, max_value=1.0,
+              read_only=True),
+    ParamSpec('geometry.wheel_separation', 'double', 0.55,
+              'distance between the wheel contact points', 'm', min_value=0.1, max_value=3.0,
+              read_only=True),
+    ParamSpec('geometry.gear_ratio', 'double', 20.0, 'motor revolutions per wheel revolution',
+              min_value=0.1, max_value=1000.0, read_only=True),
+    ParamSpec('geometry.encoder_counts_per_rev', 'int', 4096,
+              'encoder increments per motor revolution (checked against 0x608F)', 'inc/rev',
+              min_value=1, max_value=1 << 24, read_only=True),
+    ParamSpec('torque.mass', 'double', 120.0, 'nominal mass of chair and user (mode 4 only)',
+              'kg', min_value=1.0, max_value=1000.0, read_only=True),
+    ParamSpec('torque.yaw_inertia', 'double', 8.0,
+              'nominal yaw inertia about C (mode 4 only)', 'kg m^2', min_value=0.01,
+              max_value=1000.0, read_only=True),
+    ParamSpec('torque.motor_rated_torque', 'double', 2.0,
+              'motor rated torque, the 1000 per mille of 0x6071 (mode 4 only)', 'N m',
+              min_value=0.01, max_value=1000.0, read_only=True),
+    *_axis('limits.linear.x', 'm', 1.2, -0.4, 0.8, 1.5, 5.0),
+    *_axis('limits.angular.z', 'rad', 1.5, -1.5, 2.0, 3.0, 20.0),
+    ParamSpec('limits.wheel.max_velocity', 'double', 8.0,
+              'highest wheel speed; both wheels are scaled together above it', 'rad/s',
+              min_value=0.1, max_value=200.0),
+    ParamSpec('cmd_timeout_s', 'double', 0.25,
+              'no fresh command for this long: ramp to zero at the deceleration limits, then '
+              'quick stop (cannot be disabled)', 's', min_value=0.01, max_value=5.0),
+    ParamSpec('cmd_max_age_s', 'double', 0.5,
+              'commands stamped longer ago than this are refused and counted', 's',
+              min_value=0.001, max_value=10.0),
+    ParamSpec('cmd_max_future_s', 'double', 0.05,
+              'commands stamped further in the future than this are refused and counted', 's',
+              min_value=0.0, max_value=1.0),
+    ParamSpec('cmd_vel.enabled', 'bool', True,
+              'accept velocity commands on cmd_vel (accel_cmd wins while fresh)'),
+    ParamSpec('frames.odom', 'string', 'odom', 'frame id of the odometry'),
+    ParamSpec('frames.base', 'string', 'base_link', 'child frame id of the odometry'),
+    ParamSpec('joints.left', 'string', 'left_wheel_joint', 'joint name of the left wheel'),
+    ParamSpec('joints.right', 'string', 'right_wheel_joint', 'joint name of the right wheel'),
+    ParamSpec('odom.wheel_variance_per_m', 'double', 1e-4,
+              'variance of a wheel travel per metre travelled (odometry covariance)', 'm',
+              min_value=0.0, max_value=1.0),
+    ParamSpec('diagnostics_rate_hz', 'double', 2.0, 'rate of /diagnostics', 'Hz',
+              min_value=0.1, max_value=50.0, read_only=True),
+    ParamSpec('recover.max_attempts', 'int', 3,
+              'fault resets that one ~/recover call tries before it reports failure',
+              min_value=1, max_value=10),
+)
+
+
+def _check_cross(values: Mapping[str, Any]) -> None:
+    ids = {'drives.left.node_id': values['drives.left.node_id'],
+           'drives.right.node_id': values['drives.right.node_id'],
+           'can.master_node_id': values['can.master_node_id']}
+    if len(set(ids.values())) != 3:
+        raise ConfigError('parameters drives.left.node_id, drives.right.node_id and '
+                          f'can.master_node_id must differ, got {ids}')
+    period_s = 1.0 / values['can.sync_rate_hz']
+    if values['cmd_timeout_s'] < 2.0 * period_s:
+        raise ConfigError(f'parameter cmd_timeout_s ({values["cmd_timeout_s"]:g} s) must be at '
+                          f'least two SYNC periods ({2 * period_s:g} s)')
+    if values['drives.heartbeat_timeout_s'] * 1000.0 < 2.0 * values['drives.heartbeat_period_ms']:
+        raise ConfigError('parameter drives.heartbeat_timeout_s must be at least twice '
+                          'drives.heartbeat_period_ms')
+    if values['drives.master_heartbeat_timeout_ms'] < 2000.0 * values['can.heartbeat_period_s']:
+        raise ConfigError('parameter drives.master_heartbeat_timeout_ms must be at least twice '
+                          'can.heartbeat_period_s')
+
+
+CAN_BRIDGE = NodeSpec(NODE_NAME, PARAMS, cross_checks=(_check_cross,))
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    """Everything the bridge needs, in the CAN layer's types (built by :func:`bridge_config`)."""
+
+    interface: str
+    channel: str
+    bitrate: int
+    master_node_id: int
+    sync_period_s: float
+    heartbeat_period_s: float
+    geometry: DriveGeometry
+    limits: BodyLimits
+    torque: TorqueModel
+    left: DriveConfig
+    right: DriveConfig
+    drive_heartbeat_timeout_s: float
+    boot_timeout_s: float
+    enable_timeout_s: float
+    cmd_timeout_s: float
+    cmd_max_age_s: float
+    cmd_max_future_s: float
+    cmd_vel_enabled: bool
+    odom_noise: OdometryNoise
+    odom_frame: str
+    base_frame: str
+    left_joint: str
+    right_joint: str
+    diagnostics_period_s: float
+    recover_max_attempts: int
+
+    @property
+    def mode(self) -> Mode:
+        """Return the drives' mode of operation."""
+        return self.left.mode
+
+
+def _axis_limits(values: Mapping[str, Any], prefix: str) -> AxisLimits:
+    try:
+        return AxisLimits(max_velocity=values[f'{prefix}.max_velocity'],
+                          min_velocity=values[f'{prefix}.min_velocity'],
+                          max_acceleration=values[f'{prefix}.max_acceleration'],
+                          max_deceleration=values[f'{prefix}.max_deceleration'],
+                          max_jerk=values[f'{prefix}.max_jerk'])
+    except ConfigError as err:
+        raise ConfigError(f'parameters {prefix}.*: {err}') from err
+
+
+def bridge_config(values: Mapping[str, Any]) -> BridgeConfig:
+    """
+    Check ``values`` against :data:`CAN_BRIDGE` and build the typed configuration.
+
+    Parameters
+    ----------
+    values:
+        Parameter values by dotted name (missing ones take their default; unknown names such as
+        ``use_sim_time`` are ignored).
+
+    Raises
+    ------
+    ConfigError
+        With a message that names the offending parameter.
+    """
+    v: dict[str, ParamValue] = CAN_BRIDGE.resolve(values, allow_unknown=True)
+    geometry = DriveGeometry(
+        left_wheel_radius_m=v['geometry.left_wheel_radius'],
+        right_wheel_radius_m=v['geometry.right_wheel_radius'],
+        wheel_separation_m=v['geometry.wheel_separation'], gear_ratio=v['geometry.gear_ratio'],
+        encoder_counts_per_rev=v['geometry.encoder_counts_per_rev'],
+        left_inverted=v['drives.left.inverted'], right_inverted=v['drives.right.inverted'])
+    limits = BodyLimits(_axis_limits(v, 'limits.linear.x'), _axis_limits(v, 'limits.angular.z'),
+                        v['limits.wheel.max_velocity'])
+    per_rad = geometry.counts_per_wheel_rad
+    mode = MODES[v['drives.mode']]
+
+    def drive(side: str) -> DriveConfig:
+        return DriveConfig(
+            node_id=v[f'drives.{side}.node_id'], name=side, mode=mode,
+            master_node_id=v['can.master_node_id'],
+            master_heartbeat_timeout_ms=v['drives.master_heartbeat_timeout_ms'],
+            heartbeat_period_ms=v['drives.heartbeat_period_ms'],
+            profile_acceleration_inc_s2=int(round(v['drives.profile_acceleration'] * per_rad)),
+            profile_deceleration_inc_s2=int(round(v['drives.profile_acceleration'] * per_rad)),
+            quick_stop_deceleration_inc_s2=int(round(v['drives.quick_stop_deceleration']
+                                                     * per_rad)),
+            encoder_counts_per_rev=v['geometry.encoder_counts_per_rev'])
+
+    return BridgeConfig(
+        interface=v['can.interface'], channel=v['can.channel'], bitrate=v['can.bitrate'],
+        master_node_id=v['can.master_node_id'], sync_period_s=1.0 / v['can.sync_rate_hz'],
+        heartbeat_period_s=v['can.heartbeat_period_s'], geometry=geometry, limits=limits,
+        torque=TorqueModel(v['torque.mass'], v['torque.yaw_inertia'],
+                           v['torque.motor_rated_torque']),
+        left=drive('left'), right=drive('right'),
+        drive_heartbeat_timeout_s=v['drives.heartbeat_timeout_s'],
+        boot_timeout_s=v['drives.boot_timeout_s'], enable_timeout_s=v['drives.enable_timeout_s'],
+        cmd_timeout_s=v['cmd_timeout_s'], cmd_max_age_s=v['cmd_max_age_s'],
+        cmd_max_future_s=v['cmd_max_future_s'], cmd_vel_enabled=v['cmd_vel.enabled'],
+        odom_noise=OdometryNoise(k_wheel_m=v['odom.wheel_variance_per_m']),
+        odom_frame=v['frames.odom'], base_frame=v['frames.base'], left_joint=v['joints.left'],
+        right_joint=v['joints.right'], diagnostics_period_s=1.0 / v['diagnostics_rate_hz'],
+        recover_max_attempts=v['recover.max_attempts'])
