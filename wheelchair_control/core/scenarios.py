@@ -32,7 +32,11 @@ class Scenario:
     paper_source: str = ''
 
 
+# Table 2, with theta(0) = (1, lambda) for ITC too: velocity feedback from the first step (the
+# paper's section 3.4 item 4 allows any theta(0); its simulation's theta2(0) = 0 leaves the
+# offsets of a start transient to slow adaptation).
 _CHAIR_CONTROLLER = {
+    'itc.theta_init': [1.0, 1.0, 1.0, 1.0],
     'itc.k_x': 0.5, 'itc.k_y': 0.5, 'bias.v_b_mps': 0.01, 'bias.omega_b_radps': 0.11,
     'limits.linear.max_acceleration': 1.5, 'limits.linear.max_deceleration': 2.0,
     'limits.angular.max_acceleration': 3.0,

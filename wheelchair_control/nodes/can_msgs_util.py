@@ -1,0 +1,137 @@
+"""
+Message and parameter helpers of the ``can_bridge`` node (the node layer: imports ROS).
+
+Kept beside the node rather than in a shared conversions module so that the bridge depends only
+on the CAN layer and on standard messages.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Iterable, Mapping, Sequence
+
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Quaternion
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType)
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from wheelchair_control.can.odometry import OdometryState
+from wheelchair_control.core.params import NodeSpec, ParamSpec
+
+_ROS_TYPES = {
+    'bool': ParameterType.PARAMETER_BOOL,
+    'int': ParameterType.PARAMETER_INTEGER,
+    'double': ParameterType.PARAMETER_DOUBLE,
+    'string': ParameterType.PARAMETER_STRING,
+    'double_array': ParameterType.PARAMETER_DOUBLE_ARRAY,
+    'int_array': ParameterType.PARAMETER_INTEGER_ARRAY,
+    'string_array': ParameterType.PARAMETER_STRING_ARRAY,
+}
+
+#: Variance written for the unobserved odometry axes (z, roll, pitch) [m^2, rad^2].
+UNOBSERVED_VARIANCE = 1e6
+
+
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """Return the rclpy descriptor of a parameter spec (description, range, read-only)."""
+    desc = ParameterDescriptor(name=spec.name, type=_ROS_TYPES[spec.type],
+                               description=spec.describe(), read_only=spec.read_only)
+    if spec.type in ('double', 'double_array') and (spec.min_value is not None
+                                                    or spec.max_value is not None):
+        desc.floating_point_range = [FloatingPointRange(
+            from_value=float(-1e308 if spec.min_value is None else spec.min_value),
+            to_value=float(1e308 if spec.max_value is None else spec.max_value), step=0.0)]
+    elif spec.type in ('int', 'int_array') and (spec.min_value is not None
+                                                or spec.max_value is not None):
+        desc.integer_range = [IntegerRange(
+            from_value=int(-(1 << 62) if spec.min_value is None else spec.min_value),
+            to_value=int((1 << 62) if spec.max_value is None else spec.max_value), step=1)]
+    if spec.choices:
+        desc.additional_constraints = 'one of ' + ', '.join(spec.choices)
+    return desc
+
+
+def declare_from_spec(node: Node, spec: NodeSpec) -> None:
+    """Declare every parameter of ``spec`` on ``node``, with its default and descriptor."""
+    node.declare_parameters('', [(p.name, p.default, descriptor(p)) for p in spec.params])
+
+
+def parameter_values(node: Node, spec: NodeSpec) -> dict[str, Any]:
+    """Return the current values of the parameters of ``spec`` by dotted name."""
+    return {p.name: node.get_parameter(p.name).value for p in spec.params}
+
+
+def stamp_to_s(stamp: TimeMsg) -> float:
+    """Return a header stamp in seconds."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def yaw_to_quaternion(yaw_rad: float) -> Quaternion:
+    """Return the quaternion of a rotation by ``yaw_rad`` about z."""
+    return Quaternion(x=0.0, y=0.0, z=math.sin(0.5 * yaw_rad), w=math.cos(0.5 * yaw_rad))
+
+
+def odometry_msg(state: OdometryState, stamp: TimeMsg, odom_frame: str,
+                 base_frame: str) -> Odometry:
+    """
+    Return the odometry message of an encoder odometry state.
+
+    The 6x6 covariances (x, y, z, roll, pitch, yaw) take the planar 3x3 / 2x2 blocks; the
+    unobserved axes get :data:`UNOBSERVED_VARIANCE`.
+    """
+    msg = Odometry()
+    msg.header.stamp = stamp
+    msg.header.frame_id = odom_frame
+    msg.child_frame_id = base_frame
+    msg.pose.pose.position.x = state.x_m
+    msg.pose.pose.position.y = state.y_m
+    msg.pose.pose.orientation = yaw_to_quaternion(state.theta_rad)
+    msg.twist.twist.linear.x = state.v_m_s
+    msg.twist.twist.angular.z = state.omega_rad_s
+    pose = [0.0] * 36
+    twist = [0.0] * 36
+    planar = (0, 1, 5)
+    for i, row in enumerate(planar):
+        for j, col in enumerate(planar):
+            pose[6 * row + col] = float(state.pose_covariance[i, j])
+    for k in (2, 3, 4):
+        pose[7 * k] = UNOBSERVED_VARIANCE
+    twist_axes = (0, 5)
+    for i, row in enumerate(twist_axes):
+        for j, col in enumerate(twist_axes):
+            twist[6 * row + col] = float(state.twist_covariance[i, j])
+    for k in (1, 2, 3, 4):
+        twist[7 * k] = UNOBSERVED_VARIANCE
+    msg.pose.covariance = pose
+    msg.twist.covariance = twist
+    return msg
+
+
+def joint_state_msg(stamp: TimeMsg, names: Sequence[str], positions_rad: Sequence[float],
+                    velocities_rad_s: Sequence[float],
+                    efforts_nm: Sequence[float]) -> JointState:
+    """Return a joint state of the wheels [rad, rad/s, N m]."""
+    msg = JointState()
+    msg.header.stamp = stamp
+    msg.name = list(names)
+    msg.position = [float(p) for p in positions_rad]
+    msg.velocity = [float(v) for v in velocities_rad_s]
+    msg.effort = [float(e) for e in efforts_nm]
+    return msg
+
+
+LEVELS = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
+          'ERROR': DiagnosticStatus.ERROR, 'STALE': DiagnosticStatus.STALE}
+
+
+def diagnostic_status(name: str, hardware_id: str, level: str, message: str,
+                      values: Mapping[str, Any] | Iterable[tuple[str, Any]]) -> DiagnosticStatus:
+    """Return a diagnostic status; ``level`` is OK, WARN, ERROR or STALE."""
+    items = values.items() if isinstance(values, Mapping) else values
+    return DiagnosticStatus(level=LEVELS[level], name=name, hardware_id=hardware_id,
+                            message=message,
+                            values=[KeyValue(key=str(k), value=str(v)) for k, v in items])
