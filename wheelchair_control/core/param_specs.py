@@ -97,6 +97,12 @@ CONTROLLER = NodeSpec('controller', _GEOMETRY + (
       'the pose is within this distance of the reference', 'm', 0.01, 10.0),
     P('enabled', 'bool', True, 'Start with control enabled (~/enable switches it)'),
     P('diagnostics_period_s', 'double', 1.0, 'Period of /diagnostics', 's', 0.05, 10.0),
+    # node-only parameters (not used by the offline tools)
+    P('sync_wait_s', 'double', 0.0, 'Longest node time a pose waits for the reference and '
+      'odometry of its own stamp (0: step at once with the latest; lockstep: > 0)', 's', 0.0,
+      5.0),
+    P('qos_depth', 'int', 10, 'Queue depth of every subscription and publisher', '', 1, 1000,
+      read_only=True),
 ))
 
 
@@ -173,6 +179,10 @@ TRAJECTORY_PUBLISHER = NodeSpec('trajectory_publisher', _GEOMETRY + (
     P('publish_rate_hz', 'double', 10.0, 'Rate of the reference topic', 'Hz', 1.0, 1000.0),
     P('wait_for_start', 'bool', False, 'Wait for ~/start before moving the reference'),
     P('frame_id', 'string', 'odom', 'Frame of the reference'),
+    # node-only parameters
+    P('path_resolution_s', 'double', 0.1, 'Time between two poses of reference_path', 's',
+      0.001, 10.0),
+    P('qos_depth', 'int', 10, 'Queue depth of every publisher', '', 1, 1000, read_only=True),
 ))
 
 
@@ -253,6 +263,15 @@ SIM_PLATFORM = NodeSpec('sim_platform', _GEOMETRY + (
       '(section 4.2.4)', choices=('flat', 'incline')),
     P('physical.substep_s', 'double', 0.002, 'Integration step of the physical model', 's',
       1e-4, 0.01),
+    # node-only parameters
+    P('odom_frame_id', 'string', 'odom', 'Frame of odom and ground_truth'),
+    P('base_frame_id', 'string', 'base_link', 'Child frame of odom and ground_truth (C)'),
+    P('wheel_joint_names', 'string_array', ['left_wheel_joint', 'right_wheel_joint'],
+      'Names of the left and right wheel joints in joint_states', length=2),
+    P('clock_start_s', 'double', 1.0, 'Simulated time of the first state when publishing '
+      '/clock (> 0: time 0 means "no clock yet" to ROS)', 's', 0.001, 1e6),
+    P('qos_depth', 'int', 10, 'Queue depth of every publisher and subscription', '', 1, 1000,
+      read_only=True),
 ))
 
 NODE_SPECS = {spec.node_name: spec for spec in (CONTROLLER, TRAJECTORY_PUBLISHER, SIM_PLATFORM)}
