@@ -55,7 +55,8 @@ def test_ktc_error_and_law_against_hand_computed_values():
 
 def error_rates(err, v, w, ref, a):
     """The paper's eq. (12)/(26): derivative of the G-point error for motion (v, w) at C."""
-    return (err.y_e * w - v + ref.v * math.cos(err.theta_e) - a * ref.omega * math.sin(err.theta_e),
+    return (err.y_e * w - v + ref.v * math.cos(err.theta_e)
+            - a * ref.omega * math.sin(err.theta_e),
             -err.x_e * w + ref.v * math.sin(err.theta_e) - a * w
             + a * ref.omega * math.cos(err.theta_e),
             ref.omega - w)

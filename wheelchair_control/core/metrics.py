@@ -79,7 +79,8 @@ def tracking_metrics(t: np.ndarray, ref_xy_theta: np.ndarray, g_xy_theta: np.nda
     dx = ref[:, 0] - g[:, 0]
     dy = ref[:, 1] - g[:, 1]
     dth = wrap(ref[:, 2] - g[:, 2])
-    lateral = -np.sin(ref[:, 2]) * (g[:, 0] - ref[:, 0]) + np.cos(ref[:, 2]) * (g[:, 1] - ref[:, 1])
+    lateral = (-np.sin(ref[:, 2]) * (g[:, 0] - ref[:, 0])
+               + np.cos(ref[:, 2]) * (g[:, 1] - ref[:, 1]))
     rms_accel = np.sqrt(np.mean(accel ** 2, axis=0))
     if len(t) > 1:
         jerk = np.diff(accel, axis=0) / np.diff(t)[:, None]

@@ -94,8 +94,9 @@ class MracAxis:
             rate = cfg.gamma * e * dt_s
             if self._normalised:
                 rate /= 1.0 + target_dot * target_dot + phi2 * phi2
-                t1 = self.theta1 - rate * target_dot - cfg.leakage * (self.theta1 - self._t10) * dt_s
-                t2 = self.theta2 - rate * phi2 - cfg.leakage * (self.theta2 - self._t20) * dt_s
+                leak = cfg.leakage * dt_s
+                t1 = self.theta1 - rate * target_dot - leak * (self.theta1 - self._t10)
+                t2 = self.theta2 - rate * phi2 - leak * (self.theta2 - self._t20)
                 self.theta1 = min(max(t1, self._t1_lo), self._t1_hi)
                 self.theta2 = min(max(t2, self._t2_lo), self._t2_hi)
             else:
