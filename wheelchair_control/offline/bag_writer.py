@@ -126,13 +126,14 @@ def write_messages(path: str | Path, messages: Iterable[Message], *,
     return path
 
 
-def sim_run_messages(result: SimResult, dt_s: float, t0_ns: int = 0,
+def sim_run_messages(result: SimResult, dt_s: float, t0_ns: int = 1_000_000_000,
                      encoder_pose: np.ndarray | None = None) -> Iterator[Message]:
     """
     Yield the recorded topics of a core simulation, tick by tick.
 
-    Per control tick ``k`` (stamp ``t0 + k dt``): ``reference``, ``ground_truth`` (true C
-    pose), ``odom`` (encoder pose when given, encoder velocity), then the controller's
+    Per control tick ``k`` (stamp ``t0 + k dt``): ``reference``, ``odom`` (encoder pose when
+    given, encoder velocity), ``ground_truth`` (true C pose, the controller's ``pose`` input:
+    the step runs on it, with the inputs of the same tick), then the controller's
     ``accel_cmd``, ``controller/velocity_target``, ``controller/tracking_error`` and
     ``controller/adaptation`` (theta_v1, theta_v2, theta_w1, theta_w2, v_b_hat, omega_b_hat).
     Log times increase by 1 us within a tick so the recorded order is the causal one.
@@ -149,11 +150,11 @@ def sim_run_messages(result: SimResult, dt_s: float, t0_ns: int = 0,
             ('/reference', ODOMETRY, f.odometry(stamp, row[c['ref_x']], row[c['ref_y']],
                                                 row[c['ref_theta']], row[c['ref_v']],
                                                 row[c['ref_omega']])),
+            ('/odom', ODOMETRY, f.odometry(stamp, ex, ey, eth, row[c['v_enc']],
+                                           row[c['omega_enc']])),
             ('/ground_truth', ODOMETRY, f.odometry(stamp, row[c['x_c']], row[c['y_c']],
                                                    row[c['theta']], row[c['v_enc']],
                                                    row[c['omega_enc']])),
-            ('/odom', ODOMETRY, f.odometry(stamp, ex, ey, eth, row[c['v_enc']],
-                                           row[c['omega_enc']])),
             ('/accel_cmd', ACCEL_STAMPED, f.accel(stamp, row[c['v_dot']],
                                                   row[c['omega_dot']])),
             ('/controller/velocity_target', TWIST_STAMPED,

@@ -1,0 +1,278 @@
+"""
+Replay a recorded run: open loop through the node's :class:`ControlLoop`, or closed loop.
+
+**Open loop** (:func:`replay_open_loop`) feeds the recorded ``pose``, ``odom`` and
+``reference`` messages, in the order the bag recorded them, to
+:class:`wheelchair_control.core.control_loop.ControlLoop` (the ``controller`` node's own step
+semantics), and compares each command with the recorded ``accel_cmd`` of the same stamp.
+With the params the bag was recorded with, the commands agree to rounding.
+
+**Closed loop** (:func:`replay_closed_loop`) re-simulates the recorded reference with a
+platform model (identified from the bag, or from a params file) and the given controller
+params, with the core loop :func:`~wheelchair_control.core.simulate.run_closed_loop`: what
+other gains would have done.
+
+Both return a :class:`Replay` whose ``series`` has the core layout
+(:data:`~wheelchair_control.core.simulate.SERIES_COLUMNS`), so reports and metrics are shared.
+"""
+
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass, field
+import math
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from wheelchair_control.core.config import make_controller, make_platform
+from wheelchair_control.core.control_loop import ControlLoop, Mode, reference_at
+from wheelchair_control.core.simulate import COLUMN, run_closed_loop, SERIES_COLUMNS
+from wheelchair_control.core.trajectories import Reference
+from wheelchair_control.offline.bag_reader import BagData, TopicSeries
+from wheelchair_control.offline.errors import BagError
+
+#: Two stamps closer than this are the same command [s] (as ControlLoop's tolerance).
+MATCH_TOLERANCE_S = 1e-6
+
+ProgressFn = Callable[[int, int], None]
+
+
+@dataclass
+class Replay:
+    """
+    The outcome of a replay.
+
+    Attributes
+    ----------
+    mode:
+        ``'open-loop'`` or ``'closed-loop'``.
+    series:
+        One row per tracking step, :data:`SERIES_COLUMNS` (``t`` from the first step, [s]).
+    stamp_s:
+        Absolute stamp of each row [s].
+    summary:
+        JSON-friendly figures of the replay itself (command comparison, drop counters ...).
+    recorded_accel:
+        Recorded ``accel_cmd`` matched to each row, shape (rows, 2), NaN where none.
+    """
+
+    mode: str
+    series: np.ndarray
+    stamp_s: np.ndarray
+    summary: dict[str, Any] = field(default_factory=dict)
+    recorded_accel: np.ndarray | None = None
+
+    def column(self, name: str) -> np.ndarray:
+        """Return one column of the series by name."""
+        return self.series[:, COLUMN[name]]
+
+
+def _events(bag: BagData) -> list[tuple[int, str, int]]:
+    """Return ``(order, role, index)`` of every controller input, in recorded order."""
+    events: list[tuple[int, str, int]] = []
+    for role in ('pose', 'odom', 'reference'):
+        order = bag[role].order.tolist()
+        events.extend((o, role, i) for i, o in enumerate(order))
+    events.sort()
+    return events
+
+
+def _row(out: Any, x: float, y: float, theta: float, a_m: float, t0: float) -> list[float]:
+    ref: Reference = out.reference
+    diag = out.diagnostics
+    err = diag.error
+    meas_v = math.nan  # the caller fills in the odometry the step used
+    return [out.stamp_s - t0, ref.x, ref.y, ref.theta, ref.v, ref.omega, x, y, theta,
+            x + a_m * math.cos(theta), y + a_m * math.sin(theta), meas_v, meas_v,
+            out.command.v_dot, out.command.omega_dot, err.x_e, err.y_e, err.theta_e,
+            diag.v_target, diag.omega_target, diag.theta_v[0], diag.theta_v[1],
+            diag.theta_omega[0], diag.theta_omega[1], diag.v_model, diag.omega_model,
+            diag.v_b_hat, diag.omega_b_hat]
+
+
+def replay_open_loop(bag: BagData, controller_values: Mapping[str, Any],
+                     progress: ProgressFn | None = None) -> Replay:
+    """
+    Feed the bag's controller inputs through :class:`ControlLoop` in recorded order.
+
+    ``controller_values`` is a resolved ``controller`` map.  Poses give ``x, y, theta`` of C;
+    odometry its twist (encoder v, omega); the reference its G pose and twist (v_R, omega_R).
+    """
+    loop = ControlLoop(controller_values)
+    a_m = float(controller_values['geometry.a_m'])
+    pose, odom, ref = bag['pose'], bag['odom'], bag['reference']
+    columns = {
+        'pose': [pose.stamp_s.tolist()] + [pose[k].tolist() for k in ('x', 'y', 'theta')],
+        'odom': [odom.stamp_s.tolist()] + [odom[k].tolist() for k in ('v', 'omega')],
+        'reference': [ref.stamp_s.tolist()] + [ref[k].tolist()
+                                               for k in ('x', 'y', 'theta', 'v', 'omega')],
+    }
+    handlers = {'pose': loop.on_pose, 'odom': loop.on_odom, 'reference': loop.on_reference}
+    events = _events(bag)
+    total = len(events)
+    every = max(1, total // 100)
+    rows: list[list[float]] = []
+    stamps: list[float] = []
+    braking: list[tuple[float, float, float]] = []
+    t0 = math.nan
+    last_pose = (math.nan, math.nan, math.nan)
+    for n, (_, role, i) in enumerate(events):
+        cols = columns[role]
+        args = [c[i] for c in cols]
+        if role == 'pose':
+            last_pose = (args[1], args[2], args[3])
+        out = handlers[role](*args)
+        if out is not None:
+            if out.mode is Mode.TRACKING:
+                if math.isnan(t0):
+                    t0 = out.stamp_s
+                row = _row(out, *last_pose, a_m=a_m, t0=t0)
+                row[COLUMN['v_enc']], row[COLUMN['omega_enc']] = _odom_at(odom, out.stamp_s)
+                rows.append(row)
+                stamps.append(out.stamp_s)
+            else:
+                braking.append((out.stamp_s, out.command.v_dot, out.command.omega_dot))
+        if progress is not None and (n % every == 0 or n == total - 1):
+            progress(n + 1, total)
+    if not rows:
+        raise BagError(f'no control step ran on the inputs of {str(bag.info.path)!r} '
+                       f'(controller: {loop.reason}); check --params and --topics')
+    series = np.asarray(rows, dtype=float)
+    stamp_s = np.asarray(stamps)
+    summary: dict[str, Any] = {'steps': len(rows), 'braking_commands': len(braking),
+                               'dropped': {k: v for k, v in loop.counters().items() if v},
+                               'restarts': loop.restarts}
+    recorded = None
+    if bag.has('accel_cmd'):
+        recorded, compare = compare_commands(bag['accel_cmd'], stamp_s, series, braking)
+        summary.update(compare)
+    return Replay('open-loop', series, stamp_s, summary, recorded)
+
+
+def _odom_at(odom: TopicSeries, stamp_s: float) -> tuple[float, float]:
+    """Return the latest encoder (v, omega) stamped at or before ``stamp_s`` (as the loop)."""
+    stamps = odom.stamp_s
+    i = int(np.searchsorted(stamps, stamp_s + MATCH_TOLERANCE_S, side='right')) - 1
+    i = max(i, 0)
+    return float(odom['v'][i]), float(odom['omega'][i])
+
+
+def compare_commands(accel: TopicSeries, stamp_s: np.ndarray, series: np.ndarray,
+                     braking: list[tuple[float, float, float]]
+                     ) -> tuple[np.ndarray, dict[str, Any]]:
+    """
+    Match recorded ``accel_cmd`` messages to replayed commands by stamp; return the figures.
+
+    Returns the recorded command per series row (NaN where none) and a summary with
+    ``accel_cmd_max_abs_diff`` (largest |difference| over matched commands, tracking and
+    braking), and counts of matched and unmatched messages on each side.
+    """
+    rec_t = accel.stamp_s
+    rec = np.column_stack([accel['v_dot'], accel['omega_dot']])
+    out_t = np.concatenate([stamp_s, np.array([b[0] for b in braking])])
+    out_u = np.concatenate([series[:, [COLUMN['v_dot'], COLUMN['omega_dot']]],
+                            np.array([b[1:] for b in braking]).reshape(-1, 2)])
+    order = np.argsort(out_t, kind='stable')
+    out_t, out_u = out_t[order], out_u[order]
+    matched_diff = []
+    per_row = np.full((len(stamp_s), 2), math.nan)
+    used = np.zeros(len(out_t), dtype=bool)
+    out_list = out_t.tolist()
+    row_of = {float(t): i for i, t in enumerate(stamp_s.tolist())}
+    unmatched_recorded = 0
+    for j, t in enumerate(rec_t.tolist()):
+        i = bisect.bisect_left(out_list, t - MATCH_TOLERANCE_S)
+        while i < len(out_list) and used[i] and out_list[i] <= t + MATCH_TOLERANCE_S:
+            i += 1
+        if i < len(out_list) and abs(out_list[i] - t) <= MATCH_TOLERANCE_S:
+            used[i] = True
+            matched_diff.append(np.abs(out_u[i] - rec[j]))
+            row = row_of.get(out_list[i])
+            if row is not None:
+                per_row[row] = rec[j]
+        else:
+            unmatched_recorded += 1
+    diffs = np.array(matched_diff).reshape(-1, 2)
+    summary = {
+        'accel_cmd_recorded': int(len(rec_t)),
+        'accel_cmd_matched': int(len(diffs)),
+        'accel_cmd_unmatched_recorded': int(unmatched_recorded),
+        'accel_cmd_unmatched_replayed': int((~used).sum()),
+        'accel_cmd_max_abs_diff': float(diffs.max()) if len(diffs) else math.nan,
+        'accel_cmd_max_abs_diff_v_dot': float(diffs[:, 0].max()) if len(diffs) else math.nan,
+        'accel_cmd_max_abs_diff_omega_dot': float(diffs[:, 1].max()) if len(diffs)
+        else math.nan,
+    }
+    return per_row, summary
+
+
+class RecordedTrajectory:
+    """
+    The recorded reference as a core ``Trajectory``: sample(t) like the controller node does.
+
+    ``t`` counts from the first reference stamp; between messages the latest one is moved
+    forward along its own (v, omega) (:func:`ControlLoop.reference_at`); after the last
+    message the reference stands still.
+    """
+
+    def __init__(self, reference: TopicSeries, a_m: float) -> None:
+        if len(reference) == 0:
+            raise BagError('the reference topic has no messages')
+        self.a_m = float(a_m)
+        self.t0_s = float(reference.stamp_s[0])
+        self._t = (reference.stamp_s - self.t0_s).tolist()
+        self._rows = list(zip(*(reference[k].tolist()
+                                for k in ('x', 'y', 'theta', 'v', 'omega'))))
+        self.duration_s = self._t[-1] if len(self._t) > 1 else 0.0
+
+    def sample(self, t: float) -> Reference:
+        """Return the reference at ``t`` [s after the first reference]."""
+        i = bisect.bisect_right(self._t, t + MATCH_TOLERANCE_S) - 1
+        i = min(max(i, 0), len(self._t) - 1)
+        x, y, theta, v, omega = self._rows[i]
+        if t > self.duration_s + MATCH_TOLERANCE_S:
+            return reference_at(self._t[i], self._t[i], x, y, theta, 0.0, 0.0, self.a_m)
+        return reference_at(t, self._t[i], x, y, theta, v, omega, self.a_m)
+
+
+def recorded_period_s(series: TopicSeries) -> float:
+    """Return the median step between stamps [s] of a topic (its recording period)."""
+    if len(series) < 2:
+        raise BagError(f'{series.topic!r} has fewer than 2 messages: no period')
+    steps = np.diff(series.stamp_s)
+    steps = steps[steps > 0.0]
+    if not len(steps):
+        raise BagError(f'{series.topic!r} has no two distinct stamps')
+    return float(np.median(steps))
+
+
+def replay_closed_loop(bag: BagData, controller_values: Mapping[str, Any],
+                       platform_values: Mapping[str, Any], seed: int = 0,
+                       dt_s: float | None = None,
+                       progress: ProgressFn | None = None) -> Replay:
+    """
+    Re-simulate the bag's reference with ``platform_values`` (a resolved ``sim_platform`` map).
+
+    The platform starts at the first recorded pose; ``dt_s`` defaults to the controller's
+    ``control_period_s``.
+    """
+    dt = float(dt_s or controller_values['control_period_s'])
+    trajectory = RecordedTrajectory(bag['reference'], controller_values['geometry.a_m'])
+    pose = bag['pose']
+    values = dict(platform_values)
+    values['initial_pose'] = [float(pose['x'][0]), float(pose['y'][0]),
+                              float(pose['theta'][0])]
+    values['rate_hz'] = 1.0 / dt
+    platform = make_platform(values, seed)
+    controller = make_controller(controller_values)
+    result = run_closed_loop(trajectory, controller, platform, dt,
+                             duration_s=trajectory.duration_s + dt, progress=progress)
+    summary = {'steps': len(result.series), 'seed': seed, 'dt_s': dt,
+               'platform_model': values['model']}
+    stamp = result.series[:, COLUMN['t']] + trajectory.t0_s
+    return Replay('closed-loop', result.series, stamp, summary)
+
+
+__all__ = ['Replay', 'RecordedTrajectory', 'SERIES_COLUMNS', 'compare_commands',
+           'recorded_period_s', 'replay_closed_loop', 'replay_open_loop']
