@@ -1,0 +1,87 @@
+"""The tracking controller: limits hold whatever comes in, braking, reversing closed loop."""
+
+from __future__ import annotations
+
+import math
+
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import pytest
+
+from wheelchair_control.core.controller import (braking_command, ControllerConfig,
+                                                ControllerType, Limits, Measurement,
+                                                TrackingController)
+from wheelchair_control.core.kinematic import ItcGains
+from wheelchair_control.core.runner import run_once
+from wheelchair_control.core.scenarios import get_scenario, resolve_scenario
+from wheelchair_control.core.trajectories import Reference
+
+LIMITS = Limits(max_velocity_mps=1.2, min_velocity_mps=-0.5, max_accel_mps2=1.0,
+                max_decel_mps2=2.0, max_omega_radps=1.0, max_alpha_radps2=2.5)
+big = st.floats(-1e3, 1e3)
+
+
+@settings(max_examples=300, deadline=None)
+@given(kind=st.sampled_from(list(ControllerType)), x=big, y=big, th=st.floats(-10, 10),
+       v=st.floats(-3, 3), w=st.floats(-3, 3), rx=big, ry=big, rth=st.floats(-10, 10),
+       rv=st.floats(-5, 5), rw=st.floats(-5, 5), dt=st.floats(0.005, 0.2))
+def test_limits_hold_for_any_input(kind, x, y, th, v, w, rx, ry, rth, rv, rw, dt):
+    ctrl = TrackingController(ControllerConfig(controller_type=kind, limits=LIMITS,
+                                               itc_gains=ItcGains(5.0, 5.0)))
+    for _ in range(3):
+        cmd, diag = ctrl.step(dt, Measurement(x, y, th, v, w), Reference(0.0, rx, ry, rth, rv, rw))
+        assert -LIMITS.max_decel_mps2 <= cmd.v_dot <= LIMITS.max_decel_mps2
+        assert abs(cmd.omega_dot) <= LIMITS.max_alpha_radps2
+        assert LIMITS.min_velocity_mps <= diag.v_target <= LIMITS.max_velocity_mps
+        assert abs(diag.omega_target) <= LIMITS.max_omega_radps
+        # speeding up is bounded by the acceleration limit, and never past the velocity limit
+        if v >= 0.0:
+            assert cmd.v_dot <= LIMITS.max_accel_mps2
+        if v <= LIMITS.max_velocity_mps:
+            assert v + cmd.v_dot * dt <= LIMITS.max_velocity_mps + 1e-9
+        if v >= LIMITS.min_velocity_mps:
+            assert v + cmd.v_dot * dt >= LIMITS.min_velocity_mps - 1e-9
+
+
+def test_braking_reaches_standstill_without_overshoot():
+    v, w = 0.8, -0.6
+    dt = 0.05
+    for _ in range(100):
+        cmd = braking_command(dt, v, w, LIMITS)
+        assert abs(cmd.v_dot) <= LIMITS.max_decel_mps2 and abs(cmd.omega_dot) <= 2.5
+        new_v, new_w = v + cmd.v_dot * dt, w + cmd.omega_dot * dt
+        assert new_v * v >= 0.0 and new_w * w >= 0.0      # never past zero
+        v, w = new_v, new_w
+    assert (v, w) == (0.0, 0.0)
+
+
+def test_reset_restores_the_initial_state():
+    ctrl = TrackingController(ControllerConfig())
+    ref = Reference(0.0, 0.5, 0.1, 0.2, 0.4, 0.1)
+    first = ctrl.step(0.1, Measurement(0, 0, 0, 0, 0), ref)
+    for _ in range(20):
+        ctrl.step(0.1, Measurement(0.1, 0, 0, 0.3, 0), ref)
+    ctrl.reset()
+    assert ctrl.step(0.1, Measurement(0, 0, 0, 0, 0), ref) == first
+
+
+def reversing_run(hysteresis):
+    extra = {'controller': {'reverse.hysteresis_mps': hysteresis}}
+    params = resolve_scenario(get_scenario('reversing'), extra=extra)
+    return run_once(params, 'itc', 0)
+
+
+def test_reversing_reference_is_tracked_without_turning_round():
+    result = reversing_run(0.02)
+    heading = result.column('theta')
+    assert np.max(np.abs(heading)) < 0.15
+    reverse_part = result.column('ref_v') < -0.2
+    assert reverse_part.sum() > 20
+    assert result.metrics.max_lateral_error < 0.1
+    assert math.hypot(*result.metrics.final_pose_error[:2]) < 0.1
+
+
+def test_the_papers_law_turns_round_when_reversing():
+    # a hysteresis larger than any speed keeps the paper's forward law on the reverse leg
+    result = reversing_run(0.5)
+    assert np.max(np.abs(result.column('theta'))) > 1.0
