@@ -6,7 +6,6 @@ import math
 
 from hypothesis import given, settings, strategies as st
 import numpy as np
-import pytest
 
 from wheelchair_control.core.controller import (braking_command, ControllerConfig,
                                                 ControllerType, Limits, Measurement,
