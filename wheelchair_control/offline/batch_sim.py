@@ -287,8 +287,8 @@ def simulate_batch(controller_values: Mapping[str, Any], controller_type: str,
     k_v = np.asarray(plant.k_v, dtype=float)
     k_w = np.asarray(plant.k_w, dtype=float)
 
-    sums = {name: np.zeros(shape) for name in ('dx2', 'dy2', 'dth2', 'uv2', 'uw2', 'jv2',
-                                                'jw2')}
+    sum_names = ('dx2', 'dy2', 'dth2', 'uv2', 'uw2', 'jv2', 'jw2')
+    sums = {name: np.zeros(shape) for name in sum_names}
     max_lat = np.zeros(shape)
     last_out = np.full(shape, -1)
     prev_uv = prev_uw = None

@@ -1,0 +1,158 @@
+"""
+``wheelchair-replay``: replay a recorded bag through the controller, and report.
+
+Examples::
+
+    wheelchair-replay bags/paper_itc_line_circle --params config/controller.yaml \\
+        --json out/replay.json --report out/replay
+    wheelchair-replay BAG --mode closed-loop --params tuned.yaml --platform platform.yaml
+
+``open-loop`` (default) feeds the recorded pose, odometry and reference through the
+controller node's step semantics and compares the commands with the recorded ``accel_cmd``
+(``accel_cmd_max_abs_diff`` in the JSON).  ``closed-loop`` re-simulates the recorded
+reference on a platform model: from ``--platform`` (a ``sim_platform`` params file) or
+identified from the bag.  ROS-free.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any, Sequence
+
+from wheelchair_control.cli.common import fail, ProgressBar
+from wheelchair_control.core.errors import WheelchairControlError
+from wheelchair_control.core.param_specs import CONTROLLER, SIM_PLATFORM
+from wheelchair_control.core.params import params_for_node
+from wheelchair_control.offline import bag_reader, identify, replay, report
+
+#: Bags with more messages than this get a progress bar.
+PROGRESS_MIN_MESSAGES = 20000
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog='wheelchair-replay',
+        description='Replay a recorded bag through the controller and report the metrics.')
+    parser.add_argument('bag', help='rosbag2 directory (MCAP or sqlite3), or a file in one')
+    parser.add_argument('--params', action='append', default=[], metavar='FILE.yaml',
+                        help='params file of the controller (repeatable; later files win)')
+    parser.add_argument('--controller', choices=('itc', 'ktc'), default=None,
+                        help='controller type (default: the params\' controller_type)')
+    parser.add_argument('--topics', default=None, metavar='ROLE=TOPIC,...',
+                        help='topic of a role: pose, odom, reference, accel_cmd '
+                             '(default pose=pose or ground_truth, odom=odom, ...)')
+    parser.add_argument('--mode', choices=('open-loop', 'closed-loop'), default='open-loop')
+    parser.add_argument('--platform', action='append', default=[], metavar='FILE.yaml',
+                        help='closed loop: sim_platform params file (default: identified '
+                             'from the bag)')
+    parser.add_argument('--seed', type=int, default=0, help='closed loop: seed of the bias')
+    parser.add_argument('--json', default=None, metavar='OUT.json', help='write a summary')
+    parser.add_argument('--report', default=None, metavar='DIR',
+                        help='write series.csv, summary.json and PNG plots into DIR')
+    parser.add_argument('--allow-stamp-jumps', action='store_true',
+                        help='replay stamps that go back in time as recorded (the '
+                             'controller drops them as the node did)')
+    parser.add_argument('--no-fast', action='store_true',
+                        help='deserialise every message instead of the fast field decoder')
+    parser.add_argument('--force', action='store_true', help='overwrite existing outputs')
+    parser.add_argument('--quiet', action='store_true', help='no progress bar')
+    return parser.parse_args(argv)
+
+
+class _Progress:
+    """Adapts ``progress(done, total)`` callbacks to a :class:`ProgressBar`."""
+
+    def __init__(self, label: str, enabled: bool) -> None:
+        self.label = label
+        self.enabled = enabled
+        self.bar: ProgressBar | None = None
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.enabled or total < PROGRESS_MIN_MESSAGES:
+            return
+        if self.bar is None:
+            self.bar = ProgressBar(total, self.label)
+        self.bar.advance(done - self.bar.done)
+        if done >= total:
+            self.bar.close()
+            self.bar = None
+
+
+def controller_values(files: Sequence[str], controller_type: str | None) -> dict[str, Any]:
+    """Return the resolved ``controller`` params of ``files`` (unknown keys refused)."""
+    values = params_for_node(files, CONTROLLER.node_name)
+    if controller_type:
+        values['controller_type'] = controller_type
+    return CONTROLLER.resolve(values)
+
+
+def platform_values(files: Sequence[str], bag: bag_reader.BagData, dt_s: float
+                    ) -> tuple[dict[str, Any], str]:
+    """Return the resolved ``sim_platform`` params and where they came from."""
+    if files:
+        values = params_for_node(files, SIM_PLATFORM.node_name)
+        return SIM_PLATFORM.resolve(values), 'params file ' + ', '.join(files)
+    found = identify.identify_bag(bag, dt_s)
+    return SIM_PLATFORM.resolve(found.platform_params()), 'identified from the bag'
+
+
+def run(args: argparse.Namespace) -> int:
+    outputs = [p for p in (args.json,) if p]
+    report.check_outputs(outputs, args.force)
+    if args.report:
+        from pathlib import Path
+        report.check_outputs([Path(args.report) / n for n in report.REPORT_FILES], args.force)
+    values = controller_values(args.params, args.controller)
+    overrides = bag_reader.parse_topic_overrides(args.topics)
+    progress = _Progress('reading', not args.quiet)
+    bag = bag_reader.read_bag(args.bag, bag_reader.CONTROLLER_INPUTS, ('accel_cmd',),
+                              overrides, fast=not args.no_fast,
+                              check_order=not args.allow_stamp_jumps,
+                              allow_nonfinite=args.allow_stamp_jumps, progress=progress)
+    document: dict[str, Any] = {'bag': str(bag.info.path), 'mode': args.mode,
+                                'controller_type': values['controller_type'],
+                                'params': list(args.params),
+                                'topics': {r: s.topic for r, s in bag.series.items()}}
+    if args.mode == 'open-loop':
+        bar = _Progress('replaying', not args.quiet)
+        result = replay.replay_open_loop(bag, values, progress=bar)
+    else:
+        dt = values['control_period_s']
+        platform, source = platform_values(args.platform, bag, dt)
+        document['platform'] = source
+        result = replay.replay_closed_loop(bag, values, platform, args.seed)
+    document['replay'] = result.summary
+    if 'accel_cmd_max_abs_diff' in result.summary:
+        document['accel_cmd_max_abs_diff'] = result.summary['accel_cmd_max_abs_diff']
+    document['metrics'] = report.summarise(result.series)
+    print(report.format_table(document['metrics']))
+    if 'accel_cmd_max_abs_diff' in result.summary:
+        s = result.summary
+        print(f'accel_cmd: {s["accel_cmd_matched"]} of {s["accel_cmd_recorded"]} recorded '
+              f'commands matched by stamp, largest difference '
+              f'{s["accel_cmd_max_abs_diff"]:.3e}')
+    if result.summary.get('dropped'):
+        print('dropped inputs: ' + ', '.join(f'{k} {v}'
+                                             for k, v in result.summary['dropped'].items()))
+    if args.json:
+        report.write_json(args.json, document)
+    if args.report:
+        report.write_report(args.report, result.series, result.stamp_s, document,
+                            result.recorded_accel, force=args.force,
+                            title=f'{args.mode} {values["controller_type"].upper()}')
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        return run(args)
+    except (WheelchairControlError, OSError) as err:
+        return fail(err)
+    except KeyboardInterrupt:
+        return fail('interrupted')
+
+
+if __name__ == '__main__':
+    sys.exit(main())
