@@ -117,3 +117,10 @@ def test_reversing_goes_back_without_turning():
 def test_bad_trajectories_are_refused(make):
     with pytest.raises(TrajectoryError):
         make()
+
+
+def test_waypoint_path_leaves_along_the_start_heading():
+    path = tr.SplineTrajectory([(0, 0), (2, 0.5), (4, -0.5)], A, start_heading_rad=0.0)
+    assert path.sample(0.0).theta == pytest.approx(0.0, abs=1e-9)
+    free = tr.SplineTrajectory([(0, 0), (2, 0.5), (4, -0.5)], A)
+    assert abs(free.sample(0.0).theta) > 0.1

@@ -87,7 +87,7 @@ def make_trajectory(values: Values) -> tr.Trajectory:
                             max(ramp, 0.5), values['trajectory.pause_s'], start)
     if kind == 'waypoints':
         points = list(zip(values['trajectory.waypoints_x'], values['trajectory.waypoints_y']))
-        return tr.SplineTrajectory(points, a, v, max(ramp, 0.5))
+        return tr.SplineTrajectory(points, a, v, max(ramp, 0.5), start_heading_rad=start[2])
     raise ValueError(f'unknown trajectory type {kind!r}')
 
 

@@ -289,8 +289,8 @@ class SplineTrajectory:
     """
     A path through waypoints with continuous curvature, driven at a smooth speed profile.
 
-    The C point follows a C2 (natural) cubic spline through the waypoints, parameterised by
-    chord length; the speed rises from rest to ``speed_mps`` over ``ramp_s`` and falls back to
+    The C point follows a C2 cubic spline through the waypoints, parameterised by chord length
+    (natural ends, or leaving the first waypoint along ``start_heading_rad``); the speed rises from rest to ``speed_mps`` over ``ramp_s`` and falls back to
     rest at the last waypoint (smoothstep in speed, so v_dot is bounded), and
     ``omega = curvature * v``.  Curvature is continuous, so omega is; omega_dot is bounded.
     """
@@ -298,7 +298,8 @@ class SplineTrajectory:
     _TABLE_POINTS_PER_M = 400
 
     def __init__(self, waypoints: Sequence[tuple[float, float]], a_m: float,
-                 speed_mps: float = 0.45, ramp_s: float = 2.0) -> None:
+                 speed_mps: float = 0.45, ramp_s: float = 2.0,
+                 start_heading_rad: float | None = None) -> None:
         from scipy.interpolate import CubicSpline
 
         pts = np.asarray(waypoints, dtype=float)
@@ -312,9 +313,14 @@ class SplineTrajectory:
         if speed_mps <= 0.0 or ramp_s <= 0.0:
             raise TrajectoryError('waypoints: speed and ramp must be > 0')
         knots = np.concatenate([[0.0], np.cumsum(chords)])
-        bc = 'natural' if len(pts) > 2 else 'not-a-knot'
-        self._sx = CubicSpline(knots, pts[:, 0], bc_type=bc)
-        self._sy = CubicSpline(knots, pts[:, 1], bc_type=bc)
+        if start_heading_rad is not None:
+            # leave the first waypoint along the platform's heading (unit tangent per metre)
+            bc_x = ((1, math.cos(start_heading_rad)), (2, 0.0))
+            bc_y = ((1, math.sin(start_heading_rad)), (2, 0.0))
+        else:
+            bc_x = bc_y = 'natural' if len(pts) > 2 else 'not-a-knot'
+        self._sx = CubicSpline(knots, pts[:, 0], bc_type=bc_x)
+        self._sy = CubicSpline(knots, pts[:, 1], bc_type=bc_y)
         n = max(200, int(knots[-1] * self._TABLE_POINTS_PER_M))
         u = np.linspace(0.0, knots[-1], n)
         speed = np.hypot(self._sx(u, 1), self._sy(u, 1))
