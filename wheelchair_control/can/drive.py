@@ -427,6 +427,13 @@ class Cia402Drive:
         self.last_controlword = controlword
         return controlword
 
+    def start(self) -> None:
+        """Send NMT Start (Operational: PDOs flow); configure() ends with it."""
+        try:
+            self.node.nmt.send_command(NMT_START)
+        except (can.CanError, RuntimeError) as err:
+            raise BusError(f'drive {self.config.name}: NMT command not sent: {err}') from err
+
     def enter_pre_operational(self) -> None:
         """Send NMT Pre-operational (PDOs stop; used on clean shutdown)."""
         try:

@@ -29,16 +29,18 @@ NOTIFIER_STOP_TIMEOUT_S = 1.0
 NOTIFIER_CYCLE_S = 0.1
 
 
-class _ErrorFrameCounter(can.Listener):
-    """Count error frames and remember the latest bus-off (error class 0x40 of SocketCAN)."""
+class _BusMonitor(can.Listener):
+    """Count frames and error frames; remember a bus-off (error class 0x40 of SocketCAN)."""
 
     def __init__(self) -> None:
         self.lock = threading.Lock()
+        self.frames = 0
         self.error_frames = 0
         self.bus_off = False
 
     def on_message_received(self, msg: can.Message) -> None:
         if not msg.is_error_frame:
+            self.frames += 1  # one writer thread; read for statistics only
             return
         with self.lock:
             self.error_frames += 1
@@ -71,7 +73,7 @@ class CanMaster:
         self.interface = interface
         self.channel = channel
         self.master_node_id = master_node_id
-        self._errors = _ErrorFrameCounter()
+        self._errors = _BusMonitor()
         self.frames_sent = 0
         self.send_errors = 0
         self._heartbeat_task: can.broadcastmanager.CyclicSendTaskABC | None = None
@@ -118,6 +120,11 @@ class CanMaster:
             self.send_errors += 1
             raise BusError(f'SYNC not sent: {err}') from err
         self.frames_sent += 1
+
+    @property
+    def frames_received(self) -> int:
+        """Return the number of data frames received."""
+        return self._errors.frames
 
     @property
     def error_frames(self) -> int:

@@ -1,0 +1,505 @@
+"""
+The ``can_bridge`` lifecycle node on real rclpy, against simulated drives on a virtual bus.
+
+Each test gets its own rclpy context, a multi-threaded executor spinning in a thread, a unique
+virtual CAN channel with two simulated drives, and a probe node that publishes commands, records
+the bridge's outputs and calls its services.  A raw python-can listener on the same channel
+records every RPDO frame, so the checks are on what reached the bus.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+import os
+import random
+import signal
+import struct
+import threading
+import time
+from typing import Any, Callable
+import uuid
+
+import can
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import AccelStamped, TwistStamped
+from nav_msgs.msg import Odometry
+import pytest
+import rclpy
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from wheelchair_control.can.cia402 import State
+from wheelchair_control.can.sim_drive import FaultKind, SimDriveParams
+from wheelchair_control.can.sim_drives import SimDrivesHandle, start_sim_drives
+from wheelchair_control.nodes.can_bridge import CanBridge, main, RunState
+
+pytestmark = pytest.mark.ros
+
+#: Longest wait for a condition [s]; conditions come true within a few SYNC periods.
+WAIT_S = 5.0
+COUNTS_PER_WHEEL_RAD = 20.0 * 4096 / (2 * math.pi)
+MAX_WHEEL_RAD_S = 8.0
+
+
+def wait_until(predicate: Callable[[], bool], timeout_s: float = WAIT_S,
+               tick: Callable[[], None] | None = None, period_s: float = 0.01) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if tick is not None:
+            tick()
+        if predicate():
+            return True
+        time.sleep(period_s)
+    return predicate()
+
+
+class RpdoRecorder(can.Listener):
+    """Every RPDO1 target of both drives, in arrival order."""
+
+    def __init__(self) -> None:
+        self.targets: dict[int, list[int]] = {1: [], 2: []}
+        self.times_s: dict[int, list[float]] = {1: [], 2: []}
+        self.controlwords: dict[int, list[int]] = {1: [], 2: []}
+
+    def on_message_received(self, msg: can.Message) -> None:
+        node_id = msg.arbitration_id - 0x200
+        if node_id in self.targets and len(msg.data) == 6:
+            controlword, target = struct.unpack('<Hi', bytes(msg.data))
+            self.controlwords[node_id].append(controlword)
+            self.times_s[node_id].append(time.monotonic())
+            self.targets[node_id].append(target)
+
+
+@dataclass
+class Bench:
+    channel: str
+    sim: SimDrivesHandle
+    context: Any
+    executor: MultiThreadedExecutor
+    probe: Any
+    recorder: RpdoRecorder
+    spy_bus: can.BusABC
+    notifier: can.Notifier
+    node: CanBridge | None = None
+    odom: list[Odometry] = field(default_factory=list)
+    joints: list[JointState] = field(default_factory=list)
+    diagnostics: list[DiagnosticArray] = field(default_factory=list)
+
+    def start(self, **params: Any) -> CanBridge:
+        # Heartbeat timeouts with room for a loaded two-core test machine.
+        overrides = {'autostart': True, 'can.interface': 'virtual', 'can.channel': self.channel,
+                     'drives.right.inverted': True, 'drives.heartbeat_timeout_s': 0.5,
+                     'drives.master_heartbeat_timeout_ms': 500}
+        overrides.update(params)
+        self.node = CanBridge(context=self.context, parameter_overrides=[
+            Parameter(k, value=v) for k, v in overrides.items()])
+        self.executor.add_node(self.node)
+        return self.node
+
+    def accel(self, a: float, alpha: float = 0.0, stamp_offset_s: float = 0.0) -> None:
+        msg = AccelStamped()
+        now = self.probe.get_clock().now().nanoseconds * 1e-9 + stamp_offset_s
+        msg.header.stamp.sec = int(math.floor(now))
+        msg.header.stamp.nanosec = int((now - math.floor(now)) * 1e9)
+        msg.accel.linear.x = a
+        msg.accel.angular.z = alpha
+        self.accel_pub.publish(msg)
+
+    def twist(self, v: float, omega: float = 0.0) -> None:
+        msg = TwistStamped()
+        msg.header.stamp = self.probe.get_clock().now().to_msg()
+        msg.twist.linear.x = v
+        msg.twist.angular.z = omega
+        self.twist_pub.publish(msg)
+
+    def call(self, name: str) -> Trigger.Response:
+        client = self.clients[name]
+        assert client.wait_for_service(timeout_sec=WAIT_S)
+        future = client.call_async(Trigger.Request())
+        assert wait_until(future.done)
+        return future.result()
+
+    def drive_states(self) -> list[State]:
+        return [self.sim.drives[1].state, self.sim.drives[2].state]
+
+    def all_in(self, state: State) -> bool:
+        return all(s is state for s in self.drive_states())
+
+    def bridge_status(self) -> DiagnosticStatus | None:
+        for array in reversed(self.diagnostics):
+            for status in array.status:
+                if status.name == 'can_bridge: bridge':
+                    return status
+        return None
+
+    def wheel_speeds(self) -> list[float]:
+        return [self.sim.drives[1].wheel_speed_rad_s, self.sim.drives[2].wheel_speed_rad_s]
+
+
+@pytest.fixture
+def bench():
+    channel = f'test-bridge-{uuid.uuid4().hex}'
+    sim = start_sim_drives(channel, [1, 2], params=[SimDriveParams(),
+                                                    SimDriveParams(mounted_inverted=True)])
+    spy_bus = can.Bus(interface='virtual', channel=channel, receive_own_messages=False)
+    recorder = RpdoRecorder()
+    notifier = can.Notifier(spy_bus, [recorder], timeout=0.1)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    executor = MultiThreadedExecutor(context=context)
+    probe = rclpy.create_node(f'probe_{uuid.uuid4().hex[:8]}', context=context)
+    made = Bench(channel, sim, context, executor, probe, recorder, spy_bus, notifier)
+    made.accel_pub = probe.create_publisher(AccelStamped, 'accel_cmd', 10)
+    made.twist_pub = probe.create_publisher(TwistStamped, 'cmd_vel', 10)
+    probe.create_subscription(Odometry, 'odom', made.odom.append, 10)
+    probe.create_subscription(JointState, 'joint_states', made.joints.append, 10)
+    probe.create_subscription(DiagnosticArray, '/diagnostics', made.diagnostics.append, 10)
+    made.clients = {name: probe.create_client(Trigger, f'/can_bridge/{name}')
+                    for name in ('enable', 'disable', 'halt', 'recover')}
+    executor.add_node(probe)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    yield made
+    if made.node is not None:
+        made.executor.remove_node(made.node)
+        made.node.destroy_node()
+    executor.shutdown(timeout_sec=1.0)
+    probe.destroy_node()
+    rclpy.try_shutdown(context=context)
+    thread.join(timeout=2.0)
+    notifier.stop()
+    spy_bus.shutdown()
+    sim.stop()
+
+
+def test_autostart_enables_both_drives_and_reports(bench):
+    node = bench.start()
+    assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
+    assert node.run_state is RunState.ENABLED
+    assert wait_until(lambda: len(bench.odom) > 5 and len(bench.joints) > 5)
+    assert wait_until(lambda: bench.bridge_status() is not None)
+    assert bench.bridge_status().level == DiagnosticStatus.OK
+    odom = bench.odom[-1]
+    assert odom.header.frame_id == 'odom' and odom.child_frame_id == 'base_link'
+    assert bench.joints[-1].name == ['left_wheel_joint', 'right_wheel_joint']
+    names = {s.name for s in bench.diagnostics[-1].status}
+    assert {'can_bridge: left drive', 'can_bridge: right drive'} <= names
+    left = next(s for s in bench.diagnostics[-1].status if s.name == 'can_bridge: left drive')
+    values = {kv.key: kv.value for kv in left.values}
+    assert values['nmt_state'] == 'OPERATIONAL'
+    # Without commands the watchdog quick-stops the drives after cmd_timeout_s.
+    assert values['cia402_state'] in ('operation enabled', 'quick stop active')
+    assert values['mode'] == 'CYCLIC_SYNC_VELOCITY' and 'heartbeat_age_s' in values
+
+
+def test_accel_cmd_reaches_the_drives_in_drive_units_and_odometry_follows(bench):
+    bench.start()
+    assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
+    start_l = bench.sim.drives[1].wheel_angle_rad
+    start_r = bench.sim.drives[2].wheel_angle_rad
+    t_end = time.monotonic() + 1.0
+    wait_until(lambda: time.monotonic() > t_end, tick=lambda: bench.accel(0.4), period_s=0.02)
+    left_targets, right_targets = bench.recorder.targets[1], bench.recorder.targets[2]
+    assert max(left_targets) > 0 and min(right_targets) < 0  # the right drive is mirrored
+    speed = bench.wheel_speeds()
+    assert speed[0] > 0.5 and speed[0] == pytest.approx(speed[1], rel=0.02)
+    # The wheel speed that the drive is given is the limiter's v over the wheel radius.
+    assert left_targets[-1] == pytest.approx(-right_targets[-1], abs=1)
+    assert wait_until(lambda: bench.all_in(State.QUICK_STOP_ACTIVE), timeout_s=WAIT_S)
+    time.sleep(0.1)
+    travel = 0.5 * 0.17 * (bench.sim.drives[1].wheel_angle_rad - start_l
+                           + bench.sim.drives[2].wheel_angle_rad - start_r)
+    odom = bench.odom[-1]
+    assert travel > 0.1
+    assert odom.pose.pose.position.x == pytest.approx(travel, rel=0.01)
+    assert abs(odom.pose.pose.position.y) < 1e-3
+    assert odom.pose.covariance[0] > 0.0 and odom.pose.covariance[35] > 0.0
+
+
+def test_wheel_speed_limit_holds_under_a_command_storm(bench):
+    node = bench.start()
+    assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
+    rng = random.Random(4)
+    absurd = [float('nan'), float('inf'), -float('inf'), 1e300, -1e300, 1e-300, 0.0]
+    for _ in range(300):
+        a = rng.choice(absurd) if rng.random() < 0.3 else rng.uniform(-100.0, 100.0)
+        alpha = rng.choice(absurd) if rng.random() < 0.3 else rng.uniform(-100.0, 100.0)
+        bench.accel(a, alpha)
+        time.sleep(0.003)
+    assert wait_until(lambda: node.counters['dropped_non_finite'] > 0)
+    limit_inc_s = MAX_WHEEL_RAD_S * COUNTS_PER_WHEEL_RAD + 1
+    for node_id in (1, 2):
+        targets = bench.recorder.targets[node_id]
+        assert len(targets) > 100
+        assert max(abs(t) for t in targets) <= limit_inc_s
+    assert node.run_state is RunState.ENABLED  # absurd values are limited, not faults
+
+
+def test_watchdog_ramps_to_zero_then_quick_stops_and_resumes(bench):
+    node = bench.start(**{'cmd_timeout_s': 0.1})
+    assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
+    t_end = time.monotonic() + 0.8
+    wait_until(lambda: time.monotonic() > t_end, tick=lambda: bench.accel(0.8), period_s=0.02)
+    assert bench.wheel_speeds()[0] > 1.0
+    n_before = len(bench.recorder.targets[1])
+    # Commands stop: ramp at the deceleration limit, then quick stop.
+    assert wait_until(lambda: bench.all_in(State.QUICK_STOP_ACTIVE))
+    assert node.counters['watchdog_stops'] >= 1
+    ramp = bench.recorder.targets[1][n_before:]
+    assert ramp[-1] == 0
+    # The last command stays fresh for cmd_timeout_s (0.8 m/s^2 for 0.1 s, plus a few periods
+    # of delivery), then the jerk limit lets the acceleration fall to zero (a^2 / 2j = 0.064
+    # m/s more); then the speed ramps down and never rises again.
+    peak = ramp.index(max(ramp))
+    overshoot_m_s = 0.8 * (0.1 + 0.03) + 0.064
+    assert ramp[peak] - ramp[0] <= overshoot_m_s / 0.17 * COUNTS_PER_WHEEL_RAD
+    decel_inc_s2 = 1.5 / 0.17 * COUNTS_PER_WHEEL_RAD
+    times = bench.recorder.times_s[1][n_before:]
+    steps = [b - a for a, b in zip(ramp[peak:], ramp[peak + 1:])]
+    gaps = [b - a for a, b in zip(times[peak:], times[peak + 1:])]
+    assert all(s <= 1 for s in steps)  # never speeds up while stopping
+    # At the deceleration limit, with the limiter's dt measured on the node's clock and the
+    # frames timed on arrival (up to 5 ms of delivery jitter each).
+    assert all(s >= -decel_inc_s2 * (gap + 0.01) * 1.2 for s, gap in zip(steps, gaps))
+    assert sum(1 for s in steps if s < 0) >= 5  # a ramp, not a step to zero
+    # Fresh commands again: the bridge re-enables and moves.
+    assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED),
+                      tick=lambda: bench.accel(0.5), period_s=0.02)
+    assert wait_until(lambda: bench.wheel_speeds()[0] > 0.1, tick=lambda: bench.accel(0.5),
+                      period_s=0.02)
+
+
+def test_commands_stamped_too_old_or_in_the_future_are_refused(bench):
+    node = bench.start()
+    assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
+    for _ in range(20):
+        bench.accel(0.8, stamp_offset_s=-10.0)
+        bench.accel(0.8, stamp_offset_s=+10.0)
+        time.sleep(0.01)
+    # (a keep-last-10 queue may drop some of the 40 messages before the bridge takes them)
+    assert wait_until(lambda: node.counters['refused_stale'] >= 5
+                      and node.counters['refused_future'] >= 5)
+    assert all(t == 0 for t in bench.recorder.targets[1])
+    assert bench.wheel_speeds() == [0.0, 0.0]
+
+
+def test_cmd_vel_for_teleoperation_with_accel_cmd_priority(bench):
+    bench.start()
+    assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
+    # Both fresh: accel_cmd (zero acceleration) wins, nothing moves.
+    for _ in range(40):
+        bench.twist(0.5)
+        bench.accel(0.0)
+        time.sleep(0.01)
+    assert max(abs(t) for t in bench.recorder.targets[1]) == 0
+    # accel_cmd goes quiet: cmd_vel takes over and v reaches 0.5 m/s.
+    assert wait_until(lambda: abs(bench.wheel_speeds()[0] * 0.17 - 0.5) < 0.01,
+                      tick=lambda: bench.twist(0.5), period_s=0.02)
+
+
+def _expect_fault(bench: Bench, node: CanBridge, words: str) -> None:
+    assert wait_until(lambda: node.run_state is RunState.FAULT)
+    assert words in node.fault_reason
+    assert wait_until(lambda: bench.bridge_status() is not None
+                      and bench.bridge_status().level == DiagnosticStatus.ERROR)
+    assert words in bench.bridge_status().message
+
+
+def _get_moving(bench: Bench) -> None:
+    assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
+    assert wait_until(lambda: bench.wheel_speeds()[0] > 0.3, tick=lambda: bench.accel(0.8),
+                      period_s=0.02)
+
+
+def _no_motion_until_recovered(bench: Bench) -> None:
+    for _ in range(30):
+        bench.accel(0.8)
+        time.sleep(0.01)
+    assert all(abs(s) < 1e-3 for s in bench.wheel_speeds())
+
+
+def test_lost_drive_heartbeat_stops_both_drives_until_recover(bench):
+    node = bench.start()
+    _get_moving(bench)
+    bench.sim.drives[2].node.nmt.stop_heartbeat()
+    _expect_fault(bench, node, 'right drive heartbeat lost')
+    assert wait_until(lambda: all(abs(s) < 1e-3 for s in bench.wheel_speeds()))
+    assert bench.all_in(State.QUICK_STOP_ACTIVE)
+    response = bench.call('recover')
+    assert not response.success and 'heartbeat lost' in response.message
+    _no_motion_until_recovered(bench)
+    bench.sim.drives[2].node.nmt.start_heartbeat(50)
+    assert wait_until(lambda: bench.sim.drives[2].node.nmt._send_task is not None)
+    assert wait_until(lambda: bench.call('recover').success)
+    assert wait_until(lambda: node.run_state is RunState.ENABLED)
+    assert wait_until(lambda: bench.wheel_speeds()[0] > 0.1, tick=lambda: bench.accel(0.5),
+                      period_s=0.02)
+
+
+def test_emcy_and_fault_stop_both_drives_and_recover(bench):
+    node = bench.start()
+    _get_moving(bench)
+    bench.sim.drives[1].inject_fault(FaultKind.OVER_CURRENT)
+    _expect_fault(bench, node, 'continuous over-current')
+    assert wait_until(lambda: bench.sim.drives[1].state is State.FAULT
+                      and bench.sim.drives[2].state is State.QUICK_STOP_ACTIVE)
+    assert wait_until(lambda: all(abs(s) < 1e-3 for s in bench.wheel_speeds()))
+    _no_motion_until_recovered(bench)
+    assert bench.call('enable').success is False  # enable does not clear a fault
+    response = bench.call('recover')
+    assert response.success, response.message
+    assert wait_until(lambda: node.run_state is RunState.ENABLED)
+    assert bench.all_in(State.OPERATION_ENABLED)
+    assert node.counters['recover_attempts'] == 1
+
+
+def test_recovery_is_retried_by_policy_and_reports_failure(bench):
+    node = bench.start(**{'recover.max_attempts': 2, 'drives.enable_timeout_s': 0.1})
+    assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
+    bench.sim.drives[2].inject_fault(FaultKind.ENCODER, persistent=True)
+    _expect_fault(bench, node, 'encoder')
+    assert bench.call('recover').success
+    assert wait_until(lambda: 'recovery failed after 2 attempts' in node.fault_reason)
+    assert node.run_state is RunState.FAULT and node.counters['recover_attempts'] == 2
+    bench.sim.drives[2].clear_fault()
+    assert bench.call('recover').success
+    assert wait_until(lambda: node.run_state is RunState.ENABLED)
+
+
+def test_send_error_stops_the_drives(bench):
+    node = bench.start()
+    _get_moving(bench)
+    node.master.bus.shutdown()  # the adapter goes away under the bridge
+    _expect_fault(bench, node, 'CAN send error')
+    # Nothing reaches the drives any more: they stop by their heartbeat consumer.
+    assert wait_until(lambda: all(d.heartbeat_lost for d in bench.sim.drives.values()))
+    assert wait_until(lambda: all(abs(s) < 1e-3 for s in bench.wheel_speeds()))
+    assert bench.all_in(State.QUICK_STOP_ACTIVE)
+
+
+def test_bus_off_stops_the_drives(bench):
+    node = bench.start()
+    _get_moving(bench)
+    # A SocketCAN error frame of class CAN_ERR_BUSOFF (0x40), as the kernel sends it.
+    bench.spy_bus.send(can.Message(arbitration_id=0x40, is_error_frame=True,
+                                   is_extended_id=False, data=bytes(8)))
+    _expect_fault(bench, node, 'bus-off')
+    assert wait_until(lambda: bench.all_in(State.QUICK_STOP_ACTIVE))
+    assert wait_until(lambda: all(abs(s) < 1e-3 for s in bench.wheel_speeds()))
+
+
+def test_exception_in_a_callback_stops_the_drives(bench, monkeypatch):
+    node = bench.start()
+    _get_moving(bench)
+
+    def broken(*args: Any) -> None:
+        raise ZeroDivisionError('injected')
+
+    monkeypatch.setattr(node._limiter, 'step', broken)
+    _expect_fault(bench, node, 'ZeroDivisionError: injected')
+    assert node.counters['callback_exceptions'] >= 1
+    assert wait_until(lambda: bench.all_in(State.QUICK_STOP_ACTIVE))
+    assert wait_until(lambda: all(abs(s) < 1e-3 for s in bench.wheel_speeds()))
+
+
+def test_halt_disable_and_enable_services(bench):
+    node = bench.start()
+    _get_moving(bench)
+    assert bench.call('halt').success
+    assert wait_until(lambda: bench.all_in(State.QUICK_STOP_ACTIVE))
+    _no_motion_until_recovered(bench)  # halted: commands are ignored
+    assert bench.call('enable').success
+    _get_moving(bench)
+    assert bench.call('disable').success
+    assert wait_until(lambda: bench.all_in(State.SWITCH_ON_DISABLED))
+    assert node.run_state is RunState.DISABLED
+    assert bench.call('recover').message.startswith('nothing to recover')
+
+
+def test_deactivate_and_shutdown_stop_and_disable_the_drives(bench):
+    node = bench.start()
+    _get_moving(bench)
+    node.trigger_deactivate()
+    assert bench.all_in(State.SWITCH_ON_DISABLED)
+    assert all(abs(s) < 1e-3 for s in bench.wheel_speeds())
+    assert wait_until(lambda: all(not d.nmt_operational for d in bench.sim.drives.values()))
+    node.trigger_activate()
+    assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
+    _get_moving(bench)
+    node.trigger_shutdown()
+    assert bench.all_in(State.SWITCH_ON_DISABLED)
+    assert node.master is None
+
+
+def test_destroy_while_moving_disables_the_drives(bench):
+    node = bench.start()
+    _get_moving(bench)
+    bench.executor.remove_node(node)
+    node.destroy_node()
+    bench.node = None
+    assert bench.all_in(State.SWITCH_ON_DISABLED)
+    assert all(abs(s) < 1e-3 for s in bench.wheel_speeds())
+
+
+@pytest.mark.parametrize('name, value, words', [
+    ('drives.right.node_id', 1, 'drives.right.node_id'),
+    ('cmd_timeout_s', 0.015, 'cmd_timeout_s'),
+    ('geometry.encoder_counts_per_rev', 1000, 'geometry.encoder_counts_per_rev'),
+    ('drives.left.node_id', 9, 'no boot-up'),
+])
+def test_bad_configuration_fails_at_configure_with_the_parameter_name(bench, name, value, words):
+    node = bench.start(**{name: value, 'drives.boot_timeout_s': 0.2})
+    assert node.master is None and not node._active
+    assert words in node.fault_reason
+    assert bench.sim.drives[2].state is not State.OPERATION_ENABLED
+
+
+def test_parameter_descriptors(bench):
+    node = bench.start()
+    channel = node.describe_parameters(['can.channel'])[0]
+    assert channel.read_only
+    timeout = node.describe_parameters(['cmd_timeout_s'])[0]
+    assert timeout.floating_point_range[0].from_value == pytest.approx(0.01)
+    assert '[s]' in timeout.description
+    result = node.set_parameters([Parameter('cmd_timeout_s', value=0.0)])[0]
+    assert not result.successful  # the watchdog cannot be disabled
+    result = node.set_parameters([Parameter('can.channel', value='can1')])[0]
+    assert not result.successful
+
+
+def test_profile_torque_mode_maps_acceleration_to_torque(bench):
+    node = bench.start(**{'drives.mode': 'profile_torque'})
+    assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
+    assert wait_until(lambda: bench.sim.drives[1].target_torque_permille > 0,
+                      tick=lambda: bench.accel(0.5), period_s=0.02)
+    assert bench.sim.drives[2].target_torque_permille < 0  # mirrored right drive
+    assert node.config.mode.name == 'PROFILE_TORQUE'
+
+
+def test_main_stops_and_disables_the_drives_on_sigint():
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip('signals need the main thread')
+    channel = f'test-bridge-{uuid.uuid4().hex}'
+    sim = start_sim_drives(channel, [1, 2])
+    moving = threading.Event()
+
+    def interrupt() -> None:
+        if wait_until(lambda: all(d.state is State.OPERATION_ENABLED
+                                  for d in sim.drives.values()), timeout_s=10.0):
+            moving.set()
+        os.kill(os.getpid(), signal.SIGINT)
+
+    killer = threading.Thread(target=interrupt, daemon=True)
+    killer.start()
+    try:
+        main(['--ros-args', '-p', 'autostart:=true', '-p', 'can.interface:=virtual',
+              '-p', f'can.channel:={channel}'])
+        killer.join(timeout=10.0)
+        assert moving.is_set()
+        assert all(d.state is State.SWITCH_ON_DISABLED for d in sim.drives.values())
+        assert all(not d.nmt_operational for d in sim.drives.values())
+    finally:
+        sim.stop()
