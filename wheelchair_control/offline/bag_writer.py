@@ -196,3 +196,38 @@ def make_humble_format(path: str | Path) -> Path:
             con.execute('UPDATE schema SET schema_version = 3')
         con.close()
     return path
+
+
+def lifted_wheels_messages(dt_s: float, duration_s: float, k_v: float, k_w: float,
+                           tau_s: float, v_b_mps: float, omega_b_radps: float,
+                           noise: float = 0.0, seed: int = 0, t0_ns: int = 1_000_000_000
+                           ) -> Iterator[Message]:
+    """
+    Yield a wheels-lifted calibration run: ``accel_cmd`` steps and the encoder ``odom``.
+
+    The drives integrate the command into a setpoint and the free wheels follow
+    ``k v_set + v_b`` through a first-order lag ``tau_s`` (the encoders see the bias when the
+    wheels are lifted), plus white encoder noise of standard deviation ``noise`` [m/s, rad/s].
+    The command is a staircase of accelerations: up, hold, down, reverse, for both axes.
+    """
+    f = MessageFactory()
+    rng = np.random.default_rng(seed)
+    steps = int(round(duration_s / dt_s))
+    alpha = math.exp(-dt_s / tau_s) if tau_s > 0.0 else 0.0
+    step_ns = int(round(dt_s * 1e9))
+    v_set = w_set = 0.0
+    v = w = 0.0
+    pattern = (0.3, 0.0, -0.3, 0.0, -0.2, 0.0, 0.2, 0.0)
+    for k in range(steps):
+        stamp = t0_ns + k * step_ns
+        phase = pattern[(k * len(pattern)) // max(steps, 1) % len(pattern)]
+        u_v = phase
+        u_w = 2.0 * phase * (1.0 if (k // 7) % 2 else -0.5)
+        v_meas = v + noise * float(rng.standard_normal())
+        w_meas = w + noise * float(rng.standard_normal())
+        yield '/odom', ODOMETRY, stamp, f.odometry(stamp, 0.0, 0.0, 0.0, v_meas, w_meas)
+        yield '/accel_cmd', ACCEL_STAMPED, stamp + 1000, f.accel(stamp, u_v, u_w)
+        v_set += u_v * dt_s
+        w_set += u_w * dt_s
+        v = alpha * v + (1.0 - alpha) * (k_v * v_set + v_b_mps)
+        w = alpha * w + (1.0 - alpha) * (k_w * w_set + omega_b_radps)
