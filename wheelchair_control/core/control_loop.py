@@ -19,8 +19,8 @@ Public API (stable; other tools build on it)
 ``check_timeouts(now_s) -> StepOutput | None``
     Call periodically (every ``control_period_s``) with the node clock: detects a stale pose,
     emits braking commands while no pose arrives, and resolves a pose waiting for inputs.
-``set_enabled(flag)``, ``reset()``, ``update_values(values)``, ``status(now_s)``,
-``counters()``, ``mode``.
+``set_enabled(flag)``, ``reset()``, ``update_values(values)``, ``fault(reason)``,
+``status(now_s)``, ``status_level(now_s)``, ``counters()``, ``mode``.
 
 The ``on_*`` methods return the output of a step when the message completed one (a pose, or
 the reference/odometry a waiting pose needed), else ``None``.  Publish ``StepOutput.command``
@@ -237,6 +237,8 @@ class ControlLoop:
         self._braking_since = math.nan
         self._v_est = 0.0
         self._w_est = 0.0
+        self._fault: str | None = None
+        self.faults = 0
 
     # -- configuration ---------------------------------------------------------------------
 
@@ -264,6 +266,17 @@ class ControlLoop:
             self._start_braking('disabled')
         elif not self.enabled:
             self.reason = 'disabled'
+
+    def fault(self, reason: str) -> None:
+        """
+        Report a failure outside the loop (an exception in a node callback).
+
+        Brakes to a stop if tracking; the status is ERROR until tracking resumes.
+        """
+        self.faults += 1
+        self._fault = reason
+        if self.mode is Mode.TRACKING:
+            self._start_braking(f'fault: {reason}')
 
     def reset(self) -> None:
         """Restart the controller from theta(0); tracking resumes when the inputs allow."""
@@ -453,6 +466,7 @@ class ControlLoop:
         cmd, diag = self.controller.step(dt, Measurement(x, y, theta, v, w), ref)
         self.mode = Mode.TRACKING
         self.reason = 'tracking'
+        self._fault = None
         self.steps += 1
         self._prev_step_stamp = stamp
         out = StepOutput(stamp, cmd, dt, Mode.TRACKING, diag, ref, ref_stamp)
@@ -519,7 +533,12 @@ class ControlLoop:
         dropped = sum(v for k, v in counters.items() if k.split('.')[1] in FAULT_REASONS)
         if self.last_output is not None:
             values['last_dt_s'] = f'{self.last_output.dt_s:.6f}'
-        if stale and (self.steps > 0 or self.mode is Mode.BRAKING):
+        values['faults'] = str(self.faults)
+        if self._fault is not None:
+            values['last_fault'] = self._fault
+        if self._fault is not None:
+            level, message = Level.ERROR, f'fault: {self._fault}; {self.mode.value}'
+        elif stale and (self.steps > 0 or self.mode is Mode.BRAKING):
             level = Level.ERROR
             message = f'inputs stale: {", ".join(stale)}; {self.mode.value}'
         elif self.mode is Mode.BRAKING:
@@ -531,6 +550,18 @@ class ControlLoop:
         else:
             level, message = Level.OK, 'tracking'
         return Status(level, message, values)
+
+    def status_level(self, now_s: float) -> Level:
+        """Return only the level of :meth:`status` (cheaper, for every message)."""
+        if self._fault is not None:
+            return Level.ERROR
+        stale = self.stale_inputs(now_s)
+        if stale and (self.steps > 0 or self.mode is Mode.BRAKING):
+            return Level.ERROR
+        if self.mode is not Mode.TRACKING:
+            return Level.WARN
+        faults = sum(self._dropped[f'{i}.{r}'] for i in INPUTS for r in FAULT_REASONS)
+        return Level.WARN if faults else Level.OK
 
 
 def _carry_state(old: TrackingController, new: TrackingController) -> None:

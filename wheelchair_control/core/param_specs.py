@@ -103,6 +103,7 @@ CONTROLLER = NodeSpec('controller', _GEOMETRY + (
       5.0),
     P('qos_depth', 'int', 10, 'Queue depth of every subscription and publisher', '', 1, 1000,
       read_only=True),
+    P('base_frame_id', 'string', 'base_link', 'Frame of accel_cmd and the controller outputs'),
 ))
 
 

@@ -1,0 +1,486 @@
+"""
+``wheelchair-bringup``: the nodes of a simulation in one process on one executor, without launch.
+
+::
+
+    wheelchair-bringup sim [--params FILE.yaml ...] [--record OUT] [--json OUT]
+                           [--controller itc|ktc] [--seed N] [--realtime] [--force]
+
+runs ``trajectory_publisher``, ``controller`` and a platform back-end (``sim``:
+``sim_platform``) with the params files (default: the simulation files in ``config/``: the
+paper's line-then-circle scenario with ITC).  By default the platform runs in lockstep and
+publishes ``/clock`` (the others use ``use_sim_time``), so the run is deterministic and faster
+than real time; ``--realtime`` runs on the wall clock.  The controller's ``pose`` is the
+platform's ``ground_truth``.
+
+``--record OUT`` writes every topic seen to a rosbag2 directory (MCAP storage, Jazzy); the run
+stops when the trajectory ends and prints the paper's metrics computed from the topics it saw
+(``accel_cmd``, ``ground_truth``, ``reference``); ``--json OUT`` writes them in the schema of
+``wheelchair-sim``.  Existing outputs are never overwritten unless ``--force``.
+
+Back-ends: :data:`BACKENDS` maps a subcommand to a function that builds the platform-side
+nodes from the :class:`Bringup` (resolved parameters and options); ``sim-can`` (CAN bridge and
+simulated drives) is meant to be added there.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+import importlib
+import json
+import math
+from pathlib import Path
+import shutil
+import sys
+import time
+from typing import Any, Callable, Sequence
+
+import numpy as np
+import rclpy
+from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+
+from wheelchair_control.core.config import make_trajectory
+from wheelchair_control.core.control_loop import reference_at
+from wheelchair_control.core.errors import ConfigError
+from wheelchair_control.core.metrics import tracking_metrics, TrackingMetrics
+from wheelchair_control.core.param_specs import NODE_SPECS
+from wheelchair_control.core.params import params_for_node
+from wheelchair_control.core.runner import control_period
+from wheelchair_control.core.scenarios import get_scenario
+from wheelchair_control.core.simulate import step_count
+from wheelchair_control.nodes.controller import Controller
+from wheelchair_control.nodes.conversions import quaternion_to_yaw
+from wheelchair_control.nodes.sim_platform import SimPlatform
+from wheelchair_control.nodes.trajectory_publisher import TrajectoryPublisher
+
+PACKAGE = 'wheelchair_control'
+#: The simulation params files, in the order they are read.
+SIM_PARAMS_FILES = ('controller.yaml', 'trajectory_publisher.yaml', 'sim_platform.yaml')
+#: Exit statuses.
+EXIT_ERROR = 2
+#: Wall-time a pose waits for its inputs in lockstep (the sim clock stands still meanwhile) [s].
+LOCKSTEP_SYNC_WAIT_S = 1.0
+#: How often the recorder looks for new topics [s].
+DISCOVERY_PERIOD_S = 0.25
+#: Spins after the end, so that the last messages reach the recorder.
+DRAIN_SPINS = 20
+
+
+def config_dir() -> Path:
+    """Return the installed ``share/wheelchair_control/config``, else the source tree's."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        installed = Path(get_package_share_directory(PACKAGE)) / 'config'
+        if all((installed / name).exists() for name in SIM_PARAMS_FILES):
+            return installed
+    except (ImportError, LookupError, OSError, ValueError):
+        pass
+    return Path(__file__).resolve().parents[2] / 'config'
+
+
+def default_params_files() -> list[Path]:
+    """Return the simulation params files of ``config/``."""
+    return [config_dir() / name for name in SIM_PARAMS_FILES]
+
+
+# -- metrics from topics
+
+@dataclass
+class TopicSamples:
+    """
+    What a run published, keyed by stamp in integer nanoseconds, for the metrics.
+
+    Feed it ``accel_cmd``, ``ground_truth`` (the true pose of C) and ``reference`` messages
+    (:meth:`add`); :meth:`metrics` pairs each command with the true pose of the same stamp and
+    the reference at that stamp (``reference_at``: exact in lockstep, moved along its arc in
+    real time), as ``core.simulate`` records one row per control step.
+    """
+
+    accel: dict[int, tuple[float, float]] = field(default_factory=dict)
+    truth: dict[int, tuple[float, float, float]] = field(default_factory=dict)
+    reference: dict[int, tuple[float, float, float, float, float]] = field(default_factory=dict)
+
+    def add(self, topic: str, msg: Any) -> None:
+        """Take one message of ``accel_cmd``, ``ground_truth`` or ``reference`` (by suffix)."""
+        name = topic.rsplit('/', 1)[-1]
+        if name not in ('accel_cmd', 'ground_truth', 'reference'):
+            return
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if name == 'accel_cmd':
+            self.accel[stamp] = (msg.accel.linear.x, msg.accel.angular.z)
+        elif name == 'ground_truth':
+            p = msg.pose.pose
+            self.truth[stamp] = (p.position.x, p.position.y, quaternion_to_yaw(p.orientation))
+        elif name == 'reference':
+            p = msg.pose.pose
+            t = msg.twist.twist
+            self.reference[stamp] = (p.position.x, p.position.y,
+                                     quaternion_to_yaw(p.orientation), t.linear.x, t.angular.z)
+
+    def rows(self, a_m: float, window_s: float | None = None) -> np.ndarray:
+        """
+        Return one row per command with a true pose of its stamp, from the first command.
+
+        Columns: t [s] from the first command, reference G x, y, theta, platform G x, y,
+        theta, v_dot, omega_dot.  Only commands less than ``window_s`` after the first.
+        """
+        ref_stamps = sorted(self.reference)
+        out: list[tuple[float, ...]] = []
+        stamps = sorted(self.accel)
+        first = stamps[0] if stamps else 0
+        for stamp in stamps:
+            if window_s is not None and (stamp - first) / 1e9 >= window_s:
+                break
+            if stamp not in self.truth:
+                continue  # a braking command between states
+            i = int(np.searchsorted(ref_stamps, stamp, side='right')) - 1
+            if i < 0:
+                continue
+            x, y, theta, v, w = self.reference[ref_stamps[i]]
+            ref = reference_at(stamp / 1e9, ref_stamps[i] / 1e9, x, y, theta, v, w, a_m)
+            xc, yc, th = self.truth[stamp]
+            out.append(((stamp - first) / 1e9, ref.x, ref.y, ref.theta,
+                        xc + a_m * math.cos(th), yc + a_m * math.sin(th), th,
+                        *self.accel[stamp]))
+        return np.array(out, dtype=float).reshape(-1, 9)
+
+    def metrics(self, a_m: float, window_s: float | None = None) -> TrackingMetrics:
+        """Return the paper's metrics of :meth:`rows`."""
+        rows = self.rows(a_m, window_s)
+        if len(rows) == 0:
+            raise RuntimeError('no command was paired with a pose and a reference')
+        return tracking_metrics(rows[:, 0], rows[:, 1:4], rows[:, 4:7], rows[:, 7:9])
+
+
+def metrics_window_s(duration_s: float, dt_s: float) -> float:
+    """Return the window after the first command that holds the core simulator's steps [s]."""
+    return (step_count(duration_s, dt_s) - 0.5) * dt_s
+
+
+# -- recording
+
+def message_class(type_name: str) -> type:
+    """Return the message class of ``'pkg/msg/Name'``."""
+    package, kind, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{package}.{kind}'), name)
+
+
+class BagRecorder(Node):
+    """
+    Subscribes to every topic it discovers; writes them to a bag and/or feeds a callback.
+
+    Parameters
+    ----------
+    writer:
+        An open ``rosbags.rosbag2.Writer`` or ``None`` (no recording).
+    on_message:
+        Called with (topic, message) for every message.
+    """
+
+    def __init__(self, writer: Any | None, on_message: Callable[[str, Any], None],
+                 known: dict[str, tuple[str, bool]] | None = None, **kwargs: Any) -> None:
+        super().__init__('bringup_recorder', **kwargs)
+        self._writer = writer
+        self._on_message = on_message
+        self._connections: dict[str, Any] = {}
+        self._subscribed: set[str] = set()
+        self.messages = 0
+        self._typestore = None
+        if writer is not None:
+            from rosbags.typesys import get_typestore, Stores
+            self._typestore = get_typestore(Stores.ROS2_JAZZY)
+        for topic, (type_name, transient) in (known or {}).items():
+            self._subscribe(topic, type_name, transient, ReliabilityPolicy.RELIABLE)
+        self.discover()
+        self.create_timer(DISCOVERY_PERIOD_S, self.discover)
+
+    def discover(self) -> None:
+        """Subscribe to the topics that appeared since the last call."""
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._subscribed or len(types) != 1:
+                continue
+            publishers = self.get_publishers_info_by_topic(topic)
+            if not publishers:
+                continue
+            offered = publishers[0].qos_profile
+            reliability = (offered.reliability
+                           if offered.reliability == ReliabilityPolicy.BEST_EFFORT
+                           else ReliabilityPolicy.RELIABLE)
+            self._subscribe(topic, types[0],
+                            offered.durability == DurabilityPolicy.TRANSIENT_LOCAL, reliability)
+
+    def _subscribe(self, topic: str, type_name: str, transient: bool,
+                   reliability: ReliabilityPolicy) -> None:
+        try:
+            cls = message_class(type_name)
+        except (ImportError, AttributeError, ValueError):
+            return
+        if self._writer is not None:
+            assert self._typestore is not None
+            if type_name not in self._typestore.types:
+                return
+            self._connections[topic] = self._writer.add_connection(
+                topic, type_name, typestore=self._typestore)
+        qos = QoSProfile(depth=1 if transient else 1000, reliability=reliability,
+                         durability=(DurabilityPolicy.TRANSIENT_LOCAL if transient
+                                     else DurabilityPolicy.VOLATILE))
+        self._subscribed.add(topic)
+        self.create_subscription(cls, topic, self._callback(topic), qos)
+
+    def _callback(self, topic: str) -> Callable[[Any], None]:
+        def receive(msg: Any) -> None:
+            self.messages += 1
+            if self._writer is not None:
+                self._writer.write(self._connections[topic],
+                                   self.get_clock().now().nanoseconds,
+                                   serialize_message(msg))
+            self._on_message(topic, msg)
+        return receive
+
+
+#: The topics of the simulation bring-up (name -> (type, transient local)); the recorder
+#: subscribes to them before the nodes start, so that it sees their first messages.
+SIM_TOPICS: dict[str, tuple[str, bool]] = {
+    '/reference': ('nav_msgs/msg/Odometry', False),
+    '/reference_path': ('nav_msgs/msg/Path', True),
+    '/trajectory_publisher/finished': ('std_msgs/msg/Bool', True),
+    '/accel_cmd': ('geometry_msgs/msg/AccelStamped', False),
+    '/controller/velocity_target': ('geometry_msgs/msg/TwistStamped', False),
+    '/controller/tracking_error': ('geometry_msgs/msg/Vector3Stamped', False),
+    '/controller/adaptation': ('std_msgs/msg/Float64MultiArray', False),
+    '/diagnostics': ('diagnostic_msgs/msg/DiagnosticArray', False),
+    '/odom': ('nav_msgs/msg/Odometry', False),
+    '/ground_truth': ('nav_msgs/msg/Odometry', False),
+    '/joint_states': ('sensor_msgs/msg/JointState', False),
+    '/clock': ('rosgraph_msgs/msg/Clock', False),
+}
+
+
+# -- the bring-up
+
+@dataclass
+class Bringup:
+    """
+    A resolved bring-up: options and the parameters of every node, ready to build nodes.
+
+    ``params`` maps node name to its resolved values; ``overrides`` to the extra ROS
+    parameters given to that node (``use_sim_time``, lockstep settings).
+    """
+
+    backend: str
+    params: dict[str, dict[str, Any]]
+    overrides: dict[str, dict[str, Any]]
+    params_files: list[Path]
+    realtime: bool
+    default_files: bool
+
+    def parameters(self, node: str) -> list[Parameter]:
+        """Return the parameter overrides of ``node``: resolved values and the extras."""
+        values = dict(self.params.get(node, {}))
+        values.update(self.overrides.get(node, {}))
+        return [Parameter(name, value=value) for name, value in values.items()]
+
+
+def resolve(backend: str, params_files: Sequence[str | Path] = (), controller_type: str | None
+            = None, seed: int | None = None, realtime: bool = False) -> Bringup:
+    """
+    Return the :class:`Bringup` of the params files (default: :func:`default_params_files`).
+
+    Raises :class:`ConfigError` naming the parameter for a bad value.
+    """
+    default = not params_files
+    files = [Path(p) for p in params_files] if params_files else default_params_files()
+    params: dict[str, dict[str, Any]] = {}
+    for node, spec in NODE_SPECS.items():
+        values = params_for_node(files, node)
+        if node == 'controller' and controller_type is not None:
+            values['controller_type'] = controller_type
+        if node == 'sim_platform':
+            if seed is not None:
+                values['seed'] = seed
+            values['lockstep'] = not realtime
+            values['publish_clock'] = not realtime
+            values['duration_s'] = 0.0
+        params[node] = spec.resolve(values)
+    control_period(params)
+    sim_time = not realtime
+    overrides = {'controller': {'use_sim_time': sim_time},
+                 'trajectory_publisher': {'use_sim_time': sim_time},
+                 'sim_platform': {}}
+    if sim_time:
+        overrides['controller']['sync_wait_s'] = max(params['controller']['sync_wait_s'],
+                                                     LOCKSTEP_SYNC_WAIT_S)
+    return Bringup(backend, params, overrides, files, realtime, default)
+
+
+def build_sim_backend(bringup: Bringup) -> list[Node]:
+    """Build the ``sim`` back-end: ``sim_platform``."""
+    return [SimPlatform(parameter_overrides=bringup.parameters('sim_platform'))]
+
+
+#: Platform back-ends by subcommand: build the nodes that stand for the chair.
+BACKENDS: dict[str, Callable[[Bringup], list[Node]]] = {'sim': build_sim_backend}
+
+
+@dataclass
+class RunResult:
+    """What a bring-up run measured."""
+
+    metrics: TrackingMetrics
+    samples: TopicSamples
+    messages: int
+    wall_s: float
+    sim_s: float
+
+
+def build_nodes(bringup: Bringup) -> tuple[TrajectoryPublisher, Controller, list[Node]]:
+    """Build the trajectory publisher, the controller (pose := ground_truth) and the back-end."""
+    trajectory = TrajectoryPublisher(
+        parameter_overrides=bringup.parameters('trajectory_publisher'))
+    controller = Controller(parameter_overrides=bringup.parameters('controller'),
+                            cli_args=['--ros-args', '-r', 'pose:=ground_truth'])
+    return trajectory, controller, BACKENDS[bringup.backend](bringup)
+
+
+def run(bringup: Bringup, record: Path | None = None, timeout_s: float = 600.0,
+        executor: Executor | None = None) -> RunResult:
+    """
+    Run the nodes on one executor until the trajectory ends; return the metrics.
+
+    rclpy must be initialised.  ``record``: the bag directory to write (must not exist).
+    """
+    executor = executor or SingleThreadedExecutor()
+    samples = TopicSamples()
+    writer = None
+    if record is not None:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        writer = Writer(record, version=9, storage_plugin=StoragePlugin.MCAP)
+        writer.open()
+    nodes: list[Node] = []
+    trajectory_duration = make_trajectory(bringup.params['trajectory_publisher']).duration_s
+    dt = bringup.params['controller']['control_period_s']
+    try:
+        recorder = BagRecorder(writer, samples.add, SIM_TOPICS, parameter_overrides=[
+            Parameter('use_sim_time', value=not bringup.realtime)])
+        nodes.append(recorder)
+        trajectory, controller, backend = build_nodes(bringup)
+        nodes += [trajectory, controller, *backend]
+        for node in nodes:
+            executor.add_node(node)
+        start = time.monotonic()
+        while not trajectory.finished:
+            if time.monotonic() - start > timeout_s:
+                raise TimeoutError(f'the trajectory did not end within {timeout_s:g} s')
+            executor.spin_once(timeout_sec=0.05)
+        for _ in range(DRAIN_SPINS):
+            executor.spin_once(timeout_sec=0.01)
+        wall = time.monotonic() - start
+        sim = trajectory.trajectory.duration_s
+        messages = recorder.messages
+    finally:
+        for node in nodes:
+            executor.remove_node(node)
+            node.destroy_node()
+        if writer is not None:
+            writer.close()
+    a_m = bringup.params['controller']['geometry.a_m']
+    metrics = samples.metrics(a_m, metrics_window_s(trajectory_duration, dt))
+    return RunResult(metrics, samples, messages, wall, sim)
+
+
+def result_json(bringup: Bringup, controller_type: str, seed: int,
+                metrics: TrackingMetrics) -> dict[str, Any]:
+    """Return the ``wheelchair-sim`` JSON schema for one run (one seed)."""
+    entry = metrics.as_dict()
+    per_seed = dict(entry, seed=seed)
+    keys = ('mse_x', 'mse_y', 'mse_theta', 'max_lateral_error', 'rms_accel', 'final_pose_error')
+    result = {k: entry[k] for k in keys}
+    result['per_seed'] = [per_seed]
+    scenario = get_scenario('paper-table1')
+    paper = dict(scenario.paper) if bringup.default_files else {}
+    return {'scenario': scenario.name if bringup.default_files else 'custom',
+            'dt': bringup.params['controller']['control_period_s'], 'seeds': [seed],
+            'results': {controller_type: result}, 'paper': paper,
+            'source': 'wheelchair-bringup ' + ('real time' if bringup.realtime else 'lockstep')}
+
+
+def _refuse_existing(path: Path | None, force: bool, what: str) -> None:
+    if path is None or not path.exists():
+        return
+    if not force:
+        raise FileExistsError(f'{what} {str(path)!r} exists; use --force to replace it')
+    if path.is_dir():
+        shutil.rmtree(path)
+    else:
+        path.unlink()
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """Parse the command line (see the module docstring)."""
+    parser = argparse.ArgumentParser(prog='wheelchair-bringup', description=__doc__.split(
+        '\n\n')[0].strip(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('backend', choices=sorted(BACKENDS), help='platform back-end')
+    parser.add_argument('--params', action='append', default=[], metavar='FILE.yaml',
+                        help='params file (repeatable; default: the config/ sim files)')
+    parser.add_argument('--record', type=Path, metavar='OUT', help='rosbag2 directory to write')
+    parser.add_argument('--json', type=Path, metavar='OUT', help='metrics JSON to write')
+    parser.add_argument('--controller', choices=('itc', 'ktc'), help='controller_type')
+    parser.add_argument('--seed', type=int, help='seed of the simulated platform')
+    parser.add_argument('--realtime', action='store_true', help='run on the wall clock')
+    parser.add_argument('--force', action='store_true', help='replace existing outputs')
+    parser.add_argument('--timeout', type=float, default=600.0, metavar='S',
+                        help='give up after this wall time [s]')
+    own, _ = _split_ros_args(sys.argv[1:] if argv is None else list(argv))
+    return parser.parse_args(own)
+
+
+def _split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
+    if '--ros-args' in argv:
+        i = argv.index('--ros-args')
+        return argv[:i], argv[i:]
+    return argv, []
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``wheelchair-bringup``; return the exit status."""
+    args = parse_args(argv)
+    try:
+        bringup = resolve(args.backend, args.params, args.controller, args.seed, args.realtime)
+        _refuse_existing(args.record, args.force, 'bag')
+        _refuse_existing(args.json, args.force, 'file')
+    except (ConfigError, FileExistsError) as err:
+        print(f'wheelchair-bringup: {err}', file=sys.stderr)
+        return EXIT_ERROR
+    controller_type = bringup.params['controller']['controller_type']
+    seed = bringup.params['sim_platform']['seed']
+    rclpy.init(args=_split_ros_args(sys.argv[1:] if argv is None else list(argv))[1] or None)
+    try:
+        result = run(bringup, args.record, args.timeout)
+    except (ConfigError, TimeoutError) as err:
+        print(f'wheelchair-bringup: {err}', file=sys.stderr)
+        return EXIT_ERROR
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        rclpy.try_shutdown()
+    m = result.metrics
+    print(f'{controller_type.upper()} seed {seed}, {m.samples} steps, '
+          f'{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s wall')
+    print(f'  MSE x {m.mse_x:.3e} m^2  y {m.mse_y:.3e} m^2  theta {m.mse_theta:.3e} rad^2')
+    print(f'  max lateral error {m.max_lateral_error:.3f} m, RMS accel '
+          f'{m.rms_accel[0]:.3f} m/s^2, {m.rms_accel[1]:.3f} rad/s^2')
+    if args.record is not None:
+        print(f'  recorded {result.messages} messages to {args.record}')
+    if args.json is not None:
+        args.json.write_text(json.dumps(result_json(bringup, controller_type, seed, m),
+                                        indent=2) + '\n', encoding='utf-8')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,83 @@
+"""
+What every node executable shares: the Jazzy-safe ``main()`` and QoS profiles.
+
+``run_node(NodeClass, args)`` is the body of each executable's ``main()``: ``rclpy.init``; the
+node built inside ``try``; ``KeyboardInterrupt`` and ``ExternalShutdownException`` end it
+quietly; a :class:`ConfigError` at start-up prints one line naming the parameter and exits
+with status 2; ``finally`` destroys the node and calls ``rclpy.try_shutdown()``.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Callable, Sequence
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from wheelchair_control.core.errors import ConfigError
+from wheelchair_control.core.params import NodeSpec
+
+#: Exit status of a node stopped by bad configuration.
+EXIT_CONFIG_ERROR = 2
+
+
+def reliable(depth: int) -> QoSProfile:
+    """Return a reliable, volatile QoS of ``depth``: every topic of the package but the latched."""
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def latched() -> QoSProfile:
+    """Return the transient-local QoS of ``reference_path`` and the status topics (depth 1)."""
+    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def usage(spec: NodeSpec, summary: str) -> str:
+    """Return the ``--help`` text of a node executable: what it does and every parameter."""
+    lines = [f'usage: {spec.node_name} [--ros-args --params-file FILE.yaml -p NAME:=VALUE ...]',
+             '', summary, '', 'parameters:']
+    for p in spec.params:
+        flag = ' (read-only)' if p.read_only else ''
+        lines.append(f'  {p.name} ({p.type}, default {p.default!r}){flag}: {p.describe()}')
+    return '\n'.join(lines)
+
+
+def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None,
+             spec: NodeSpec | None = None, summary: str = '') -> int:
+    """
+    Initialise rclpy, spin the node that ``factory`` builds until shut down; return the status.
+
+    Parameters
+    ----------
+    factory:
+        Builds the node (called after ``rclpy.init``).
+    args:
+        Command-line arguments (``None``: ``sys.argv``), ``--ros-args`` included.
+    spec, summary:
+        For ``--help`` (before any ``--ros-args``): print :func:`usage` and return 0.
+    """
+    argv = list(sys.argv if args is None else args)
+    own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
+    if spec is not None and ('--help' in own or '-h' in own):
+        print(usage(spec, summary))
+        return 0
+    rclpy.init(args=argv)
+    node = None
+    status = 0
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except ConfigError as err:
+        print(f'configuration error: {err}', file=sys.stderr)
+        status = EXIT_CONFIG_ERROR
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status

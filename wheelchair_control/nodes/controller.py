@@ -1,0 +1,163 @@
+"""
+``controller``: ITC or KTC with the adaptive dynamic controller, over ROS topics.
+
+All control logic is in :class:`~wheelchair_control.core.control_loop.ControlLoop`; this node
+converts messages and calls it, so bag replay through the same class reproduces ``accel_cmd``.
+
+Topics (relative names)
+-----------------------
+in  ``pose`` (``nav_msgs/Odometry``): pose of C (``base_link``); one control step per message.
+in  ``odom`` (``nav_msgs/Odometry``): its twist is the wheel-encoder velocity at C.
+in  ``reference`` (``nav_msgs/Odometry``): reference G pose and (v_R, omega_R).
+out ``accel_cmd`` (``geometry_msgs/AccelStamped``): ``accel.linear.x`` = v_dot [m/s^2],
+    ``accel.angular.z`` = omega_dot [rad/s^2], stamped with the pose stamp.
+out ``~/velocity_target`` (``TwistStamped``: v_T, omega_T), ``~/tracking_error``
+    (``Vector3Stamped``: x_e, y_e [m], theta_e [rad]), ``~/adaptation`` (``Float64MultiArray``,
+    labels in ``layout.dim[0].label``: see ``conversions.ADAPTATION_LABELS``), for tracking steps.
+out ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``): every ``diagnostics_period_s`` and
+    at once when the level changes.
+
+Services: ``~/enable`` (``std_srvs/SetBool``), ``~/reset`` (``std_srvs/Trigger``).
+
+A timer at ``control_period_s`` on the node clock calls ``ControlLoop.check_timeouts`` (stale
+pose, braking without poses).  An exception in a callback commands a controlled stop, is
+logged once and reported on ``/diagnostics``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import AccelStamped, TwistStamped, Vector3Stamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import SetBool, Trigger
+
+from wheelchair_control.core.control_loop import ControlLoop, Level, StepOutput
+from wheelchair_control.core.param_specs import CONTROLLER
+from wheelchair_control.nodes import conversions as conv
+from wheelchair_control.nodes.common import reliable, run_node
+from wheelchair_control.nodes.ros_params import SpecParameters
+
+NODE_NAME = CONTROLLER.node_name
+
+
+class Controller(Node):
+    """The tracking controller node (module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self.params = SpecParameters(self, CONTROLLER, on_change=self._on_change)
+        values = self.params.values
+        self.loop = ControlLoop(values)
+        self._fault_logged = False
+        self._last_level: Level | None = None
+        qos = reliable(values['qos_depth'])
+        self._accel_pub = self.create_publisher(AccelStamped, 'accel_cmd', qos)
+        self._target_pub = self.create_publisher(TwistStamped, '~/velocity_target', qos)
+        self._error_pub = self.create_publisher(Vector3Stamped, '~/tracking_error', qos)
+        self._adaptation_pub = self.create_publisher(Float64MultiArray, '~/adaptation', qos)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos)
+        self.create_subscription(Odometry, 'pose', self._guard(self._on_pose), qos)
+        self.create_subscription(Odometry, 'odom', self._guard(self._on_odom), qos)
+        self.create_subscription(Odometry, 'reference', self._guard(self._on_reference), qos)
+        self.create_service(SetBool, '~/enable', self._enable_srv)
+        self.create_service(Trigger, '~/reset', self._reset_srv)
+        self._control_timer = self.create_timer(values['control_period_s'],
+                                                self._guard(self._on_timer))
+        self._diag_timer = self.create_timer(values['diagnostics_period_s'],
+                                             self._publish_diagnostics)
+
+    # -- callbacks -----------------------------------------------------------------------------
+
+    def _guard(self, callback: Callable[..., None]) -> Callable[..., None]:
+        """Wrap a callback: an exception brakes the chair, is logged once and reported."""
+        def guarded(*args: Any) -> None:
+            try:
+                callback(*args)
+            except Exception as err:  # noqa: B902 - the callback boundary, by design
+                self.loop.fault(f'{type(err).__name__}: {err}')
+                if not self._fault_logged:
+                    self.get_logger().error(f'controller callback failed, braking: {err!r}')
+                    self._fault_logged = True
+                self._publish_diagnostics()
+        return guarded
+
+    def _on_pose(self, msg: Odometry) -> None:
+        self._publish(self.loop.on_pose(*conv.odometry_to_pose_args(msg)))
+
+    def _on_odom(self, msg: Odometry) -> None:
+        self._publish(self.loop.on_odom(*conv.odometry_to_twist_args(msg)))
+
+    def _on_reference(self, msg: Odometry) -> None:
+        self._publish(self.loop.on_reference(*conv.odometry_to_reference_args(msg)))
+
+    def _on_timer(self) -> None:
+        self._publish(self.loop.check_timeouts(self._now_s()))
+
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_change(self, values: dict[str, Any]) -> None:
+        self.loop.update_values(values)
+        period_ns = round(values['control_period_s'] * 1e9)
+        if self._control_timer.timer_period_ns != period_ns:
+            self.destroy_timer(self._control_timer)
+            self._control_timer = self.create_timer(values['control_period_s'],
+                                                    self._guard(self._on_timer))
+        period_ns = round(values['diagnostics_period_s'] * 1e9)
+        if self._diag_timer.timer_period_ns != period_ns:
+            self.destroy_timer(self._diag_timer)
+            self._diag_timer = self.create_timer(values['diagnostics_period_s'],
+                                                 self._publish_diagnostics)
+
+    def _enable_srv(self, request: SetBool.Request, response: SetBool.Response
+                    ) -> SetBool.Response:
+        self.loop.set_enabled(request.data)
+        response.success = True
+        response.message = 'enabled' if request.data else 'disabled: braking to a stop'
+        self._publish_diagnostics()
+        return response
+
+    def _reset_srv(self, request: Trigger.Request, response: Trigger.Response
+                   ) -> Trigger.Response:
+        self.loop.reset()
+        response.success, response.message = True, 'controller reset to theta(0)'
+        return response
+
+    # -- publishing ----------------------------------------------------------------------------
+
+    def _publish(self, out: StepOutput | None) -> None:
+        if out is not None:
+            stamp = conv.s_to_stamp(out.stamp_s)
+            frame = self.params.values['base_frame_id']
+            self._accel_pub.publish(conv.command_to_accel(out.command, stamp, frame))
+            if out.diagnostics is not None:
+                self._target_pub.publish(conv.velocity_target(out.diagnostics, stamp, frame))
+                self._error_pub.publish(conv.tracking_error(out.diagnostics, stamp, frame))
+                self._adaptation_pub.publish(conv.adaptation(out.diagnostics))
+        if self.loop.status_level(self._now_s()) is not self._last_level:
+            self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
+        now = self._now_s()
+        status = self.loop.status(now)
+        self._last_level = status.level
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [conv.diagnostic_status(status, f'{self.get_name()}: tracking',
+                                             self.get_fully_qualified_name())]
+        self._diag_pub.publish(msg)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the ``controller`` node."""
+    return run_node(Controller, args, CONTROLLER,
+                    'ITC/KTC trajectory tracking with the adaptive dynamic controller: '
+                    'pose + odom + reference -> accel_cmd.')
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

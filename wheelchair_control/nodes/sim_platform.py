@@ -1,0 +1,243 @@
+"""
+``sim_platform``: a core platform model (``make_platform``) behind the topics of the chair.
+
+Topics (relative names, ``/clock`` absolute)
+--------------------------------------------
+in  ``accel_cmd`` (``geometry_msgs/AccelStamped``): v_dot, omega_dot.
+out ``odom`` (``nav_msgs/Odometry``): encoder odometry of C (pose integrated from the wheel
+    speeds, twist from the encoders), with covariances.
+out ``ground_truth`` (``nav_msgs/Odometry``): true pose of C and true velocity (bias included);
+    the simulation bring-up feeds it to the controller's ``pose``.
+out ``joint_states`` (``sensor_msgs/JointState``): wheel positions [rad] and velocities [rad/s].
+out ``/clock`` (``rosgraph_msgs/Clock``) when ``publish_clock``.
+out ``/diagnostics``: steps, lockstep time-outs, ignored and timed-out commands.
+
+The platform stands still at ``initial_pose`` (nothing is integrated, no bias drawn) until the
+first command arrives; then:
+
+**Real time** (``lockstep: false``): a timer at ``rate_hz`` steps the model by the elapsed
+node time with the latest command and publishes the state.  The command computed from the
+state published at t_k drives the step from t_k to t_{k+1} (no extra step of delay; the loop's
+transport delay, about a millisecond, is not simulated).  A command older than
+``cmd_timeout_s`` is replaced by braking.  With ``publish_clock`` the stamps and ``/clock``
+count simulated time from ``clock_start_s``.
+
+**Lockstep** (``lockstep: true``, needs ``publish_clock``; the other nodes use
+``use_sim_time``): publish ``/clock`` = t_k and the state at t_k; advance by exactly
+``1 / rate_hz`` once the command stamped t_k has arrived, or after ``lockstep_timeout_s`` of
+wall time with a braking command (counted and logged).  Until the first command the state at
+t_0 is published once ``ground_truth`` and ``odom`` have a subscriber and ``accel_cmd`` a
+publisher, and again every :data:`HANDSHAKE_PERIOD_S`, so that late subscribers get it; the
+time-out only counts once the loop runs.  The result is deterministic and equals
+``core.simulate.run_closed_loop`` step for step (the trajectory publisher's rate must be a
+multiple of ``rate_hz``).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import AccelStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from wheelchair_control.core.config import make_platform
+from wheelchair_control.core.controller import braking_command, Command, Limits
+from wheelchair_control.core.errors import ConfigError
+from wheelchair_control.core.param_specs import SIM_PLATFORM
+from wheelchair_control.nodes import conversions as conv
+from wheelchair_control.nodes.common import reliable, run_node
+from wheelchair_control.nodes.ros_params import SpecParameters
+
+NODE_NAME = SIM_PLATFORM.node_name
+#: Period of the lockstep bookkeeping timer (wall time) [s].
+LOCKSTEP_POLL_S = 0.01
+#: Period at which the first state is published again until the first command [s].
+HANDSHAKE_PERIOD_S = 0.5
+#: Period of /diagnostics [s].
+DIAGNOSTICS_PERIOD_S = 1.0
+#: Command stamps within this of the state stamp belong to it [ns].
+STAMP_TOLERANCE_NS = 1000
+#: Encoder odometry variances: x, y [m^2], yaw [rad^2]; v [(m/s)^2], omega [(rad/s)^2].
+ODOM_POSE_VARIANCE = (1e-4, 1e-4, 1e-3)
+ODOM_TWIST_VARIANCE = (1e-4, 1e-4)
+#: Limits of the braking that replaces a missing command.
+BRAKING_LIMITS = Limits()
+
+
+def _check(values: dict[str, Any]) -> None:
+    if values['lockstep'] and not values['publish_clock']:
+        raise ConfigError('parameter \'lockstep\' needs \'publish_clock\': true (the other '
+                          'nodes follow the simulated time on /clock)')
+
+
+class SimPlatform(Node):
+    """The simulated chair (module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self.params = SpecParameters(self, SIM_PLATFORM, validate=_check)
+        values = self.params.values
+        if values['publish_clock'] and self.get_parameter('use_sim_time').value:
+            raise ConfigError('parameter \'use_sim_time\' must be false on sim_platform when '
+                              'it publishes /clock')
+        self.platform = make_platform(values)
+        self.period_ns = round(1e9 / values['rate_hz'])
+        self.counts: Counter[str] = Counter()
+        self.finished = False
+        self._sim_ns = round(values['clock_start_s'] * 1e9)
+        self._started = False
+        self._command = Command(0.0, 0.0)
+        self._command_wall = -float('inf')
+        self._last_tick_ns: int | None = None
+        qos = reliable(values['qos_depth'])
+        self._odom_pub = self.create_publisher(Odometry, 'odom', qos)
+        self._truth_pub = self.create_publisher(Odometry, 'ground_truth', qos)
+        self._joint_pub = self.create_publisher(JointState, 'joint_states', qos)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos)
+        self._clock_pub = (self.create_publisher(Clock, '/clock', qos)
+                           if values['publish_clock'] else None)
+        command_sub = self.create_subscription(AccelStamped, 'accel_cmd', self._on_command, qos)
+        self._command_topic = command_sub.topic_name
+        self._published_wall = -float('inf')
+        if values['lockstep']:
+            self.create_timer(LOCKSTEP_POLL_S, self._lockstep_poll)
+        else:
+            self.create_timer(self.period_ns / 1e9, self._realtime_tick)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
+
+    @property
+    def sim_time_s(self) -> float:
+        """Simulated time since the start of the motion [s]."""
+        return self.platform.t
+
+    # -- commands --------------------------------------------------------------------------
+
+    def _on_command(self, msg: AccelStamped) -> None:
+        stamp = msg.header.stamp
+        stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        _, command = conv.accel_to_command(msg)
+        if self.finished:
+            return
+        if not self.params.values['lockstep']:
+            self._command = command
+            self._command_wall = time.monotonic()
+            self._started = True
+            return
+        if abs(stamp_ns - self._sim_ns) > STAMP_TOLERANCE_NS:
+            self.counts['ignored_commands'] += 1
+            return
+        self._started = True
+        self._advance(command)
+
+    # -- lockstep ----------------------------------------------------------------------------
+
+    def _advance(self, command: Command) -> None:
+        """Step the model by one period with ``command`` and publish the state at t_{k+1}."""
+        self.platform.step(self.period_ns / 1e9, command)
+        self._sim_ns += self.period_ns
+        self.counts['steps'] += 1
+        duration = self.params.values['duration_s']
+        if duration > 0.0 and self.platform.t >= duration - 1e-9:
+            self.finished = True
+            self.get_logger().info(f'simulated {self.platform.t:.3f} s: done')
+            return
+        self._publish_state()
+
+    def _lockstep_poll(self) -> None:
+        if self.finished:
+            return
+        waited = time.monotonic() - self._published_wall
+        if not self._started:
+            if waited >= HANDSHAKE_PERIOD_S and self._peers_matched():
+                self._publish_state()
+            return
+        if waited >= self.params.values['lockstep_timeout_s']:
+            self.counts['lockstep_timeouts'] += 1
+            self.get_logger().warn(
+                f'no command for t = {self._sim_ns / 1e9:.3f} s within '
+                f'{self.params.values["lockstep_timeout_s"]:g} s: braking one step',
+                throttle_duration_sec=5.0)
+            v, w = self.platform.encoder_velocity()
+            self._advance(braking_command(self.period_ns / 1e9, v, w, BRAKING_LIMITS))
+
+    def _peers_matched(self) -> bool:
+        """Return True when someone listens to the state and someone publishes commands."""
+        return (self._truth_pub.get_subscription_count() > 0
+                and self._odom_pub.get_subscription_count() > 0
+                and self.count_publishers(self._command_topic) > 0)
+
+    # -- real time -----------------------------------------------------------------------------
+
+    def _realtime_tick(self) -> None:
+        if self.finished:
+            return
+        now_ns = self.get_clock().now().nanoseconds
+        if self._started and self._last_tick_ns is not None:
+            dt = (now_ns - self._last_tick_ns) / 1e9
+            dt = min(max(dt, 0.1 * self.period_ns / 1e9), 5.0 * self.period_ns / 1e9)
+            command = self._command
+            if time.monotonic() - self._command_wall > self.params.values['cmd_timeout_s']:
+                self.counts['timed_out_commands'] += 1
+                v, w = self.platform.encoder_velocity()
+                command = braking_command(dt, v, w, BRAKING_LIMITS)
+            self.platform.step(dt, command)
+            self.counts['steps'] += 1
+            if self._clock_pub is not None:
+                self._sim_ns += round(dt * 1e9)
+            duration = self.params.values['duration_s']
+            if duration > 0.0 and self.platform.t >= duration - 1e-9:
+                self.finished = True
+                return
+        self._last_tick_ns = now_ns
+        self._publish_state(None if self._clock_pub is not None else now_ns)
+
+    # -- publishing ------------------------------------------------------------------------------
+
+    def _publish_state(self, stamp_ns: int | None = None) -> None:
+        """Publish /clock (if enabled) and the state, stamped ``stamp_ns`` or simulated time."""
+        values = self.params.values
+        stamp = conv.ns_to_stamp(self._sim_ns if stamp_ns is None else stamp_ns)
+        if self._clock_pub is not None:
+            self._clock_pub.publish(Clock(clock=stamp))
+        frame, child = values['odom_frame_id'], values['base_frame_id']
+        v_enc, w_enc = self.platform.encoder_velocity()
+        self._odom_pub.publish(conv.platform_odometry(
+            self.platform.encoder_pose(), v_enc, w_enc, stamp, frame, child,
+            ODOM_POSE_VARIANCE, ODOM_TWIST_VARIANCE))
+        v_true, w_true = self.platform.true_velocity()
+        self._truth_pub.publish(conv.platform_odometry(
+            self.platform.true_pose(), v_true, w_true, stamp, frame, child))
+        self._joint_pub.publish(conv.joint_state(self.platform.wheels(), stamp,
+                                                 values['wheel_joint_names']))
+        self._published_wall = time.monotonic()
+
+    def _publish_diagnostics(self) -> None:
+        level = DiagnosticStatus.WARN if self.counts['lockstep_timeouts'] else DiagnosticStatus.OK
+        mode = 'lockstep' if self.params.values['lockstep'] else 'real time'
+        message = f'{mode}, t = {self.platform.t:.2f} s' + (
+            '' if self._started else ', waiting for the first command')
+        keys = ('steps', 'lockstep_timeouts', 'ignored_commands', 'timed_out_commands')
+        status = DiagnosticStatus(
+            level=level, name=f'{self.get_name()}: simulation', message=message,
+            hardware_id=self.get_fully_qualified_name(),
+            values=[KeyValue(key=k, value=str(self.counts[k])) for k in keys])
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(msg)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the ``sim_platform`` node."""
+    return run_node(SimPlatform, args, SIM_PLATFORM,
+                    'Simulated wheelchair: accel_cmd -> odom, ground_truth, joint_states '
+                    '(and /clock).')
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
