@@ -320,6 +320,12 @@ def _collect(reader: Any, path: Path, topics: Mapping[str, str], total: int,
                        f'{_one_line(err)}') from err
     if progress is not None:
         progress(total, total)
+    for con in connections:
+        expected = sum(c.msgcount for c in connections if c.topic == con.topic)
+        got = len(by_topic[con.topic].raw)
+        if got != expected:
+            raise BagError(f'bag {str(path)!r} is truncated or corrupted: read {got} of the '
+                           f'{expected} messages its index lists on {con.topic!r}')
     return by_topic
 
 
@@ -420,7 +426,7 @@ def _check_finite(series: TopicSeries) -> None:
         bad = np.nonzero(~np.isfinite(values))[0]
         if len(bad):
             raise BagError(f'field {name!r} of message {int(bad[0])} on {series.topic!r} is '
-                           f'{values[bad[0]]!r}')
+                           f'{float(values[bad[0]])!r}')
 
 
 def read_bag(path: str | Path, required: Sequence[str], optional: Sequence[str] = (),
