@@ -113,8 +113,14 @@ class BatchMetrics:
 
     def mean(self) -> dict[str, np.ndarray]:
         """Return the mean over seeds of every metric, arrays of shape (C,)."""
-        return {k: np.nanmean(v, axis=1) if k == 'time_to_converge_s' else v.mean(axis=1)
-                for k, v in self.values.items()}
+        out = {k: v.mean(axis=1) for k, v in self.values.items()}
+        # time to converge: mean over the seeds that converged (NaN if none did)
+        times = self.values['time_to_converge_s']
+        settled = np.isfinite(times)
+        count = settled.sum(axis=1)
+        total = np.where(settled, times, 0.0).sum(axis=1)
+        out['time_to_converge_s'] = np.where(count > 0, total / np.maximum(count, 1), np.nan)
+        return out
 
     def candidate(self, index: int) -> dict[str, float]:
         """Return the seed means of candidate ``index`` as floats."""
