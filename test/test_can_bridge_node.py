@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import math
 import os
+from pathlib import Path
 import random
 import signal
 import struct
@@ -451,6 +452,16 @@ def test_bad_configuration_fails_at_configure_with_the_parameter_name(bench, nam
     assert node.master is None and not node._active
     assert words in node.fault_reason
     assert bench.sim.drives[2].state is not State.OPERATION_ENABLED
+
+
+def test_the_sim_params_file_runs_the_bridge(bench):
+    config = Path(__file__).resolve().parents[1] / 'config' / 'can_bridge_sim.yaml'
+    bench.node = CanBridge(context=bench.context, cli_args=[
+        '--ros-args', '--params-file', str(config), '-p', f'can.channel:={bench.channel}'])
+    bench.executor.add_node(bench.node)
+    assert bench.node.get_parameter('geometry.gear_ratio').value == 20.0
+    assert wait_until(lambda: bench.wheel_speeds()[0] > 0.5 and bench.wheel_speeds()[1] > 0.5,
+                      tick=lambda: bench.accel(0.5), period_s=0.02)
 
 
 def test_parameter_descriptors(bench):

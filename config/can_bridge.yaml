@@ -1,0 +1,50 @@
+# Parameters of the can_bridge node on the chair: two CiA 402 wheel drives on SocketCAN.
+# Use: ros2 run wheelchair_control can_bridge --ros-args --params-file config/can_bridge.yaml
+# Bring the link up first: ip link set can0 up type can bitrate 500000
+# Geometry and the node ids are read-only: they are hardware identity.
+can_bridge:
+  ros__parameters:
+    autostart: true
+    can:
+      interface: socketcan
+      channel: can0
+      bitrate: 500000
+      master_node_id: 127
+      sync_rate_hz: 100.0
+      heartbeat_period_s: 0.05
+    drives:
+      left: {node_id: 1, inverted: false}
+      # Most chairs mount the right motor mirrored: set true if it counts backwards going forward.
+      right: {node_id: 2, inverted: false}
+      mode: cyclic_sync_velocity
+      heartbeat_period_ms: 50
+      heartbeat_timeout_s: 0.3
+      master_heartbeat_timeout_ms: 300
+      profile_acceleration: 30.0
+      quick_stop_deceleration: 40.0
+      boot_timeout_s: 2.0
+      enable_timeout_s: 1.0
+    geometry:
+      left_wheel_radius: 0.17
+      right_wheel_radius: 0.17
+      wheel_separation: 0.55
+      gear_ratio: 20.0
+      encoder_counts_per_rev: 4096
+    torque: {mass: 120.0, yaw_inertia: 8.0, motor_rated_torque: 2.0}
+    limits:
+      linear:
+        x: {max_velocity: 1.2, min_velocity: -0.4, max_acceleration: 0.8,
+            max_deceleration: 1.5, max_jerk: 5.0}
+      angular:
+        z: {max_velocity: 1.5, min_velocity: -1.5, max_acceleration: 2.0,
+            max_deceleration: 3.0, max_jerk: 20.0}
+      wheel: {max_velocity: 8.0}
+    cmd_timeout_s: 0.25
+    cmd_max_age_s: 0.5
+    cmd_max_future_s: 0.05
+    cmd_vel: {enabled: true}
+    frames: {odom: odom, base: base_link}
+    joints: {left: left_wheel_joint, right: right_wheel_joint}
+    odom: {wheel_variance_per_m: 0.0001}
+    diagnostics_rate_hz: 2.0
+    recover: {max_attempts: 3}

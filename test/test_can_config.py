@@ -1,0 +1,44 @@
+"""config/can_bridge*.yaml against the can_bridge parameter spec."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from wheelchair_control.can.bridge_params import bridge_config, CAN_BRIDGE
+from wheelchair_control.core.params import flatten, params_for_node
+
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
+FILES = ('can_bridge.yaml', 'can_bridge_sim.yaml')
+
+
+@pytest.mark.parametrize('name', FILES)
+def test_config_validates_strictly_and_builds(name):
+    values = params_for_node([CONFIG / name], 'can_bridge')
+    CAN_BRIDGE.resolve(values)  # no unknown names, every bound holds
+    assert set(values) == set(CAN_BRIDGE.by_name())  # the file lists every parameter
+    config = bridge_config(values)
+    assert config.sync_period_s == pytest.approx(0.01)
+
+
+@pytest.mark.parametrize('name', FILES)
+def test_doubles_are_written_as_floats(name):
+    raw = yaml.safe_load((CONFIG / name).read_text(encoding='utf-8'))
+    flat = flatten(raw['can_bridge']['ros__parameters'])
+    specs = CAN_BRIDGE.by_name()
+    for key, value in flat.items():
+        if specs[key].type == 'double':
+            assert isinstance(value, float), f'{name}: {key} is written {value!r}, not a float'
+
+
+def test_chair_and_sim_values():
+    chair = CAN_BRIDGE.resolve(params_for_node([CONFIG / 'can_bridge.yaml'], 'can_bridge'))
+    assert (chair['can.interface'], chair['can.channel'], chair['can.bitrate']) == (
+        'socketcan', 'can0', 500000)
+    assert chair['can.sync_rate_hz'] == 100.0
+    sim = CAN_BRIDGE.resolve(params_for_node([CONFIG / 'can_bridge_sim.yaml'], 'can_bridge'))
+    assert sim['can.interface'] == 'virtual'
+    differ = {k for k in chair if chair[k] != sim[k]}
+    assert differ == {'can.interface', 'can.channel', 'drives.right.inverted'}
