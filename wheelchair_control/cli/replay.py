@@ -47,6 +47,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         help='closed loop: sim_platform params file (default: identified '
                              'from the bag)')
     parser.add_argument('--seed', type=int, default=0, help='closed loop: seed of the bias')
+    parser.add_argument('--sync-wait-s', type=float, default=None, metavar='S',
+                        help='controller sync_wait_s (default: the params\'; raised to '
+                             f'{replay.LOCKSTEP_SYNC_WAIT_S:g} s for a lockstep bag with /clock, '
+                             'as wheelchair-bringup does)')
     parser.add_argument('--json', default=None, metavar='OUT.json', help='write a summary')
     parser.add_argument('--report', default=None, metavar='DIR',
                         help='write series.csv, summary.json and PNG plots into DIR')
@@ -79,11 +83,14 @@ class _Progress:
             self.bar = None
 
 
-def controller_values(files: Sequence[str], controller_type: str | None) -> dict[str, Any]:
+def controller_values(files: Sequence[str], controller_type: str | None,
+                      sync_wait_s: float | None = None) -> dict[str, Any]:
     """Return the resolved ``controller`` params of ``files`` (unknown keys refused)."""
     values = params_for_node(files, CONTROLLER.node_name)
     if controller_type:
         values['controller_type'] = controller_type
+    if sync_wait_s is not None:
+        values['sync_wait_s'] = sync_wait_s
     return CONTROLLER.resolve(values)
 
 
@@ -103,10 +110,10 @@ def run(args: argparse.Namespace) -> int:
     if args.report:
         from pathlib import Path
         report.check_outputs([Path(args.report) / n for n in report.REPORT_FILES], args.force)
-    values = controller_values(args.params, args.controller)
+    values = controller_values(args.params, args.controller, args.sync_wait_s)
     overrides = bag_reader.parse_topic_overrides(args.topics)
     progress = _Progress('reading', not args.quiet)
-    bag = bag_reader.read_bag(args.bag, bag_reader.CONTROLLER_INPUTS, ('accel_cmd',),
+    bag = bag_reader.read_bag(args.bag, bag_reader.CONTROLLER_INPUTS, ('accel_cmd', 'clock'),
                               overrides, fast=not args.no_fast,
                               check_order=not args.allow_stamp_jumps,
                               allow_nonfinite=args.allow_stamp_jumps, progress=progress)
@@ -114,6 +121,12 @@ def run(args: argparse.Namespace) -> int:
                                 'controller_type': values['controller_type'],
                                 'params': list(args.params),
                                 'topics': {r: s.topic for r, s in bag.series.items()}}
+    if args.sync_wait_s is None:
+        values, changed = replay.lockstep_values(bag, values)
+        if changed:
+            print(f'lockstep bag (has {bag["clock"].topic}): replaying with sync_wait_s = '
+                  f'{values["sync_wait_s"]:g} s as wheelchair-bringup runs the controller')
+    document['sync_wait_s'] = values['sync_wait_s']
     if args.mode == 'open-loop':
         bar = _Progress('replaying', not args.quiet)
         result = replay.replay_open_loop(bag, values, progress=bar)

@@ -34,6 +34,7 @@ VECTOR3_STAMPED = 'geometry_msgs/msg/Vector3Stamped'
 FLOAT64_ARRAY = 'std_msgs/msg/Float64MultiArray'
 POSE_STAMPED = 'geometry_msgs/msg/PoseStamped'
 POSE_COV_STAMPED = 'geometry_msgs/msg/PoseWithCovarianceStamped'
+CLOCK = 'rosgraph_msgs/msg/Clock'
 
 #: Message types accepted for each role.
 ROLE_TYPES: dict[str, tuple[str, ...]] = {
@@ -44,6 +45,7 @@ ROLE_TYPES: dict[str, tuple[str, ...]] = {
     'velocity_target': (TWIST_STAMPED,),
     'tracking_error': (VECTOR3_STAMPED,),
     'adaptation': (FLOAT64_ARRAY,),
+    'clock': (CLOCK,),
 }
 
 #: Topic names tried for each role, in order (relative: a leading '/' is ignored).  In
@@ -56,6 +58,7 @@ DEFAULT_TOPICS: dict[str, tuple[str, ...]] = {
     'velocity_target': ('controller/velocity_target',),
     'tracking_error': ('controller/tracking_error',),
     'adaptation': ('controller/adaptation',),
+    'clock': ('clock',),
 }
 
 #: The roles an open-loop replay needs.
@@ -357,7 +360,7 @@ def _fields_from_message(msg: Any, msgtype: str) -> dict[str, Any]:
 def _stamp_of(msg: Any, msgtype: str) -> int:
     if msgtype == FLOAT64_ARRAY:
         return -1
-    stamp = msg.header.stamp
+    stamp = msg.clock if msgtype == CLOCK else msg.header.stamp
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 

@@ -34,6 +34,9 @@ from wheelchair_control.offline.errors import BagError
 
 #: Two stamps closer than this are the same command [s] (as ControlLoop's tolerance).
 MATCH_TOLERANCE_S = 1e-6
+#: ``sync_wait_s`` that ``wheelchair-bringup`` gives the controller in lockstep (a bag with
+#: ``/clock``): a pose waits for the reference and odometry of its own instant.
+LOCKSTEP_SYNC_WAIT_S = 1.0
 
 ProgressFn = Callable[[int, int], None]
 
@@ -68,10 +71,26 @@ class Replay:
         return self.series[:, COLUMN[name]]
 
 
+def lockstep_values(bag: BagData, controller_values: Mapping[str, Any]
+                    ) -> tuple[dict[str, Any], bool]:
+    """
+    Return the controller values to replay ``bag`` with, and whether they were changed.
+
+    A bag with ``/clock`` was recorded in lockstep on simulated time, where the bring-up
+    raises ``sync_wait_s`` to :data:`LOCKSTEP_SYNC_WAIT_S`; the replay does the same.
+    """
+    values = dict(controller_values)
+    if bag.has('clock') and values['sync_wait_s'] < LOCKSTEP_SYNC_WAIT_S:
+        values['sync_wait_s'] = LOCKSTEP_SYNC_WAIT_S
+        return values, True
+    return values, False
+
+
 def _events(bag: BagData) -> list[tuple[int, str, int]]:
     """Return ``(order, role, index)`` of every controller input, in recorded order."""
     events: list[tuple[int, str, int]] = []
-    for role in ('pose', 'odom', 'reference'):
+    roles = ('pose', 'odom', 'reference') + (('clock',) if bag.has('clock') else ())
+    for role in roles:
         order = bag[role].order.tolist()
         events.extend((o, role, i) for i, o in enumerate(order))
     events.sort()
@@ -98,6 +117,8 @@ def replay_open_loop(bag: BagData, controller_values: Mapping[str, Any],
 
     ``controller_values`` is a resolved ``controller`` map.  Poses give ``x, y, theta`` of C;
     odometry its twist (encoder v, omega); the reference its G pose and twist (v_R, omega_R).
+    When the bag has a ``clock`` role (simulated time), each ``/clock`` message is the node's
+    timer: :meth:`ControlLoop.check_timeouts` at that time.
     """
     loop = ControlLoop(controller_values)
     a_m = float(controller_values['geometry.a_m'])
@@ -108,7 +129,10 @@ def replay_open_loop(bag: BagData, controller_values: Mapping[str, Any],
         'reference': [ref.stamp_s.tolist()] + [ref[k].tolist()
                                                for k in ('x', 'y', 'theta', 'v', 'omega')],
     }
-    handlers = {'pose': loop.on_pose, 'odom': loop.on_odom, 'reference': loop.on_reference}
+    if bag.has('clock'):
+        columns['clock'] = [bag['clock'].stamp_s.tolist()]
+    handlers = {'pose': loop.on_pose, 'odom': loop.on_odom, 'reference': loop.on_reference,
+                'clock': loop.check_timeouts}
     events = _events(bag)
     total = len(events)
     every = max(1, total // 100)
