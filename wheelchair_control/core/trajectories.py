@@ -18,7 +18,7 @@ from __future__ import annotations
 import bisect
 from dataclasses import dataclass
 import math
-from typing import Protocol, Sequence
+from typing import Any, Protocol, Sequence
 
 import numpy as np
 
@@ -290,9 +290,10 @@ class SplineTrajectory:
     A path through waypoints with continuous curvature, driven at a smooth speed profile.
 
     The C point follows a C2 cubic spline through the waypoints, parameterised by chord length
-    (natural ends, or leaving the first waypoint along ``start_heading_rad``); the speed rises from rest to ``speed_mps`` over ``ramp_s`` and falls back to
-    rest at the last waypoint (smoothstep in speed, so v_dot is bounded), and
-    ``omega = curvature * v``.  Curvature is continuous, so omega is; omega_dot is bounded.
+    (natural ends, or leaving the first waypoint along ``start_heading_rad``); the speed rises
+    from rest to ``speed_mps`` over ``ramp_s`` and falls back to rest at the last waypoint
+    (smoothstep in speed, so v_dot is bounded), and ``omega = curvature * v``.  Curvature is
+    continuous, so omega is; omega_dot is bounded.
     """
 
     _TABLE_POINTS_PER_M = 400
@@ -313,6 +314,8 @@ class SplineTrajectory:
         if speed_mps <= 0.0 or ramp_s <= 0.0:
             raise TrajectoryError('waypoints: speed and ramp must be > 0')
         knots = np.concatenate([[0.0], np.cumsum(chords)])
+        bc_x: Any
+        bc_y: Any
         if start_heading_rad is not None:
             # leave the first waypoint along the platform's heading (unit tangent per metre)
             bc_x = ((1, math.cos(start_heading_rad)), (2, 0.0))
