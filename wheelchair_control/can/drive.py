@@ -174,19 +174,20 @@ class Cia402Drive:
     events:
         Queue that receives :data:`DriveEvent` objects from the notifier thread.
     wakeup:
-        Called after each event is queued (e.g. a ROS guard condition's ``trigger``); must be
-        thread-safe and must not block.
+        Called with each event after it is queued (e.g. to trigger a ROS guard condition); runs
+        on the notifier thread, must be thread-safe and must not block.
     eds:
         Path of the EDS; the package's by default.
     """
 
     def __init__(self, network: canopen.Network, config: DriveConfig,
                  events: queue.SimpleQueue[DriveEvent] | None = None,
-                 wakeup: Callable[[], None] | None = None, eds: str | None = None) -> None:
+                 wakeup: Callable[[DriveEvent], None] | None = None,
+                 eds: str | None = None) -> None:
         self.config = config
         self.network = network
         self.events: queue.SimpleQueue[DriveEvent] = events or queue.SimpleQueue()
-        self._wakeup = wakeup or (lambda: None)
+        self._wakeup = wakeup or (lambda event: None)
         self.node = canopen.RemoteNode(config.node_id, str(eds or od.eds_path()))
         self.node.sdo.RESPONSE_TIMEOUT = SDO_TIMEOUT_S
         network.add_node(self.node)
@@ -302,7 +303,7 @@ class Cia402Drive:
 
     def _post(self, event: DriveEvent) -> None:
         self.events.put(event)
-        self._wakeup()
+        self._wakeup(event)
 
     def _on_heartbeat(self, nmt_state: int) -> None:
         now = time.monotonic()

@@ -7,12 +7,17 @@ A managed (lifecycle) node; with ``autostart`` it configures and activates itsel
   start the bridge heartbeat, boot and configure both drives by NMT and SDO (blocking, bounded by
   the boot and SDO timeouts; a bad configuration fails here with a message that names the
   parameter).
-- activate: request Operation Enabled and start the SYNC timer.  Every SYNC period the bridge
-  integrates the latest command through the limiter, sends one RPDO per drive, then SYNC.  A new
-  ``accel_cmd`` is also integrated and sent at once, so that it reaches the bus without waiting
-  for the next period.
-- feedback: TPDOs, heartbeats and EMCYs arrive on canopen's notifier thread, go through a queue
-  and wake a guard condition; odometry, joint states and the safety checks run there.
+- activate: request Operation Enabled and start the SYNC thread.  Every SYNC period (wall clock:
+  the drives' time base) the bridge integrates the latest command through the limiter, sends one
+  RPDO per drive, then SYNC.  A new ``accel_cmd`` is also integrated and sent at once, so that it
+  reaches the bus without waiting for the next period.  The SYNC loop is a plain thread rather
+  than an rclpy timer: it keeps the executor's per-wake overhead off the 100 Hz path.
+- feedback: TPDOs, heartbeats and EMCYs arrive on canopen's notifier thread and go through a
+  queue to the bridge's feedback thread, which runs odometry, joint states and the safety checks
+  and publishes (rclpy publishers are thread-safe).  A guard condition or timer in the executor
+  would cost one executor wake per frame; at 100 Hz that overhead dominated the bridge's CPU.
+- every callback, the SYNC loop and the services take one lock, so the state below is never seen
+  half-updated; nothing that holds it blocks for more than a few frames' send time.
 - deactivate, cleanup, shutdown, errors, SIGINT: the drives are ramped down by quick stop and
   disabled before the bus closes.
 
@@ -29,6 +34,7 @@ import enum
 import functools
 import math
 import queue
+import threading
 import time
 from typing import Any, Callable, Sequence
 
@@ -62,6 +68,8 @@ STOP_TIMEOUT_S = 1.5
 STOPPED_WHEEL_RAD_S = 0.01
 #: Number of SYNC periods of DISABLE VOLTAGE sent after a stop.
 DISABLE_PERIODS = 3
+#: Longest wait of the feedback thread for an event, which bounds its stop time [s].
+FEEDBACK_POLL_S = 0.1
 #: Bits on the wire of one CAN 2.0A frame with 8 data bytes, with stuffing, for bus load [bit].
 BITS_PER_FRAME = 135
 
@@ -116,15 +124,18 @@ class CanBridge(Node):
         self._last_odom_s: float | None = None
         self._frames_at_last_diag = (0, time.monotonic())
         self.odom_published = 0
-        self._sync_timer = None
+        self._lock = threading.RLock()
+        self._sync_thread: threading.Thread | None = None
+        self._sync_stop = threading.Event()
+        self._feedback_thread: threading.Thread | None = None
+        self._feedback_stop = threading.Event()
         self._subscriptions_made: list[Any] = []
-        self._guard = self.create_guard_condition(self._guarded(self._drain_events))
         self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
         self.joint_pub = self.create_publisher(JointState, 'joint_states', 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         for name, handler in (('~/enable', self._srv_enable), ('~/disable', self._srv_disable),
                               ('~/halt', self._srv_halt), ('~/recover', self._srv_recover)):
-            self.create_service(Trigger, name, handler)
+            self.create_service(Trigger, name, self._locked(handler))
         diag_rate = float(self.get_parameter('diagnostics_rate_hz').value)
         self._diag_timer = self.create_timer(1.0 / diag_rate,
                                              self._guarded(self.publish_diagnostics))
@@ -147,9 +158,8 @@ class CanBridge(Node):
             self.master = CanMaster(config.interface, config.channel, config.bitrate,
                                     config.master_node_id, **bus_kwargs)
             self.master.start_heartbeat(config.heartbeat_period_s)
-            wake = self._guard.trigger
-            self.drives = [Cia402Drive(self.master.network, config.left, self._events, wake),
-                           Cia402Drive(self.master.network, config.right, self._events, wake)]
+            self.drives = [Cia402Drive(self.master.network, config.left, self._events),
+                           Cia402Drive(self.master.network, config.right, self._events)]
             for drive in self.drives:
                 drive.configure(config.boot_timeout_s)
         except CanLayerError as err:
@@ -169,6 +179,10 @@ class CanBridge(Node):
                 TwistStamped, 'cmd_vel', self._guarded(self._on_cmd_vel), 10))
         self.fault_reason = ''
         self.run_state = RunState.DISABLED
+        self._feedback_stop.clear()
+        self._feedback_thread = threading.Thread(target=self._feedback_loop,
+                                                 name='can_bridge-feedback', daemon=True)
+        self._feedback_thread.start()
         self.get_logger().info(
             f'configured on {config.interface}/{config.channel}: drives '
             f'{config.left.node_id} (left) and {config.right.node_id} (right) in mode '
@@ -187,15 +201,18 @@ class CanBridge(Node):
         self._activated_monotonic_s = time.monotonic()
         self._reset_motion()
         self._request_enable()
-        self._sync_timer = self.create_timer(self.config.sync_period_s,
-                                             self._guarded(self._on_sync_timer))
+        self._sync_stop.clear()
+        self._sync_thread = threading.Thread(target=self._sync_loop, name='can_bridge-sync',
+                                             daemon=True)
+        self._sync_thread.start()
         return TransitionCallbackReturn.SUCCESS
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._active = False
-        self._destroy_sync_timer()
-        self.stop_drives()
-        self.run_state = RunState.DISABLED
+        self._stop_sync_loop()
+        with self._lock:
+            self.stop_drives()
+            self.run_state = RunState.DISABLED
         return TransitionCallbackReturn.SUCCESS
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -218,18 +235,50 @@ class CanBridge(Node):
 
     def _teardown(self) -> None:
         self._active = False
-        self._destroy_sync_timer()
-        if self.master is not None:
-            self.stop_drives()
-        for sub in self._subscriptions_made:
-            self.destroy_subscription(sub)
-        self._subscriptions_made = []
-        self._close_bus()
+        self._stop_sync_loop()
+        with self._lock:
+            if self.master is not None:
+                self.stop_drives()
+            for sub in self._subscriptions_made:
+                self.destroy_subscription(sub)
+            self._subscriptions_made = []
+        self._feedback_stop.set()
+        if self._feedback_thread is not None:
+            self._feedback_thread.join()
+            self._feedback_thread = None
+        with self._lock:
+            self._close_bus()
 
-    def _destroy_sync_timer(self) -> None:
-        if self._sync_timer is not None:
-            self.destroy_timer(self._sync_timer)
-            self._sync_timer = None
+    def _stop_sync_loop(self) -> None:
+        self._sync_stop.set()
+        if self._sync_thread is not None and self._sync_thread is not threading.current_thread():
+            self._sync_thread.join()
+        self._sync_thread = None
+
+    def _sync_loop(self) -> None:
+        """Run one control step per SYNC period until stopped (the SYNC thread)."""
+        assert self.config is not None
+        period = self.config.sync_period_s
+        step = self._guarded(self._on_sync_period)
+        next_s = time.monotonic()
+        while not self._sync_stop.is_set():
+            next_s += period
+            delay = next_s - time.monotonic()
+            if delay < -period:
+                next_s = time.monotonic()  # overrun by more than a period: do not catch up
+            elif delay > 0.0 and self._sync_stop.wait(delay):
+                return
+            step()
+
+    def _feedback_loop(self) -> None:
+        """Take drive events off the queue and handle them until stopped (feedback thread)."""
+        handle = self._guarded(self._on_event)
+        while not self._feedback_stop.is_set():
+            try:
+                event = self._events.get(timeout=FEEDBACK_POLL_S)
+            except queue.Empty:
+                continue
+            handle(event)
 
     def _close_bus(self) -> None:
         if self.master is not None:
@@ -320,22 +369,33 @@ class CanBridge(Node):
         self._reset_motion()
         self.publish_diagnostics()
 
+    def _locked(self, handler: Callable[..., Any]) -> Callable[..., Any]:
+        """Wrap a service handler so that it runs under the bridge lock."""
+        @functools.wraps(handler)
+        def wrapper(*args: Any) -> Any:
+            with self._lock:
+                return handler(*args)
+        return wrapper
+
     def _guarded(self, callback: Callable[..., Any]) -> Callable[..., Any]:
-        """Wrap a ROS callback: an exception stops the drives, latches FAULT, is logged once."""
+        """Wrap a callback: run it under the lock; an exception stops the drives, latches FAULT."""
         @functools.wraps(callback)
         def wrapper(*args: Any) -> Any:
-            try:
-                return callback(*args)
-            except Exception as err:  # the callback boundary: stop, report, carry on
-                self.counters['callback_exceptions'] += 1
-                self._latch_fault(f'exception in {callback.__name__}: '
-                                  f'{type(err).__name__}: {err}')
-                try:
-                    self._send_all((0, 0))
-                except CanLayerError:
-                    pass
-                return None
+            with self._lock:
+                return self._run_guarded(callback, args)
         return wrapper
+
+    def _run_guarded(self, callback: Callable[..., Any], args: tuple[Any, ...]) -> Any:
+        try:
+            return callback(*args)
+        except Exception as err:  # the callback boundary: stop, report, carry on
+            self.counters['callback_exceptions'] += 1
+            self._latch_fault(f'exception in {callback.__name__}: {type(err).__name__}: {err}')
+            try:
+                self._send_all((0, 0))
+            except CanLayerError:
+                pass
+            return None
 
     # ------------------------------------------------------------------ commands
 
@@ -388,7 +448,7 @@ class CanBridge(Node):
 
     # ------------------------------------------------------------------ control loop
 
-    def _on_sync_timer(self) -> None:
+    def _on_sync_period(self) -> None:
         self._control_step(self._now_s(), send_sync=True)
 
     def _check_health(self) -> None:
@@ -545,23 +605,18 @@ class CanBridge(Node):
 
     # ------------------------------------------------------------------ feedback
 
-    def _drain_events(self) -> None:
-        while True:
-            try:
-                event = self._events.get_nowait()
-            except queue.Empty:
-                return
-            if isinstance(event, Feedback):
-                self._on_feedback(event)
-            elif isinstance(event, EmcyEvent):
-                if not event.is_reset:
-                    name = self._drive_name(event.node_id)
-                    self._latch_fault(f'EMCY from the {name} drive: 0x{event.code:04X} '
-                                      f'{event.words}')
-            elif isinstance(event, HeartbeatEvent):
-                if (event.kind is HeartbeatEventKind.BOOTUP and self._active
-                        and event.received_monotonic_s > self._activated_monotonic_s):
-                    self._latch_fault(f'the {self._drive_name(event.node_id)} drive rebooted')
+    def _on_event(self, event: DriveEvent) -> None:
+        if isinstance(event, Feedback):
+            self._on_feedback(event)
+        elif isinstance(event, EmcyEvent):
+            if not event.is_reset:
+                name = self._drive_name(event.node_id)
+                self._latch_fault(f'EMCY from the {name} drive: 0x{event.code:04X} '
+                                  f'{event.words}')
+        elif isinstance(event, HeartbeatEvent):
+            if (event.kind is HeartbeatEventKind.BOOTUP and self._active
+                    and event.received_monotonic_s > self._activated_monotonic_s):
+                self._latch_fault(f'the {self._drive_name(event.node_id)} drive rebooted')
 
     @staticmethod
     def _in_fault_reason(drive: Cia402Drive) -> str:
