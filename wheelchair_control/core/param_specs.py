@@ -269,6 +269,8 @@ SIM_PLATFORM = NodeSpec('sim_platform', _GEOMETRY + (
     P('base_frame_id', 'string', 'base_link', 'Child frame of odom and ground_truth (C)'),
     P('wheel_joint_names', 'string_array', ['left_wheel_joint', 'right_wheel_joint'],
       'Names of the left and right wheel joints in joint_states', length=2),
+    P('lockstep_min_subscribers', 'int', 1, 'Lockstep: subscribers that ground_truth and odom '
+      'must have before the first state is published (a recorder counts)', '', 1, 100),
     P('clock_start_s', 'double', 1.0, 'Simulated time of the first state when publishing '
       '/clock (> 0: time 0 means "no clock yet" to ROS)', 's', 0.001, 1e6),
     P('qos_depth', 'int', 10, 'Queue depth of every publisher and subscription', '', 1, 1000,

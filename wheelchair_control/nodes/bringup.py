@@ -8,7 +8,8 @@
 
 runs ``trajectory_publisher``, ``controller`` and a platform back-end (``sim``:
 ``sim_platform``) with the params files (default: the simulation files in ``config/``: the
-paper's line-then-circle scenario with ITC).  By default the platform runs in lockstep and
+paper's line-then-circle scenario with ITC); the trajectory starts at once (``wait_for_start``
+is overridden).  By default the platform runs in lockstep and
 publishes ``/clock`` (the others use ``use_sim_time``), so the run is deterministic and faster
 than real time; ``--realtime`` runs on the wall clock.  The controller's ``pose`` is the
 platform's ``ground_truth``.
@@ -300,6 +301,8 @@ def resolve(backend: str, params_files: Sequence[str | Path] = (), controller_ty
         values = params_for_node(files, node)
         if node == 'controller' and controller_type is not None:
             values['controller_type'] = controller_type
+        if node == 'trajectory_publisher':
+            values['wait_for_start'] = False  # the bring-up run starts at once
         if node == 'sim_platform':
             if seed is not None:
                 values['seed'] = seed

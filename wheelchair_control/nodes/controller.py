@@ -10,7 +10,7 @@ in  ``pose`` (``nav_msgs/Odometry``): pose of C (``base_link``); one control ste
 in  ``odom`` (``nav_msgs/Odometry``): its twist is the wheel-encoder velocity at C.
 in  ``reference`` (``nav_msgs/Odometry``): reference G pose and (v_R, omega_R).
 out ``accel_cmd`` (``geometry_msgs/AccelStamped``): ``accel.linear.x`` = v_dot [m/s^2],
-    ``accel.angular.z`` = omega_dot [rad/s^2], stamped with the pose stamp.
+    ``accel.angular.z`` = omega_dot [rad/s^2], stamped with the header stamp of the pose.
 out ``~/velocity_target`` (``TwistStamped``: v_T, omega_T), ``~/tracking_error``
     (``Vector3Stamped``: x_e, y_e [m], theta_e [rad]), ``~/adaptation`` (``Float64MultiArray``,
     labels in ``layout.dim[0].label``: see ``conversions.ADAPTATION_LABELS``), for tracking steps.
@@ -26,7 +26,10 @@ logged once and reported on ``/diagnostics``.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from typing import Any, Callable
+
+from builtin_interfaces.msg import Time as TimeMsg
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, TwistStamped, Vector3Stamped
@@ -42,6 +45,8 @@ from wheelchair_control.nodes.common import reliable, run_node
 from wheelchair_control.nodes.ros_params import SpecParameters
 
 NODE_NAME = CONTROLLER.node_name
+#: Header stamps of the latest poses kept to stamp the commands exactly.
+POSE_STAMPS_KEPT = 64
 
 
 class Controller(Node):
@@ -53,6 +58,7 @@ class Controller(Node):
         values = self.params.values
         self.loop = ControlLoop(values)
         self._fault_logged = False
+        self._pose_stamps: OrderedDict[float, TimeMsg] = OrderedDict()
         self._last_level: Level | None = None
         qos = reliable(values['qos_depth'])
         self._accel_pub = self.create_publisher(AccelStamped, 'accel_cmd', qos)
@@ -86,7 +92,11 @@ class Controller(Node):
         return guarded
 
     def _on_pose(self, msg: Odometry) -> None:
-        self._publish(self.loop.on_pose(*conv.odometry_to_pose_args(msg)))
+        args = conv.odometry_to_pose_args(msg)
+        self._pose_stamps[args[0]] = msg.header.stamp
+        while len(self._pose_stamps) > POSE_STAMPS_KEPT:
+            self._pose_stamps.popitem(last=False)
+        self._publish(self.loop.on_pose(*args))
 
     def _on_odom(self, msg: Odometry) -> None:
         self._publish(self.loop.on_odom(*conv.odometry_to_twist_args(msg)))
@@ -131,7 +141,8 @@ class Controller(Node):
 
     def _publish(self, out: StepOutput | None) -> None:
         if out is not None:
-            stamp = conv.s_to_stamp(out.stamp_s)
+            # the pose's own header stamp: float seconds of a wall-clock time lose nanoseconds
+            stamp = self._pose_stamps.get(out.stamp_s) or conv.s_to_stamp(out.stamp_s)
             frame = self.params.values['base_frame_id']
             self._accel_pub.publish(conv.command_to_accel(out.command, stamp, frame))
             if out.diagnostics is not None:

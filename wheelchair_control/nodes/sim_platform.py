@@ -15,19 +15,21 @@ out ``/diagnostics``: steps, lockstep time-outs, ignored and timed-out commands.
 The platform stands still at ``initial_pose`` (nothing is integrated, no bias drawn) until the
 first command arrives; then:
 
-**Real time** (``lockstep: false``): a timer at ``rate_hz`` steps the model by the elapsed
-node time with the latest command and publishes the state.  The command computed from the
-state published at t_k drives the step from t_k to t_{k+1} (no extra step of delay; the loop's
-transport delay, about a millisecond, is not simulated).  A command older than
-``cmd_timeout_s`` is replaced by braking.  With ``publish_clock`` the stamps and ``/clock``
-count simulated time from ``clock_start_s``.
+**Real time** (``lockstep: false``): the model advances on a grid of ``1 / rate_hz`` paced
+by the node clock: a timer at ``rate_hz`` steps it to the grid instant nearest now
+(several steps if the timer was late: counted as ``late_ticks``) with the latest command and
+publishes the state stamped with that grid instant, so that timer jitter does not enter the
+model or the stamps.  The command computed from the state at t_k drives the step from t_k to
+t_{k+1} (no extra step of delay; the loop's transport delay, about a millisecond, is not
+simulated).  A command older than ``cmd_timeout_s`` is replaced by braking.  With
+``publish_clock`` the stamps and ``/clock`` count simulated time from ``clock_start_s``.
 
 **Lockstep** (``lockstep: true``, needs ``publish_clock``; the other nodes use
 ``use_sim_time``): publish ``/clock`` = t_k and the state at t_k; advance by exactly
 ``1 / rate_hz`` once the command stamped t_k has arrived, or after ``lockstep_timeout_s`` of
 wall time with a braking command (counted and logged).  Until the first command the state at
-t_0 is published once ``ground_truth`` and ``odom`` have a subscriber and ``accel_cmd`` a
-publisher, and again every :data:`HANDSHAKE_PERIOD_S`, so that late subscribers get it; the
+t_0 is published once ``ground_truth`` and ``odom`` have ``lockstep_min_subscribers``
+subscribers and ``accel_cmd`` a publisher, and again every :data:`HANDSHAKE_PERIOD_S`, so that late subscribers get it; the
 time-out only counts once the loop runs.  The result is deterministic and equals
 ``core.simulate.run_closed_loop`` step for step (the trajectory publisher's rate must be a
 multiple of ``rate_hz``).
@@ -94,7 +96,8 @@ class SimPlatform(Node):
         self._started = False
         self._command = Command(0.0, 0.0)
         self._command_wall = -float('inf')
-        self._last_tick_ns: int | None = None
+        self._grid_origin_ns: int | None = None
+        self._grid_index = 0
         qos = reliable(values['qos_depth'])
         self._odom_pub = self.create_publisher(Odometry, 'odom', qos)
         self._truth_pub = self.create_publisher(Odometry, 'ground_truth', qos)
@@ -168,19 +171,32 @@ class SimPlatform(Node):
 
     def _peers_matched(self) -> bool:
         """Return True when someone listens to the state and someone publishes commands."""
-        return (self._truth_pub.get_subscription_count() > 0
-                and self._odom_pub.get_subscription_count() > 0
+        needed = self.params.values['lockstep_min_subscribers']
+        return (self._truth_pub.get_subscription_count() >= needed
+                and self._odom_pub.get_subscription_count() >= needed
                 and self.count_publishers(self._command_topic) > 0)
 
     # -- real time -----------------------------------------------------------------------------
 
     def _realtime_tick(self) -> None:
+        """Advance the model to the grid instant nearest now and publish the state."""
         if self.finished:
             return
         now_ns = self.get_clock().now().nanoseconds
-        if self._started and self._last_tick_ns is not None:
-            dt = (now_ns - self._last_tick_ns) / 1e9
-            dt = min(max(dt, 0.1 * self.period_ns / 1e9), 5.0 * self.period_ns / 1e9)
+        if self._grid_origin_ns is None:
+            self._grid_origin_ns = now_ns
+            self._publish_state(self._grid_stamp_ns())
+            return
+        # the nearest grid instant: the timer fires a little after (or before) each one
+        due = round((now_ns - self._grid_origin_ns) / self.period_ns) - self._grid_index
+        if due <= 0:
+            return
+        self.counts['late_ticks'] += due - 1
+        dt = self.period_ns / 1e9
+        for _ in range(due):
+            self._grid_index += 1
+            if not self._started:
+                continue
             command = self._command
             if time.monotonic() - self._command_wall > self.params.values['cmd_timeout_s']:
                 self.counts['timed_out_commands'] += 1
@@ -188,14 +204,19 @@ class SimPlatform(Node):
                 command = braking_command(dt, v, w, BRAKING_LIMITS)
             self.platform.step(dt, command)
             self.counts['steps'] += 1
-            if self._clock_pub is not None:
-                self._sim_ns += round(dt * 1e9)
-            duration = self.params.values['duration_s']
-            if duration > 0.0 and self.platform.t >= duration - 1e-9:
-                self.finished = True
-                return
-        self._last_tick_ns = now_ns
-        self._publish_state(None if self._clock_pub is not None else now_ns)
+        duration = self.params.values['duration_s']
+        if duration > 0.0 and self.platform.t >= duration - 1e-9:
+            self.finished = True
+            return
+        self._publish_state(self._grid_stamp_ns())
+
+    def _grid_stamp_ns(self) -> int:
+        """Return the stamp of the current grid instant (simulated time with /clock)."""
+        if self._clock_pub is not None:
+            return round(self.params.values['clock_start_s'] * 1e9) + \
+                self._grid_index * self.period_ns
+        assert self._grid_origin_ns is not None
+        return self._grid_origin_ns + self._grid_index * self.period_ns
 
     # -- publishing ------------------------------------------------------------------------------
 
@@ -222,7 +243,8 @@ class SimPlatform(Node):
         mode = 'lockstep' if self.params.values['lockstep'] else 'real time'
         message = f'{mode}, t = {self.platform.t:.2f} s' + (
             '' if self._started else ', waiting for the first command')
-        keys = ('steps', 'lockstep_timeouts', 'ignored_commands', 'timed_out_commands')
+        keys = ('steps', 'lockstep_timeouts', 'ignored_commands', 'timed_out_commands',
+                'late_ticks')
         status = DiagnosticStatus(
             level=level, name=f'{self.get_name()}: simulation', message=message,
             hardware_id=self.get_fully_qualified_name(),

@@ -11,13 +11,15 @@ Topics (relative names)
 ``~/finished`` (``std_msgs/Bool``, transient local)
     ``true`` once the trajectory has ended (it is also logged), ``false`` before.
 
-Services (``std_srvs/Trigger``): ``~/start``, ``~/stop`` (hold where the reference is, at
+Services (``std_srvs/Trigger``): ``~/start`` (in real time it publishes the first reference at
+once and the next ones in phase with it), ``~/stop`` (hold where the reference is, at
 rest; ``~/start`` resumes from there), ``~/reset`` (back to the start, trajectory rebuilt from
 the current parameters; waits for ``~/start`` again if ``wait_for_start``).
 
-Before it starts, while stopped and after the end the node keeps publishing the reference it
-holds, with zero velocity, so that the controller holds the chair still instead of seeing a
-stale input.  Trajectory time is ``(now - start) / 1 s`` from integer nanoseconds of the node
+Before the start nothing is published on ``reference`` (the controller stays idle and the
+chair still).  While stopped and after the end the node keeps publishing the reference it
+holds, with zero velocity, so that the controller holds the chair there instead of braking
+for a stale input.  Trajectory time is ``(now - start) / 1 s`` from integer nanoseconds of the node
 clock; with ``use_sim_time`` the first tick with a valid clock (time > 0) starts the trajectory
 (unless ``wait_for_start``), so in lockstep it starts at the platform's first state.
 """
@@ -89,10 +91,12 @@ class TrajectoryPublisher(Node):
 
     def _on_change(self, values: dict[str, Any]) -> None:
         if self._timer.timer_period_ns != round(1e9 / values['publish_rate_hz']):
-            self._timer.cancel()
-            self.destroy_timer(self._timer)
-            self._timer = self.create_timer(1.0 / values['publish_rate_hz'], self._tick)
+            self._restart_timer()
         self.get_logger().info('parameters changed; the trajectory follows them after ~/reset')
+
+    def _restart_timer(self) -> None:
+        self.destroy_timer(self._timer)
+        self._timer = self.create_timer(1.0 / self.params.values['publish_rate_hz'], self._tick)
 
     # -- services ------------------------------------------------------------------------------
 
@@ -135,6 +139,10 @@ class TrajectoryPublisher(Node):
         self._start_ns = now - round(self._held_t * 1e9)
         self.state = State.RUNNING
         self.get_logger().info(f'trajectory started ({self.trajectory.duration_s:.2f} s)')
+        if not self.get_parameter('use_sim_time').value:
+            # real time: the first reference now, and the next ones in phase with it
+            self._restart_timer()
+            self._publish_reference(self.trajectory.sample(self._held_t), now)
         return True, f'started at t = {self._held_t:.3f} s'
 
     # -- publishing ----------------------------------------------------------------------------
@@ -158,10 +166,15 @@ class TrajectoryPublisher(Node):
                 self.get_logger().info(f'trajectory finished at t = {t:.3f} s')
         elif self.state is State.FINISHED:
             ref = self.trajectory.sample(self.trajectory.duration_s)
-        else:
+        elif self.state is State.STOPPED:
             ref = at_rest(self.trajectory.sample(self._held_t))
+        else:
+            return  # waiting for ~/start
+        self._publish_reference(ref, now)
+
+    def _publish_reference(self, ref: Reference, stamp_ns: int) -> None:
         self._reference_pub.publish(reference_to_odometry(
-            ref, ns_to_stamp(now), self.params.values['frame_id']))
+            ref, ns_to_stamp(stamp_ns), self.params.values['frame_id']))
 
     def _publish_path(self) -> None:
         values = self.params.values
