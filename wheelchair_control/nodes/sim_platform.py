@@ -29,10 +29,10 @@ simulated).  A command older than ``cmd_timeout_s`` is replaced by braking.  Wit
 ``1 / rate_hz`` once the command stamped t_k has arrived, or after ``lockstep_timeout_s`` of
 wall time with a braking command (counted and logged).  Until the first command the state at
 t_0 is published once ``ground_truth`` and ``odom`` have ``lockstep_min_subscribers``
-subscribers and ``accel_cmd`` a publisher, and again every :data:`HANDSHAKE_PERIOD_S`, so that late subscribers get it; the
-time-out only counts once the loop runs.  The result is deterministic and equals
-``core.simulate.run_closed_loop`` step for step (the trajectory publisher's rate must be a
-multiple of ``rate_hz``).
+subscribers and ``accel_cmd`` a publisher, and again every :data:`HANDSHAKE_PERIOD_S`, so
+that late subscribers get it; the time-out only counts once the loop runs.  The result is
+deterministic and equals ``core.simulate.run_closed_loop`` step for step (the trajectory
+publisher's rate must be a multiple of ``rate_hz``).
 """
 
 from __future__ import annotations
