@@ -1,0 +1,172 @@
+"""
+The controller node on real rclpy and DDS, against a small scripted chair.
+
+Covers the safety behaviour: a stale pose brakes to a stop with ERROR diagnostics; a NaN pose
+is dropped and counted and the node carries on; ``~/enable false`` brakes and then publishes
+nothing.
+"""
+
+from __future__ import annotations
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import AccelStamped
+from nav_msgs.msg import Odometry
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_srvs.srv import SetBool
+from test_node_support import (DISCOVERY_TIMEOUT_S, executor_for, fresh_domain, ros_context,
+                               spin_for, spin_until)
+
+from wheelchair_control.core.control_loop import Mode
+from wheelchair_control.nodes.common import reliable
+from wheelchair_control.nodes.controller import Controller
+from wheelchair_control.nodes.conversions import platform_odometry, yaw_to_quaternion
+from wheelchair_control.core.geometry import integrate_arc, Pose
+
+pytestmark = pytest.mark.ros
+
+PERIOD_S = 0.1
+A_M = 0.25
+SPEED_MPS = 0.4
+
+
+class ScriptedChair(Node):
+    """
+    A unicycle that integrates accel_cmd and publishes pose, odom and a straight reference.
+
+    ``publish_pose = False`` stops the pose stream (the odometry and the reference go on);
+    :meth:`send_pose` publishes an extra pose with any values.
+    """
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('scripted_chair', **kwargs)
+        qos = reliable(100)
+        self.pose_pub = self.create_publisher(Odometry, 'pose', qos)
+        self.odom_pub = self.create_publisher(Odometry, 'odom', qos)
+        self.ref_pub = self.create_publisher(Odometry, 'reference', qos)
+        self.create_subscription(AccelStamped, 'accel_cmd', self._on_accel, qos)
+        self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, qos)
+        self.x = self.y = self.theta = self.v = self.omega = 0.0
+        self.command = (0.0, 0.0)
+        self.accels: list[tuple[float, float, float]] = []  # (receive time, v_dot, omega_dot)
+        self.diagnostics: list[DiagnosticStatus] = []
+        self.publish_pose = True
+        self.start_ns: int | None = None
+        self.create_timer(PERIOD_S, self._tick)
+
+    def now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_accel(self, msg: AccelStamped) -> None:
+        self.command = (msg.accel.linear.x, msg.accel.angular.z)
+        self.accels.append((self.now_s(), *self.command))
+
+    def _on_diag(self, msg: DiagnosticArray) -> None:
+        self.diagnostics += [s for s in msg.status if s.name.startswith('controller')]
+
+    def _tick(self) -> None:
+        now = self.get_clock().now()
+        if self.start_ns is None:
+            self.start_ns = now.nanoseconds
+        v_new = max(self.v + self.command[0] * PERIOD_S, 0.0) if self.v > 0.0 else \
+            self.v + self.command[0] * PERIOD_S
+        w_new = self.omega + self.command[1] * PERIOD_S
+        self.x, self.y, self.theta = integrate_arc(self.x, self.y, self.theta,
+                                                   0.5 * (self.v + v_new),
+                                                   0.5 * (self.omega + w_new), PERIOD_S)
+        self.v, self.omega = v_new, w_new
+        stamp = now.to_msg()
+        t = (now.nanoseconds - self.start_ns) * 1e-9
+        ref = Odometry()
+        ref.header.stamp = stamp
+        ref.pose.pose.position.x = A_M + SPEED_MPS * t
+        ref.pose.pose.orientation = yaw_to_quaternion(0.0)
+        ref.twist.twist.linear.x = SPEED_MPS
+        self.ref_pub.publish(ref)
+        self.odom_pub.publish(platform_odometry(Pose(self.x, self.y, self.theta), self.v,
+                                                self.omega, stamp, 'odom', 'base_link'))
+        if self.publish_pose:
+            self.send_pose(self.x, self.y, self.theta, stamp)
+
+    def send_pose(self, x: float, y: float, theta: float, stamp=None) -> None:
+        stamp = stamp or self.get_clock().now().to_msg()
+        self.pose_pub.publish(platform_odometry(Pose(x, y, theta), 0.0, 0.0, stamp, 'odom',
+                                                'base_link'))
+
+    def accels_since(self, t_s: float) -> list[tuple[float, float, float]]:
+        return [a for a in self.accels if a[0] >= t_s]
+
+
+@pytest.fixture
+def rig():
+    """A controller (real time, ITC) and the scripted chair on one executor, tracking."""
+    with ros_context(fresh_domain()) as context:
+        controller = Controller(context=context, parameter_overrides=[
+            Parameter('diagnostics_period_s', value=0.2)])
+        chair = ScriptedChair(context=context)
+        executor = executor_for(context)
+        executor.add_node(controller)
+        executor.add_node(chair)
+        spin_until(executor, lambda: controller.loop.mode is Mode.TRACKING
+                   and controller.loop.steps > 10, DISCOVERY_TIMEOUT_S, 'tracking')
+        yield controller, chair, executor
+        executor.shutdown()
+        controller.destroy_node()
+        chair.destroy_node()
+
+
+def test_stale_pose_brakes_to_a_stop_and_reports_error(rig):
+    controller, chair, executor = rig
+    assert chair.v > 0.2
+    chair.publish_pose = False
+    stop_t = chair.now_s()
+    spin_until(executor, lambda: controller.loop.mode is Mode.IDLE, DISCOVERY_TIMEOUT_S,
+               'standstill after braking')
+    braking = [a for a in chair.accels_since(stop_t + controller.loop.values['input_timeout_s'])]
+    assert braking, 'no braking command'
+    assert all(a[1] <= 0.0 for a in braking)
+    assert min(a[1] for a in braking) >= -controller.loop.values['limits.linear.max_deceleration']
+    assert abs(chair.v) <= controller.loop.values['standstill_velocity'] + 1e-9
+    errors = [s for s in chair.diagnostics if s.level == DiagnosticStatus.ERROR]
+    assert errors and 'pose' in errors[-1].message
+    quiet_from = chair.now_s()
+    spin_for(executor, 0.5)
+    assert chair.accels_since(quiet_from) == []
+    assert chair.diagnostics[-1].level == DiagnosticStatus.ERROR
+
+
+def test_nan_pose_is_dropped_and_counted(rig):
+    controller, chair, executor = rig
+    chair.send_pose(math.nan, 0.0, 0.0)
+    spin_until(executor, lambda: controller.loop.counters()['pose.nonfinite'] == 1,
+               DISCOVERY_TIMEOUT_S, 'the NaN pose')
+    steps = controller.loop.steps
+    spin_until(executor, lambda: controller.loop.steps > steps + 3, DISCOVERY_TIMEOUT_S,
+               'more steps')
+    assert controller.loop.mode is Mode.TRACKING
+    spin_until(executor, lambda: any(
+        kv.key == 'dropped.pose.nonfinite' and kv.value == '1'
+        for kv in chair.diagnostics[-1].values), DISCOVERY_TIMEOUT_S, 'the count reported')
+    assert chair.diagnostics[-1].level == DiagnosticStatus.WARN
+    assert all(math.isfinite(a[1]) and math.isfinite(a[2]) for a in chair.accels)
+
+
+def test_disable_brakes_then_publishes_nothing(rig):
+    controller, chair, executor = rig
+    client = chair.create_client(SetBool, 'controller/enable')
+    assert client.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT_S)
+    future = client.call_async(SetBool.Request(data=False))
+    spin_until(executor, future.done, DISCOVERY_TIMEOUT_S, '~/enable')
+    assert future.result().success
+    disabled_t = chair.now_s()
+    spin_until(executor, lambda: controller.loop.mode is Mode.IDLE, DISCOVERY_TIMEOUT_S,
+               'standstill')
+    braking = chair.accels_since(disabled_t + 0.02)
+    assert braking and all(a[1] <= 0.0 for a in braking)
+    quiet_from = chair.now_s()
+    spin_for(executor, 0.5)
+    assert chair.accels_since(quiet_from) == []
+    assert controller.loop.mode is Mode.IDLE and not controller.loop.enabled
