@@ -39,6 +39,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 import rclpy
+from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -321,13 +322,16 @@ def resolve(backend: str, params_files: Sequence[str | Path] = (), controller_ty
     return Bringup(backend, params, overrides, files, realtime, default)
 
 
-def build_sim_backend(bringup: Bringup) -> list[Node]:
+def build_sim_backend(bringup: Bringup, context: Context | None = None) -> list[Node]:
     """Build the ``sim`` back-end: ``sim_platform``."""
-    return [SimPlatform(parameter_overrides=bringup.parameters('sim_platform'))]
+    return [SimPlatform(context=context, parameter_overrides=bringup.parameters('sim_platform'))]
 
 
-#: Platform back-ends by subcommand: build the nodes that stand for the chair.
-BACKENDS: dict[str, Callable[[Bringup], list[Node]]] = {'sim': build_sim_backend}
+#: Platform back-ends by subcommand: ``(bringup, context) -> nodes`` that stand for the chair.
+#: A back-end's nodes must publish ``ground_truth`` (the controller's pose) and ``odom``, and
+#: follow ``accel_cmd``; ``sim-can`` (CAN bridge + simulated drives) is to be added here.
+BACKENDS: dict[str, Callable[[Bringup, Context | None], list[Node]]] = {
+    'sim': build_sim_backend}
 
 
 @dataclass
@@ -341,23 +345,25 @@ class RunResult:
     sim_s: float
 
 
-def build_nodes(bringup: Bringup) -> tuple[TrajectoryPublisher, Controller, list[Node]]:
+def build_nodes(bringup: Bringup, context: Context | None = None
+                ) -> tuple[TrajectoryPublisher, Controller, list[Node]]:
     """Build the trajectory publisher, the controller (pose := ground_truth) and the back-end."""
     trajectory = TrajectoryPublisher(
-        parameter_overrides=bringup.parameters('trajectory_publisher'))
-    controller = Controller(parameter_overrides=bringup.parameters('controller'),
+        context=context, parameter_overrides=bringup.parameters('trajectory_publisher'))
+    controller = Controller(context=context, parameter_overrides=bringup.parameters('controller'),
                             cli_args=['--ros-args', '-r', 'pose:=ground_truth'])
-    return trajectory, controller, BACKENDS[bringup.backend](bringup)
+    return trajectory, controller, BACKENDS[bringup.backend](bringup, context)
 
 
 def run(bringup: Bringup, record: Path | None = None, timeout_s: float = 600.0,
-        executor: Executor | None = None) -> RunResult:
+        executor: Executor | None = None, context: Context | None = None) -> RunResult:
     """
     Run the nodes on one executor until the trajectory ends; return the metrics.
 
-    rclpy must be initialised.  ``record``: the bag directory to write (must not exist).
+    rclpy must be initialised (``context``: the one to use, default the global one; the
+    ``executor`` must belong to it).  ``record``: the bag directory to write (must not exist).
     """
-    executor = executor or SingleThreadedExecutor()
+    executor = executor or SingleThreadedExecutor(context=context)
     samples = TopicSamples()
     writer = None
     if record is not None:
@@ -368,10 +374,11 @@ def run(bringup: Bringup, record: Path | None = None, timeout_s: float = 600.0,
     trajectory_duration = make_trajectory(bringup.params['trajectory_publisher']).duration_s
     dt = bringup.params['controller']['control_period_s']
     try:
-        recorder = BagRecorder(writer, samples.add, SIM_TOPICS, parameter_overrides=[
-            Parameter('use_sim_time', value=not bringup.realtime)])
+        recorder = BagRecorder(writer, samples.add, SIM_TOPICS, context=context,
+                               parameter_overrides=[
+                                   Parameter('use_sim_time', value=not bringup.realtime)])
         nodes.append(recorder)
-        trajectory, controller, backend = build_nodes(bringup)
+        trajectory, controller, backend = build_nodes(bringup, context)
         nodes += [trajectory, controller, *backend]
         for node in nodes:
             executor.add_node(node)
