@@ -34,7 +34,7 @@ def assert_one_line_error(code: int, err: str, *fragments: str) -> None:
 
 
 @pytest.mark.parametrize('name', ['paper_itc_line_circle', 'paper_ktc_line_circle',
-                                  'chair_itc_line'])
+                                  'chair_itc_line_humble'])
 def test_json_reports_the_reproduced_accel_cmd(capsys, tmp_path, name):
     out_json = tmp_path / 'replay.json'
     code, out, _ = run(capsys, BAGS / name, '--params', BAGS / f'{name}.params.yaml',

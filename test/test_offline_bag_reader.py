@@ -115,7 +115,7 @@ def test_a_file_inside_the_bag_directory_reads_the_bag():
     bag = bag_reader.read_bag(BAGS / 'paper_itc_line_circle' / 'paper_itc_line_circle.mcap',
                               ('odom',))
     assert bag.info.path == BAGS / 'paper_itc_line_circle'
-    assert len(bag['odom']) == 257
+    assert len(bag['odom']) == bag.info.topics['/odom'][1] > 200
 
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
@@ -189,7 +189,7 @@ def test_non_finite_values_are_refused_unless_allowed(tmp_path):
 
 
 def test_reading_never_modifies_the_bag(tmp_path):
-    for name in ('paper_itc_line_circle', 'chair_itc_line'):
+    for name in ('paper_itc_line_circle', 'chair_itc_line_humble'):
         copy = shutil.copytree(BAGS / name, tmp_path / name)
         os.chmod(copy, 0o555)
         for item in copy.iterdir():

@@ -15,7 +15,7 @@ from wheelchair_control.offline import bag_reader, bag_writer, replay
 from wheelchair_control.offline.errors import BagError
 
 BAGS = Path(__file__).resolve().parent.parent / 'bags'
-SAMPLES = ('paper_itc_line_circle', 'paper_ktc_line_circle', 'chair_itc_line',
+SAMPLES = ('paper_itc_line_circle', 'paper_ktc_line_circle', 'chair_itc_line_humble',
            'chair_itc_arc')
 
 
@@ -26,13 +26,21 @@ def _values(name: str) -> tuple[dict, dict]:
 
 
 def _read(path: Path, **kwargs) -> bag_reader.BagData:
-    return bag_reader.read_bag(path, bag_reader.CONTROLLER_INPUTS, ('accel_cmd',), **kwargs)
+    return bag_reader.read_bag(path, bag_reader.CONTROLLER_INPUTS, ('accel_cmd', 'clock'),
+                               **kwargs)
+
+
+def _open_loop(bag: bag_reader.BagData, controller: dict) -> replay.Replay:
+    return replay.replay_open_loop(bag, replay.lockstep_values(bag, controller)[0])
 
 
 @pytest.mark.parametrize('name', SAMPLES)
 def test_open_loop_reproduces_the_recorded_accel_cmd(name):
     controller, _ = _values(name)
-    result = replay.replay_open_loop(_read(BAGS / name), controller)
+    bag = _read(BAGS / name)
+    result = _open_loop(bag, controller)
+    # the bring-up's bags are lockstep runs on simulated time: replayed with its sync wait
+    assert replay.lockstep_values(bag, controller)[1] == bag.has('clock')
     s = result.summary
     assert s['accel_cmd_matched'] == s['accel_cmd_recorded'] == s['steps']
     assert s['accel_cmd_unmatched_recorded'] == 0 == s['accel_cmd_unmatched_replayed']
@@ -56,7 +64,7 @@ def test_open_loop_matches_the_simulated_series_column_by_column(tmp_path):
 def test_open_loop_with_other_gains_shows_other_commands():
     controller, _ = _values('paper_itc_line_circle')
     controller = CONTROLLER.resolve(dict(controller, **{'itc.k_x': 3.0}))
-    result = replay.replay_open_loop(_read(BAGS / 'paper_itc_line_circle'), controller)
+    result = _open_loop(_read(BAGS / 'paper_itc_line_circle'), controller)
     assert result.summary['accel_cmd_max_abs_diff'] > 0.1
 
 
@@ -90,7 +98,7 @@ def test_closed_loop_with_the_recording_platform_reproduces_the_run():
     controller, platform = _values('paper_itc_line_circle')
     bag = _read(BAGS / 'paper_itc_line_circle')
     result = replay.replay_closed_loop(bag, controller, platform, seed=platform['seed'])
-    recorded = replay.replay_open_loop(bag, controller)
+    recorded = _open_loop(bag, controller)
     assert len(result.series) == len(recorded.series)
     for name in ('x_g', 'y_g', 'v_dot', 'omega_dot', 'ref_x', 'ref_y'):
         np.testing.assert_allclose(result.column(name), recorded.column(name), rtol=0,

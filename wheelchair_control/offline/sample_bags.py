@@ -1,10 +1,12 @@
 """
-Make the small sample bags of ``bags/``: ``python -m wheelchair_control.offline.sample_bags DIR``.
+Make the ROS-free sample bags of ``bags/``: ``python -m wheelchair_control.offline.sample_bags``.
 
-Each bag is a core closed-loop simulation (:func:`wheelchair_control.core.runner.run_once`)
-written with the topics ``wheelchair-bringup sim --record`` records (see
-:func:`~wheelchair_control.offline.bag_writer.sim_run_messages`), or a wheels-lifted
-calibration run.  Deterministic: the same seeds give the same bags.  ROS-free.
+Most sample bags are recorded with ``wheelchair-bringup sim --record`` (see
+:data:`RECORDED` and ``bags/README.md``); this module writes their ``<name>.params.yaml``, and
+the two bags the bring-up cannot make: a Humble-layout sqlite3 bag of a core closed-loop
+simulation (:func:`wheelchair_control.core.runner.run_once`, with the topics the bring-up
+records, :func:`~wheelchair_control.offline.bag_writer.sim_run_messages`) and a wheels-lifted
+calibration run.  Deterministic: the same seeds give the same bags.
 """
 
 from __future__ import annotations
@@ -14,7 +16,8 @@ from pathlib import Path
 import sys
 from typing import Any, Mapping, Sequence
 
-from wheelchair_control.core.params import write_params_file
+from wheelchair_control.core.param_specs import CONTROLLER, SIM_PLATFORM
+from wheelchair_control.core.params import params_for_node, write_params_file
 from wheelchair_control.core.runner import control_period, run_once
 from wheelchair_control.core.scenarios import get_scenario, resolve_scenario
 from wheelchair_control.offline import bag_writer
@@ -35,17 +38,46 @@ class SampleBag:
 
 
 SAMPLES = (
-    SampleBag('paper_itc_line_circle', 'paper-table1', 'itc', 0, 'mcap',
-              'paper-table1 (10 s line then one circle, white bias), ITC, default params'),
-    SampleBag('paper_ktc_line_circle', 'paper-table1', 'ktc', 0, 'mcap',
-              'paper-table1, KTC (controller_type ktc), default params'),
-    SampleBag('chair_itc_line', 'line', 'itc', 0, 'sqlite3',
+    SampleBag('chair_itc_line_humble', 'line', 'itc', 0, 'sqlite3',
               'line scenario on the physical chair model (7 m at 0.45 m/s), ITC, Table 2 '
               'gains; sqlite3 storage in the layout ROS 2 Humble writes', humble=True),
-    SampleBag('chair_itc_arc', 'arc', 'itc', 0, 'mcap',
-              'arc scenario on the physical chair model (0.45 m/s, 0.30 rad/s), ITC, '
-              'Table 2 gains'),
 )
+
+#: Bags recorded with ``wheelchair-bringup sim --record``: name -> (params files relative to
+#: the repository, controller type).  No params files: the bring-up's defaults in config/.
+RECORDED: dict[str, tuple[tuple[str, ...], str | None]] = {
+    'paper_itc_line_circle': ((), None),
+    'paper_ktc_line_circle': ((), 'ktc'),
+    'chair_itc_arc': (('config/controller_chair.yaml', 'config/trajectory_publisher_chair.yaml',
+                       'config/sim_platform_chair.yaml', 'bags/arc.yaml'), None),
+}
+DEFAULT_FILES = ('config/controller.yaml', 'config/trajectory_publisher.yaml',
+                 'config/sim_platform.yaml')
+
+
+def write_recorded_params(name: str, repository: Path, force: bool = False) -> Path:
+    """
+    Write ``bags/<name>.params.yaml``: the resolved params a recorded sample bag was made with.
+
+    The same resolution as the bring-up (params files, then ``--controller``); replay raises
+    ``sync_wait_s`` for lockstep bags itself.
+    """
+    files, controller_type = RECORDED[name]
+    paths = [repository / f for f in (files or DEFAULT_FILES)]
+    controller = params_for_node(paths, 'controller')
+    if controller_type:
+        controller['controller_type'] = controller_type
+    out = repository / 'bags' / f'{name}.params.yaml'
+    if out.exists() and not force:
+        raise FileExistsError(f'{out} exists; pass --force')
+    write_params_file(out, {
+        'controller': CONTROLLER.resolve(controller),
+        'sim_platform': SIM_PLATFORM.resolve(params_for_node(paths, 'sim_platform'))},
+        f'Params of the sample bag {name}, recorded with wheelchair-bringup sim --record\n'
+        f'(params files: {", ".join(files) if files else "the defaults in config/"}'
+        f'{", --controller " + controller_type if controller_type else ""}).')
+    return out
+
 
 #: The calibration run: drive gains and time constant, bias seen by the lifted wheels.
 CALIBRATION = dict(dt_s=0.1, duration_s=40.0, k_v=1.2, k_w=0.9, tau_s=0.15, v_b_mps=0.01,
@@ -89,9 +121,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = [a for a in args if a != '--force']
     directory = Path(args[0] if args else 'bags')
     directory.mkdir(parents=True, exist_ok=True)
-    for sample in SAMPLES:
-        print(make_sample(sample, directory, force))
-    print(make_calibration(directory, force))
+    repository = Path(__file__).resolve().parents[2]
+    jobs = [(directory / s.name, lambda s=s: make_sample(s, directory, force)) for s in SAMPLES]
+    jobs.append((directory / 'calibration_lifted', lambda: make_calibration(directory, force)))
+    jobs += [(directory / f'{name}.params.yaml',
+              lambda name=name: write_recorded_params(name, repository, force))
+             for name in RECORDED if (directory / name).exists()]
+    for target, make in jobs:
+        if target.exists() and not force:
+            print(f'kept {target} (exists; --force to remake it)')
+        else:
+            print(f'wrote {make()}')
     return 0
 
 
