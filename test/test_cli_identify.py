@@ -43,8 +43,11 @@ def test_tracking_bag_and_forced_method(capsys, tmp_path):
     code, stdout, _ = run(capsys, BAGS / 'paper_itc_line_circle', '--out', out)
     assert code == 0 and 'tracking run' in stdout
     platform = SIM_PLATFORM.resolve(params_for_node([out], 'sim_platform'))
-    assert platform['paper.k_v'] == pytest.approx(1.0, abs=1e-9)
-    assert platform['rate_hz'] == 10.0
+    recorded = SIM_PLATFORM.resolve(params_for_node(
+        [BAGS / 'paper_itc_line_circle.params.yaml'], 'sim_platform'))
+    assert platform['paper.k_v'] == pytest.approx(recorded['paper.k_v'], abs=1e-9)
+    assert platform['paper.k_w'] == pytest.approx(recorded['paper.k_w'], abs=1e-9)
+    assert platform['rate_hz'] == recorded['rate_hz']
     code, _, err = run(capsys, BAGS / 'calibration_lifted', '--out', tmp_path / 'q.yaml',
                        '--method', 'tracking')
     assert code == 2 and 'no topic for pose' in err

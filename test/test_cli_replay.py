@@ -166,3 +166,17 @@ def test_bad_topics_option_and_missing_bag(capsys, tmp_path):
     assert_one_line_error(code, err, 'unknown role')
     code, _, err = run(capsys, tmp_path / 'nothing')
     assert_one_line_error(code, err, 'no bag at')
+
+
+def test_progress_bar_on_long_inputs(capsys):
+    progress = cli._Progress('reading', enabled=True)
+    total = cli.PROGRESS_MIN_MESSAGES
+    for done in range(0, total + 1, total // 4):
+        progress(done, total)
+    err = capsys.readouterr().err
+    assert 'reading [' in err and f'{total}/{total}' in err
+    quiet = cli._Progress('reading', enabled=False)
+    quiet(total, total)
+    short = cli._Progress('reading', enabled=True)
+    short(10, 10)
+    assert capsys.readouterr().err == ''

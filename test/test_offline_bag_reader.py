@@ -143,15 +143,16 @@ def test_empty_bag(tmp_path):
 
 
 def test_missing_topics_are_named_with_what_the_bag_has(tmp_path):
-    _, messages = sim_messages()
+    result, messages = sim_messages()
     path = bag_writer.write_messages(tmp_path / 'bag', (m for m in messages
                                                         if m[0] in ('/odom', '/accel_cmd')))
     with pytest.raises(BagError) as info:
         bag_reader.read_bag(path, bag_reader.CONTROLLER_INPUTS)
     text = str(info.value)
+    steps = len(result.series)
     assert 'pose (pose or ground_truth)' in text and 'reference (reference)' in text
-    assert '/odom (nav_msgs/msg/Odometry, 257)' in text
-    assert '/accel_cmd (geometry_msgs/msg/AccelStamped, 257)' in text
+    assert f'/odom (nav_msgs/msg/Odometry, {steps})' in text
+    assert f'/accel_cmd (geometry_msgs/msg/AccelStamped, {steps})' in text
 
 
 def test_wrong_message_type(tmp_path):
