@@ -90,7 +90,7 @@ def scenario_problem(args: argparse.Namespace) -> tuple[dict[str, Any], str]:
 def bag_problem(args: argparse.Namespace) -> tuple[dict[str, Any], str]:
     """Return the problem parts of ``--bag`` and the command that reproduces one seed."""
     controller = CONTROLLER.resolve(params_for_node(args.params, CONTROLLER.node_name))
-    dt = controller['control_period_s']
+    dt: float = controller['control_period_s']  # type: ignore[assignment]
     bag = bag_reader.read_bag(args.bag, ('reference', 'pose'), ('odom', 'accel_cmd'))
     if args.platform:
         platform = SIM_PLATFORM.resolve(params_for_node(args.platform,
@@ -103,7 +103,8 @@ def bag_problem(args: argparse.Namespace) -> tuple[dict[str, Any], str]:
     pose = bag['pose']
     platform['initial_pose'] = [float(pose['x'][0]), float(pose['y'][0]),
                                 float(pose['theta'][0])]
-    trajectory = RecordedTrajectory(bag['reference'], controller['geometry.a_m'])
+    a_m: float = controller['geometry.a_m']  # type: ignore[assignment]
+    trajectory = RecordedTrajectory(bag['reference'], a_m)
     reference = ReferenceSeries.from_trajectory(trajectory, dt, trajectory.duration_s + dt)
     reproduce = (f'wheelchair-replay {args.bag} --mode closed-loop --controller '
                  f'{args.controller} --params {args.out}{how} --seed S (one held-out seed S)')

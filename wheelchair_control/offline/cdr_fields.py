@@ -131,7 +131,7 @@ def decode(raws: Sequence[bytes], layout: HeaderDoublesLayout
         if len(index) == n:
             joined = b''.join(raws)
         else:
-            joined = b''.join(raws[i] for i in index)
+            joined = b''.join(raws[int(i)] for i in index)
         rows = np.frombuffer(joined, dtype=np.uint8).reshape(len(index), int(width))
         sec, nanosec, doubles = _decode_group(rows, layout)
         stamp_ns[index] = sec * 1_000_000_000 + nanosec

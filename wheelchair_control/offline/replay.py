@@ -131,8 +131,9 @@ def replay_open_loop(bag: BagData, controller_values: Mapping[str, Any],
     }
     if bag.has('clock'):
         columns['clock'] = [bag['clock'].stamp_s.tolist()]
-    handlers = {'pose': loop.on_pose, 'odom': loop.on_odom, 'reference': loop.on_reference,
-                'clock': loop.check_timeouts}
+    handlers: dict[str, Callable[..., Any]] = {
+        'pose': loop.on_pose, 'odom': loop.on_odom, 'reference': loop.on_reference,
+        'clock': loop.check_timeouts}
     events = _events(bag)
     total = len(events)
     every = max(1, total // 100)

@@ -12,9 +12,10 @@ calibration run.  Deterministic: the same seeds give the same bags.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 import sys
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 from wheelchair_control.core.param_specs import CONTROLLER, SIM_PLATFORM
 from wheelchair_control.core.params import params_for_node, write_params_file
@@ -80,8 +81,8 @@ def write_recorded_params(name: str, repository: Path, force: bool = False) -> P
 
 
 #: The calibration run: drive gains and time constant, bias seen by the lifted wheels.
-CALIBRATION = dict(dt_s=0.1, duration_s=40.0, k_v=1.2, k_w=0.9, tau_s=0.15, v_b_mps=0.01,
-                   omega_b_radps=0.11, noise=0.002, seed=0)
+CALIBRATION: dict[str, Any] = dict(dt_s=0.1, duration_s=40.0, k_v=1.2, k_w=0.9, tau_s=0.15,
+                                   v_b_mps=0.01, omega_b_radps=0.11, noise=0.002, seed=0)
 
 
 def make_sample(sample: SampleBag, directory: Path, force: bool = False) -> Path:
@@ -122,11 +123,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     directory = Path(args[0] if args else 'bags')
     directory.mkdir(parents=True, exist_ok=True)
     repository = Path(__file__).resolve().parents[2]
-    jobs = [(directory / s.name, lambda s=s: make_sample(s, directory, force)) for s in SAMPLES]
-    jobs.append((directory / 'calibration_lifted', lambda: make_calibration(directory, force)))
-    jobs += [(directory / f'{name}.params.yaml',
-              lambda name=name: write_recorded_params(name, repository, force))
-             for name in RECORDED if (directory / name).exists()]
+    jobs: list[tuple[Path, Callable[[], Path]]] = []
+    for sample in SAMPLES:
+        jobs.append((directory / sample.name, partial(make_sample, sample, directory, force)))
+    jobs.append((directory / 'calibration_lifted', partial(make_calibration, directory, force)))
+    for name in RECORDED:
+        if (directory / name).exists():
+            jobs.append((directory / f'{name}.params.yaml',
+                         partial(write_recorded_params, name, repository, force)))
     for target, make in jobs:
         if target.exists() and not force:
             print(f'kept {target} (exists; --force to remake it)')

@@ -153,7 +153,7 @@ def _seed_means(metrics: Any) -> dict[str, np.ndarray]:
 def objective_values(means: Mapping[str, np.ndarray], baseline: Mapping[str, float],
                      objective: str, comfort_weight: float) -> np.ndarray:
     """Return the objective of each candidate from its seed-mean metrics (module docstring)."""
-    mse = sum(means[k] / baseline[k] for k in MSE_KEYS)
+    mse: Any = sum(means[k] / baseline[k] for k in MSE_KEYS)
     if objective == 'mse':
         total = mse
     else:
