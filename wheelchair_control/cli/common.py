@@ -6,7 +6,7 @@ import os
 from pathlib import Path
 import sys
 import time
-from typing import TextIO
+from typing import Callable, Sequence, TextIO
 
 from wheelchair_control.core.errors import WheelchairControlError
 
@@ -22,6 +22,22 @@ def fail(err: BaseException | str, stream: TextIO | None = None) -> int:
         text = f'{err.filename}: {err.strerror}'
     print(f'{prog}: error: {text}', file=stream or sys.stderr)
     return EXIT_BAD_INPUT
+
+
+def run_tool(parse_args: Callable[[Sequence[str] | None], object],
+             run: Callable[[object], int], argv: Sequence[str] | None) -> int:
+    """
+    Parse ``argv`` and run a tool; bad input ends in one line on stderr and a non-zero status.
+
+    Every tool's ``main`` is this call, so none of them shows a traceback for a bad file.
+    """
+    args = parse_args(argv)
+    try:
+        return run(args)
+    except (WheelchairControlError, OSError) as err:
+        return fail(err)
+    except KeyboardInterrupt:
+        return fail('interrupted')
 
 
 def refuse_overwrite(path: str | Path, force: bool) -> None:

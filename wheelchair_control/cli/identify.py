@@ -18,8 +18,7 @@ import argparse
 import sys
 from typing import Sequence
 
-from wheelchair_control.cli.common import fail
-from wheelchair_control.core.errors import WheelchairControlError
+from wheelchair_control.cli.common import run_tool
 from wheelchair_control.core.param_specs import CONTROLLER, SIM_PLATFORM
 from wheelchair_control.core.params import write_params_file
 from wheelchair_control.offline import bag_reader, identify, report
@@ -64,13 +63,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = parse_args(argv)
-    try:
-        return run(args)
-    except (WheelchairControlError, OSError) as err:
-        return fail(err)
-    except KeyboardInterrupt:
-        return fail('interrupted')
+    return run_tool(parse_args, run, argv)
 
 
 if __name__ == '__main__':

@@ -20,7 +20,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from wheelchair_control.cli.common import fail, ProgressBar, refuse_overwrite
+from wheelchair_control.cli.common import ProgressBar, refuse_overwrite, run_tool
 from wheelchair_control.core.errors import WheelchairControlError
 from wheelchair_control.core.runner import control_period, run_once
 from wheelchair_control.core.scenarios import (get_scenario, resolve_scenario, Scenario,
@@ -180,13 +180,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = parse_args(argv)
-    try:
-        return run(args)
-    except (WheelchairControlError, OSError) as err:
-        return fail(err)
-    except KeyboardInterrupt:
-        return fail('interrupted')
+    return run_tool(parse_args, run, argv)
 
 
 if __name__ == '__main__':

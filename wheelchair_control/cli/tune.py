@@ -21,9 +21,8 @@ from pathlib import Path
 import sys
 from typing import Any, Sequence
 
-from wheelchair_control.cli.common import fail, ProgressBar
+from wheelchair_control.cli.common import ProgressBar, run_tool
 from wheelchair_control.core.config import make_trajectory
-from wheelchair_control.core.errors import WheelchairControlError
 from wheelchair_control.core.param_specs import CONTROLLER, SIM_PLATFORM
 from wheelchair_control.core.params import params_for_node, write_params_file
 from wheelchair_control.core.runner import control_period
@@ -157,13 +156,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = parse_args(argv)
-    try:
-        return run(args)
-    except (WheelchairControlError, OSError) as err:
-        return fail(err)
-    except KeyboardInterrupt:
-        return fail('interrupted')
+    return run_tool(parse_args, run, argv)
 
 
 if __name__ == '__main__':
