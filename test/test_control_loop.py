@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 from numpy.testing import assert_allclose
@@ -196,3 +198,17 @@ def test_pending_pose_gives_up_waiting_after_sync_wait():
     assert loop.check_timeouts(1.12) is None
     out = loop.check_timeouts(1.16)
     assert out is not None and out.reference_stamp_s == 1.0
+
+
+def test_control_loop_imports_no_ros():
+    code = ('import sys\n'
+            'class Block:\n'
+            '    def find_spec(self, name, path=None, target=None):\n'
+            '        if name.split(".")[0] in ("rclpy", "nav_msgs", "geometry_msgs",\n'
+            '                                  "std_msgs", "builtin_interfaces"):\n'
+            '            raise ImportError("blocked: " + name)\n'
+            'sys.meta_path.insert(0, Block())\n'
+            'import wheelchair_control.core.control_loop\n')
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 0, proc.stderr
