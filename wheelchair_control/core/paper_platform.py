@@ -16,7 +16,6 @@ plant; other gains are the "unknown actuator gains" the MRAC adapts to.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import math
 from typing import NamedTuple, Protocol
 
 from wheelchair_control.core.bias import BiasConfig, BiasProcess
@@ -152,8 +151,3 @@ class PaperPlatform:
     def measurement(self) -> Measurement:
         """Return the controller's view: true pose of C and encoder velocities."""
         return Measurement(self._x, self._y, self._theta, self._v_m, self._w_m)
-
-
-def heading_wrapped(pose: Pose) -> Pose:
-    """Return ``pose`` with its heading wrapped to [-pi, pi)."""
-    return Pose(pose.x, pose.y, (pose.theta + math.pi) % (2.0 * math.pi) - math.pi)
