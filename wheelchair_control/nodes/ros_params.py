@@ -88,8 +88,8 @@ class SpecParameters:
     """
 
     def __init__(self, node: Node, spec: NodeSpec,
-                 on_change: Callable[[dict[str, ParamValue]], None] | None = None,
-                 validate: Callable[[dict[str, ParamValue]], None] | None = None) -> None:
+                 on_change: Callable[[dict[str, Any]], None] | None = None,
+                 validate: Callable[[dict[str, Any]], None] | None = None) -> None:
         self._node = node
         self._spec = spec
         self._specs = spec.by_name()
@@ -104,7 +104,7 @@ class SpecParameters:
                 raise ConfigError(f'parameter {p.name!r} of node {spec.node_name!r}: '
                                   f'{err}') from err
             raw[p.name] = _plain(param.value)
-        self.values = spec.resolve(raw)
+        self.values: dict[str, Any] = spec.resolve(raw)
         if validate is not None:
             validate(self.values)
         node.add_on_set_parameters_callback(self._check)
