@@ -66,9 +66,11 @@ class Controller(Node):
         self._error_pub = self.create_publisher(Vector3Stamped, '~/tracking_error', qos)
         self._adaptation_pub = self.create_publisher(Float64MultiArray, '~/adaptation', qos)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos)
-        self.create_subscription(Odometry, 'pose', self._guard(self._on_pose), qos)
+        # odometry and reference first: an executor that finds messages of the same instant
+        # ready together runs the callbacks in this order, so the pose's step sees them
         self.create_subscription(Odometry, 'odom', self._guard(self._on_odom), qos)
         self.create_subscription(Odometry, 'reference', self._guard(self._on_reference), qos)
+        self.create_subscription(Odometry, 'pose', self._guard(self._on_pose), qos)
         self.create_service(SetBool, '~/enable', self._enable_srv)
         self.create_service(Trigger, '~/reset', self._reset_srv)
         self._control_timer = self.create_timer(values['control_period_s'],
