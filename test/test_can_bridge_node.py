@@ -354,16 +354,28 @@ def test_emcy_and_fault_stop_both_drives_and_recover(bench):
 
 
 def test_recovery_is_retried_by_policy_and_reports_failure(bench):
-    node = bench.start(**{'recover.max_attempts': 2, 'drives.enable_timeout_s': 0.1})
+    node = bench.start(**{'recover.max_attempts': 2, 'drives.enable_timeout_s': 0.3})
     assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
     bench.sim.drives[2].inject_fault(FaultKind.ENCODER, persistent=True)
     _expect_fault(bench, node, 'encoder')
     assert bench.call('recover').success
     assert wait_until(lambda: 'recovery failed after 2 attempts' in node.fault_reason)
+    origin = node.fault_reason.split('; fault: ', 1)[1]  # the fault that started it, once
+    assert '0x7305 incremental sensor 1 fault (encoder)' in origin and 'recovery' not in origin
     assert node.run_state is RunState.FAULT and node.counters['recover_attempts'] == 2
     bench.sim.drives[2].clear_fault()
     assert bench.call('recover').success
     assert wait_until(lambda: node.run_state is RunState.ENABLED)
+
+
+def test_a_drive_in_fault_without_emcy_stops_both(bench):
+    node = bench.start()
+    _get_moving(bench)
+    with bench.sim.drives[2]._lock:  # a drive that faults silently (no EMCY frame)
+        bench.sim.drives[2].state = State.FAULT
+    _expect_fault(bench, node, 'right drive in Fault (last EMCY: none)')
+    assert wait_until(lambda: bench.sim.drives[1].state is State.QUICK_STOP_ACTIVE)
+    assert wait_until(lambda: abs(bench.wheel_speeds()[0]) < 1e-3)
 
 
 def test_send_error_stops_the_drives(bench):
@@ -475,6 +487,21 @@ def test_parameter_descriptors(bench):
     assert not result.successful  # the watchdog cannot be disabled
     result = node.set_parameters([Parameter('can.channel', value='can1')])[0]
     assert not result.successful
+
+
+def test_limits_are_tuned_at_run_time(bench):
+    node = bench.start()
+    assert wait_until(lambda: bench.wheel_speeds()[0] * 0.17 > 0.9,
+                      tick=lambda: bench.accel(0.8), period_s=0.02)
+    result = node.set_parameters([Parameter('limits.linear.x.max_velocity', value=0.4)])[0]
+    assert result.successful
+    # Comes down to the new limit at the deceleration limit, and stays there.
+    assert wait_until(lambda: abs(bench.wheel_speeds()[0] * 0.17 - 0.4) < 0.01,
+                      tick=lambda: bench.accel(0.8), period_s=0.02)
+    assert node.run_state is RunState.ENABLED
+    result = node.set_parameters([Parameter('cmd_timeout_s', value=0.015)])[0]
+    assert not result.successful and 'cmd_timeout_s' in result.reason
+    assert node.config.cmd_timeout_s == 0.25
 
 
 def test_profile_torque_mode_maps_acceleration_to_torque(bench):

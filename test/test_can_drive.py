@@ -308,3 +308,62 @@ def test_on_vcan0_when_present():
     finally:
         master.close()
         sim.stop()
+
+
+def test_sim_drives_stepped_by_a_platform_model():
+    channel = f'test-can-{uuid.uuid4().hex}'
+    sim = start_sim_drives(channel, [1, 2], physics_rate_hz=None)
+    master = CanMaster('virtual', channel, 500000, MASTER_ID, receive_own_messages=False)
+    try:
+        master.start_heartbeat(0.05)
+        drives = [Cia402Drive(master.network, drive_config(1, 'left')),
+                  Cia402Drive(master.network, drive_config(2, 'right'))]
+        made = Rig(master, sim, drives, queue.SimpleQueue())
+        for drive in drives:
+            drive.configure()
+            drive.request_state(State.OPERATION_ENABLED)
+        assert made.run(lambda: all(d.state is State.OPERATION_ENABLED for d in drives))
+        assert made.run(lambda: sim.drives[1].target_velocity_inc_s == 13038, (13038, 13038))
+        start = sim.drives[1].wheel_angle_rad
+        for _ in range(200):  # the model owns the clock: 2 s of simulated time
+            sim.step(0.01)
+        # 13038 inc/s is 1 rad/s of wheel: 2 rad in 2 s, less the lag of the velocity loop.
+        assert sim.drives[1].wheel_angle_rad - start == pytest.approx(2.0, abs=0.03)
+        assert sim.drives[1].wheel_speed_rad_s == pytest.approx(1.0, abs=1e-3)
+    finally:
+        master.close()
+        sim.stop()
+
+
+def test_sim_drives_executable_runs_until_sigterm():
+    import os
+    import signal
+    import threading
+
+    from wheelchair_control.can.sim_drives import main as sim_main
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip('signals need the main thread')
+    channel = f'test-can-{uuid.uuid4().hex}'
+    spy = can.Bus(interface='virtual', channel=channel, receive_own_messages=False)
+    seen: set[int] = set()
+
+    def watch() -> None:
+        deadline = time.monotonic() + WAIT_S
+        while time.monotonic() < deadline and seen != {0x701, 0x702}:
+            msg = spy.recv(timeout=0.1)
+            if msg is not None and msg.arbitration_id in (0x701, 0x702):
+                seen.add(msg.arbitration_id)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    previous = signal.getsignal(signal.SIGTERM)
+    signal.signal(signal.SIGTERM, lambda *_: None)  # a kill before main() is ready is harmless
+    watcher = threading.Thread(target=watch, daemon=True)
+    watcher.start()
+    try:
+        assert sim_main(['--interface', 'virtual', '--channel', channel, '--node-ids', '1', '2',
+                         '--log-level', 'WARNING']) == 0
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        watcher.join(timeout=WAIT_S)
+        spy.shutdown()
+    assert seen == {0x701, 0x702}  # both drives sent their boot-up frames

@@ -139,3 +139,14 @@ def test_encoder_odometry_circle_and_covariance():
     np.testing.assert_allclose(cov, cov.T, atol=1e-15)
     assert np.all(np.linalg.eigvalsh(cov) > -1e-15) and cov[2, 2] > 0.0
     assert np.all(np.linalg.eigvalsh(state.twist_covariance) > 0.0)
+
+
+def test_lowered_limit_is_approached_at_the_deceleration_limit():
+    limiter = AxisLimiter(LINEAR)
+    limiter.reset(1.2)
+    limiter.limits = AxisLimits(max_velocity=0.5, min_velocity=-0.4, max_acceleration=0.8,
+                                max_deceleration=1.5, max_jerk=5.0)
+    speeds = [limiter.step(0.01, 0.0).velocity for _ in range(100)]
+    assert speeds[0] == pytest.approx(1.2 - 0.015)
+    assert min(np.diff(speeds)) >= -0.015 - 1e-12
+    assert speeds[-1] == pytest.approx(0.5)

@@ -122,7 +122,7 @@ PARAMS: tuple[ParamSpec, ...] = (
     *_axis('limits.angular.z', 'rad', 1.5, -1.5, 2.0, 3.0, 20.0),
     ParamSpec('limits.wheel.max_velocity', 'double', 8.0,
               'highest wheel speed; both wheels are scaled together above it', 'rad/s',
-              min_value=0.1, max_value=200.0),
+              min_value=0.1, max_value=200.0, read_only=True),
     ParamSpec('cmd_timeout_s', 'double', 0.25,
               'no fresh command for this long: ramp to zero at the deceleration limits, then '
               'quick stop (cannot be disabled)', 's', min_value=0.01, max_value=5.0),
@@ -133,7 +133,7 @@ PARAMS: tuple[ParamSpec, ...] = (
               'commands stamped further in the future than this are refused and counted', 's',
               min_value=0.0, max_value=1.0),
     ParamSpec('cmd_vel.enabled', 'bool', True,
-              'accept velocity commands on cmd_vel (accel_cmd wins while fresh)'),
+              'accept velocity commands on cmd_vel (accel_cmd wins while fresh)', read_only=True),
     ParamSpec('frames.odom', 'string', 'odom', 'frame id of the odometry'),
     ParamSpec('frames.base', 'string', 'base_link', 'child frame id of the odometry'),
     ParamSpec('joints.left', 'string', 'left_wheel_joint', 'joint name of the left wheel'),

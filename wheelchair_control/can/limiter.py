@@ -80,12 +80,20 @@ class AxisLimiter:
     def __init__(self, limits: AxisLimits) -> None:
         self.limits = limits
         self.state = AxisState()
+        self._jerk_accel = 0.0  # acceleration that the jerk limit starts from [unit/s^2]
 
     def reset(self, velocity: float = 0.0) -> None:
         """Restart from ``velocity`` (clipped to the velocity limits) at zero acceleration."""
         lim = self.limits
         velocity = velocity if math.isfinite(velocity) else 0.0
         self.state = AxisState(_clip(velocity, lim.min_velocity, lim.max_velocity), 0.0)
+        self._jerk_accel = 0.0
+
+    def bound_to(self, velocity: float, acceleration: float) -> AxisState:
+        """Set the velocity that an outside bound (the wheel-speed limit) imposed this step."""
+        self._jerk_accel = 0.0
+        self.state = AxisState(velocity, acceleration)
+        return self.state
 
     def _accel_bounds(self, velocity: float) -> tuple[float, float]:
         """Return the (lowest, highest) acceleration allowed at ``velocity``."""
@@ -113,7 +121,7 @@ class AxisLimiter:
         lim = self.limits
         if math.isnan(wanted_acceleration):
             wanted_acceleration = 0.0
-        v0, a0 = self.state.velocity, self.state.acceleration
+        v0, a0 = self.state.velocity, self._jerk_accel
         da_max = lim.max_jerk * dt_s
         accel = _clip(wanted_acceleration, a0 - da_max, a0 + da_max)
         low, high = self._accel_bounds(v0)
@@ -122,12 +130,21 @@ class AxisLimiter:
         # Do not cross zero within a step: a decelerating axis stops at zero, and stays there
         # until asked to move (its acceleration is reset, not carried through zero).
         if v0 > 0.0 > velocity or v0 < 0.0 < velocity:
+            self._jerk_accel = 0.0
             self.state = AxisState(0.0, 0.0)
             return self.state
-        clipped = _clip(velocity, lim.min_velocity, lim.max_velocity)
+        # Velocity limits; a velocity already outside them (the limits were just lowered) comes
+        # back at the deceleration limit rather than in one step.
+        high = max(lim.max_velocity, v0 - lim.max_deceleration * dt_s)
+        low = min(lim.min_velocity, v0 + lim.max_deceleration * dt_s)
+        clipped = _clip(velocity, low, high)
         if clipped != velocity:
-            accel = (clipped - v0) / dt_s
-            velocity = clipped
+            # The velocity bound, not the command, set this step: the jerk limiter restarts from
+            # zero acceleration so that nothing is left to unwind past the bound.
+            self._jerk_accel = 0.0
+            self.state = AxisState(clipped, (clipped - v0) / dt_s)
+            return self.state
+        self._jerk_accel = accel
         self.state = AxisState(velocity, accel)
         return self.state
 
@@ -238,9 +255,8 @@ class BodyLimiter:
                                                  self.limits.max_wheel_velocity_rad_s)
         if (left_lim, right_lim) != (left, right):
             v, omega = self.geometry.wheels_to_body(left_lim, right_lim)
-            self.linear.state = AxisState(v, lin.acceleration)
-            self.angular.state = AxisState(omega, ang.acceleration)
-            lin, ang = self.linear.state, self.angular.state
+            lin = self.linear.bound_to(v, lin.acceleration)
+            ang = self.angular.bound_to(omega, ang.acceleration)
         return WheelSetpoint(lin.velocity, ang.velocity, lin.acceleration, ang.acceleration,
                              left_lim, right_lim)
 

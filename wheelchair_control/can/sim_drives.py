@@ -178,6 +178,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         params.append(SimDriveParams(velocity_time_constant_s=args.time_constant,
                                      velocity_gain=args.gain,
                                      mounted_inverted=bool(args.invert_right and i == 1)))
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):  # before the drives boot: a stop is never lost
+        signal.signal(sig, lambda *_: stop.set())
     try:
         handle = start_sim_drives(args.channel, args.node_ids, interface=args.interface,
                                   bitrate=args.bitrate, params=params,
@@ -187,9 +190,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BusError as err:
         logger.error('%s', err)
         return 1
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
     logger.info('simulated drives %s on %s/%s', args.node_ids, args.interface, args.channel)
     try:
         stop.wait()

@@ -43,7 +43,9 @@ from geometry_msgs.msg import AccelStamped, TwistStamped
 from nav_msgs.msg import Odometry
 import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.lifecycle import Node, State as LifecycleState, TransitionCallbackReturn
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -102,6 +104,7 @@ class CanBridge(Node):
         self.drives: list[Cia402Drive] = []
         self.run_state = RunState.DISABLED
         self.fault_reason = ''
+        self._fault_origin = ''
         self.counters = {'refused_stale': 0, 'refused_future': 0, 'dropped_non_finite': 0,
                          'send_errors': 0, 'watchdog_stops': 0, 'recover_attempts': 0,
                          'callback_exceptions': 0}
@@ -136,12 +139,39 @@ class CanBridge(Node):
         for name, handler in (('~/enable', self._srv_enable), ('~/disable', self._srv_disable),
                               ('~/halt', self._srv_halt), ('~/recover', self._srv_recover)):
             self.create_service(Trigger, name, self._locked(handler))
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
         diag_rate = float(self.get_parameter('diagnostics_rate_hz').value)
         self._diag_timer = self.create_timer(1.0 / diag_rate,
                                              self._guarded(self.publish_diagnostics))
         if self.get_parameter('autostart').value:
             if self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
                 self.trigger_activate()
+
+    # ------------------------------------------------------------------ parameters
+
+    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Refuse a change that would make the configuration invalid (with the reason)."""
+        values = parameter_values(self, CAN_BRIDGE)
+        values.update({p.name: p.value for p in params})
+        try:
+            bridge_config(values)
+        except ConfigError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params: list[Parameter]) -> None:
+        """Apply tunable parameters (limits, timeouts, names) to a configured bridge."""
+        if self.config is None or self._limiter is None or self._odometry is None:
+            return  # read at the next configure
+        config = bridge_config(parameter_values(self, CAN_BRIDGE))
+        with self._lock:
+            self.config = config
+            self._limiter.limits = config.limits
+            self._limiter.linear.limits = config.limits.linear
+            self._limiter.angular.limits = config.limits.angular
+            self._odometry.noise = config.odom_noise
+        self.get_logger().info('parameters applied: ' + ', '.join(p.name for p in params))
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -197,10 +227,11 @@ class CanBridge(Node):
         except CanLayerError as err:
             self.get_logger().error(f'activate failed: {err}')
             return TransitionCallbackReturn.FAILURE
-        self._active = True
-        self._activated_monotonic_s = time.monotonic()
-        self._reset_motion()
-        self._request_enable()
+        with self._lock:
+            self._active = True
+            self._activated_monotonic_s = time.monotonic()
+            self._reset_motion()
+            self._request_enable()
         self._sync_stop.clear()
         self._sync_thread = threading.Thread(target=self._sync_loop, name='can_bridge-sync',
                                              daemon=True)
@@ -321,7 +352,7 @@ class CanBridge(Node):
                 self._send_all((0, 0))
                 self.master.send_sync()
                 time.sleep(period)
-                if all(d.state is State.SWITCH_ON_DISABLED for d in self.drives):
+                if all(d.state in (State.SWITCH_ON_DISABLED, State.FAULT) for d in self.drives):
                     disabled += 1
             for drive in self.drives:
                 drive.enter_pre_operational()
@@ -364,6 +395,7 @@ class CanBridge(Node):
             return
         self.get_logger().error(f'FAULT, stopping both drives: {reason}')
         self.fault_reason = reason
+        self._fault_origin = reason
         self.run_state = RunState.FAULT
         self._enable_deadline_s = None
         self._reset_motion()
@@ -558,7 +590,7 @@ class CanBridge(Node):
             states = ', '.join(f'{d.config.name}: {d.state.value}' for d in self.drives)
             self.run_state = RunState.FAULT
             self.fault_reason = (f'recovery failed after {self._recover_attempt} attempts '
-                                 f'({states}); was: {self.fault_reason}')
+                                 f'({states}); fault: {self._fault_origin}')
             self.get_logger().error(self.fault_reason)
             for drive in self.drives:
                 drive.request_state(State.QUICK_STOP_ACTIVE)
