@@ -20,8 +20,8 @@ can_bridge:
       heartbeat_period_ms: 50
       heartbeat_timeout_s: 0.3
       master_heartbeat_timeout_ms: 300
-      profile_acceleration: 30.0
-      quick_stop_deceleration: 40.0
+      profile_acceleration: 15.0
+      quick_stop_deceleration: 15.0
       boot_timeout_s: 2.0
       enable_timeout_s: 1.0
     geometry:

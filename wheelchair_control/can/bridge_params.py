@@ -18,7 +18,7 @@ from wheelchair_control.can.limiter import AxisLimits, BodyLimits
 from wheelchair_control.can.odometry import OdometryNoise
 from wheelchair_control.can.units import DriveGeometry, TorqueModel
 from wheelchair_control.core.errors import ConfigError
-from wheelchair_control.core.params import NodeSpec, ParamSpec, ParamValue
+from wheelchair_control.core.params import NodeSpec, ParamSpec
 
 NODE_NAME = 'can_bridge'
 
@@ -85,11 +85,12 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('drives.master_heartbeat_timeout_ms', 'int', 300,
               'the drives stop by themselves when the bridge heartbeat is older (0x1016)', 'ms',
               min_value=20, max_value=5000, read_only=True),
-    ParamSpec('drives.profile_acceleration', 'double', 30.0,
+    ParamSpec('drives.profile_acceleration', 'double', 15.0,
               'wheel acceleration and deceleration of profile velocity mode (0x6083/0x6084)',
               'rad/s^2', min_value=0.1, max_value=500.0, read_only=True),
-    ParamSpec('drives.quick_stop_deceleration', 'double', 40.0,
-              'wheel deceleration of a quick stop (0x6085)', 'rad/s^2', min_value=0.1,
+    ParamSpec('drives.quick_stop_deceleration', 'double', 15.0,
+              'wheel deceleration of a quick stop (0x6085); 15 rad/s^2 on 0.17 m wheels is '
+              '2.6 m/s^2, firm for a seated person', 'rad/s^2', min_value=0.1,
               max_value=500.0, read_only=True),
     ParamSpec('drives.boot_timeout_s', 'double', 2.0,
               'time for a drive to send its boot-up message after an NMT reset', 's',
@@ -233,7 +234,7 @@ def bridge_config(values: Mapping[str, Any]) -> BridgeConfig:
     ConfigError
         With a message that names the offending parameter.
     """
-    v: dict[str, ParamValue] = CAN_BRIDGE.resolve(values, allow_unknown=True)
+    v: dict[str, Any] = CAN_BRIDGE.resolve(values, allow_unknown=True)  # checked: typed
     geometry = DriveGeometry(
         left_wheel_radius_m=v['geometry.left_wheel_radius'],
         right_wheel_radius_m=v['geometry.right_wheel_radius'],

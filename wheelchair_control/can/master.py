@@ -88,7 +88,8 @@ class CanMaster:
         self.network = canopen.Network(self.bus)
         self.network.NOTIFIER_SHUTDOWN_TIMEOUT = NOTIFIER_STOP_TIMEOUT_S
         self.network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
-        self.network.listeners.append(self._errors)
+        # canopen types its listener list narrowly; any can.Listener is accepted.
+        self.network.listeners.append(self._errors)  # type: ignore[arg-type]
         self.network.connect()
 
     def start_heartbeat(self, period_s: float) -> None:

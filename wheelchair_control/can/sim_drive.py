@@ -34,6 +34,7 @@ import time
 from typing import Any
 
 import canopen
+from canopen.sdo import SdoVariable
 
 from wheelchair_control.can import od as objects
 from wheelchair_control.can.cia402 import (Command, decode_controlword, encode_statusword,
@@ -247,9 +248,15 @@ class SimDrive:
         key = (index, subindex)
         value = self._cache.get(key)
         if value is None:
-            entry = self.node.sdo[index][subindex] if subindex else self.node.sdo[index]
-            value = self._cache[key] = int(entry.raw)
+            value = self._cache[key] = int(self.sdo_variable(index, subindex).raw)
         return int(value)
+
+    def sdo_variable(self, index: int, subindex: int = 0) -> SdoVariable:
+        """Return the drive's own SDO variable at ``index``/``subindex`` (to read or set it)."""
+        variable = self.node.sdo.get_variable(index, subindex)
+        if variable is None:
+            raise KeyError(f'object 0x{index:04X}:{subindex} is not in the EDS')
+        return variable
 
     # ---------------------------------------------------------------- PDO and SYNC
 
@@ -272,6 +279,7 @@ class SimDrive:
                 if objects.CONTROLWORD in pending:
                     self._apply_controlword(pending[objects.CONTROLWORD])
             values = self._live_values()
+        assert self.node.tpdo.map is not None
         for pdo_map in self.node.tpdo.map.values():
             if not pdo_map.enabled or not pdo_map.trans_type or pdo_map.trans_type > 240:
                 continue
@@ -412,8 +420,8 @@ class SimDrive:
         """Return encoder increments per wheel radian, from 0x608F and 0x6091 [inc/rad]."""
         increments = self._stored(objects.ENCODER_RESOLUTION, 1)
         motor_revs = self._stored(objects.ENCODER_RESOLUTION, 2)
-        gear_motor = self._stored(0x6091, 1)
-        gear_shaft = self._stored(0x6091, 2)
+        gear_motor = self._stored(objects.GEAR_RATIO, 1)
+        gear_shaft = self._stored(objects.GEAR_RATIO, 2)
         return increments / motor_revs * gear_motor / gear_shaft / (2.0 * math.pi)
 
     @property

@@ -132,9 +132,9 @@ def start_sim_drives(channel: str, node_ids: Sequence[int], *, interface: str = 
         drive_params = params[i] if params is not None else SimDriveParams()
         drive = SimDrive(network, node_id, drive_params)
         if encoder_counts_per_rev is not None:
-            drive.node.sdo[objects.ENCODER_RESOLUTION][1].raw = encoder_counts_per_rev
+            drive.sdo_variable(objects.ENCODER_RESOLUTION, 1).raw = encoder_counts_per_rev
         if gear_ratio is not None:
-            drive.node.sdo[0x6091][1].raw = gear_ratio
+            drive.sdo_variable(objects.GEAR_RATIO, 1).raw = gear_ratio
         drives[node_id] = drive
     handle = SimDrivesHandle(network, drives)
     if physics_rate_hz:

@@ -64,6 +64,8 @@ from wheelchair_control.nodes.can_msgs_util import (declare_from_spec, diagnosti
                                                     joint_state_msg, odometry_msg,
                                                     parameter_values, stamp_to_s)
 
+#: Longest controlled ramp to zero when stopping the bridge [s] (1.2 m/s at 1.5 m/s^2: 0.8 s).
+RAMP_TIMEOUT_S = 3.0
 #: Longest time to bring the wheels to rest by quick stop when stopping the bridge [s].
 STOP_TIMEOUT_S = 1.5
 #: Wheel speed under which a wheel counts as stopped [rad/s].
@@ -196,6 +198,7 @@ class CanBridge(Node):
             self.get_logger().error(f'configure failed: {err}')
             self.fault_reason = f'configure failed: {err}'
             self._close_bus()
+            self.config = None
             return TransitionCallbackReturn.FAILURE
         self._limiter = BodyLimiter(config.limits, config.geometry)
         self._odometry = EncoderOdometry(config.geometry.left_wheel_radius_m,
@@ -209,6 +212,8 @@ class CanBridge(Node):
                 TwistStamped, 'cmd_vel', self._guarded(self._on_cmd_vel), 10))
         self.fault_reason = ''
         self.run_state = RunState.DISABLED
+        self._latest, self._odom_base, self._last_odom_s = {}, {}, None
+        self._wheel_angle_rad = [0.0, 0.0]
         self._feedback_stop.clear()
         self._feedback_thread = threading.Thread(target=self._feedback_loop,
                                                  name='can_bridge-feedback', daemon=True)
@@ -323,9 +328,11 @@ class CanBridge(Node):
 
     def stop_drives(self, timeout_s: float = STOP_TIMEOUT_S) -> bool:
         """
-        Quick-stop both drives, wait for the wheels to stop, disable them (blocking).
+        Bring both drives to a stop and disable them (blocking, each phase bounded).
 
-        Sends a zero setpoint with QUICK STOP each SYNC period until both wheels are below
+        Unless in FAULT, the setpoint first ramps to zero at the deceleration limits (for at
+        most :data:`RAMP_TIMEOUT_S`), as a person on the chair expects.  Then a zero setpoint
+        with QUICK STOP is sent each SYNC period until both wheels are below
         :data:`STOPPED_WHEEL_RAD_S` or ``timeout_s`` [s] passes, then DISABLE VOLTAGE, then NMT
         pre-operational.  Returns True when the wheels were seen at rest.  Never raises: a bus
         that cannot send leaves the drives to their own heartbeat consumer.
@@ -333,11 +340,12 @@ class CanBridge(Node):
         if self.master is None or self.config is None:
             return True
         period = self.config.sync_period_s
-        for drive in self.drives:
-            drive.request_state(State.QUICK_STOP_ACTIVE)
-        deadline = time.monotonic() + timeout_s
         stopped = False
         try:
+            self._ramp_to_zero(period)
+            for drive in self.drives:
+                drive.request_state(State.QUICK_STOP_ACTIVE)
+            deadline = time.monotonic() + timeout_s
             while time.monotonic() < deadline:
                 self._send_all((0, 0))
                 self.master.send_sync()
@@ -365,6 +373,23 @@ class CanBridge(Node):
             self.get_logger().error(f'the wheels did not stop within {timeout_s:g} s')
         self._reset_motion()
         return stopped
+
+    def _ramp_to_zero(self, period_s: float) -> None:
+        """Ramp the setpoint to zero at the deceleration limits while both drives follow."""
+        assert self.master is not None
+        limiter = self._limiter
+        if limiter is None or self.run_state is RunState.FAULT:
+            return
+        deadline = time.monotonic() + RAMP_TIMEOUT_S
+        last = time.monotonic()
+        while (not limiter.at_rest and time.monotonic() < deadline
+               and all(d.state is State.OPERATION_ENABLED for d in self.drives)):
+            time.sleep(period_s)
+            now = time.monotonic()
+            self._setpoint = limiter.step_towards(now - last, 0.0, 0.0, stop=True)
+            last = now
+            self._send_all(self._drive_targets())
+            self.master.send_sync()
 
     def _wheels_at_rest(self) -> bool:
         assert self.config is not None
@@ -541,11 +566,12 @@ class CanBridge(Node):
     def _step_commands(self, dt: float, now_s: float) -> None:
         """Limiter step from the fresh command, or the watchdog ramp to zero then quick stop."""
         assert self._limiter is not None and self.config is not None
-        if self._fresh(self._accel_cmd, now_s):
-            accel, alpha, _ = self._accel_cmd
+        accel_cmd, vel_cmd = self._accel_cmd, self._vel_cmd
+        if accel_cmd is not None and self._fresh(accel_cmd, now_s):
+            accel, alpha, _ = accel_cmd
             self._setpoint = self._limiter.step(dt, accel, alpha)
-        elif self._fresh(self._vel_cmd, now_s):
-            v, omega, _ = self._vel_cmd
+        elif vel_cmd is not None and self._fresh(vel_cmd, now_s):
+            v, omega, _ = vel_cmd
             self._setpoint = self._limiter.step_towards(dt, v, omega)
         else:
             self._setpoint = self._limiter.step_towards(dt, 0.0, 0.0, stop=True)
