@@ -307,14 +307,22 @@ class CanBridge(Node):
             step()
 
     def _feedback_loop(self) -> None:
-        """Take drive events off the queue and handle them until stopped (feedback thread)."""
-        handle = self._guarded(self._on_event)
+        """
+        Take drive events off the queue and handle them until stopped (feedback thread).
+
+        Odometry and joint states are this thread's own state and run without the lock, so that
+        a control step in progress never delays them; everything that can latch a fault takes it.
+        """
+        handle_locked = self._guarded(self._on_event)
         while not self._feedback_stop.is_set():
             try:
                 event = self._events.get(timeout=FEEDBACK_POLL_S)
             except queue.Empty:
                 continue
-            handle(event)
+            if isinstance(event, Feedback) and event.state is not State.FAULT:
+                self._run_guarded(self._on_feedback, (event,))
+            else:
+                handle_locked(event)
 
     def _close_bus(self) -> None:
         if self.master is not None:
@@ -446,12 +454,14 @@ class CanBridge(Node):
         try:
             return callback(*args)
         except Exception as err:  # the callback boundary: stop, report, carry on
-            self.counters['callback_exceptions'] += 1
-            self._latch_fault(f'exception in {callback.__name__}: {type(err).__name__}: {err}')
-            try:
-                self._send_all((0, 0))
-            except CanLayerError:
-                pass
+            with self._lock:
+                self.counters['callback_exceptions'] += 1
+                self._latch_fault(f'exception in {callback.__name__}: '
+                                  f'{type(err).__name__}: {err}')
+                try:
+                    self._send_all((0, 0))
+                except CanLayerError:
+                    pass
             return None
 
     # ------------------------------------------------------------------ commands
@@ -665,6 +675,7 @@ class CanBridge(Node):
 
     def _on_event(self, event: DriveEvent) -> None:
         if isinstance(event, Feedback):
+            self._on_drive_fault(event)
             self._on_feedback(event)
         elif isinstance(event, EmcyEvent):
             if not event.is_reset:
@@ -688,21 +699,25 @@ class CanBridge(Node):
                 return drive.config.name
         return f'node {node_id}'
 
-    def _on_feedback(self, feedback: Feedback) -> None:
-        if self.config is None or self._odometry is None:
-            return
-        if feedback.state is State.FAULT and self._active \
-                and self.run_state not in (RunState.FAULT, RunState.RECOVERING):
+    def _on_drive_fault(self, feedback: Feedback) -> None:
+        """Latch FAULT for a drive whose TPDO reports Fault (called under the lock)."""
+        if self._active and self.run_state not in (RunState.FAULT, RunState.RECOVERING):
             drive = next(d for d in self.drives if d.config.node_id == feedback.node_id)
             self._latch_fault(self._in_fault_reason(drive))
+
+    def _on_feedback(self, feedback: Feedback) -> None:
+        """Odometry and joint states from a pair of TPDOs (the feedback thread's own state)."""
+        config, odometry = self.config, self._odometry
+        if config is None or odometry is None:
+            return
         self._latest[feedback.node_id] = feedback
-        left_id, right_id = self.config.left.node_id, self.config.right.node_id
+        left_id, right_id = config.left.node_id, config.right.node_id
         if left_id not in self._latest or right_id not in self._latest:
             return
         left, right = self._latest.pop(left_id), self._latest.pop(right_id)
         now_s = self._now_s()
         if self._odom_base:
-            geometry = self.config.geometry
+            geometry = config.geometry
             d_left = geometry.drive_to_wheel_angle('left', position_delta_inc(
                 left.position_inc, self._odom_base[left_id].position_inc))
             d_right = geometry.drive_to_wheel_angle('right', position_delta_inc(
@@ -710,10 +725,10 @@ class CanBridge(Node):
             dt = 0.0 if self._last_odom_s is None else now_s - self._last_odom_s
             self._wheel_angle_rad[0] += d_left
             self._wheel_angle_rad[1] += d_right
-            state = self._odometry.update(d_left, d_right, dt)
+            state = odometry.update(d_left, d_right, dt)
             stamp = self.get_clock().now().to_msg()
-            self.odom_pub.publish(odometry_msg(state, stamp, self.config.odom_frame,
-                                               self.config.base_frame))
+            self.odom_pub.publish(odometry_msg(state, stamp, config.odom_frame,
+                                               config.base_frame))
             self.odom_published += 1
             self._publish_joint_states(stamp, left, right)
         self._odom_base = {left_id: left, right_id: right}
