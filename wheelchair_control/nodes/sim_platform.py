@@ -16,13 +16,14 @@ The platform stands still at ``initial_pose`` (nothing is integrated, no bias dr
 first command arrives; then:
 
 **Real time** (``lockstep: false``): the model advances on a grid of ``1 / rate_hz`` paced
-by the node clock: a timer at ``rate_hz`` steps it to the grid instant nearest now
-(several steps if the timer was late: counted as ``late_ticks``) with the latest command and
-publishes the state stamped with that grid instant, so that timer jitter does not enter the
-model or the stamps.  The command computed from the state at t_k drives the step from t_k to
-t_{k+1} (no extra step of delay; the loop's transport delay, about a millisecond, is not
-simulated).  A command older than ``cmd_timeout_s`` is replaced by braking.  With
-``publish_clock`` the stamps and ``/clock`` count simulated time from ``clock_start_s``.
+by the node clock (the timer's schedule): each timer call steps it to the latest grid instant
+(several steps only if the timer is more than a period late: counted as ``late_ticks``) with
+the latest command and publishes the state stamped with that grid instant, so that timer
+jitter enters neither the model nor the stamps.  The command computed from the state at t_k
+drives the step from t_k to t_{k+1} (no extra step of delay; the loop's transport delay,
+about a millisecond, is not simulated).  A command older than ``cmd_timeout_s`` is replaced
+by braking.  With ``publish_clock`` the stamps and ``/clock`` count simulated time from
+``clock_start_s``.
 
 **Lockstep** (``lockstep: true``, needs ``publish_clock``; the other nodes use
 ``use_sim_time``): publish ``/clock`` = t_k and the state at t_k; advance by exactly
@@ -65,6 +66,8 @@ HANDSHAKE_PERIOD_S = 0.5
 DIAGNOSTICS_PERIOD_S = 1.0
 #: Command stamps within this of the state stamp belong to it [ns].
 STAMP_TOLERANCE_NS = 1000
+#: Slack of the real-time grid against the clock readings [ns].
+GRID_MARGIN_NS = 1_000_000
 #: Encoder odometry variances: x, y [m^2], yaw [rad^2]; v [(m/s)^2], omega [(rad/s)^2].
 ODOM_POSE_VARIANCE = (1e-4, 1e-4, 1e-3)
 ODOM_TWIST_VARIANCE = (1e-4, 1e-4)
@@ -111,7 +114,7 @@ class SimPlatform(Node):
         if values['lockstep']:
             self.create_timer(LOCKSTEP_POLL_S, self._lockstep_poll)
         else:
-            self.create_timer(self.period_ns / 1e9, self._realtime_tick)
+            self._tick_timer = self.create_timer(self.period_ns / 1e9, self._realtime_tick)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
 
     @property
@@ -179,19 +182,24 @@ class SimPlatform(Node):
     # -- real time -----------------------------------------------------------------------------
 
     def _realtime_tick(self) -> None:
-        """Advance the model to the grid instant nearest now and publish the state."""
+        """Advance the model to the latest grid instant and publish the state."""
         if self.finished:
             return
         now_ns = self.get_clock().now().nanoseconds
         if self._grid_origin_ns is None:
-            self._grid_origin_ns = now_ns
+            # the grid is the timer's schedule (the timer fires on it or late, never early)
+            until_next = self._tick_timer.time_until_next_call() or 0
+            self._grid_origin_ns = now_ns + until_next - self.period_ns
             self._publish_state(self._grid_stamp_ns())
             return
-        # the nearest grid instant: the timer fires a little after (or before) each one
-        due = round((now_ns - self._grid_origin_ns) / self.period_ns) - self._grid_index
+        due = (now_ns - self._grid_origin_ns + GRID_MARGIN_NS) // self.period_ns \
+            - self._grid_index
         if due <= 0:
             return
-        self.counts['late_ticks'] += due - 1
+        if due > 1:
+            self.counts['late_ticks'] += due - 1
+            self.get_logger().warn(f'timer {due - 1} period(s) late: stepping {due} times with '
+                                   'one command', throttle_duration_sec=5.0)
         dt = self.period_ns / 1e9
         for _ in range(due):
             self._grid_index += 1
