@@ -378,6 +378,18 @@ def test_a_drive_in_fault_without_emcy_stops_both(bench):
     assert wait_until(lambda: abs(bench.wheel_speeds()[0]) < 1e-3)
 
 
+def test_a_drive_leaving_nmt_operational_stops_both(bench):
+    node = bench.start()
+    _get_moving(bench)
+    # Another master (a service tool) puts the left drive into pre-operational: no more PDOs.
+    bench.spy_bus.send(can.Message(arbitration_id=0x000, data=[0x80, 1], is_extended_id=False))
+    assert wait_until(lambda: node.run_state is RunState.FAULT)
+    assert ('left drive left NMT operational' in node.fault_reason
+            or 'no TPDO from the left drive' in node.fault_reason)
+    assert wait_until(lambda: bench.all_in(State.QUICK_STOP_ACTIVE))
+    assert wait_until(lambda: all(abs(s) < 1e-3 for s in bench.wheel_speeds()))
+
+
 def test_send_error_stops_the_drives(bench):
     node = bench.start()
     _get_moving(bench)

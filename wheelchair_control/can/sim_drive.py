@@ -175,7 +175,7 @@ class SimDrive:
             self.target_torque_permille = 0
             self._pending_rpdo = None
         self.node.nmt.stop_heartbeat()
-        self.node.nmt._state = 0
+        self.node.nmt._state = 0  # canopen's NmtSlave has no public way back to INITIALISING
         self.node.nmt.send_command(_NMT_RESET_COMM)  # sends the boot-up frame
         self.node.nmt.send_command(_NMT_PRE_OP)  # starts the heartbeat from 0x1017
 
@@ -195,10 +195,15 @@ class SimDrive:
                 self._last_master_heartbeat_s = None
                 self._cache.clear()
             self._boot()
+        elif command in (_NMT_PRE_OP, _NMT_STOP):
+            with self._lock:  # leaving Operational ends the RPDOs: stop as on a lost connection
+                self._abort_connection()
         elif command == _NMT_START:
+            # The master wrote the PDO mapping by SDO in pre-operational: take it now.
             self.node.tpdo.read()
             self.node.rpdo.read()
-            self.node.rpdo[1].add_callback(self._on_rpdo)
+            if self._on_rpdo not in self.node.rpdo[1].callbacks:
+                self.node.rpdo[1].add_callback(self._on_rpdo)
 
     @property
     def nmt_operational(self) -> bool:
@@ -401,6 +406,13 @@ class SimDrive:
         if self.heartbeat_lost or now_s - self._last_master_heartbeat_s <= self._master_timeout_s:
             return False
         self.heartbeat_lost = True
+        self._abort_connection()
+        return True
+
+    def _abort_connection(self) -> None:
+        """React to a lost connection as 0x6007 says, when in Operation Enabled (CiA 402)."""
+        if self.state is not State.OPERATION_ENABLED:
+            return
         option = self._stored(objects.ABORT_CONNECTION_OPTION)
         if option == 1:
             self.active_fault = None
@@ -409,9 +421,8 @@ class SimDrive:
             self.state = State.FAULT_REACTION_ACTIVE
         elif option == 2:
             self.state = State.SWITCH_ON_DISABLED
-        elif option == 3 and self.state is State.OPERATION_ENABLED:
+        elif option == 3:
             self.state = State.QUICK_STOP_ACTIVE
-        return True
 
     # ---------------------------------------------------------------- motion
 

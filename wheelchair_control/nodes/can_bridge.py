@@ -52,7 +52,7 @@ from std_srvs.srv import Trigger
 from wheelchair_control.can.bridge_params import BridgeConfig, bridge_config, CAN_BRIDGE
 from wheelchair_control.can.cia402 import Mode, State
 from wheelchair_control.can.drive import (Cia402Drive, DriveEvent, Feedback, HeartbeatEvent,
-                                          HeartbeatEventKind)
+                                          HeartbeatEventKind, NMT_OPERATIONAL, nmt_state_name)
 from wheelchair_control.can.emcy import EmcyEvent
 from wheelchair_control.can.errors import CanLayerError
 from wheelchair_control.can.limiter import BodyLimiter, WheelSetpoint
@@ -72,6 +72,8 @@ STOP_TIMEOUT_S = 1.5
 STOPPED_WHEEL_RAD_S = 0.01
 #: Number of SYNC periods of DISABLE VOLTAGE sent after a stop.
 DISABLE_PERIODS = 3
+#: Heartbeat periods after activation during which a drive may still report its old NMT state.
+NMT_GRACE_PERIODS = 3
 #: Longest wait of the feedback thread for an event, which bounds its stop time [s].
 FEEDBACK_POLL_S = 0.1
 #: Bits on the wire of one CAN 2.0A frame with 8 data bytes, with stuffing, for bus load [bit].
@@ -520,11 +522,19 @@ class CanBridge(Node):
 
     def _check_health(self) -> None:
         assert self.config is not None and self.master is not None
+        timeout_s = self.config.drive_heartbeat_timeout_s
+        now = time.monotonic()
         for drive in self.drives:
-            age = drive.heartbeat_age_s()
-            if age > self.config.drive_heartbeat_timeout_s:
+            age = drive.heartbeat_age_s(now)
+            if age > timeout_s:
                 self._latch_fault(f'{drive.config.name} drive heartbeat lost '
-                                  f'({age:.3f} s > {self.config.drive_heartbeat_timeout_s:g} s)')
+                                  f'({age:.3f} s > {timeout_s:g} s)')
+            feedback = drive.feedback
+            since = max(self._activated_monotonic_s,
+                        feedback.received_monotonic_s if feedback else 0.0)
+            if now - since > timeout_s:
+                self._latch_fault(f'no TPDO from the {drive.config.name} drive for '
+                                  f'{now - since:.3f} s (> {timeout_s:g} s)')
             if drive.state is State.FAULT and self.run_state is not RunState.RECOVERING:
                 self._latch_fault(self._in_fault_reason(drive))
         if self.master.bus_off:
@@ -682,10 +692,18 @@ class CanBridge(Node):
                 name = self._drive_name(event.node_id)
                 self._latch_fault(f'EMCY from the {name} drive: 0x{event.code:04X} '
                                   f'{event.words}')
-        elif isinstance(event, HeartbeatEvent):
-            if (event.kind is HeartbeatEventKind.BOOTUP and self._active
-                    and event.received_monotonic_s > self._activated_monotonic_s):
-                self._latch_fault(f'the {self._drive_name(event.node_id)} drive rebooted')
+        elif isinstance(event, HeartbeatEvent) and self._active and self.config is not None:
+            since_activation_s = event.received_monotonic_s - self._activated_monotonic_s
+            if since_activation_s <= 0.0:
+                return  # from configure
+            name = self._drive_name(event.node_id)
+            if event.kind is HeartbeatEventKind.BOOTUP:
+                self._latch_fault(f'the {name} drive rebooted')
+            elif event.nmt_state != NMT_OPERATIONAL and since_activation_s > (
+                    NMT_GRACE_PERIODS * self.config.left.heartbeat_period_ms / 1000.0):
+                # (a heartbeat sent before our NMT start can still say pre-operational)
+                self._latch_fault(f'the {name} drive left NMT operational '
+                                  f'({nmt_state_name(event.nmt_state)})')
 
     @staticmethod
     def _in_fault_reason(drive: Cia402Drive) -> str:
