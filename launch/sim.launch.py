@@ -16,7 +16,7 @@ import os
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
-from launch.substitutions import LaunchConfiguration
+from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 
@@ -30,6 +30,10 @@ def generate_launch_description() -> LaunchDescription:
     trajectory_params = LaunchConfiguration('trajectory_params_file')
     platform_params = LaunchConfiguration('platform_params_file')
     sim_time = ParameterValue(LaunchConfiguration('use_sim_time'), value_type=bool)
+    # lockstep: a pose waits for the reference and odometry of its own stamp
+    sync_wait = ParameterValue(PythonExpression(
+        ["1.0 if '", LaunchConfiguration('use_sim_time'), "'.lower() == 'true' else 0.0"]),
+        value_type=float)
     return LaunchDescription([
         DeclareLaunchArgument('controller_params_file',
                               default_value=os.path.join(config, 'controller.yaml'),
@@ -45,8 +49,10 @@ def generate_launch_description() -> LaunchDescription:
         Node(package=PACKAGE, executable='sim_platform', name='sim_platform', output='screen',
              parameters=[platform_params, {'lockstep': sim_time, 'publish_clock': sim_time}]),
         Node(package=PACKAGE, executable='trajectory_publisher', name='trajectory_publisher',
-             output='screen', parameters=[trajectory_params, {'use_sim_time': sim_time}]),
+             output='screen', parameters=[trajectory_params, {'use_sim_time': sim_time,
+                                                              'wait_for_start': False}]),
         Node(package=PACKAGE, executable='controller', name='controller', output='screen',
-             parameters=[controller_params, {'use_sim_time': sim_time}],
+             parameters=[controller_params, {'use_sim_time': sim_time,
+                                             'sync_wait_s': sync_wait}],
              remappings=[('pose', 'ground_truth')]),
     ])

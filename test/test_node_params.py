@@ -181,3 +181,21 @@ def test_help_lists_the_parameters():
     assert proc.returncode == 0
     for p in SIM_PLATFORM.params:
         assert p.name in proc.stdout
+
+
+def test_platform_refuses_runtime_changes_of_its_model(context):
+    platform = SimPlatform(context=context)
+    probe = Node('param_probe', context=context)
+    executor = executor_for(context)
+    executor.add_node(platform)
+    executor.add_node(probe)
+    try:
+        refused = _set(probe, executor, 'sim_platform', 'paper.k_v', _double(1.3))
+        assert not refused.successful and 'start-up' in refused.reason
+        accepted = _set(probe, executor, 'sim_platform', 'cmd_timeout_s', _double(0.2))
+        assert accepted.successful, accepted.reason
+        assert platform.params.values['cmd_timeout_s'] == 0.2
+    finally:
+        executor.shutdown()
+        platform.destroy_node()
+        probe.destroy_node()

@@ -79,6 +79,9 @@ class SpecParameters:
         Called with the new resolved values after an accepted runtime change.
     validate:
         Extra check of a candidate value map; raise :class:`ConfigError` to refuse it.
+    live:
+        Names that may change at runtime (``None``: all but the read-only ones); a change of
+        any other is refused with a reason.
 
     Raises
     ------
@@ -89,8 +92,10 @@ class SpecParameters:
 
     def __init__(self, node: Node, spec: NodeSpec,
                  on_change: Callable[[dict[str, Any]], None] | None = None,
-                 validate: Callable[[dict[str, Any]], None] | None = None) -> None:
+                 validate: Callable[[dict[str, Any]], None] | None = None,
+                 live: frozenset[str] | None = None) -> None:
         self._node = node
+        self._live = live
         self._spec = spec
         self._specs = spec.by_name()
         self._on_change = on_change
@@ -118,6 +123,13 @@ class SpecParameters:
         return candidate
 
     def _check(self, params: list[Parameter]) -> SetParametersResult:
+        if self._live is not None:
+            fixed = [p.name for p in params if p.name in self._specs and p.name not in self._live
+                     and _plain(p.value) != self.values[p.name]]
+            if fixed:
+                return SetParametersResult(
+                    successful=False, reason=f'parameter {fixed[0]!r} of node '
+                    f'{self._spec.node_name!r} only takes effect at start-up')
         try:
             resolved = self._spec.resolve(self._candidate(params))
             if self._validate is not None:

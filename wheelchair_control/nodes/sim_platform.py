@@ -12,6 +12,9 @@ out ``joint_states`` (``sensor_msgs/JointState``): wheel positions [rad] and vel
 out ``/clock`` (``rosgraph_msgs/Clock``) when ``publish_clock``.
 out ``/diagnostics``: steps, lockstep time-outs, ignored and timed-out commands.
 
+Parameters are read at start-up; only :data:`LIVE_PARAMETERS` may change while it runs
+(other changes are refused with a reason).
+
 The platform stands still at ``initial_pose`` (nothing is integrated, no bias drawn) until the
 first command arrives; then:
 
@@ -66,6 +69,9 @@ HANDSHAKE_PERIOD_S = 0.5
 DIAGNOSTICS_PERIOD_S = 1.0
 #: Command stamps within this of the state stamp belong to it [ns].
 STAMP_TOLERANCE_NS = 1000
+#: Parameters that may change while running; the model and the mode are built at start-up.
+LIVE_PARAMETERS = frozenset({'lockstep_timeout_s', 'cmd_timeout_s', 'duration_s',
+                             'lockstep_min_subscribers'})
 #: Slack of the real-time grid against the clock readings [ns].
 GRID_MARGIN_NS = 1_000_000
 #: Encoder odometry variances: x, y [m^2], yaw [rad^2]; v [(m/s)^2], omega [(rad/s)^2].
@@ -86,7 +92,7 @@ class SimPlatform(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        self.params = SpecParameters(self, SIM_PLATFORM, validate=_check)
+        self.params = SpecParameters(self, SIM_PLATFORM, validate=_check, live=LIVE_PARAMETERS)
         values = self.params.values
         if values['publish_clock'] and self.get_parameter('use_sim_time').value:
             raise ConfigError('parameter \'use_sim_time\' must be false on sim_platform when '
