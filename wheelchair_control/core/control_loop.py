@@ -224,7 +224,6 @@ class ControlLoop:
         self._refs: deque[_Ref] = deque(maxlen=BUFFER_LENGTH)
         self._odom: deque[tuple[float, float, float]] = deque(maxlen=BUFFER_LENGTH)
         self._last_stamp = {name: -math.inf for name in INPUTS}
-        self._last_pose: tuple[float, float, float, float] | None = None
         self._pending: tuple[float, float, float, float] | None = None
         self.enabled = bool(self._values['enabled'])
         self.mode = Mode.IDLE
@@ -337,7 +336,6 @@ class ControlLoop:
         if self._pending is not None:
             self._dropped['pose.superseded'] += 1
         self._pending = (stamp_s, x, y, theta)
-        self._last_pose = self._pending
         return self._try_pending()
 
     # -- time ------------------------------------------------------------------------------
