@@ -12,9 +12,13 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 from test_node_support import BIN, fresh_domain, ros_context, ros_env
 
+from wheelchair_control.core.control_loop import ControlLoop
+from wheelchair_control.core.param_specs import CONTROLLER
+from wheelchair_control.core.params import read_params_file
 from wheelchair_control.core.runner import run_once
 from wheelchair_control.core.scenarios import get_scenario, resolve_scenario
 from wheelchair_control.nodes import bringup
+from wheelchair_control.nodes import conversions as conv
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -128,3 +132,34 @@ def test_bad_params_file_is_refused_naming_the_parameter(tmp_path):
                           timeout=RUN_TIMEOUT_S)
     assert proc.returncode == 2
     assert 'itc.k_x' in proc.stderr
+
+
+def test_recorded_accel_cmd_is_reproduced_by_control_loop_offline(recorded):
+    """The replay contract: the bag's inputs through ControlLoop give its accel_cmd to 1e-9."""
+    _, bag, _, _ = recorded
+    values = read_params_file(bag / bringup.PARAMS_FILE_NAME)['controller']
+    loop = ControlLoop(CONTROLLER.resolve(values))
+    replayed: dict[int, tuple[float, float]] = {}
+    recorded_cmds: dict[int, tuple[float, float]] = {}
+    topics = ['/reference', '/odom', '/ground_truth', '/accel_cmd']
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        connections = [c for c in reader.connections if c.topic in topics]
+        for connection, _, raw in reader.messages(connections=connections):
+            msg = reader.deserialize(raw, connection.msgtype)
+            if connection.topic == '/accel_cmd':
+                stamp = msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
+                recorded_cmds[stamp] = (msg.accel.linear.x, msg.accel.angular.z)
+                continue
+            if connection.topic == '/reference':
+                out = loop.on_reference(*conv.odometry_to_reference_args(msg))
+            elif connection.topic == '/odom':
+                out = loop.on_odom(*conv.odometry_to_twist_args(msg))
+            else:
+                out = loop.on_pose(*conv.odometry_to_pose_args(msg))
+            if out is not None:
+                replayed[round(out.stamp_s * 1e9)] = (out.command.v_dot, out.command.omega_dot)
+    assert len(replayed) >= 257
+    common = sorted(set(replayed) & set(recorded_cmds))
+    assert len(common) == len(replayed)
+    assert_allclose([replayed[s] for s in common], [recorded_cmds[s] for s in common],
+                    rtol=1e-9, atol=1e-9)

@@ -9,15 +9,15 @@
 runs ``trajectory_publisher``, ``controller`` and a platform back-end (``sim``:
 ``sim_platform``) with the params files (default: the simulation files in ``config/``: the
 paper's line-then-circle scenario with ITC); the trajectory starts at once (``wait_for_start``
-is overridden).  By default the platform runs in lockstep and
-publishes ``/clock`` (the others use ``use_sim_time``), so the run is deterministic and faster
-than real time; ``--realtime`` runs on the wall clock.  The controller's ``pose`` is the
-platform's ``ground_truth``.
+is overridden).  By default the platform runs in lockstep and publishes ``/clock`` (the others
+use ``use_sim_time``), so the run is deterministic and faster than real time; ``--realtime``
+runs on the wall clock.  The controller's ``pose`` is the platform's ``ground_truth``.
 
-``--record OUT`` writes every topic seen to a rosbag2 directory (MCAP storage, Jazzy); the run
-stops when the trajectory ends and prints the paper's metrics computed from the topics it saw
-(``accel_cmd``, ``ground_truth``, ``reference``); ``--json OUT`` writes them in the schema of
-``wheelchair-sim``.  Existing outputs are never overwritten unless ``--force``.
+``--record OUT`` writes every topic seen to a rosbag2 directory (MCAP storage, Jazzy) and
+``OUT/params.yaml``, the parameters the nodes ran with (for replay through ``ControlLoop``).
+The run stops when the trajectory ends and prints the paper's metrics computed from the topics
+it saw (``accel_cmd``, ``ground_truth``, ``reference``); ``--json OUT`` writes them in the
+schema of ``wheelchair-sim``.  Existing outputs are never overwritten unless ``--force``.
 
 Back-ends: :data:`BACKENDS` maps a subcommand to a function that builds the platform-side
 nodes from the :class:`Bringup` (resolved parameters and options); ``sim-can`` (CAN bridge and
@@ -51,7 +51,7 @@ from wheelchair_control.core.control_loop import reference_at
 from wheelchair_control.core.errors import ConfigError
 from wheelchair_control.core.metrics import tracking_metrics, TrackingMetrics
 from wheelchair_control.core.param_specs import NODE_SPECS
-from wheelchair_control.core.params import params_for_node
+from wheelchair_control.core.params import params_for_node, write_params_file
 from wheelchair_control.core.runner import control_period
 from wheelchair_control.core.scenarios import get_scenario
 from wheelchair_control.core.simulate import step_count
@@ -63,6 +63,8 @@ from wheelchair_control.nodes.trajectory_publisher import TrajectoryPublisher
 PACKAGE = 'wheelchair_control'
 #: The simulation params files, in the order they are read.
 SIM_PARAMS_FILES = ('controller.yaml', 'trajectory_publisher.yaml', 'sim_platform.yaml')
+#: Name of the params file written into a recorded bag directory.
+PARAMS_FILE_NAME = 'params.yaml'
 #: Exit statuses.
 EXIT_ERROR = 2
 #: Wall-time a pose waits for its inputs in lockstep (the sim clock stands still meanwhile) [s].
@@ -398,6 +400,11 @@ def run(bringup: Bringup, record: Path | None = None, timeout_s: float = 600.0,
             node.destroy_node()
         if writer is not None:
             writer.close()
+            assert record is not None
+            write_params_file(record / PARAMS_FILE_NAME, {
+                node: dict(values, **bringup.overrides.get(node, {}))
+                for node, values in bringup.params.items()},
+                'The parameters the nodes of this recording ran with (wheelchair-bringup).')
     a_m = bringup.params['controller']['geometry.a_m']
     metrics = samples.metrics(a_m, metrics_window_s(trajectory_duration, dt))
     return RunResult(metrics, samples, messages, wall, sim)
