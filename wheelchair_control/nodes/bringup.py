@@ -56,7 +56,7 @@ from wheelchair_control.core.runner import control_period
 from wheelchair_control.core.scenarios import get_scenario
 from wheelchair_control.core.simulate import step_count
 from wheelchair_control.nodes.controller import Controller
-from wheelchair_control.nodes.conversions import quaternion_to_yaw
+from wheelchair_control.nodes import conversions as conv
 from wheelchair_control.nodes.sim_platform import SimPlatform
 from wheelchair_control.nodes.trajectory_publisher import TrajectoryPublisher
 
@@ -114,17 +114,14 @@ class TopicSamples:
         name = topic.rsplit('/', 1)[-1]
         if name not in ('accel_cmd', 'ground_truth', 'reference'):
             return
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp = conv.stamp_to_ns(msg.header.stamp)
         if name == 'accel_cmd':
-            self.accel[stamp] = (msg.accel.linear.x, msg.accel.angular.z)
+            command = conv.accel_to_command(msg)[1]
+            self.accel[stamp] = (command.v_dot, command.omega_dot)
         elif name == 'ground_truth':
-            p = msg.pose.pose
-            self.truth[stamp] = (p.position.x, p.position.y, quaternion_to_yaw(p.orientation))
-        elif name == 'reference':
-            p = msg.pose.pose
-            t = msg.twist.twist
-            self.reference[stamp] = (p.position.x, p.position.y,
-                                     quaternion_to_yaw(p.orientation), t.linear.x, t.angular.z)
+            self.truth[stamp] = conv.odometry_to_pose_args(msg)[1:]
+        else:
+            self.reference[stamp] = conv.odometry_to_reference_args(msg)[1:]
 
     def rows(self, a_m: float, window_s: float | None = None) -> np.ndarray:
         """

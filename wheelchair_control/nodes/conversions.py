@@ -40,6 +40,11 @@ def stamp_to_s(stamp: TimeMsg) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
+def stamp_to_ns(stamp: TimeMsg) -> int:
+    """Return a ``builtin_interfaces/Time`` as integer nanoseconds (exact)."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
 def ns_to_stamp(nanoseconds: int) -> TimeMsg:
     """Return integer nanoseconds as a ``builtin_interfaces/Time``."""
     sec, nanosec = divmod(int(nanoseconds), 1_000_000_000)

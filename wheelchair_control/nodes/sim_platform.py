@@ -45,7 +45,7 @@ from collections import Counter
 import time
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -53,6 +53,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from wheelchair_control.core.config import make_platform
+from wheelchair_control.core.control_loop import Level, Status
 from wheelchair_control.core.controller import braking_command, Command, Limits
 from wheelchair_control.core.errors import ConfigError
 from wheelchair_control.core.param_specs import SIM_PLATFORM
@@ -131,8 +132,7 @@ class SimPlatform(Node):
     # -- commands --------------------------------------------------------------------------
 
     def _on_command(self, msg: AccelStamped) -> None:
-        stamp = msg.header.stamp
-        stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        stamp_ns = conv.stamp_to_ns(msg.header.stamp)
         _, command = conv.accel_to_command(msg)
         if self.finished:
             return
@@ -253,17 +253,16 @@ class SimPlatform(Node):
         self._published_wall = time.monotonic()
 
     def _publish_diagnostics(self) -> None:
-        level = DiagnosticStatus.WARN if self.counts['lockstep_timeouts'] else DiagnosticStatus.OK
+        trouble = self.counts['lockstep_timeouts'] or self.counts['late_ticks']
         mode = 'lockstep' if self.params.values['lockstep'] else 'real time'
         message = f'{mode}, t = {self.platform.t:.2f} s' + (
             '' if self._started else ', waiting for the first command')
         keys = ('steps', 'lockstep_timeouts', 'ignored_commands', 'timed_out_commands',
                 'late_ticks')
-        status = DiagnosticStatus(
-            level=level, name=f'{self.get_name()}: simulation', message=message,
-            hardware_id=self.get_fully_qualified_name(),
-            values=[KeyValue(key=k, value=str(self.counts[k])) for k in keys])
-        msg = DiagnosticArray(status=[status])
+        status = Status(Level.WARN if trouble else Level.OK, message,
+                        {k: str(self.counts[k]) for k in keys})
+        msg = DiagnosticArray(status=[conv.diagnostic_status(
+            status, f'{self.get_name()}: simulation', self.get_fully_qualified_name())])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(msg)
 
