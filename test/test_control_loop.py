@@ -212,3 +212,15 @@ def test_control_loop_imports_no_ros():
     proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                           timeout=60)
     assert proc.returncode == 0, proc.stderr
+
+
+def test_fault_brakes_and_reports_error_until_tracking_resumes():
+    loop = ControlLoop(_values())
+    _prime(loop, 1.0, v=0.3)
+    loop.fault('ValueError: boom')
+    assert loop.mode is Mode.BRAKING
+    assert loop.status(1.0).level is Level.ERROR
+    assert 'boom' in loop.status(1.0).message
+    out = _prime(loop, 1.1, v=0.3)
+    assert out is not None and out.mode is Mode.TRACKING  # fresh, agreeing inputs
+    assert loop.status(1.1).level is Level.OK

@@ -419,8 +419,7 @@ def result_json(bringup: Bringup, controller_type: str, seed: int,
     paper = dict(scenario.paper) if bringup.default_files else {}
     return {'scenario': scenario.name if bringup.default_files else 'custom',
             'dt': bringup.params['controller']['control_period_s'], 'seeds': [seed],
-            'results': {controller_type: result}, 'paper': paper,
-            'source': 'wheelchair-bringup ' + ('real time' if bringup.realtime else 'lockstep')}
+            'results': {controller_type: result}, 'paper': paper}
 
 
 def _refuse_existing(path: Path | None, force: bool, what: str) -> None:
