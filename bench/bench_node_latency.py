@@ -3,7 +3,7 @@ Latency from publishing a pose to receiving the ``accel_cmd`` over DDS, two proc
 
 Usage::
 
-    .venv/bin/python bench/bench_node_latency.py [--samples 2000] [--rate-hz 100] [--blocks 4]
+    .venv/bin/python bench/bench_node_latency.py [--samples 2000] [--rate-hz 100] [--blocks 10]
                                                  [--json OUT]
 
 The driver (this process) publishes ``reference``, ``odom`` and ``pose`` at ``--rate-hz`` to
@@ -243,7 +243,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--samples', type=int, default=2000, help='samples per path')
     parser.add_argument('--rate-hz', type=float, default=100.0, help='pose rate [Hz]')
-    parser.add_argument('--blocks', type=int, default=4, help='alternating blocks per path')
+    parser.add_argument('--blocks', type=int, default=10, help='alternating blocks per path')
     parser.add_argument('--json', type=Path, help='write the figures here')
     args = parser.parse_args(argv)
     text, figures = table(measure(args.samples, args.rate_hz, args.blocks), args.rate_hz)
