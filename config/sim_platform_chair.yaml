@@ -25,5 +25,6 @@ sim_platform:
     odom_frame_id: odom
     base_frame_id: base_link
     wheel_joint_names: [left_wheel_joint, right_wheel_joint]
+    lockstep_min_subscribers: 1
     clock_start_s: 1.0
     qos_depth: 10

@@ -31,8 +31,10 @@ def test_config_files_follow_the_spec(node):
     spec = SPECS[node]
     sim = read_params_file(CONFIG / f'{node}.yaml')
     assert list(sim) == [node]
+    assert set(sim[node]) == set(spec.by_name())  # every parameter written out
     assert spec.resolve(sim[node]) == spec.defaults()
     chair = read_params_file(CONFIG / f'{node}_chair.yaml')
+    assert set(chair[node]) == set(spec.by_name())
     spec.resolve(chair[node])
     for values in (sim[node], chair[node]):
         for p in spec.params:
