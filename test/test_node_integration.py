@@ -90,6 +90,7 @@ def _run_scenario(tmp_path, lockstep: bool):
         spin_until(executor, lambda: (collector.count_publishers('/reference') > 0
                                       and collector.count_publishers('/accel_cmd') > 0),
                    DISCOVERY_TIMEOUT_S, 'controller and trajectory_publisher')
+        spin_for(executor, 1.0)  # and let them discover each other
         procs.append(NodeProcess('sim_platform', [
             '--ros-args', *_params_file('sim_platform'), '-p', f'seed:={SEED}',
             '-p', f'lockstep:={sim_time}', '-p', f'publish_clock:={sim_time}',
