@@ -37,6 +37,8 @@ class ScriptedChair(Node):
     """
     A unicycle that integrates accel_cmd and publishes pose, odom and a straight reference.
 
+    Each command drives one period; without a new one the velocity holds (no bias, no drag).
+
     ``publish_pose = False`` stops the pose stream (the odometry and the reference go on);
     :meth:`send_pose` publishes an extra pose with any values.
     """
@@ -78,6 +80,7 @@ class ScriptedChair(Node):
                                                    0.5 * (self.v + v_new),
                                                    0.5 * (self.omega + w_new), PERIOD_S)
         self.v, self.omega = v_new, w_new
+        self.command = (0.0, 0.0)  # each command drives one period (a drive's timeout)
         stamp = now.to_msg()
         t = (now.nanoseconds - self.start_ns) * 1e-9
         ref = Odometry()
