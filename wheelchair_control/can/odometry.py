@@ -112,7 +112,8 @@ class EncoderOdometry:
         self.state = OdometryState()
         self._theta_unwrapped = 0.0
 
-    def update(self, dphi_left_rad: float, dphi_right_rad: float, dt_s: float) -> OdometryState:
+    def update(self, dphi_left_rad: float, dphi_right_rad: float, dt_s: float,
+               wheel_rates_radps: tuple[float, float] | None = None) -> OdometryState:
         """
         Advance by one pair of wheel angle increments.
 
@@ -122,6 +123,10 @@ class EncoderOdometry:
             Wheel rotation since the last update [rad], positive forward.
         dt_s:
             Time since the last update [s]; the twist is not updated when ``dt_s <= 0``.
+        wheel_rates_radps:
+            The drives' own velocity measurements (0x606C) of the left and right wheel
+            [rad/s]; when given, the twist comes from them instead of increments over
+            ``dt_s`` (which carries the jitter of frame reception).
         """
         ds_left = dphi_left_rad * self.left_wheel_radius_m
         ds_right = dphi_right_rad * self.right_wheel_radius_m
@@ -144,8 +149,13 @@ class EncoderOdometry:
                     + jac_wheels @ wheel_cov @ jac_wheels.T)
         twist_cov = st.twist_covariance
         v, omega = st.v_m_s, st.omega_rad_s
-        if dt_s > 0.0:
+        if wheel_rates_radps is not None:
+            rate_left = wheel_rates_radps[0] * self.left_wheel_radius_m
+            rate_right = wheel_rates_radps[1] * self.right_wheel_radius_m
+            v, omega = 0.5 * (rate_left + rate_right), (rate_right - rate_left) / b
+        elif dt_s > 0.0:
             v, omega = ds / dt_s, dtheta / dt_s
+        if dt_s > 0.0:
             jac_twist = np.array([[0.5, 0.5], [-1.0 / b, 1.0 / b]]) / dt_s
             floor = self.noise.min_twist_variance
             twist_cov = jac_twist @ wheel_cov @ jac_twist.T + np.eye(2) * floor

@@ -104,6 +104,11 @@ class SimDriveParams:
     mounted_inverted: bool = False
 
 
+def _wrap_int32(position_inc: float) -> int:
+    """Return a position [inc] as the int32 of 0x6064 (wrapping like a real encoder)."""
+    return (int(math.floor(position_inc)) + (1 << 31)) % (1 << 32) - (1 << 31)
+
+
 def _ramp(value: float, target: float, up_rate: float, down_rate: float, dt_s: float) -> float:
     """Move ``value`` towards ``target``: ``up_rate`` when |value| grows, else ``down_rate``."""
     growing = abs(target) > abs(value) and (value == 0.0 or (target > 0) == (value > 0))
@@ -144,6 +149,7 @@ class SimDrive:
         self.reference_inc_s = 0.0
         self.velocity_inc_s = 0.0
         self.position_inc = 0.0
+        self._stepped_at_s: float | None = None
         self.measured_velocity_inc_s: float | None = None
         self.error_code = 0
         self.error_register = 0
@@ -298,7 +304,7 @@ class SimDrive:
     def _live_values(self) -> dict[int, int]:
         return {
             objects.STATUSWORD: self.statusword,
-            objects.POSITION_ACTUAL: self.position_actual_inc,
+            objects.POSITION_ACTUAL: self._position_sampled_inc(time.monotonic()),
             objects.VELOCITY_ACTUAL: int(round(self.velocity_inc_s)),
             objects.MODES_DISPLAY: self.mode,
             objects.TORQUE_ACTUAL: self.torque_actual_permille,
@@ -320,8 +326,21 @@ class SimDrive:
     @property
     def position_actual_inc(self) -> int:
         """Return the position actual value (0x6064) [inc], wrapped to int32."""
-        wrapped = (int(math.floor(self.position_inc)) + (1 << 31)) % (1 << 32) - (1 << 31)
-        return wrapped
+        return _wrap_int32(self.position_inc)
+
+    def _position_sampled_inc(self, now_s: float) -> int:
+        """
+        Return the position at ``now_s``, as a real drive samples its encoder at the SYNC.
+
+        The physics advances in steps; between two steps the wheel keeps turning, so the
+        position is carried forward at the actual velocity to the moment of the sample.
+        """
+        position = self.position_inc
+        if self._stepped_at_s is not None:
+            actual = (self.velocity_inc_s if self.measured_velocity_inc_s is None
+                      else self.measured_velocity_inc_s)
+            position += actual * max(0.0, now_s - self._stepped_at_s)
+        return _wrap_int32(position)
 
     @property
     def torque_actual_permille(self) -> int:
@@ -520,6 +539,7 @@ class SimDrive:
                 actual = (self.velocity_inc_s if self.measured_velocity_inc_s is None
                           else self.measured_velocity_inc_s)
                 self.position_inc += actual * dt_s
+            self._stepped_at_s = now
         if emcy is not None:
             self._send_emcy(*emcy)
 

@@ -20,8 +20,11 @@ it saw (``accel_cmd``, ``ground_truth``, ``reference``); ``--json OUT`` writes t
 schema of ``wheelchair-sim``.  Existing outputs are never overwritten unless ``--force``.
 
 Back-ends: :data:`BACKENDS` maps a subcommand to a function that builds the platform-side
-nodes from the :class:`Bringup` (resolved parameters and options); ``sim-can`` (CAN bridge and
-simulated drives) is meant to be added there.
+nodes from the :class:`Bringup` (resolved parameters and options).  ``sim-can``
+(:mod:`wheelchair_control.nodes.sim_can`) replaces ``sim_platform`` with the real CAN bridge,
+simulated CiA 402 drives on a virtual bus and the chair their wheels move: the chain a chair
+runs.  It always runs on the wall clock (the bridge's SYNC does), and its default files add
+``config/controller_sim_can.yaml`` to the simulation files.
 """
 
 from __future__ import annotations
@@ -57,12 +60,17 @@ from wheelchair_control.core.scenarios import get_scenario
 from wheelchair_control.core.simulate import step_count
 from wheelchair_control.nodes.controller import Controller
 from wheelchair_control.nodes import conversions as conv
+from wheelchair_control.nodes.sim_can import build_sim_can_backend
 from wheelchair_control.nodes.sim_platform import SimPlatform
 from wheelchair_control.nodes.trajectory_publisher import TrajectoryPublisher
 
 PACKAGE = 'wheelchair_control'
 #: The simulation params files, in the order they are read.
 SIM_PARAMS_FILES = ('controller.yaml', 'trajectory_publisher.yaml', 'sim_platform.yaml')
+#: Added to the defaults by back-ends that run through a real bus (see the file's comment).
+BUS_PARAMS_FILES = {'sim-can': ('controller_sim_can.yaml',)}
+#: Back-ends that can only run on the wall clock.
+REALTIME_BACKENDS = frozenset({'sim-can'})
 #: Name of the params file written into a recorded bag directory.
 PARAMS_FILE_NAME = 'params.yaml'
 #: Exit statuses.
@@ -296,6 +304,9 @@ def resolve(backend: str, params_files: Sequence[str | Path] = (), controller_ty
     """
     default = not params_files
     files = [Path(p) for p in params_files] if params_files else default_params_files()
+    if default:
+        files += [config_dir() / name for name in BUS_PARAMS_FILES.get(backend, ())]
+    realtime = realtime or backend in REALTIME_BACKENDS
     params: dict[str, dict[str, Any]] = {}
     for node, spec in NODE_SPECS.items():
         values = params_for_node(files, node)
@@ -328,9 +339,9 @@ def build_sim_backend(bringup: Bringup, context: Context | None = None) -> list[
 
 #: Platform back-ends by subcommand: ``(bringup, context) -> nodes`` that stand for the chair.
 #: A back-end's nodes must publish ``ground_truth`` (the controller's pose) and ``odom``, and
-#: follow ``accel_cmd``; ``sim-can`` (CAN bridge + simulated drives) is to be added here.
+#: follow ``accel_cmd``; they are destroyed in the order given.
 BACKENDS: dict[str, Callable[[Bringup, Context | None], list[Node]]] = {
-    'sim': build_sim_backend}
+    'sim': build_sim_backend, 'sim-can': build_sim_can_backend}
 
 
 @dataclass

@@ -500,9 +500,12 @@ class CanBridge(Node):
         stamp_s = stamp_to_s(msg.header.stamp)
         if not self._finite(accel, alpha) or not self._stamp_ok(stamp_s, now):
             return
-        self._accel_cmd = (accel, alpha, now)
         if self._active and self.run_state is RunState.ENABLED:
+            # The previous command acted until now (integrated up to this instant), the new
+            # one acts from now: each acceleration is applied for as long as it was current,
+            # not rounded to whole SYNC periods.
             self._control_step(now, send_sync=False)
+        self._accel_cmd = (accel, alpha, now)
 
     def _on_cmd_vel(self, msg: TwistStamped) -> None:
         now = self._now_s()
@@ -743,7 +746,10 @@ class CanBridge(Node):
             dt = 0.0 if self._last_odom_s is None else now_s - self._last_odom_s
             self._wheel_angle_rad[0] += d_left
             self._wheel_angle_rad[1] += d_right
-            state = odometry.update(d_left, d_right, dt)
+            # pose from the position increments, twist from the drives' measured velocities
+            rates = (geometry.drive_to_wheel_velocity('left', left.velocity_inc_s),
+                     geometry.drive_to_wheel_velocity('right', right.velocity_inc_s))
+            state = odometry.update(d_left, d_right, dt, rates)
             stamp = self.get_clock().now().to_msg()
             self.odom_pub.publish(odometry_msg(state, stamp, config.odom_frame,
                                                config.base_frame))

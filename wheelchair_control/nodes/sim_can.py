@@ -1,0 +1,175 @@
+"""
+The ``sim-can`` back-end of ``wheelchair-bringup``: the chain a chair runs, without hardware.
+
+``accel_cmd`` -> the real :class:`~wheelchair_control.nodes.can_bridge.CanBridge` (lifecycle,
+limits, watchdog, SYNC at 100 Hz) -> CANopen frames on python-can's in-process ``virtual`` bus
+-> two simulated CiA 402 drives (:mod:`wheelchair_control.can.sim_drive`) -> their wheel speeds
+move a :class:`~wheelchair_control.core.wheel_platform.WheelDrivenPlatform` (true radii, the
+bias of the ``sim_platform`` parameters on the motion) -> ``ground_truth`` for the controller's
+``pose``; the bridge turns the drives' encoder counts into ``odom``.
+
+Everything runs on the wall clock (the bridge and the drives do), so ``sim-can`` is always a
+real-time run.  :class:`SimChair` is an in-process component of the bring-up, not an
+executable: its configuration comes from the resolved ``sim_platform`` and ``can_bridge``
+parameters.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+import threading
+import time
+from typing import Any, TYPE_CHECKING
+
+from nav_msgs.msg import Odometry
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from wheelchair_control.can.bridge_params import CAN_BRIDGE
+from wheelchair_control.can.sim_drive import SimDriveParams
+from wheelchair_control.can.sim_drives import start_sim_drives
+from wheelchair_control.core.config import bias_config
+from wheelchair_control.core.params import params_for_node
+from wheelchair_control.core.wheel_platform import WheelDrivenPlatform, WheelPlatformConfig
+from wheelchair_control.nodes.can_bridge import CanBridge
+from wheelchair_control.nodes.common import reliable
+from wheelchair_control.nodes.conversions import platform_odometry
+
+if TYPE_CHECKING:
+    from wheelchair_control.nodes.bringup import Bringup
+
+#: Rate of the physics thread that steps drives and platform [Hz].
+PHYSICS_RATE_HZ = 500.0
+#: Time to wait for the physics thread to stop [s].
+THREAD_STOP_TIMEOUT_S = 2.0
+#: The bridge's params file used unless the bring-up's files set ``can_bridge``.
+DEFAULT_BRIDGE_FILE = 'can_bridge_sim.yaml'
+
+
+class SimChair(Node):
+    """
+    Simulated drives on a virtual bus, and the chair they move; publishes ``ground_truth``.
+
+    Parameters
+    ----------
+    platform_values:
+        Resolved ``sim_platform`` parameters (geometry, bias, seed, initial pose, rate).
+    bridge_values:
+        Resolved ``can_bridge`` parameters (channel, node ids, inversion, wheel geometry,
+        encoder and gear): the drives are built to match the bridge's configuration.
+    """
+
+    def __init__(self, platform_values: dict[str, Any], bridge_values: dict[str, Any],
+                 **kwargs: Any) -> None:
+        super().__init__('sim_chair', **kwargs)
+        left_id = bridge_values['drives.left.node_id']
+        right_id = bridge_values['drives.right.node_id']
+        self._left_id, self._right_id = left_id, right_id
+        self.drives = start_sim_drives(
+            bridge_values['can.channel'], [left_id, right_id],
+            interface=bridge_values['can.interface'],
+            params=[SimDriveParams(mounted_inverted=bridge_values['drives.left.inverted']),
+                    SimDriveParams(mounted_inverted=bridge_values['drives.right.inverted'])],
+            physics_rate_hz=None,
+            encoder_counts_per_rev=bridge_values['geometry.encoder_counts_per_rev'],
+            gear_ratio=int(round(bridge_values['geometry.gear_ratio'])))
+        period_s = 1.0 / platform_values['rate_hz']
+        self.platform = WheelDrivenPlatform(WheelPlatformConfig(
+            wheel_radius_left_m=bridge_values['geometry.left_wheel_radius'],
+            wheel_radius_right_m=bridge_values['geometry.right_wheel_radius'],
+            wheel_separation_m=bridge_values['geometry.wheel_separation'],
+            bias=bias_config(platform_values), bias_period_s=period_s),
+            seed=platform_values['seed'])
+        self.platform.reset(tuple(platform_values['initial_pose']))
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._truth_pub = self.create_publisher(Odometry, 'ground_truth', reliable(10))
+        self.create_timer(period_s, self._publish_truth)
+        self._thread = threading.Thread(target=self._physics, name='sim-chair-physics',
+                                        daemon=True)
+        self._thread.start()
+
+    def _physics(self) -> None:
+        """Step the drives and move the platform with their wheel speeds, on the wall clock."""
+        period = 1.0 / PHYSICS_RATE_HZ
+        last = time.monotonic()
+        while not self._stop.wait(period):
+            now = time.monotonic()
+            dt = now - last
+            last = now
+            self.drives.step(dt)
+            left = self.drives.drives[self._left_id].wheel_speed_rad_s
+            right = self.drives.drives[self._right_id].wheel_speed_rad_s
+            with self._lock:
+                self.platform.step(dt, left, right)
+
+    def _publish_truth(self) -> None:
+        with self._lock:
+            pose = self.platform.true_pose()
+            v, w = self.platform.true_velocity()
+        stamp = self.get_clock().now().to_msg()
+        self._truth_pub.publish(platform_odometry(pose, v, w, stamp, 'odom', 'base_link'))
+
+    def destroy_node(self) -> None:
+        """Stop the physics thread and the drives before the node goes."""
+        self._stop.set()
+        self._thread.join(THREAD_STOP_TIMEOUT_S)
+        self.drives.stop()
+        super().destroy_node()
+
+
+def bridge_values(params_files: list[Path], config_dir: Path,
+                  controller_values: dict[str, Any]) -> dict[str, Any]:
+    """
+    Return the bridge's resolved parameters for a simulated run.
+
+    The bring-up's params files win over ``config/can_bridge_sim.yaml``; the channel is made
+    unique to this process (the virtual bus is process-wide), and the bridge's velocity and
+    acceleration limits are at least the controller's and its jerk limit lets it reach them
+    within one SYNC period, so that the bridge limits only what the controller would not.
+    """
+    files = [config_dir / DEFAULT_BRIDGE_FILE, *params_files]
+    values = params_for_node(files, CAN_BRIDGE.node_name)
+    values['autostart'] = True
+    values['can.interface'] = 'virtual'
+    values['can.channel'] = f'sim-can-{os.getpid()}-{time.monotonic_ns()}'
+    for axis, ctrl in (('linear.x', 'linear'), ('angular.z', 'angular')):
+        for key in ('max_velocity', 'max_acceleration'):
+            name = f'limits.{axis}.{key}'
+            current = values.get(name, CAN_BRIDGE.by_name()[name].default)
+            values[name] = max(current, controller_values[f'limits.{ctrl}.{key}'])
+        name = f'limits.{axis}.max_deceleration'
+        decel = (controller_values['limits.linear.max_deceleration'] if ctrl == 'linear'
+                 else controller_values['limits.angular.max_acceleration'])
+        values[name] = max(values.get(name, CAN_BRIDGE.by_name()[name].default), decel)
+        # jerk: full acceleration within one SYNC period (what a step of the command needs)
+        name = f'limits.{axis}.max_jerk'
+        sync_hz = values.get('can.sync_rate_hz', CAN_BRIDGE.by_name()['can.sync_rate_hz'].default)
+        jerk = min(values[f'limits.{axis}.max_acceleration'] * sync_hz,
+                   CAN_BRIDGE.by_name()[name].max_value or math.inf)
+        values[name] = max(values.get(name, CAN_BRIDGE.by_name()[name].default), jerk)
+    return CAN_BRIDGE.resolve(values)
+
+
+def build_sim_can_backend(bringup: Bringup, context: Context | None = None) -> list[Node]:
+    """
+    Build the ``sim-can`` back-end: the simulated chair and drives, then the CAN bridge.
+
+    The drives must be on the bus before the bridge configures itself; the bridge is returned
+    first so that it is destroyed first, ramping the wheels down while the chair still runs.
+    """
+    from wheelchair_control.nodes.bringup import config_dir
+
+    values = bridge_values(list(bringup.params_files), config_dir(),
+                           bringup.params['controller'])
+    chair = SimChair(bringup.params['sim_platform'], values, context=context)
+    try:
+        bridge = CanBridge(context=context, parameter_overrides=[
+            Parameter(name, value=value) for name, value in values.items()])
+    except Exception:
+        chair.destroy_node()
+        raise
+    return [bridge, chair]
