@@ -62,7 +62,8 @@ from wheelchair_control.can.units import position_delta_inc
 from wheelchair_control.core.errors import ConfigError
 from wheelchair_control.nodes.can_msgs_util import (declare_from_spec, diagnostic_status,
                                                     joint_state_msg, odometry_msg,
-                                                    parameter_values, stamp_to_s)
+                                                    parameter_values)
+from wheelchair_control.nodes.conversions import stamp_to_s
 
 #: Longest controlled ramp to zero when stopping the bridge [s] (1.2 m/s at 1.5 m/s^2: 0.8 s).
 RAMP_TIMEOUT_S = 3.0
@@ -500,12 +501,17 @@ class CanBridge(Node):
         stamp_s = stamp_to_s(msg.header.stamp)
         if not self._finite(accel, alpha) or not self._stamp_ok(stamp_s, now):
             return
-        if self._active and self.run_state is RunState.ENABLED:
-            # The previous command acted until now (integrated up to this instant), the new
-            # one acts from now: each acceleration is applied for as long as it was current,
-            # not rounded to whole SYNC periods.
+        running = self._active and self.run_state is RunState.ENABLED
+        if running and self._fresh(self._accel_cmd, now):
+            # The previous acceleration acted until now (integrated up to this instant), the
+            # new one acts from now: each is applied for as long as it was current, not
+            # rounded to whole SYNC periods.
             self._control_step(now, send_sync=False)
+            self._accel_cmd = (accel, alpha, now)
+            return
         self._accel_cmd = (accel, alpha, now)
+        if running:
+            self._control_step(now, send_sync=False)
 
     def _on_cmd_vel(self, msg: TwistStamped) -> None:
         now = self._now_s()

@@ -1,58 +1,27 @@
 """
 Message and parameter helpers of the ``can_bridge`` node (the node layer: imports ROS).
 
-Kept beside the node rather than in a shared conversions module so that the bridge depends only
-on the CAN layer and on standard messages.
+Stamps, quaternions and parameter descriptors come from the node layer's shared
+``conversions`` and ``ros_params``; what is here is the bridge's own.
 """
 
 from __future__ import annotations
 
-import math
 from typing import Any, Iterable, Mapping, Sequence
 
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Quaternion
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType)
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from wheelchair_control.can.odometry import OdometryState
-from wheelchair_control.core.params import NodeSpec, ParamSpec
-
-_ROS_TYPES = {
-    'bool': ParameterType.PARAMETER_BOOL,
-    'int': ParameterType.PARAMETER_INTEGER,
-    'double': ParameterType.PARAMETER_DOUBLE,
-    'string': ParameterType.PARAMETER_STRING,
-    'double_array': ParameterType.PARAMETER_DOUBLE_ARRAY,
-    'int_array': ParameterType.PARAMETER_INTEGER_ARRAY,
-    'string_array': ParameterType.PARAMETER_STRING_ARRAY,
-}
+from wheelchair_control.core.params import NodeSpec
+from wheelchair_control.nodes.conversions import yaw_to_quaternion
+from wheelchair_control.nodes.ros_params import descriptor
 
 #: Variance written for the unobserved odometry axes (z, roll, pitch) [m^2, rad^2].
 UNOBSERVED_VARIANCE = 1e6
-
-
-def descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    """Return the rclpy descriptor of a parameter spec (description, range, read-only)."""
-    desc = ParameterDescriptor(name=spec.name, type=_ROS_TYPES[spec.type],
-                               description=spec.describe(), read_only=spec.read_only)
-    if spec.type in ('double', 'double_array') and (spec.min_value is not None
-                                                    or spec.max_value is not None):
-        desc.floating_point_range = [FloatingPointRange(
-            from_value=float(-1e308 if spec.min_value is None else spec.min_value),
-            to_value=float(1e308 if spec.max_value is None else spec.max_value), step=0.0)]
-    elif spec.type in ('int', 'int_array') and (spec.min_value is not None
-                                                or spec.max_value is not None):
-        desc.integer_range = [IntegerRange(
-            from_value=int(-(1 << 62) if spec.min_value is None else spec.min_value),
-            to_value=int((1 << 62) if spec.max_value is None else spec.max_value), step=1)]
-    if spec.choices:
-        desc.additional_constraints = 'one of ' + ', '.join(spec.choices)
-    return desc
 
 
 def declare_from_spec(node: Node, spec: NodeSpec) -> None:
@@ -63,16 +32,6 @@ def declare_from_spec(node: Node, spec: NodeSpec) -> None:
 def parameter_values(node: Node, spec: NodeSpec) -> dict[str, Any]:
     """Return the current values of the parameters of ``spec`` by dotted name."""
     return {p.name: node.get_parameter(p.name).value for p in spec.params}
-
-
-def stamp_to_s(stamp: TimeMsg) -> float:
-    """Return a header stamp in seconds."""
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
-def yaw_to_quaternion(yaw_rad: float) -> Quaternion:
-    """Return the quaternion of a rotation by ``yaw_rad`` about z."""
-    return Quaternion(x=0.0, y=0.0, z=math.sin(0.5 * yaw_rad), w=math.cos(0.5 * yaw_rad))
 
 
 def odometry_msg(state: OdometryState, stamp: TimeMsg, odom_frame: str,
