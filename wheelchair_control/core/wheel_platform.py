@@ -10,8 +10,9 @@ unicycle of eqs. 1-3 with the bias of eqs. 5-9 on the motion) written for wheels
 
 with the true rolling radii ``r_l``, ``r_r`` (the drives' encoders only see the wheel angles)
 and a bias drawn from a :class:`BiasProcess` once per ``bias_period_s`` (the control period:
-the paper's white bias per step) and held in between.  Steps may be of any length; the pose
-follows exact arcs.
+the paper's white bias per step) and held in between.  The bias comes from the drives, so a
+chair whose wheels stand still (brakes on, before the first command) does not drift, and the
+bias clock only runs while they turn.  Steps may be of any length; the pose follows exact arcs.
 """
 
 from __future__ import annotations
@@ -54,6 +55,10 @@ class WheelDrivenPlatform:
     def step(self, dt_s: float, wheel_left_radps: float, wheel_right_radps: float) -> None:
         """Move for ``dt_s`` [s] with the wheels turning at the given speeds [rad/s]."""
         cfg = self.config
+        if wheel_left_radps == 0.0 and wheel_right_radps == 0.0:
+            self._v = self._w = 0.0
+            self.t += dt_s
+            return
         if self._bias_age_s >= cfg.bias_period_s:
             self._bias_age_s -= cfg.bias_period_s
             self._v_b, self._w_b = self.bias.sample(cfg.bias_period_s)

@@ -357,12 +357,24 @@ class RunResult:
 
 def build_nodes(bringup: Bringup, context: Context | None = None
                 ) -> tuple[TrajectoryPublisher, Controller, list[Node]]:
-    """Build the trajectory publisher, the controller (pose := ground_truth) and the back-end."""
-    trajectory = TrajectoryPublisher(
-        context=context, parameter_overrides=bringup.parameters('trajectory_publisher'))
-    controller = Controller(context=context, parameter_overrides=bringup.parameters('controller'),
-                            cli_args=['--ros-args', '-r', 'pose:=ground_truth'])
-    return trajectory, controller, BACKENDS[bringup.backend](bringup, context)
+    """
+    Build the back-end, then the trajectory publisher and the controller (pose := ground_truth).
+
+    The back-end comes first so that the platform is ready (a CAN bridge configured and its
+    drives enabled) before the reference starts to move.
+    """
+    backend = BACKENDS[bringup.backend](bringup, context)
+    try:
+        trajectory = TrajectoryPublisher(
+            context=context, parameter_overrides=bringup.parameters('trajectory_publisher'))
+        controller = Controller(context=context,
+                                parameter_overrides=bringup.parameters('controller'),
+                                cli_args=['--ros-args', '-r', 'pose:=ground_truth'])
+    except Exception:
+        for node in backend:
+            node.destroy_node()
+        raise
+    return trajectory, controller, backend
 
 
 def run(bringup: Bringup, record: Path | None = None, timeout_s: float = 600.0,

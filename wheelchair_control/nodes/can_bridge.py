@@ -502,13 +502,15 @@ class CanBridge(Node):
         if not self._finite(accel, alpha) or not self._stamp_ok(stamp_s, now):
             return
         running = self._active and self.run_state is RunState.ENABLED
-        if running and self._fresh(self._accel_cmd, now):
-            # The previous acceleration acted until now (integrated up to this instant), the
-            # new one acts from now: each is applied for as long as it was current, not
+        teleoperated = self._fresh(self._vel_cmd, now) and not self._fresh(self._accel_cmd, now)
+        if running and not teleoperated:
+            # What was current (the previous acceleration, or rest) acted until now, the new
+            # acceleration acts from now: each is applied for as long as it was current, not
             # rounded to whole SYNC periods.
             self._control_step(now, send_sync=False)
             self._accel_cmd = (accel, alpha, now)
             return
+        # accel_cmd takes over from cmd_vel at once
         self._accel_cmd = (accel, alpha, now)
         if running:
             self._control_step(now, send_sync=False)
