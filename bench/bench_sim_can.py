@@ -43,6 +43,11 @@ def main() -> None:
     finally:
         rclpy.try_shutdown()
     print(f'paper line-then-circle, ITC, seeds 0-{args.seeds - 1}, wall clock\n')
+    for backend, metrics in runs.items():
+        per_seed = ', '.join(f'({m.mse_x:.2e}, {m.mse_y:.2e}, {m.mse_theta:.2e})'
+                             for m in metrics)
+        print(f'{backend} per seed (MSE_x, MSE_y, MSE_theta): {per_seed}')
+    print()
     print('| MSE | sim-can | baseline: sim (sim_platform) | ratio | aim |')
     print('|---|---|---|---|---|')
     for key in MSE:

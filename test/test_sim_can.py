@@ -5,8 +5,9 @@ The full chain in simulation: controller -> CAN bridge -> simulated CiA 402 driv
 virtual CAN bus.  Its ITC MSEs (means over three seeds, as ``wheelchair-sim`` reports them)
 reproduce the paper's Table 1 within the factor 3 that the core simulation meets.  Against the
 ``sim_platform`` closed loop with the same parameters and seeds the issue asks for 50 %; the
-bus, the drives' velocity loops and the bridge's limiter add lag, and MSE_x comes out 1.1-1.8x:
-``bench/bench_sim_can.py`` measures that ratio (BENCHMARKS.md), this test does not claim it.
+bus, the drives' velocity loops, the bridge's limiter and wall-clock timer jitter add lag and
+noise, and that aim is missed: ``bench/bench_sim_can.py`` measures the ratio (BENCHMARKS.md);
+this test does not claim it.
 """
 
 from __future__ import annotations
