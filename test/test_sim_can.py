@@ -2,12 +2,9 @@
 The full chain in simulation: controller -> CAN bridge -> simulated CiA 402 drives -> chair.
 
 ``wheelchair-bringup sim-can`` runs the paper's line-then-circle scenario end to end over a
-virtual CAN bus.  Its ITC MSEs (means over three seeds, as ``wheelchair-sim`` reports them)
-reproduce the paper's Table 1 within the factor 3 that the core simulation meets.  Against the
-``sim_platform`` closed loop with the same parameters and seeds the issue asks for 50 %; the
-bus, the drives' velocity loops, the bridge's limiter and wall-clock timer jitter add lag and
-noise, and that aim is missed: ``bench/bench_sim_can.py`` measures the ratio (BENCHMARKS.md);
-this test does not claim it.
+virtual CAN bus.  Its MSEs (means over three seeds, as ``wheelchair-sim`` reports them) must be
+within 50 % of the ``sim_platform`` closed loop with the same parameters and seeds, both on the
+wall clock, and reproduce the paper's Table 1 for ITC within a factor 3.
 """
 
 from __future__ import annotations
@@ -60,7 +57,7 @@ def test_odometry_twist_from_the_drives_measured_rates():
 
 @pytest.mark.slow
 @pytest.mark.ros
-def test_sim_can_reproduces_table_1_through_the_bus():
+def test_sim_can_tracks_the_paper_scenario_like_sim_platform():
     files = bringup.default_params_files() + [bringup.config_dir() / 'controller_sim_can.yaml']
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -81,5 +78,5 @@ def test_sim_can_reproduces_table_1_through_the_bus():
         can = sum(getattr(m, key) for m in runs['sim-can']) / 3
         sim = sum(getattr(m, key) for m in runs['sim']) / 3
         message = f'{key}: sim-can {can:.3e}, sim {sim:.3e} ({can / sim:.2f}x), paper {paper[key]}'
+        assert 0.5 <= can / sim <= 1.5, message
         assert paper[key] / 3.0 <= can <= paper[key] * 3.0, message
-        assert paper[key] / 3.0 <= sim <= paper[key] * 3.0, message

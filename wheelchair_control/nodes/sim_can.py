@@ -87,15 +87,22 @@ class SimChair(Node):
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._truth_pub = self.create_publisher(Odometry, 'ground_truth', reliable(10))
-        self.create_timer(period_s, self._publish_truth)
+        self._truth_period_s = period_s
         self._thread = threading.Thread(target=self._physics, name='sim-chair-physics',
                                         daemon=True)
         self._thread.start()
 
     def _physics(self) -> None:
-        """Step the drives and move the platform with their wheel speeds, on the wall clock."""
+        """
+        Step the drives and move the platform with their wheel speeds, on the wall clock.
+
+        ``ground_truth`` is published from here, on a fixed grid of the physics clock (like a
+        localisation source sampling at its own rate), so that executor load does not delay
+        the samples the controller steps on.
+        """
         period = 1.0 / PHYSICS_RATE_HZ
         last = time.monotonic()
+        next_truth = last
         while not self._stop.wait(period):
             now = time.monotonic()
             dt = now - last
@@ -105,11 +112,14 @@ class SimChair(Node):
             right = self.drives.drives[self._right_id].wheel_speed_rad_s
             with self._lock:
                 self.platform.step(dt, left, right)
+            if now >= next_truth:
+                next_truth += self._truth_period_s * max(1, math.ceil(
+                    (now - next_truth) / self._truth_period_s + 1e-9))
+                self._publish_truth()
 
     def _publish_truth(self) -> None:
-        with self._lock:
-            pose = self.platform.true_pose()
-            v, w = self.platform.true_velocity()
+        pose = self.platform.true_pose()
+        v, w = self.platform.true_velocity()
         stamp = self.get_clock().now().to_msg()
         self._truth_pub.publish(platform_odometry(pose, v, w, stamp, 'odom', 'base_link'))
 
