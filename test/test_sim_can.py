@@ -41,7 +41,7 @@ def test_white_bias_is_redrawn_once_per_period():
                                                     bias_period_s=0.1), seed=3)
     seen = []
     for _ in range(50):
-        chair.step(0.02, 0.0, 0.0)
+        chair.step(0.02, 1.0, 1.0)
         seen.append(chair.true_velocity())
     assert len(set(seen)) == 10                  # 50 steps of 20 ms: 10 draws
 

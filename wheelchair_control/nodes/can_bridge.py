@@ -120,6 +120,7 @@ class CanBridge(Node):
         self._odometry: EncoderOdometry | None = None
         self._setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._accel_cmd: tuple[float, float, float] | None = None  # (a, alpha, received_s)
+        self._rpdo_sent_between_syncs = False
         self._vel_cmd: tuple[float, float, float] | None = None  # (v, omega, received_s)
         self._last_step_s: float | None = None
         self._enable_deadline_s: float | None = None
@@ -552,7 +553,13 @@ class CanBridge(Node):
             self._latch_fault('CAN bus-off')
 
     def _control_step(self, now_s: float, send_sync: bool) -> None:
-        """Integrate the command, send the RPDOs (and SYNC): one control period."""
+        """
+        Integrate the command, send the RPDOs (and SYNC): one control period.
+
+        Between two SYNCs (``send_sync`` False: a command arrived) the RPDOs go out at most
+        once, so that a storm of commands cannot flood the bus; the drives apply them at the
+        next SYNC in any case.
+        """
         assert self.config is not None and self._limiter is not None
         assert self.master is not None
         dt = 0.0 if self._last_step_s is None else max(0.0, now_s - self._last_step_s)
@@ -586,7 +593,9 @@ class CanBridge(Node):
             self._limiter.reset()
             self._setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         try:
-            self._send_all(self._drive_targets())
+            if send_sync or not self._rpdo_sent_between_syncs:
+                self._send_all(self._drive_targets())
+                self._rpdo_sent_between_syncs = not send_sync
             if send_sync:
                 self.master.send_sync()
         except CanLayerError as err:
