@@ -47,6 +47,12 @@ PHYSICS_RATE_HZ = 500.0
 THREAD_STOP_TIMEOUT_S = 2.0
 #: The bridge's params file used unless the bring-up's files set ``can_bridge``.
 DEFAULT_BRIDGE_FILE = 'can_bridge_sim.yaml'
+#: Command watchdog of the simulated bring-up [s].  The bridge is enabled before the
+#: trajectory publisher and the controller are built in the same process; on a loaded machine
+#: the first command can come later than the chair's 0.25 s, the watchdog then quick-stops the
+#: idle drives and re-enabling them on that first command costs the start of the run.  The
+#: watchdog itself is tested with the chair's value (test_can_bridge_node.py).
+SIM_CMD_TIMEOUT_S = 1.0
 
 
 class SimChair(Node):
@@ -144,6 +150,7 @@ def bridge_values(params_files: list[Path], config_dir: Path,
     files = [config_dir / DEFAULT_BRIDGE_FILE, *params_files]
     values = params_for_node(files, CAN_BRIDGE.node_name)
     values['autostart'] = True
+    values['cmd_timeout_s'] = max(values.get('cmd_timeout_s', 0.0), SIM_CMD_TIMEOUT_S)
     values['can.interface'] = 'virtual'
     values['can.channel'] = f'sim-can-{os.getpid()}-{time.monotonic_ns()}'
     for axis, ctrl in (('linear.x', 'linear'), ('angular.z', 'angular')):
