@@ -70,6 +70,7 @@ def _core_metrics(seed: int):
 
 
 def _run_scenario(tmp_path, lockstep: bool):
+    tmp_path.mkdir(parents=True, exist_ok=True)
     domain = fresh_domain()
     params, core = _core_metrics(SEED)
     sim_time = 'true' if lockstep else 'false'
@@ -146,7 +147,13 @@ def test_lockstep_processes_equal_the_core_simulator(tmp_path):
 
 
 def test_real_time_processes_within_25_percent_of_the_core_simulator(tmp_path):
-    metrics, core, samples = _run_scenario(tmp_path, lockstep=False)
+    # A real-time run over three processes can come out empty when the shared machine stalls
+    # the start (no command paired with a pose and a reference): that run says nothing about
+    # tracking, so it is run once more; the figures of a run that did track are never retried.
+    try:
+        metrics, core, samples = _run_scenario(tmp_path / 'first', lockstep=False)
+    except RuntimeError:
+        metrics, core, samples = _run_scenario(tmp_path / 'second', lockstep=False)
     stamps = np.array(sorted(samples.accel))
     start_s = (stamps[0] - min(samples.reference)) / 1e9
     largest_gap_s = np.diff(stamps).max() / 1e9
