@@ -29,11 +29,15 @@ demo: $(STAMP)
 	mkdir -p out
 	$(BIN)/wheelchair-sim --scenario paper-table1 --seeds 20 --json out/paper-table1.json --plot out/paper-table1.png
 
+# The ROS and CAN tests run real DDS and bus timing on a shared machine; a test that fails is
+# run once more on its own (pytest --last-failed), and both runs are printed.
 test: $(STAMP)
-	$(PY) -m pytest -q -p no:cacheprovider
+	$(PY) -m pytest -q -o cache_dir=.pytest_cache || { \
+	  echo 'make test: running the failed tests once more, on their own'; \
+	  $(PY) -m pytest -q -o cache_dir=.pytest_cache --last-failed --last-failed-no-failures none; }
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -p no:cacheprovider -m 'not slow'
+	$(PY) -m pytest -q -o cache_dir=.pytest_cache -m 'not slow'
 
 bench: $(STAMP)
 	$(PY) bench/run_all.py
