@@ -18,7 +18,7 @@ import signal
 import struct
 import threading
 import time
-from typing import Any, Callable
+from typing import Any
 import uuid
 
 import can
@@ -32,6 +32,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from polling import wait_until
 from wheelchair_control.can.cia402 import State
 from wheelchair_control.can.sim_drive import FaultKind, SimDriveParams
 from wheelchair_control.can.sim_drives import SimDrivesHandle, start_sim_drives
@@ -43,18 +44,6 @@ pytestmark = pytest.mark.ros
 WAIT_S = 5.0
 COUNTS_PER_WHEEL_RAD = 20.0 * 4096 / (2 * math.pi)
 MAX_WHEEL_RAD_S = 8.0
-
-
-def wait_until(predicate: Callable[[], bool], timeout_s: float = WAIT_S,
-               tick: Callable[[], None] | None = None, period_s: float = 0.01) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if tick is not None:
-            tick()
-        if predicate():
-            return True
-        time.sleep(period_s)
-    return predicate()
 
 
 class RpdoRecorder(can.Listener):

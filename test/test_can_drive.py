@@ -17,6 +17,7 @@ import uuid
 import can
 import pytest
 
+from polling import wait_until
 from wheelchair_control.can.cia402 import Mode, State
 from wheelchair_control.can.drive import (Cia402Drive, DriveConfig, Feedback, HeartbeatEvent,
                                           HeartbeatEventKind)
@@ -33,18 +34,6 @@ WAIT_S = 5.0
 SYNC_PERIOD_S = 0.01
 MASTER_ID = 127
 GEOMETRY = DriveGeometry(0.17, 0.17, 0.55, 20.0, 4096, right_inverted=True)
-
-
-def wait_until(predicate: Callable[[], bool], timeout_s: float = WAIT_S,
-               tick: Callable[[], None] | None = None) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if tick is not None:
-            tick()
-        if predicate():
-            return True
-        time.sleep(SYNC_PERIOD_S)
-    return predicate()
 
 
 def drive_config(node_id: int, name: str, mode: Mode = Mode.CYCLIC_SYNC_VELOCITY,
