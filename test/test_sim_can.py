@@ -2,11 +2,9 @@
 The full chain in simulation: controller -> CAN bridge -> simulated CiA 402 drives -> chair.
 
 ``wheelchair-bringup sim-can`` runs the paper's line-then-circle scenario end to end over a
-virtual CAN bus and must track it like the core closed loop of the same seed: each MSE within
-a factor 3 of it, the lateral error under 10 cm.  The issue's aim, within 50 % of the
-``sim_platform`` closed loop, is measured by ``bench/bench_sim_can.py`` (BENCHMARKS.md): it is
-met in some runs and missed by up to 1.8x in others (wall-clock timing on a shared machine), so
-it is not asserted here.
+virtual CAN bus and must track it within 50 % of the ``sim_platform`` closed loop of the same
+seed and parameters (the issue's aim), every MSE.  ``bench/bench_sim_can.py`` measures the
+same over three seeds (BENCHMARKS.md).
 """
 
 from __future__ import annotations
@@ -15,13 +13,13 @@ import math
 
 import pytest
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 
 from wheelchair_control.can.odometry import EncoderOdometry
 from wheelchair_control.core.bias import BiasConfig, BiasKind
-from wheelchair_control.core.wheel_platform import WheelDrivenPlatform, WheelPlatformConfig
+from wheelchair_control.core.params import params_for_node
 from wheelchair_control.core.runner import run_once
-from wheelchair_control.nodes import bringup
+from wheelchair_control.core.wheel_platform import WheelDrivenPlatform, WheelPlatformConfig
+from wheelchair_control.nodes import bringup, sim_can
 
 MSE = ('mse_x', 'mse_y', 'mse_theta')
 
@@ -57,6 +55,33 @@ def test_odometry_twist_from_the_drives_measured_rates():
     assert math.isclose(odometry.update(0.02, 0.02, 0.01).v_m_s, 0.34)
 
 
+def test_an_external_bias_clock_draws_at_the_callers_instants_once_the_wheels_turned():
+    config = WheelPlatformConfig(bias=BiasConfig(kind=BiasKind.WHITE), external_bias_clock=True)
+    chair = WheelDrivenPlatform(config, seed=4)
+    first = (chair._v_b, chair._w_b)
+    chair.start_bias_period()                    # wheels never turned: the first draw stays
+    assert (chair._v_b, chair._w_b) == first
+    for _ in range(30):                          # 0.3 s in motion: the platform draws nothing
+        chair.step(0.01, 1.0, 1.0)
+    assert (chair._v_b, chair._w_b) == first
+    chair.start_bias_period()
+    assert (chair._v_b, chair._w_b) != first
+    reference = WheelDrivenPlatform(WheelPlatformConfig(bias=config.bias), seed=4)
+    reference.step(0.1, 1.0, 1.0)
+    reference.step(0.1, 1.0, 1.0)                # the platform's clock: the second draw
+    assert (chair._v_b, chair._w_b) == (reference._v_b, reference._w_b)
+
+
+def test_the_simulated_bring_up_widens_the_timeouts_a_process_stall_would_trip():
+    values = sim_can.bridge_values([], bringup.config_dir(), bringup.resolve('sim').params[
+        'controller'])
+    assert values['cmd_timeout_s'] >= sim_can.SIM_CMD_TIMEOUT_S
+    assert values['drives.heartbeat_timeout_s'] >= sim_can.SIM_HEARTBEAT_TIMEOUT_S
+    assert values['drives.master_heartbeat_timeout_ms'] >= 1000 * sim_can.SIM_HEARTBEAT_TIMEOUT_S
+    chair_values = params_for_node([bringup.config_dir() / 'can_bridge.yaml'], 'can_bridge')
+    assert chair_values['drives.heartbeat_timeout_s'] < sim_can.SIM_HEARTBEAT_TIMEOUT_S
+
+
 def test_a_chair_with_still_wheels_does_not_drift():
     chair = WheelDrivenPlatform(WheelPlatformConfig(bias=BiasConfig(kind=BiasKind.WHITE)), 1)
     for _ in range(100):
@@ -68,22 +93,25 @@ def test_a_chair_with_still_wheels_does_not_drift():
 
 @pytest.mark.slow
 @pytest.mark.ros
-def test_sim_can_tracks_the_paper_scenario_end_to_end():
+def test_sim_can_tracks_the_paper_scenario_within_50_percent_of_the_sim_platform_loop():
     files = bringup.default_params_files() + [bringup.config_dir() / 'controller_sim_can.yaml']
     setup = bringup.resolve('sim-can', files, seed=0)
     assert setup.realtime                       # the bus runs on the wall clock
+    # the sim_platform closed loop: lockstep ``wheelchair-bringup sim`` gives these metrics
+    # (test_bringup.py)
     core = run_once(setup.params, 'itc', 0).metrics
     context = rclpy.Context()
     rclpy.init(context=context)
     try:
-        executor = SingleThreadedExecutor(context=context)
-        metrics = bringup.run(setup, timeout_s=120.0, executor=executor,
-                              context=context).metrics
-        executor.shutdown()
+        result = bringup.run(setup, timeout_s=120.0, context=context)
     finally:
         rclpy.try_shutdown(context=context)
+    metrics = result.metrics
+    stamps_s = sorted(result.samples.truth)
+    periods = [(b - a) / 1e9 / 0.1 for a, b in zip(stamps_s, stamps_s[1:])]
+    assert all(abs(p - round(p)) < 1e-6 for p in periods)     # the truth is sampled on a grid
     assert abs(metrics.samples - core.samples) <= 3
     assert metrics.max_lateral_error < 0.1
     for key in MSE:
         sim_can, simulated = getattr(metrics, key), getattr(core, key)
-        assert sim_can < 3.0 * simulated, f'{key}: sim-can {sim_can:.3e}, core {simulated:.3e}'
+        assert sim_can <= 1.5 * simulated, f'{key}: sim-can {sim_can:.3e}, core {simulated:.3e}'

@@ -9,10 +9,14 @@ unicycle of eqs. 1-3 with the bias of eqs. 5-9 on the motion) written for wheels
     omega = (r_r w_r - r_l w_l) / b + omega_b
 
 with the true rolling radii ``r_l``, ``r_r`` (the drives' encoders only see the wheel angles)
-and a bias drawn from a :class:`BiasProcess` once per ``bias_period_s`` (the control period:
-the paper's white bias per step) and held in between.  The bias comes from the drives, so a
-chair whose wheels stand still (brakes on, before the first command) does not drift, and the
-bias clock only runs while they turn.  Steps may be of any length; the pose follows exact arcs.
+and a bias drawn from a :class:`BiasProcess` once per period and held in between.  The period
+``bias_period_s``, the control period (the paper's white bias per step).  Either the
+platform's own clock starts each period (running only while the wheels turn), or, with
+``external_bias_clock``, the caller does (:meth:`WheelDrivenPlatform.start_bias_period`), at
+the instants it samples the pose: the bias then acts from one pose sample to the next, as in
+``sim_platform`` and the core simulator.  The bias comes from the drives, so a chair whose
+wheels stand still (brakes on, before the first command) does not drift, and no period starts
+before they have first turned.  Steps may be of any length; the pose follows exact arcs.
 """
 
 from __future__ import annotations
@@ -32,6 +36,8 @@ class WheelPlatformConfig:
     wheel_separation_m: float = 0.55
     bias: BiasConfig = field(default_factory=BiasConfig)
     bias_period_s: float = 0.1
+    #: The caller starts each bias period (start_bias_period), not the platform's clock.
+    external_bias_clock: bool = False
 
 
 class WheelDrivenPlatform:
@@ -49,6 +55,7 @@ class WheelDrivenPlatform:
         self._v = 0.0
         self._w = 0.0
         self._bias_age_s = 0.0
+        self._turned = False
         self.bias.reset()
         self._v_b, self._w_b = self.bias.sample(self.config.bias_period_s)
 
@@ -59,7 +66,8 @@ class WheelDrivenPlatform:
             self._v = self._w = 0.0
             self.t += dt_s
             return
-        if self._bias_age_s >= cfg.bias_period_s:
+        self._turned = True
+        if not cfg.external_bias_clock and self._bias_age_s >= cfg.bias_period_s:
             self._bias_age_s -= cfg.bias_period_s
             self._v_b, self._w_b = self.bias.sample(cfg.bias_period_s)
         left = cfg.wheel_radius_left_m * wheel_left_radps
@@ -70,6 +78,16 @@ class WheelDrivenPlatform:
                                                       self._w, dt_s)
         self._bias_age_s += dt_s
         self.t += dt_s
+
+    def start_bias_period(self) -> None:
+        """
+        Start a bias period now and draw its bias (with ``external_bias_clock``).
+
+        Until the wheels have first turned the first draw (made at :meth:`reset`) is kept, so
+        that it is the bias of the first period in motion, as the first step's is in the core.
+        """
+        if self._turned:
+            self._v_b, self._w_b = self.bias.sample(self.config.bias_period_s)
 
     def true_pose(self) -> Pose:
         """Return the true pose of C."""

@@ -27,6 +27,7 @@ from nav_msgs.msg import Odometry
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.time import Time
 
 from wheelchair_control.can.bridge_params import CAN_BRIDGE
 from wheelchair_control.can.sim_drive import SimDriveParams
@@ -53,6 +54,11 @@ DEFAULT_BRIDGE_FILE = 'can_bridge_sim.yaml'
 #: idle drives and re-enabling them on that first command costs the start of the run.  The
 #: watchdog itself is tested with the chair's value (test_can_bridge_node.py).
 SIM_CMD_TIMEOUT_S = 1.0
+#: Heartbeat timeouts of the simulated bring-up, both ways [s].  The drives run in the bridge's
+#: process here, so a stall of that process (seen here at 0.3 s on a loaded shared machine)
+#: stops the drives' heartbeats and the bridge's at once and looks like a lost drive; on a chair
+#: the drives are hardware of their own.  The chair's 0.3 s is tested in test_can_bridge_node.py.
+SIM_HEARTBEAT_TIMEOUT_S = 1.0
 
 
 class SimChair(Node):
@@ -87,7 +93,8 @@ class SimChair(Node):
             wheel_radius_left_m=bridge_values['geometry.left_wheel_radius'],
             wheel_radius_right_m=bridge_values['geometry.right_wheel_radius'],
             wheel_separation_m=bridge_values['geometry.wheel_separation'],
-            bias=bias_config(platform_values), bias_period_s=period_s),
+            bias=bias_config(platform_values), bias_period_s=period_s,
+            external_bias_clock=True),
             seed=platform_values['seed'])
         self.platform.reset(tuple(platform_values['initial_pose']))
         self._lock = threading.Lock()
@@ -102,32 +109,49 @@ class SimChair(Node):
         """
         Step the drives and move the platform with their wheel speeds, on the wall clock.
 
-        ``ground_truth`` is published from here, on a fixed grid of the physics clock (like a
-        localisation source sampling at its own rate), so that executor load does not delay
-        the samples the controller steps on.
+        ``ground_truth`` is sampled on a fixed grid of the physics clock, one sample per
+        ``sim_platform`` period, like a localisation source at its own rate: the platform is
+        stepped exactly to each grid instant, sampled there, stamped with that instant and
+        published from here, so that neither executor load nor a late wake-up of this thread
+        moves a sample off the grid.  Each grid instant also starts the bias period of the
+        next sample interval, as a ``sim_platform`` step does.  Instants passed while the
+        process was stalled are sampled and published in order on the next wake-up, as a
+        stalled computer would receive them from a localisation that kept running.
         """
         period = 1.0 / PHYSICS_RATE_HZ
-        last = time.monotonic()
-        next_truth = last
+        truth_period_ns = int(round(self._truth_period_s * 1e9))
+        # the node clock at each grid instant: one offset to the monotonic clock, read at start,
+        # so that the stamps lie on the grid exactly
+        offset_ns = self.get_clock().now().nanoseconds - time.monotonic_ns()
+        last_ns = time.monotonic_ns()
+        next_truth_ns = last_ns
         while not self._stop.wait(period):
-            now = time.monotonic()
-            dt = now - last
-            last = now
-            self.drives.step(dt)
-            left = self.drives.drives[self._left_id].wheel_speed_rad_s
-            right = self.drives.drives[self._right_id].wheel_speed_rad_s
-            with self._lock:
-                self.platform.step(dt, left, right)
-            if now >= next_truth:
-                next_truth += self._truth_period_s * max(1, math.ceil(
-                    (now - next_truth) / self._truth_period_s + 1e-9))
-                self._publish_truth()
+            now_ns = time.monotonic_ns()
+            samples = []
+            while next_truth_ns <= now_ns:
+                self._advance((next_truth_ns - last_ns) / 1e9)
+                last_ns = next_truth_ns
+                with self._lock:
+                    samples.append((next_truth_ns + offset_ns, self.platform.true_pose(),
+                                    self.platform.true_velocity()))
+                    self.platform.start_bias_period()
+                next_truth_ns += truth_period_ns
+            self._advance((now_ns - last_ns) / 1e9)
+            last_ns = now_ns
+            for stamp_ns, pose, (v, w) in samples:
+                stamp = Time(nanoseconds=stamp_ns, clock_type=self.get_clock().clock_type)
+                self._truth_pub.publish(platform_odometry(pose, v, w, stamp.to_msg(), 'odom',
+                                                          'base_link'))
 
-    def _publish_truth(self) -> None:
-        pose = self.platform.true_pose()
-        v, w = self.platform.true_velocity()
-        stamp = self.get_clock().now().to_msg()
-        self._truth_pub.publish(platform_odometry(pose, v, w, stamp, 'odom', 'base_link'))
+    def _advance(self, dt_s: float) -> None:
+        """Step the drives and the platform by ``dt_s`` [s] with the drives' wheel speeds."""
+        if dt_s <= 0.0:
+            return
+        self.drives.step(dt_s)
+        left = self.drives.drives[self._left_id].wheel_speed_rad_s
+        right = self.drives.drives[self._right_id].wheel_speed_rad_s
+        with self._lock:
+            self.platform.step(dt_s, left, right)
 
     def destroy_node(self) -> None:
         """Stop the physics thread and the drives before the node goes."""
@@ -143,7 +167,9 @@ def bridge_values(params_files: list[Path], config_dir: Path,
     Return the bridge's resolved parameters for a simulated run.
 
     The bring-up's params files win over ``config/can_bridge_sim.yaml``; the channel is made
-    unique to this process (the virtual bus is process-wide), and the bridge's velocity and
+    unique to this process (the virtual bus is process-wide), the command watchdog and the
+    heartbeat timeouts are at least :data:`SIM_CMD_TIMEOUT_S` and :data:`SIM_HEARTBEAT_TIMEOUT_S`
+    (one process holds the bridge and the drives), and the bridge's velocity and
     acceleration limits are at least the controller's and its jerk limit lets it reach them
     within one SYNC period, so that the bridge limits only what the controller would not.
     """
@@ -151,6 +177,11 @@ def bridge_values(params_files: list[Path], config_dir: Path,
     values = params_for_node(files, CAN_BRIDGE.node_name)
     values['autostart'] = True
     values['cmd_timeout_s'] = max(values.get('cmd_timeout_s', 0.0), SIM_CMD_TIMEOUT_S)
+    values['drives.heartbeat_timeout_s'] = max(values.get('drives.heartbeat_timeout_s', 0.0),
+                                               SIM_HEARTBEAT_TIMEOUT_S)
+    values['drives.master_heartbeat_timeout_ms'] = max(
+        values.get('drives.master_heartbeat_timeout_ms', 0),
+        int(round(SIM_HEARTBEAT_TIMEOUT_S * 1000.0)))
     values['can.interface'] = 'virtual'
     values['can.channel'] = f'sim-can-{os.getpid()}-{time.monotonic_ns()}'
     for axis, ctrl in (('linear.x', 'linear'), ('angular.z', 'angular')):
