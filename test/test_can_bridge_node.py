@@ -514,7 +514,10 @@ def test_profile_torque_mode_maps_acceleration_to_torque(bench):
     assert node.config.mode.name == 'PROFILE_TORQUE'
 
 
+@pytest.mark.filterwarnings('error::pytest.PytestUnhandledThreadExceptionWarning')
 def test_main_stops_and_disables_the_drives_on_sigint():
+    # rclpy shuts its context down on SIGINT before the node is destroyed: the feedback thread's
+    # publishes must not fail (and latch a fault) while the drives are being stopped
     if threading.current_thread() is not threading.main_thread():
         pytest.skip('signals need the main thread')
     channel = f'test-bridge-{uuid.uuid4().hex}'

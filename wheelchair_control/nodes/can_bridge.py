@@ -43,6 +43,7 @@ from geometry_msgs.msg import AccelStamped, TwistStamped
 from nav_msgs.msg import Odometry
 import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.lifecycle import Node, State as LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
@@ -768,12 +769,27 @@ class CanBridge(Node):
                      geometry.drive_to_wheel_velocity('right', right.velocity_inc_s))
             state = odometry.update(d_left, d_right, dt, rates)
             stamp = self.get_clock().now().to_msg()
-            self.odom_pub.publish(odometry_msg(state, stamp, config.odom_frame,
-                                               config.base_frame))
+            self._publish(self.odom_pub, odometry_msg(state, stamp, config.odom_frame,
+                                                      config.base_frame))
             self.odom_published += 1
             self._publish_joint_states(stamp, left, right)
         self._odom_base = {left_id: left, right_id: right}
         self._last_odom_s = now_s
+
+    def _publish(self, publisher: Any, msg: Any) -> None:
+        """
+        Publish from any of the bridge's threads.
+
+        After rclpy has shut down (SIGINT, before the node is destroyed) there is nobody left to
+        tell: the message is dropped rather than taken for a fault while the drives are stopped.
+        """
+        if not self.context.ok():
+            return
+        try:
+            publisher.publish(msg)
+        except _rclpy.RCLError:
+            if self.context.ok():
+                raise
 
     def _publish_joint_states(self, stamp: Any, left: Feedback, right: Feedback) -> None:
         assert self.config is not None
@@ -782,7 +798,7 @@ class CanBridge(Node):
                       geometry.drive_to_wheel_velocity('right', right.velocity_inc_s))
         efforts = [fb.torque_permille / 1000.0 * torque.motor_rated_torque_nm
                    * geometry.gear_ratio for fb in (left, right)]
-        self.joint_pub.publish(joint_state_msg(
+        self._publish(self.joint_pub, joint_state_msg(
             stamp, (self.config.left_joint, self.config.right_joint), self._wheel_angle_rad,
             velocities, efforts))
 
@@ -904,7 +920,7 @@ class CanBridge(Node):
                     'velocity_inc_s': feedback.velocity_inc_s if feedback else 'none',
                 }))
         msg.status = statuses
-        self.diag_pub.publish(msg)
+        self._publish(self.diag_pub, msg)
 
 
 def main(args: list[str] | None = None) -> None:
