@@ -44,7 +44,6 @@ import numpy as np
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -378,34 +377,20 @@ def build_nodes(bringup: Bringup, context: Context | None = None
     return trajectory, controller, backend
 
 
-def make_executor(bringup: Bringup, context: Context | None = None) -> Executor:
-    """
-    Return the executor of a run: ``EventsExecutor`` on the wall clock, else single-threaded.
-
-    On the wall clock, and in ``sim-can`` above all, the executor shares the process with the
-    threads that must keep time (the simulated chair's physics, the bridge's SYNC and feedback
-    threads).  The ``SingleThreadedExecutor`` rebuilds its wait set in Python at every wake-up
-    and held the GIL 40 % of a ``sim-can`` run; the ``EventsExecutor`` (C++,
-    ``rclpy.experimental``, in Jazzy since rclpy 7.1.4) dispatches the same callbacks at half
-    the process' CPU.  Lockstep runs keep the ``SingleThreadedExecutor``, whose result is tested
-    equal to the core simulator's.
-    """
-    if bringup.realtime:
-        return EventsExecutor(context=context)
-    return SingleThreadedExecutor(context=context)
-
-
 def run(bringup: Bringup, record: Path | None = None, timeout_s: float = 600.0,
         executor: Executor | None = None, context: Context | None = None) -> RunResult:
     """
     Run the nodes on one executor until the trajectory ends; return the metrics.
 
     rclpy must be initialised (``context``: the one to use, default the global one; the
-    ``executor`` must belong to it; default :func:`make_executor`, shut down at the end).
+    ``executor`` must belong to it; default a ``SingleThreadedExecutor``, shut down at the
+    end).  Not rclpy's experimental ``EventsExecutor``: in rclpy 7.1.6 a publish from another
+    thread of the process (the simulated chair's physics, the bridge's feedback) can deadlock
+    with it (GIL against its listener mutex, seen here in ``bench/bench_can.py``).
     ``record``: the bag directory to write (must not exist).
     """
     own_executor = executor is None
-    executor = executor or make_executor(bringup, context)
+    executor = executor or SingleThreadedExecutor(context=context)
     samples = TopicSamples()
     writer = None
     if record is not None:
