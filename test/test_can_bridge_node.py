@@ -27,7 +27,7 @@ from geometry_msgs.msg import AccelStamped, TwistStamped
 from nav_msgs.msg import Odometry
 import pytest
 import rclpy
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -74,6 +74,9 @@ class Bench:
     spy_bus: can.BusABC
     notifier: can.Notifier
     node: CanBridge | None = None
+    #: The bridge's own executor and thread, as in its process on the chair: the probe's
+    #: 100 Hz odometry and joint-state callbacks do not delay its commands.
+    bridge_executor: SingleThreadedExecutor | None = None
     odom: list[Odometry] = field(default_factory=list)
     joints: list[JointState] = field(default_factory=list)
     diagnostics: list[DiagnosticArray] = field(default_factory=list)
@@ -86,7 +89,8 @@ class Bench:
         overrides.update(params)
         self.node = CanBridge(context=self.context, parameter_overrides=[
             Parameter(k, value=v) for k, v in overrides.items()])
-        self.executor.add_node(self.node)
+        assert self.bridge_executor is not None
+        self.bridge_executor.add_node(self.node)
         return self.node
 
     def accel(self, a: float, alpha: float = 0.0, stamp_offset_s: float = 0.0) -> None:
@@ -152,14 +156,19 @@ def bench():
     executor.add_node(probe)
     thread = threading.Thread(target=executor.spin, daemon=True)
     thread.start()
+    made.bridge_executor = SingleThreadedExecutor(context=context)
+    bridge_thread = threading.Thread(target=made.bridge_executor.spin, daemon=True)
+    bridge_thread.start()
     yield made
     if made.node is not None:
-        made.executor.remove_node(made.node)
+        made.bridge_executor.remove_node(made.node)
         made.node.destroy_node()
+    made.bridge_executor.shutdown(timeout_sec=1.0)
     executor.shutdown(timeout_sec=1.0)
     probe.destroy_node()
     rclpy.try_shutdown(context=context)
     thread.join(timeout=2.0)
+    bridge_thread.join(timeout=2.0)
     notifier.stop()
     spy_bus.shutdown()
     sim.stop()
@@ -229,7 +238,9 @@ def test_wheel_speed_limit_holds_under_a_command_storm(bench):
 
 
 def test_watchdog_ramps_to_zero_then_quick_stops_and_resumes(bench):
-    node = bench.start(**{'cmd_timeout_s': 0.1})
+    # A command is fresh for cmd_timeout_s from its stamp; 0.3 s rides out this machine's DDS
+    # delivery tail (p99 0.3 s seen here under load) while the probe keeps the wheels going.
+    node = bench.start(**{'cmd_timeout_s': 0.3})
     assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
     assert wait_until(lambda: bench.wheel_speeds()[0] > 1.0, tick=lambda: bench.accel(0.8),
                       period_s=0.02)
@@ -253,7 +264,8 @@ def test_watchdog_ramps_to_zero_then_quick_stops_and_resumes(bench):
     assert times[-1] - times[peak] >= 0.9 * v_peak_m_s / 1.5 - 0.02
     # Fresh commands again: the bridge re-enables and moves.
     assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED),
-                      tick=lambda: bench.accel(0.5), period_s=0.02)
+                      tick=lambda: bench.accel(0.5), period_s=0.02), (
+        node.run_state, node.fault_reason, node.counters)
     assert wait_until(lambda: bench.wheel_speeds()[0] > 0.1, tick=lambda: bench.accel(0.5),
                       period_s=0.02)
 
@@ -270,6 +282,23 @@ def test_commands_stamped_too_old_or_in_the_future_are_refused(bench):
                       and node.counters['refused_future'] >= 5)
     assert all(t == 0 for t in bench.recorder.targets[1])
     assert bench.wheel_speeds() == [0.0, 0.0]
+
+
+def test_a_command_delayed_past_the_timeout_or_out_of_order_is_dropped(bench):
+    # (timeouts far above this machine's DDS delivery delays, which reach 0.5 s under load)
+    node = bench.start(**{'cmd_timeout_s': 1.0, 'cmd_max_age_s': 5.0})
+    assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
+    for _ in range(10):      # stamped 2 s ago: within cmd_max_age_s, but stale on arrival
+        bench.accel(0.8, stamp_offset_s=-2.0)
+        time.sleep(0.01)
+    assert wait_until(lambda: node.counters['dropped_stale_on_arrival'] >= 5)
+    assert all(t == 0 for t in bench.recorder.targets[1])
+    bench.accel(0.0)                          # fresh, then one stamped before it
+    bench.accel(0.8, stamp_offset_s=-0.5)
+    assert wait_until(lambda: node.counters['dropped_out_of_order'] >= 1)
+    assert all(t == 0 for t in bench.recorder.targets[1])
+    assert bench.wheel_speeds() == [0.0, 0.0]
+    assert node.counters['refused_stale'] == 0
 
 
 def test_cmd_vel_for_teleoperation_with_accel_cmd_priority(bench):
@@ -447,7 +476,7 @@ def test_deactivate_and_shutdown_stop_and_disable_the_drives(bench):
 def test_destroy_while_moving_disables_the_drives(bench):
     node = bench.start()
     _get_moving(bench)
-    bench.executor.remove_node(node)
+    bench.bridge_executor.remove_node(node)
     node.destroy_node()
     bench.node = None
     assert bench.all_in(State.SWITCH_ON_DISABLED)
@@ -471,7 +500,7 @@ def test_the_sim_params_file_runs_the_bridge(bench):
     config = Path(__file__).resolve().parents[1] / 'config' / 'can_bridge_sim.yaml'
     bench.node = CanBridge(context=bench.context, cli_args=[
         '--ros-args', '--params-file', str(config), '-p', f'can.channel:={bench.channel}'])
-    bench.executor.add_node(bench.node)
+    bench.bridge_executor.add_node(bench.node)
     assert bench.node.get_parameter('geometry.gear_ratio').value == 20.0
     assert wait_until(lambda: bench.wheel_speeds()[0] > 0.5 and bench.wheel_speeds()[1] > 0.5,
                       tick=lambda: bench.accel(0.5), period_s=0.02)

@@ -21,11 +21,14 @@ A managed (lifecycle) node; with ``autostart`` it configures and activates itsel
 - deactivate, cleanup, shutdown, errors, SIGINT: the drives are ramped down by quick stop and
   disabled before the bus closes.
 
-Safety: a command watchdog that cannot be disabled; commands stamped too old or in the future are
-refused and counted; NaN / inf commands are dropped and counted; a lost heartbeat, an EMCY, a
-drive in Fault, a send error, bus-off or an exception in a callback stop both drives and latch
-FAULT (ERROR on ``/diagnostics``) until ``~/recover`` succeeds.  The services are non-blocking:
-their response says whether the request was accepted; completion is on ``/diagnostics``.
+Safety: a command watchdog that cannot be disabled; commands stamped too old or in the future
+are refused and counted; a command is fresh for ``cmd_timeout_s`` from its stamp, not from its
+arrival, so one delayed on its way (or stamped before the previous one) cannot keep the chair
+going, and is dropped and counted; NaN / inf commands are dropped and counted; a lost
+heartbeat, an EMCY, a drive in Fault, a send error, bus-off or an exception in a callback stop
+both drives and latch FAULT (ERROR on ``/diagnostics``) until ``~/recover`` succeeds.  The
+services are non-blocking: their response says whether the request was accepted; completion is
+on ``/diagnostics``.
 """
 
 from __future__ import annotations
@@ -112,6 +115,7 @@ class CanBridge(Node):
         self.fault_reason = ''
         self._fault_origin = ''
         self.counters = {'refused_stale': 0, 'refused_future': 0, 'dropped_non_finite': 0,
+                         'dropped_out_of_order': 0, 'dropped_stale_on_arrival': 0,
                          'send_errors': 0, 'watchdog_stops': 0, 'recover_attempts': 0,
                          'callback_exceptions': 0}
         self._events: queue.SimpleQueue[DriveEvent] = queue.SimpleQueue()
@@ -120,9 +124,9 @@ class CanBridge(Node):
         self._limiter: BodyLimiter | None = None
         self._odometry: EncoderOdometry | None = None
         self._setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        self._accel_cmd: tuple[float, float, float] | None = None  # (a, alpha, received_s)
+        self._accel_cmd: tuple[float, float, float] | None = None  # (a, alpha, issued_s)
         self._rpdo_sent_between_syncs = False
-        self._vel_cmd: tuple[float, float, float] | None = None  # (v, omega, received_s)
+        self._vel_cmd: tuple[float, float, float] | None = None  # (v, omega, issued_s)
         self._last_step_s: float | None = None
         self._enable_deadline_s: float | None = None
         self._enabled_since_s = 0.0
@@ -497,11 +501,39 @@ class CanBridge(Node):
         self.get_logger().warn('command dropped: NaN or infinite value', throttle_duration_sec=1.0)
         return False
 
+    def _issued_s(self, kind: str, stamp_s: float, now_s: float,
+                  last: tuple[float, float, float] | None) -> float | None:
+        """
+        Return when a command was issued, from which it is fresh for ``cmd_timeout_s`` [s].
+
+        That is its stamp (its arrival when unstamped, or stamped up to ``cmd_max_future_s``
+        ahead), so that a command delayed on its way is not fresh for longer than one sent on
+        time.  ``None`` drops it, counted: older than the last command of its ``kind``
+        (out of order), or arrived already older than ``cmd_timeout_s`` (it would never be
+        fresh, and must not end a fresh one).
+        """
+        assert self.config is not None
+        issued = now_s if stamp_s == 0.0 else min(stamp_s, now_s)
+        if stamp_s != 0.0 and last is not None and issued < last[2]:
+            self.counters['dropped_out_of_order'] += 1
+            self.get_logger().warn(f'{kind} dropped: stamped before the previous one',
+                                   throttle_duration_sec=1.0)
+            return None
+        if now_s - issued > self.config.cmd_timeout_s:
+            self.counters['dropped_stale_on_arrival'] += 1
+            self.get_logger().warn(f'{kind} dropped: older than cmd_timeout_s on arrival',
+                                   throttle_duration_sec=1.0)
+            return None
+        return issued
+
     def _on_accel_cmd(self, msg: AccelStamped) -> None:
         now = self._now_s()
         accel, alpha = msg.accel.linear.x, msg.accel.angular.z
         stamp_s = stamp_to_s(msg.header.stamp)
         if not self._finite(accel, alpha) or not self._stamp_ok(stamp_s, now):
+            return
+        issued = self._issued_s('accel_cmd', stamp_s, now, self._accel_cmd)
+        if issued is None:
             return
         running = self._active and self.run_state is RunState.ENABLED
         teleoperated = self._fresh(self._vel_cmd, now) and not self._fresh(self._accel_cmd, now)
@@ -510,19 +542,22 @@ class CanBridge(Node):
             # acceleration acts from now: each is applied for as long as it was current, not
             # rounded to whole SYNC periods.
             self._control_step(now, send_sync=False)
-            self._accel_cmd = (accel, alpha, now)
+            self._accel_cmd = (accel, alpha, issued)
             return
         # accel_cmd takes over from cmd_vel at once
-        self._accel_cmd = (accel, alpha, now)
+        self._accel_cmd = (accel, alpha, issued)
         if running:
             self._control_step(now, send_sync=False)
 
     def _on_cmd_vel(self, msg: TwistStamped) -> None:
         now = self._now_s()
         v, omega = msg.twist.linear.x, msg.twist.angular.z
-        if not self._finite(v, omega) or not self._stamp_ok(stamp_to_s(msg.header.stamp), now):
+        stamp_s = stamp_to_s(msg.header.stamp)
+        if not self._finite(v, omega) or not self._stamp_ok(stamp_s, now):
             return
-        self._vel_cmd = (v, omega, now)
+        issued = self._issued_s('cmd_vel', stamp_s, now, self._vel_cmd)
+        if issued is not None:
+            self._vel_cmd = (v, omega, issued)
 
     def _fresh(self, command: tuple[float, float, float] | None, now_s: float) -> bool:
         assert self.config is not None
