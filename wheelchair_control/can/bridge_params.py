@@ -126,8 +126,9 @@ PARAMS: tuple[ParamSpec, ...] = (
               'highest wheel speed; both wheels are scaled together above it', 'rad/s',
               min_value=0.1, max_value=200.0, read_only=True),
     ParamSpec('cmd_timeout_s', 'double', 0.25,
-              'no fresh command for this long: ramp to zero at the deceleration limits, then '
-              'quick stop (cannot be disabled)', 's', min_value=0.01, max_value=5.0),
+              'a command is fresh for this long from its stamp; none fresh: ramp to zero at the '
+              'deceleration limits, then quick stop (cannot be disabled)', 's', min_value=0.01,
+              max_value=5.0),
     ParamSpec('cmd_max_age_s', 'double', 0.5,
               'commands stamped longer ago than this are refused and counted', 's',
               min_value=0.001, max_value=10.0),
