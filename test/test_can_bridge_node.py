@@ -302,12 +302,15 @@ def test_a_command_delayed_past_the_timeout_or_out_of_order_is_dropped(bench):
 
 
 def test_cmd_vel_for_teleoperation_with_accel_cmd_priority(bench):
-    bench.start()
+    node = bench.start()
     assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
-    # Both fresh: accel_cmd (zero acceleration) wins, nothing moves.
+    # Both fresh: accel_cmd (zero acceleration) wins, nothing moves.  The two topics are not
+    # ordered with each other, so accel_cmd is on the bridge before the first cmd_vel is sent.
+    assert wait_until(lambda: node._accel_cmd is not None, tick=lambda: bench.accel(0.0),
+                      period_s=0.02)
     for _ in range(40):
-        bench.twist(0.5)
         bench.accel(0.0)
+        bench.twist(0.5)
         time.sleep(0.01)
     assert max(abs(t) for t in bench.recorder.targets[1]) == 0
     # accel_cmd goes quiet: cmd_vel takes over and v reaches 0.5 m/s.
