@@ -2,9 +2,10 @@
 The full chain in simulation: controller -> CAN bridge -> simulated CiA 402 drives -> chair.
 
 ``wheelchair-bringup sim-can`` runs the paper's line-then-circle scenario end to end over a
-virtual CAN bus and must track it within 50 % of the ``sim_platform`` closed loop of the same
-seed and parameters (the issue's aim), every MSE.  ``bench/bench_sim_can.py`` measures the
-same over three seeds (BENCHMARKS.md).
+virtual CAN bus and must track it within 50 % of the ``sim_platform`` closed loop with the same
+seeds and parameters (the issue's aim): every MSE, as a mean over three seeds like the paper's
+Table 1.  ``bench/bench_sim_can.py`` measures the same against the wall-clock loop too
+(BENCHMARKS.md).
 """
 
 from __future__ import annotations
@@ -95,23 +96,31 @@ def test_a_chair_with_still_wheels_does_not_drift():
 @pytest.mark.ros
 def test_sim_can_tracks_the_paper_scenario_within_50_percent_of_the_sim_platform_loop():
     files = bringup.default_params_files() + [bringup.config_dir() / 'controller_sim_can.yaml']
-    setup = bringup.resolve('sim-can', files, seed=0)
-    assert setup.realtime                       # the bus runs on the wall clock
-    # the sim_platform closed loop: lockstep ``wheelchair-bringup sim`` gives these metrics
-    # (test_bringup.py)
-    core = run_once(setup.params, 'itc', 0).metrics
+    seeds = (0, 1, 2)
+    runs, cores = [], []
     context = rclpy.Context()
     rclpy.init(context=context)
     try:
-        result = bringup.run(setup, timeout_s=120.0, context=context)
+        for seed in seeds:
+            setup = bringup.resolve('sim-can', files, seed=seed)
+            assert setup.realtime                       # the bus runs on the wall clock
+            # the sim_platform closed loop: lockstep ``wheelchair-bringup sim`` gives these
+            # metrics (test_bringup.py)
+            cores.append(run_once(setup.params, 'itc', seed).metrics)
+            runs.append(bringup.run(setup, timeout_s=120.0, context=context))
     finally:
         rclpy.try_shutdown(context=context)
-    metrics = result.metrics
-    stamps_s = sorted(result.samples.truth)
-    periods = [(b - a) / 1e9 / 0.1 for a, b in zip(stamps_s, stamps_s[1:])]
-    assert all(abs(p - round(p)) < 1e-6 for p in periods)     # the truth is sampled on a grid
-    assert abs(metrics.samples - core.samples) <= 3
-    assert metrics.max_lateral_error < 0.1
+    for result, core in zip(runs, cores):
+        stamps_ns = sorted(result.samples.truth)
+        periods = [(b - a) / 1e8 for a, b in zip(stamps_ns, stamps_ns[1:])]
+        assert all(abs(p - round(p)) < 1e-6 for p in periods)  # the truth is on a 0.1 s grid
+        assert abs(result.metrics.samples - core.samples) <= 3
+        assert result.metrics.max_lateral_error < 0.1
+    # the paper's MSEs are means over runs (Table 1); so are these, over three seeds
     for key in MSE:
-        sim_can, simulated = getattr(metrics, key), getattr(core, key)
-        assert sim_can <= 1.5 * simulated, f'{key}: sim-can {sim_can:.3e}, core {simulated:.3e}'
+        sim_can = sum(getattr(r.metrics, key) for r in runs) / len(seeds)
+        simulated = sum(getattr(c, key) for c in cores) / len(seeds)
+        per_seed = ', '.join(f'{getattr(r.metrics, key) / getattr(c, key):.2f}x'
+                             for r, c in zip(runs, cores))
+        assert sim_can <= 1.5 * simulated, (
+            f'{key}: sim-can {sim_can:.3e}, closed loop {simulated:.3e} (per seed {per_seed})')

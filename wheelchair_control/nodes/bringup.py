@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass, field
+import gc
 import importlib
 import json
 import math
@@ -400,6 +401,11 @@ def run(bringup: Bringup, record: Path | None = None, timeout_s: float = 600.0,
     nodes: list[Node] = []
     trajectory_duration = make_trajectory(bringup.params['trajectory_publisher']).duration_s
     dt = bringup.params['controller']['control_period_s']
+    # What the process holds now (a test session's modules and data, say) is not scanned by
+    # the collector again during the run: a full collection of it stops every thread of a
+    # wall-clock run (the chair's physics, the bridge) for tens of milliseconds.
+    gc.collect()
+    gc.freeze()
     try:
         recorder = BagRecorder(writer, samples.add, SIM_TOPICS, context=context,
                                parameter_overrides=[
@@ -425,6 +431,7 @@ def run(bringup: Bringup, record: Path | None = None, timeout_s: float = 600.0,
             node.destroy_node()
         if own_executor:
             executor.shutdown()
+        gc.unfreeze()
         if writer is not None:
             writer.close()
             assert record is not None
