@@ -165,10 +165,10 @@ def bench():
         made.node.destroy_node()
     made.bridge_executor.shutdown(timeout_sec=1.0)
     executor.shutdown(timeout_sec=1.0)
+    thread.join(timeout=2.0)          # the spin threads end before the context does
+    bridge_thread.join(timeout=2.0)
     probe.destroy_node()
     rclpy.try_shutdown(context=context)
-    thread.join(timeout=2.0)
-    bridge_thread.join(timeout=2.0)
     notifier.stop()
     spy_bus.shutdown()
     sim.stop()
@@ -247,7 +247,7 @@ def test_watchdog_ramps_to_zero_then_quick_stops_and_resumes(bench):
     n_before = len(bench.recorder.targets[1])
     # Commands stop: ramp at the deceleration limit, then quick stop.
     assert wait_until(lambda: bench.all_in(State.QUICK_STOP_ACTIVE))
-    assert node.counters['watchdog_stops'] >= 1
+    assert node.counters['watchdog_stops'] >= 1, (node.run_state, node.fault_reason)
     assert wait_until(lambda: bench.recorder.targets[1][-1] == 0)  # the spy may lag the drive
     ramp = bench.recorder.targets[1][n_before:]
     times = bench.recorder.times_s[1][n_before:]
@@ -257,7 +257,8 @@ def test_watchdog_ramps_to_zero_then_quick_stops_and_resumes(bench):
     peak = ramp.index(max(ramp))
     steps = [b - a for a, b in zip(ramp[peak:], ramp[peak + 1:])]
     assert all(s <= 1 for s in steps)  # never speeds up while stopping
-    assert sum(1 for s in steps if s < 0) >= 5  # a ramp, not a step to zero
+    assert sum(1 for s in steps if s < 0) >= 5, (  # a ramp, not a step to zero
+        node.run_state, node.fault_reason, node.counters)
     # Not faster than the deceleration limit (1.5 m/s^2): the ramp from the peak lasts at least
     # v_peak / decel (load on the test machine can only make it last longer).
     v_peak_m_s = ramp[peak] / COUNTS_PER_WHEEL_RAD * 0.17
