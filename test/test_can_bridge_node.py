@@ -93,7 +93,8 @@ class Bench:
         self.bridge_executor.add_node(self.node)
         return self.node
 
-    def accel(self, a: float, alpha: float = 0.0, stamp_offset_s: float = 0.0) -> None:
+    def accel(self, a: float, alpha: float = 0.0, stamp_offset_s: float = 0.0) -> float:
+        """Publish an ``accel_cmd``; return its stamp [s]."""
         msg = AccelStamped()
         now = self.probe.get_clock().now().nanoseconds * 1e-9 + stamp_offset_s
         msg.header.stamp.sec = int(math.floor(now))
@@ -101,6 +102,7 @@ class Bench:
         msg.accel.linear.x = a
         msg.accel.angular.z = alpha
         self.accel_pub.publish(msg)
+        return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
     def twist(self, v: float, omega: float = 0.0) -> None:
         msg = TwistStamped()
@@ -242,8 +244,16 @@ def test_watchdog_ramps_to_zero_then_quick_stops_and_resumes(bench):
     # delivery tail (p99 0.3 s seen here under load) while the probe keeps the wheels going.
     node = bench.start(**{'cmd_timeout_s': 0.3})
     assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
-    assert wait_until(lambda: bench.wheel_speeds()[0] > 1.0, tick=lambda: bench.accel(0.8),
-                      period_s=0.02)
+    stamps: list[float] = []
+    assert wait_until(lambda: bench.wheel_speeds()[0] > 1.0,
+                      tick=lambda: stamps.append(bench.accel(0.8)), period_s=0.02)
+    # The last command may still be on its way; until the bridge has it (or dropped it as
+    # stale), it can rightly start the wheels again.
+    dropped = node.counters['dropped_stale_on_arrival']
+    assert wait_until(lambda: (node._accel_cmd is not None
+                               and node._accel_cmd[2] >= stamps[-1] - 1e-6)
+                      or node.counters['dropped_stale_on_arrival'] > dropped
+                      or node._watchdog_stopped)
     n_before = len(bench.recorder.targets[1])
     # Commands stop: ramp at the deceleration limit, then quick stop.
     assert wait_until(lambda: bench.all_in(State.QUICK_STOP_ACTIVE))
