@@ -82,10 +82,12 @@ class Bench:
     diagnostics: list[DiagnosticArray] = field(default_factory=list)
 
     def start(self, **params: Any) -> CanBridge:
-        # Heartbeat timeouts with room for a loaded two-core test machine.
+        # Heartbeat timeouts with room for a loaded two-core test machine, whose stalls stop the
+        # drives and the bridge together (0.52 s seen); the loss of a heartbeat is tested by
+        # stopping it.
         overrides = {'autostart': True, 'can.interface': 'virtual', 'can.channel': self.channel,
-                     'drives.right.inverted': True, 'drives.heartbeat_timeout_s': 0.5,
-                     'drives.master_heartbeat_timeout_ms': 500}
+                     'drives.right.inverted': True, 'drives.heartbeat_timeout_s': 1.0,
+                     'drives.master_heartbeat_timeout_ms': 1000}
         overrides.update(params)
         self.node = CanBridge(context=self.context, parameter_overrides=[
             Parameter(k, value=v) for k, v in overrides.items()])

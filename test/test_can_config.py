@@ -41,4 +41,8 @@ def test_chair_and_sim_values():
     sim = CAN_BRIDGE.resolve(params_for_node([CONFIG / 'can_bridge_sim.yaml'], 'can_bridge'))
     assert sim['can.interface'] == 'virtual'
     differ = {k for k in chair if chair[k] != sim[k]}
-    assert differ == {'can.interface', 'can.channel', 'drives.right.inverted'}
+    # the bus, the simulated right drive's mounting, and heartbeat timeouts for drives that
+    # share the bridge's process
+    assert differ == {'can.interface', 'can.channel', 'drives.right.inverted',
+                      'drives.heartbeat_timeout_s', 'drives.master_heartbeat_timeout_ms'}
+    assert sim['drives.heartbeat_timeout_s'] > chair['drives.heartbeat_timeout_s']
