@@ -215,9 +215,11 @@ def test_accel_cmd_reaches_the_drives_in_drive_units_and_odometry_follows(bench)
     time.sleep(0.1)
     travel = 0.5 * 0.17 * (bench.sim.drives[1].wheel_angle_rad - start_l
                            + bench.sim.drives[2].wheel_angle_rad - start_r)
-    odom = bench.odom[-1]
     assert travel > 0.1
-    assert odom.pose.pose.position.x == pytest.approx(travel, rel=0.01)
+    # the wheels stand still; the odometry of that instant may still be on its way to the probe
+    assert wait_until(lambda: bench.odom[-1].pose.pose.position.x == pytest.approx(
+        travel, rel=0.01)), (bench.odom[-1].pose.pose.position.x, travel)
+    odom = bench.odom[-1]
     assert abs(odom.pose.pose.position.y) < 1e-3
     assert odom.pose.covariance[0] > 0.0 and odom.pose.covariance[35] > 0.0
 
