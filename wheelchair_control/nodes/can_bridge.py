@@ -501,18 +501,21 @@ class CanBridge(Node):
         self.get_logger().warn('command dropped: NaN or infinite value', throttle_duration_sec=1.0)
         return False
 
-    def _issued_s(self, kind: str, stamp_s: float, now_s: float,
-                  last: tuple[float, float, float] | None) -> float | None:
+    def _accept_command(self, kind: str, values: tuple[float, float], stamp: Any, now_s: float,
+                        last: tuple[float, float, float] | None) -> float | None:
         """
-        Return when a command was issued, from which it is fresh for ``cmd_timeout_s`` [s].
+        Check a command; return when it was issued, from which it is fresh for ``cmd_timeout_s``.
 
         That is its stamp (its arrival when unstamped, or stamped up to ``cmd_max_future_s``
         ahead), so that a command delayed on its way is not fresh for longer than one sent on
-        time.  ``None`` drops it, counted: older than the last command of its ``kind``
-        (out of order), or arrived already older than ``cmd_timeout_s`` (it would never be
-        fresh, and must not end a fresh one).
+        time.  ``None`` drops it, counted: a NaN/inf value, a stamp too old or in the future,
+        older than the last command of its ``kind`` (out of order), or arrived already older
+        than ``cmd_timeout_s`` (it would never be fresh, and must not end a fresh one).
         """
         assert self.config is not None
+        stamp_s = stamp_to_s(stamp)
+        if not self._finite(*values) or not self._stamp_ok(stamp_s, now_s):
+            return None
         issued = now_s if stamp_s == 0.0 else min(stamp_s, now_s)
         if stamp_s != 0.0 and last is not None and issued < last[2]:
             self.counters['dropped_out_of_order'] += 1
@@ -529,10 +532,8 @@ class CanBridge(Node):
     def _on_accel_cmd(self, msg: AccelStamped) -> None:
         now = self._now_s()
         accel, alpha = msg.accel.linear.x, msg.accel.angular.z
-        stamp_s = stamp_to_s(msg.header.stamp)
-        if not self._finite(accel, alpha) or not self._stamp_ok(stamp_s, now):
-            return
-        issued = self._issued_s('accel_cmd', stamp_s, now, self._accel_cmd)
+        issued = self._accept_command('accel_cmd', (accel, alpha), msg.header.stamp, now,
+                                      self._accel_cmd)
         if issued is None:
             return
         running = self._active and self.run_state is RunState.ENABLED
@@ -552,10 +553,8 @@ class CanBridge(Node):
     def _on_cmd_vel(self, msg: TwistStamped) -> None:
         now = self._now_s()
         v, omega = msg.twist.linear.x, msg.twist.angular.z
-        stamp_s = stamp_to_s(msg.header.stamp)
-        if not self._finite(v, omega) or not self._stamp_ok(stamp_s, now):
-            return
-        issued = self._issued_s('cmd_vel', stamp_s, now, self._vel_cmd)
+        issued = self._accept_command('cmd_vel', (v, omega), msg.header.stamp, now,
+                                      self._vel_cmd)
         if issued is not None:
             self._vel_cmd = (v, omega, issued)
 

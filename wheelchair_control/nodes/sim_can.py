@@ -100,7 +100,7 @@ class SimChair(Node):
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._truth_pub = self.create_publisher(Odometry, 'ground_truth', reliable(10))
-        self._truth_period_s = period_s
+        self._truth_period_ns = int(round(period_s * 1e9))
         self._thread = threading.Thread(target=self._physics, name='sim-chair-physics',
                                         daemon=True)
         self._thread.start()
@@ -119,7 +119,7 @@ class SimChair(Node):
         stalled computer would receive them from a localisation that kept running.
         """
         period = 1.0 / PHYSICS_RATE_HZ
-        truth_period_ns = int(round(self._truth_period_s * 1e9))
+        truth_period_ns = self._truth_period_ns
         # the node clock at each grid instant: one offset to the monotonic clock, read at start,
         # so that the stamps lie on the grid exactly
         offset_ns = self.get_clock().now().nanoseconds - time.monotonic_ns()
