@@ -116,6 +116,13 @@ def test_sim_can_tracks_the_paper_scenario_within_50_percent_of_the_sim_platform
         assert all(abs(p - round(p)) < 1e-6 for p in periods)  # the truth is on a 0.1 s grid
         assert abs(result.metrics.samples - core.samples) <= 3
         assert result.metrics.max_lateral_error < 0.1
+    # what a failure needs to be read: how each run started and its longest command gap
+    timing = []
+    for result in runs:
+        stamps_ns = sorted(result.samples.accel)
+        timing.append(f'reference {(stamps_ns[0] - min(result.samples.reference)) / 1e9:.3f} s '
+                      f'before the first command, largest command gap '
+                      f'{max(b - a for a, b in zip(stamps_ns, stamps_ns[1:])) / 1e9:.3f} s')
     # the paper's MSEs are means over runs (Table 1); so are these, over three seeds
     for key in MSE:
         sim_can = sum(getattr(r.metrics, key) for r in runs) / len(seeds)
@@ -123,4 +130,5 @@ def test_sim_can_tracks_the_paper_scenario_within_50_percent_of_the_sim_platform
         per_seed = ', '.join(f'{getattr(r.metrics, key) / getattr(c, key):.2f}x'
                              for r, c in zip(runs, cores))
         assert sim_can <= 1.5 * simulated, (
-            f'{key}: sim-can {sim_can:.3e}, closed loop {simulated:.3e} (per seed {per_seed})')
+            f'{key}: sim-can {sim_can:.3e}, closed loop {simulated:.3e} (per seed {per_seed}; '
+            f'{"; ".join(timing)})')
