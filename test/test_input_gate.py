@@ -10,8 +10,6 @@ from wheelchair_control.core.input_gate import (DropReason, GateConfig, InputGat
                                                 Unstamped)
 
 
-
-
 def gate(**overrides):
     fields = {'max_age_s': 0.5, 'max_future_s': 0.05, 'bounds': (10.0, 20.0)}
     fields.update(overrides)
