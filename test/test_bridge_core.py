@@ -1,0 +1,435 @@
+"""
+The CAN bridge's safety core on a fake clock: no ROS, no bus, no sleeping.
+
+``FakeDrive`` models what the core sees of a CiA 402 drive: it walks to the requested state
+when an RPDO reaches it (one SYNC), unless an input holds it out of Operation Enabled or it is
+in Fault; ``FakeMaster`` counts SYNCs and heartbeats.  Each defect of issue 9 that lives in the
+bridge has a test here that failed on the bridge before the core.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+import math
+
+import pytest
+
+from wheelchair_control.can.bridge_core import (BoundedEventQueue, BridgeCore, RunState,
+                                                stop_drives)
+from wheelchair_control.can.bridge_params import bridge_config, CAN_BRIDGE
+from wheelchair_control.can.cia402 import State
+from wheelchair_control.can.drive import Feedback, HeartbeatEvent, HeartbeatEventKind
+from wheelchair_control.can.errors import BusError
+
+PERIOD_S = 0.01
+#: The chair file's linear jerk limit [m/s^3].
+JERK = 5.0
+
+
+def expected_v(accel, seconds):
+    """Velocity after ``seconds`` at ``accel`` from rest, with the jerk-limited start."""
+    return accel * seconds - accel * accel / (2.0 * JERK)
+
+
+class FakeDrive:
+    def __init__(self, config, geometry, side):
+        self.config = config
+        self.geometry = geometry
+        self.side = side
+        self.state = State.SWITCH_ON_DISABLED
+        self.target_state = State.SWITCH_ON_DISABLED
+        self.held: State | None = None
+        self.fault_reset = False
+        self.targets: list[int] = []
+        self.velocity_inc_s = 0
+        self.position_inc = 0
+        self.feedback: Feedback | None = None
+        self.last_heartbeat_s = 0.0
+        self.last_emcy = None
+        self.fail_send = False
+
+    def heartbeat_age_s(self, now_monotonic_s=None):
+        return now_monotonic_s - self.last_heartbeat_s
+
+    def request_state(self, target):
+        self.target_state = target
+
+    def request_fault_reset(self):
+        self.fault_reset = True
+
+    def send_setpoint(self, target):
+        if self.fail_send:
+            raise BusError('transmit buffer full')
+        self.targets.append(target)
+        if self.held is not None:
+            self.state = self.held
+        elif self.state is State.FAULT:
+            if self.fault_reset:
+                self.state, self.fault_reset = State.SWITCH_ON_DISABLED, False
+        else:
+            self.state = self.target_state
+        self.velocity_inc_s = target if self.state is State.OPERATION_ENABLED else 0
+        return 0
+
+    def tpdo(self, now_mono_s):
+        self.position_inc += int(self.velocity_inc_s * PERIOD_S)
+        self.feedback = Feedback(self.config.node_id, 0, self.state, self.position_inc,
+                                 self.velocity_inc_s, 0, 9, now_mono_s, now_mono_s)
+        return self.feedback
+
+
+class FakeMaster:
+    def __init__(self):
+        self.syncs = 0
+        self.heartbeats = 0
+        self.bus_off = False
+        self.heartbeat_running = True
+
+    def send_sync(self):
+        self.syncs += 1
+
+    def tick_heartbeat(self, now_monotonic_s):
+        self.heartbeats += 1
+        return True
+
+    def stop_heartbeat(self):
+        self.heartbeat_running = False
+
+
+class Rig:
+    """A core, two fake drives and the two clocks (``now_s`` may step; ``mono_s`` never)."""
+
+    def __init__(self, **overrides):
+        values = CAN_BRIDGE.resolve({'can.interface': 'virtual', **overrides})
+        self.config = bridge_config(values)
+        self.master = FakeMaster()
+        self.left = FakeDrive(self.config.left, self.config.geometry, 'left')
+        self.right = FakeDrive(self.config.right, self.config.geometry, 'right')
+        self.core = BridgeCore(self.config, self.master, [self.left, self.right])
+        self.now_s = 1000.0
+        self.mono_s = 50.0
+        self.odom = []
+        for drive in (self.left, self.right):
+            drive.last_heartbeat_s = self.mono_s
+        self.core.activate(self.now_s, self.mono_s, enable=True)
+
+    def tick(self, n=1, feedback=True):
+        for _ in range(n):
+            self.now_s += PERIOD_S
+            self.mono_s += PERIOD_S
+            for drive in (self.left, self.right):
+                drive.last_heartbeat_s = self.mono_s
+            self.core.step(self.now_s, self.mono_s)
+            if feedback:
+                for drive in (self.left, self.right):
+                    out = self.core.on_feedback(drive.tpdo(self.mono_s + 0.001), self.now_s,
+                                                self.mono_s + 0.002)
+                    if out is not None:
+                        self.odom.append(out)
+
+    def accel(self, a, alpha=0.0, stamp_s=None):
+        return self.core.on_accel_cmd(self.now_s if stamp_s is None else stamp_s, a, alpha,
+                                      self.now_s, self.mono_s)
+
+    def drive_at(self, a, seconds):
+        for _ in range(round(seconds / PERIOD_S)):
+            self.accel(a)
+            self.tick()
+
+    @property
+    def v(self):
+        return self.core.setpoint.v_m_s
+
+
+def test_enables_and_follows_accel_cmd():
+    rig = Rig()
+    rig.tick(3)
+    assert rig.left.state is State.OPERATION_ENABLED and rig.core.run_state is RunState.ENABLED
+    rig.drive_at(0.5, 1.0)
+    assert rig.v == pytest.approx(expected_v(0.5, 1.0), abs=0.01)
+    assert rig.left.targets[-1] > 0 and rig.right.targets[-1] > 0
+
+
+def test_the_heartbeat_is_sent_by_the_control_step_only():
+    """Defect 1 (core side): no step, no heartbeat; commands do not produce one."""
+    rig = Rig()
+    rig.tick(5)
+    assert rig.master.heartbeats == 5 == rig.master.syncs
+    for _ in range(20):
+        rig.accel(0.5)
+    assert rig.master.heartbeats == 5
+
+
+def test_a_clock_step_back_cannot_disable_the_watchdog():
+    """Defect 2: commands stop and the clock steps back 5 s: the chair still stops."""
+    rig = Rig()
+    rig.tick(3)
+    rig.drive_at(0.8, 1.0)  # the chair file's acceleration limit
+    moving = rig.v
+    assert moving == pytest.approx(expected_v(0.8, 1.0), abs=0.01)
+    rig.now_s -= 5.0
+    rig.tick(round(0.25 / PERIOD_S) + 5)  # cmd_timeout_s on the monotonic clock
+    assert rig.core.setpoint.accel_m_s2 < 0.6  # ramping down, not on to the 1.2 m/s limit
+    assert rig.v < moving + 0.8 * 0.3
+    rig.tick(200)
+    assert rig.v == 0.0
+    assert rig.core.run_state is RunState.STOPPED
+    assert rig.core.counter_values()['watchdog_stops'] == 1
+
+
+def test_a_clock_step_forward_stops_at_once():
+    rig = Rig()
+    rig.tick(3)
+    rig.drive_at(0.8, 0.5)
+    assert rig.core.setpoint.accel_m_s2 == pytest.approx(0.8)
+    rig.now_s += 5.0
+    rig.tick(5)  # 0.05 s: the last command would still be fresh without the step
+    assert rig.core.setpoint.accel_m_s2 < 0.6  # stale: ramping down
+
+
+def test_one_future_stamped_command_does_not_silence_the_real_ones():
+    rig = Rig()
+    rig.tick(3)
+    assert not rig.accel(1.0, stamp_s=rig.now_s + 1000.0)
+    rig.drive_at(0.5, 0.5)
+    assert rig.v == pytest.approx(expected_v(0.5, 0.5), abs=0.01)
+    assert rig.core.counter_values()['accel_cmd.future'] == 1
+
+
+def test_enable_while_enabled_and_moving_does_not_stop_the_wheels():
+    """Defect 6: ~/enable while moving stepped the setpoint to zero."""
+    rig, twin = Rig(), Rig()
+    for r in (rig, twin):
+        r.tick(3)
+        r.drive_at(0.5, 0.8)
+    assert rig.core.request_enable(rig.mono_s) == (True, 'already enabled')
+    for r in (rig, twin):
+        r.tick(3)
+    assert rig.v == twin.v > 0.3
+
+
+def test_enable_after_a_halt_starts_from_the_measured_velocity():
+    rig = Rig()
+    rig.tick(3)
+    rig.drive_at(0.5, 0.8)
+    rig.core.request_halt()
+    rig.tick(2)
+    rolling = rig.core.measured_body_velocity()[0]
+    assert rolling > 0.2
+    rig.core.request_enable(rig.mono_s)
+    assert rig.core.limiter.linear.state.velocity == pytest.approx(rolling)
+
+
+@pytest.mark.parametrize('held', [State.QUICK_STOP_ACTIVE, State.SWITCH_ON_DISABLED])
+def test_a_drive_leaving_operation_enabled_latches_a_fault(held):
+    """Defect 7: a drive that left OE without Fault was re-enabled by the next RPDO."""
+    rig = Rig()
+    rig.tick(3)
+    rig.drive_at(0.8, 0.5)
+    rig.left.held = held  # its quick-stop input, STO, undervoltage
+    rig.tick(2)
+    assert rig.core.run_state is RunState.FAULT
+    assert 'left: ' in rig.core.fault_reason and 'Operation Enabled' in rig.core.fault_reason
+    # the other wheel is quick-stopped by its own drive, not stepped to zero while enabled
+    assert rig.right.target_state is State.QUICK_STOP_ACTIVE
+    assert rig.left.target_state is State.QUICK_STOP_ACTIVE
+    rig.left.held = None
+    rig.tick(5)
+    assert rig.left.state is not State.OPERATION_ENABLED  # no silent re-enable
+    assert rig.core.status().level == 'ERROR'
+
+
+def test_after_a_watchdog_stop_only_enable_restarts_motion():
+    """Defect 8: after a watchdog stop any fresh command restarted motion with no request."""
+    rig = Rig()
+    rig.tick(3)
+    rig.drive_at(0.5, 0.5)
+    rig.tick(200)
+    assert rig.core.run_state is RunState.STOPPED
+    assert rig.core.status().level == 'ERROR'  # README says ERROR; it reported OK
+    rig.drive_at(0.5, 0.5)
+    assert rig.v == 0.0 and rig.left.state is State.QUICK_STOP_ACTIVE
+    assert rig.core.request_enable(rig.mono_s)[0]
+    rig.tick(2)
+    rig.drive_at(0.5, 0.5)
+    assert rig.v == pytest.approx(expected_v(0.5, 0.5), abs=0.01)
+
+
+def test_no_watchdog_stop_before_the_first_command():
+    rig = Rig()
+    rig.tick(100)
+    assert rig.core.run_state is RunState.ENABLED and rig.v == 0.0
+
+
+def test_unstamped_commands_are_dropped():
+    """Defect 8: unstamped commands were judged by arrival time."""
+    rig = Rig()
+    rig.tick(3)
+    assert not rig.accel(1.0, stamp_s=0.0)
+    assert rig.core.counter_values()['accel_cmd.unstamped'] == 1
+
+
+@pytest.mark.parametrize('value', [math.nan, math.inf, 1e6])
+def test_non_finite_and_absurd_commands_are_dropped(value):
+    rig = Rig()
+    rig.tick(3)
+    assert not rig.accel(value)
+    counters = rig.core.counter_values()
+    assert counters['accel_cmd.nonfinite'] + counters['accel_cmd.absurd'] == 1
+
+
+def test_a_late_backlog_does_not_keep_the_chair_going():
+    rig = Rig()
+    rig.tick(3)
+    rig.drive_at(0.5, 0.5)
+    stamp = rig.now_s
+    rig.tick(40)
+    assert not rig.accel(0.5, stamp_s=stamp + 0.001)  # arrives 0.4 s late
+    assert rig.core.counter_values()['accel_cmd.stale_on_arrival'] == 1
+
+
+def test_tpdos_are_paired_by_their_sync_not_by_arrival():
+    """Defect 8: one lost TPDO skewed left against right by a SYNC for ever after."""
+    rig = Rig()
+    rig.tick(3)
+    rig.drive_at(0.5, 0.3)
+    # one SYNC whose left TPDO is lost
+    rig.now_s += PERIOD_S
+    rig.mono_s += PERIOD_S
+    for drive in (rig.left, rig.right):
+        drive.last_heartbeat_s = rig.mono_s
+    rig.accel(0.0)
+    rig.core.step(rig.now_s, rig.mono_s)
+    rig.left.tpdo(rig.mono_s + 0.001)  # lost: never handed to the core
+    assert rig.core.on_feedback(rig.right.tpdo(rig.mono_s + 0.001), rig.now_s,
+                                rig.mono_s + 0.002) is None
+    n = len(rig.odom)
+    rig.tick(5)
+    assert len(rig.odom) == n + 5
+    assert rig.core.counter_values()['feedback_unpaired'] == 1
+    # straight line: both wheels' increments always from the same SYNC -> no yaw
+    assert abs(rig.odom[-1].state.theta_rad) < 1e-9
+
+
+def test_odometry_is_stamped_at_its_sync_and_a_backlog_is_dropped():
+    """Defect 8: odometry was stamped with processing time; a backlog published as fresh."""
+    rig = Rig()
+    rig.tick(3)
+    sync_s = rig.now_s + PERIOD_S
+    rig.tick()
+    assert rig.odom[-1].stamp_s == pytest.approx(sync_s)
+    rig.now_s += PERIOD_S
+    rig.mono_s += PERIOD_S
+    for drive in (rig.left, rig.right):
+        drive.last_heartbeat_s = rig.mono_s
+    rig.core.step(rig.now_s, rig.mono_s)
+    n = len(rig.odom)
+    for drive in (rig.left, rig.right):  # handled 0.3 s later (a stalled feedback thread)
+        assert rig.core.on_feedback(drive.tpdo(rig.mono_s + 0.001), rig.now_s + 0.3,
+                                    rig.mono_s + 0.3) is None
+    assert len(rig.odom) == n and rig.core.counter_values()['feedback_stale'] == 1
+
+
+def test_lost_heartbeat_latches_a_fault_until_recover():
+    rig = Rig()
+    rig.tick(3)
+    rig.drive_at(0.5, 0.3)
+    rig.mono_s += 0.31
+    rig.now_s += 0.31
+    rig.right.last_heartbeat_s = rig.mono_s - 0.31
+    rig.left.last_heartbeat_s = rig.mono_s
+    for drive in (rig.left, rig.right):
+        drive.tpdo(rig.mono_s)
+    rig.core.step(rig.now_s, rig.mono_s)
+    assert rig.core.run_state is RunState.FAULT
+    assert rig.core.fault_reason.startswith('right drive heartbeat lost')
+    rig.tick(5)
+    assert rig.core.run_state is RunState.FAULT
+    assert rig.core.request_enable(rig.mono_s)[0] is False
+    assert rig.core.request_recover(rig.mono_s)[0]
+    rig.tick(5)
+    assert rig.core.run_state is RunState.ENABLED and rig.v == 0.0
+
+
+def test_emcy_and_reboot_latch_a_fault():
+    rig = Rig()
+    rig.tick(3)
+    rig.core.on_emcy(1, 0x2310, 'over current', is_reset=False)
+    assert rig.core.run_state is RunState.FAULT and '0x2310' in rig.core.fault_reason
+    rig = Rig()
+    rig.tick(3)
+    rig.core.on_heartbeat_event(HeartbeatEvent(2, HeartbeatEventKind.BOOTUP, 0, rig.mono_s))
+    assert rig.core.run_state is RunState.FAULT and 'rebooted' in rig.core.fault_reason
+
+
+def test_a_send_error_stops_the_heartbeat_and_latches():
+    rig = Rig()
+    rig.tick(3)
+    rig.left.fail_send = True
+    rig.tick()
+    assert rig.core.run_state is RunState.FAULT and not rig.master.heartbeat_running
+    assert rig.core.counter_values()['send_errors'] == 1
+
+
+def test_bus_off_latches():
+    rig = Rig()
+    rig.tick(3)
+    rig.master.bus_off = True
+    rig.tick()
+    assert rig.core.fault_reason == 'CAN bus-off'
+
+
+def test_drives_that_do_not_enable_in_time_latch():
+    rig = Rig()
+    rig.left.held = State.SWITCH_ON_DISABLED
+    rig.tick(round(1.0 / PERIOD_S) + 2)
+    assert rig.core.run_state is RunState.FAULT
+    assert 'did not reach operation enabled' in rig.core.fault_reason
+
+
+def test_a_command_storm_sends_at_most_one_rpdo_between_syncs():
+    rig = Rig()
+    rig.tick(3)
+    before = len(rig.left.targets)
+    for k in range(50):
+        rig.core.on_accel_cmd(rig.now_s + 1e-4 * (k + 1), 0.5, 0.0, rig.now_s + 1e-4 * (k + 1),
+                              rig.mono_s)
+    assert len(rig.left.targets) == before + 1
+
+
+def test_the_limiter_step_after_a_stall_is_bounded():
+    rig = Rig()
+    rig.tick(3)
+    rig.accel(1.5)
+    rig.tick()
+    v = rig.v
+    rig.mono_s += 2.0  # the loop stalled for 2 s
+    rig.now_s += 2.0
+    rig.accel(1.5)
+    rig.core.step(rig.now_s, rig.mono_s)
+    assert rig.v - v <= 1.5 * 5 * PERIOD_S + 1e-9
+
+
+def test_stop_drives_ramps_then_disables_with_the_heartbeat_ticking():
+    rig = Rig()
+    rig.tick(3)
+    rig.drive_at(0.5, 0.5)
+    clock = [rig.mono_s]
+
+    def sleep(dt):
+        clock[0] += dt
+        for drive in (rig.left, rig.right):
+            drive.feedback = replace(drive.tpdo(clock[0]), velocity_inc_s=drive.velocity_inc_s)
+
+    beats = rig.master.heartbeats
+    assert stop_drives(rig.core, 1.5, 3.0, 3, sleep=sleep, monotonic=lambda: clock[0])
+    assert rig.left.state is State.SWITCH_ON_DISABLED and rig.master.heartbeats > beats
+    assert rig.left.targets[-1] == 0
+
+
+def test_the_feedback_queue_is_bounded_and_never_blocks():
+    q: BoundedEventQueue[int] = BoundedEventQueue(3)
+    for k in range(5):
+        q.put(k)
+    assert q.dropped == 2
+    assert [q.get(0.0) for _ in range(4)] == [2, 3, 4, None]

@@ -1,0 +1,788 @@
+"""
+The CAN bridge's safety logic as a plain class: :class:`BridgeCore` (no ROS in here).
+
+The ``can_bridge`` node converts messages and calls this class; every rule below is here,
+stepped by explicit calls with the times passed in, so that its tests run on a fake clock.
+Each call takes two clocks: ``now_s``, the node clock [s] (stamps are on it; it can step) and
+``now_mono_s``, a monotonic clock [s] (``time.monotonic()``; the drives' time base).
+
+Ports
+-----
+The core talks to the bus through two small protocols: :class:`DrivePort` (what
+:class:`~wheelchair_control.can.drive.Cia402Drive` offers) and :class:`MasterPort` (what
+:class:`~wheelchair_control.can.master.CanMaster` offers).  Tests give it fakes.
+
+Calls
+-----
+``step(now_s, now_mono_s)``
+    One SYNC period (the node's SYNC thread, every ``sync_period_s``): health checks, run
+    state, limiter, one RPDO per drive, SYNC, and the bridge heartbeat.  The heartbeat is sent
+    only from here, so that when this loop stops for any reason (thread death, deadlock, hang,
+    crash) the drives' heartbeat consumers and RPDO deadline monitors stop the wheels.
+``on_accel_cmd(stamp_s, accel, alpha, now_s, now_mono_s)``, ``on_cmd_vel(...)``
+    Commands, admitted by one :class:`~wheelchair_control.core.input_gate.InputGate` each:
+    NaN/inf, unstamped, future, duplicate, out-of-order or stale-on-arrival commands are
+    dropped and counted (``'<input>.<reason>'``).  A command is fresh for ``cmd_timeout_s``
+    from its stamp, bounded by the monotonic time since its arrival, so a clock step cannot
+    keep the chair going.  An accel_cmd also moves the wheels at once (at most one RPDO
+    between two SYNCs, so a command storm cannot flood the bus).
+``on_feedback(feedback, now_s, now_mono_s) -> OdomSample | None``
+    One drive's TPDO.  TPDOs are paired by the SYNC they answer (the last SYNC sent before
+    their reception), never by arrival order: a lost frame drops that period's pair, it does
+    not skew the wheels against each other.  A pair older than :data:`FEEDBACK_MAX_AGE_S` on
+    arrival (a backlog) is dropped, not published as fresh.  The odometry is stamped with
+    the node time of its SYNC, when the drives sampled their encoders.
+``on_emcy(node_id, code, words)``, ``on_heartbeat_event(event)``
+    An EMCY (other than error reset), a boot-up, or a drive leaving NMT Operational latch FAULT.
+``request_enable()``, ``request_disable()``, ``request_halt()``, ``request_recover()``
+    The services.  Each returns ``(accepted, message)``.
+
+Run states (:class:`RunState`, published as ``bridge_state``)
+-------------------------------------------------------------
+- ``DISABLED`` (after activation until ``~/enable``, unless ``autostart`` enables; after
+  ``~/disable``): ramp to zero at the deceleration limits, then Switch On Disabled.
+- ``ENABLED``: the wheels follow the fresh command (accel_cmd wins over cmd_vel).  Only in
+  this state do the wheels follow commands.
+- ``STOPPED``: the command watchdog stopped the chair (after motion was commanded, no fresh
+  command for ``cmd_timeout_s``: ramp to zero, then Quick Stop Active).  Level ERROR.  Only
+  ``~/enable`` leaves it; a fresh command alone does not (no unexpected motion).
+- ``HALTED``: ``~/halt``; ramp to zero, then Quick Stop Active.  ``~/enable`` leaves it.
+- ``FAULT`` (latched): a lost drive heartbeat or TPDO stream, an EMCY, a drive in Fault, a
+  drive leaving Operation Enabled that was not asked to (its quick-stop input, STO,
+  undervoltage), a reboot, bus-off, a send error, an exception at a callback boundary, or
+  drives that do not reach Operation Enabled in time.  Both drives quick-stop on their own
+  ramps.  Only ``~/recover`` leaves it (into ``RECOVERING``, then ``ENABLED`` from rest).
+- ``RECOVERING``: fault reset and enable, up to ``recover_max_attempts`` times.
+
+``~/enable`` while ``ENABLED`` changes nothing (it never steps the wheels to zero).  Every
+enable starts the limiter from the wheels' measured velocity, so that it cannot step them.
+"""
+
+from __future__ import annotations
+
+from collections import Counter, deque
+from dataclasses import dataclass
+import enum
+import logging
+import threading
+import time
+from typing import Callable, Generic, Protocol, Sequence, TypeVar
+
+from wheelchair_control.can.bridge_params import BridgeConfig
+from wheelchair_control.can.cia402 import Mode, State
+from wheelchair_control.can.drive import DriveConfig, Feedback, HeartbeatEvent, \
+    HeartbeatEventKind, NMT_OPERATIONAL, nmt_state_name
+from wheelchair_control.can.errors import CanLayerError
+from wheelchair_control.can.limiter import BodyLimiter, WheelSetpoint
+from wheelchair_control.can.odometry import EncoderOdometry, OdometryState
+from wheelchair_control.can.units import position_delta_inc
+from wheelchair_control.core.input_gate import GateConfig, InputGate
+
+logger = logging.getLogger(__name__)
+
+#: Bound of a plausible linear command (velocity [m/s] or acceleration [m/s^2]).
+MAX_LINEAR_COMMAND = 20.0
+#: Bound of a plausible angular command (rate [rad/s] or acceleration [rad/s^2]).
+MAX_ANGULAR_COMMAND = 50.0
+#: Longest limiter step after a stalled loop, in SYNC periods (bounds a setpoint jump).
+MAX_STEP_PERIODS = 5
+#: A TPDO pair older than this on arrival is dropped, not published as fresh odometry [s].
+FEEDBACK_MAX_AGE_S = 0.1
+#: SYNC instants remembered to pair TPDOs with the SYNC they answer.
+SYNCS_KEPT = 16
+#: Heartbeat periods after activation during which a drive may still report its old NMT state.
+NMT_GRACE_PERIODS = 3
+#: Wheel speed under which a wheel counts as stopped [rad/s].
+STOPPED_WHEEL_RAD_S = 0.01
+
+
+class RunState(enum.Enum):
+    """What the bridge does with the drives while active (module docstring)."""
+
+    DISABLED = 'disabled'
+    ENABLED = 'enabled'
+    STOPPED = 'stopped'
+    HALTED = 'halted'
+    FAULT = 'fault'
+    RECOVERING = 'recovering'
+
+
+class DrivePort(Protocol):
+    """What the core needs of one drive (:class:`~wheelchair_control.can.drive.Cia402Drive`)."""
+
+    config: DriveConfig
+
+    @property
+    def state(self) -> State: ...
+
+    @property
+    def feedback(self) -> Feedback | None: ...
+
+    def heartbeat_age_s(self, now_monotonic_s: float | None = None) -> float: ...
+
+    def request_state(self, target: State) -> None: ...
+
+    def request_fault_reset(self) -> None: ...
+
+    def send_setpoint(self, target: int) -> int: ...
+
+
+class MasterPort(Protocol):
+    """What the core needs of the bus master (:class:`~.master.CanMaster`)."""
+
+    @property
+    def bus_off(self) -> bool: ...
+
+    @property
+    def heartbeat_running(self) -> bool: ...
+
+    def send_sync(self) -> None: ...
+
+    def tick_heartbeat(self, now_monotonic_s: float) -> bool: ...
+
+    def stop_heartbeat(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class OdomSample:
+    """
+    Odometry of one SYNC period, ready to publish.
+
+    Attributes
+    ----------
+    stamp_s:
+        Node time of the SYNC the drives sampled at [s].
+    state:
+        Pose, twist and covariances of C.
+    wheel_angles_rad, wheel_rates_rad_s, wheel_efforts_nm:
+        (left, right) joint positions [rad], velocities [rad/s] and efforts [N m].
+    """
+
+    stamp_s: float
+    state: OdometryState
+    wheel_angles_rad: tuple[float, float]
+    wheel_rates_rad_s: tuple[float, float]
+    wheel_efforts_nm: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Status:
+    """Health for ``/diagnostics``: level (``'OK'``/``'WARN'``/``'ERROR'``), message, values."""
+
+    level: str
+    message: str
+    values: dict[str, object]
+
+
+E = TypeVar('E')
+
+
+class BoundedEventQueue(Generic[E]):
+    """
+    A queue whose ``put`` never blocks (a CAN notifier thread calls it): when full, the
+    oldest event is dropped and counted in :attr:`dropped`.
+    """
+
+    def __init__(self, maxlen: int) -> None:
+        self._items: deque[E] = deque()
+        self._maxlen = maxlen
+        self._ready = threading.Condition()
+        self.dropped = 0
+
+    def put(self, item: E) -> None:
+        """Add ``item``; drop the oldest if full."""
+        with self._ready:
+            if len(self._items) >= self._maxlen:
+                self._items.popleft()
+                self.dropped += 1
+            self._items.append(item)
+            self._ready.notify()
+
+    def get(self, timeout: float) -> E | None:
+        """Return the oldest item, or ``None`` after ``timeout`` [s]."""
+        with self._ready:
+            if not self._items:
+                self._ready.wait(timeout)
+            return self._items.popleft() if self._items else None
+
+
+class BridgeCore:
+    """
+    The bridge's run states, command gate, watchdog, health checks and odometry.
+
+    Parameters
+    ----------
+    config:
+        The checked bridge configuration.
+    master:
+        Bus master (SYNC, heartbeat, bus state).
+    drives:
+        (left, right) drives.
+    """
+
+    def __init__(self, config: BridgeConfig, master: MasterPort,
+                 drives: Sequence[DrivePort]) -> None:
+        self.master = master
+        self.drives = list(drives)
+        self.run_state = RunState.DISABLED
+        self.fault_reason = ''
+        self._fault_origin = ''
+        self.counters: Counter[str] = Counter()
+        self._configure(config)
+        self.limiter = BodyLimiter(config.limits, config.geometry)
+        self.odometry = EncoderOdometry(config.geometry.left_wheel_radius_m,
+                                        config.geometry.right_wheel_radius_m,
+                                        config.geometry.wheel_separation_m, config.odom_noise)
+        self.setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        self._accel: tuple[float, float] = (0.0, 0.0)
+        self._vel: tuple[float, float] = (0.0, 0.0)
+        self._last_step_mono_s: float | None = None
+        self._rpdo_sent_between_syncs = False
+        self._commanded_since_enable = False
+        self._enable_deadline_mono_s: float | None = None
+        self._activated_mono_s = 0.0
+        self._recover_attempt = 0
+        self._were_enabled = False
+        self._syncs: deque[tuple[int, float, float]] = deque(maxlen=SYNCS_KEPT)
+        self._sync_index = 0
+        self._pending: dict[int, dict[int, Feedback]] = {}
+        self._odom_base: dict[int, Feedback] | None = None
+        self._odom_base_sync_mono_s = 0.0
+        self._wheel_angle_rad = [0.0, 0.0]
+        self.active = False
+
+    # ------------------------------------------------------------------ configuration
+
+    def _configure(self, config: BridgeConfig) -> None:
+        self.config = config
+        gate = GateConfig(max_age_s=min(config.cmd_max_age_s, config.cmd_timeout_s),
+                          max_future_s=config.cmd_max_future_s,
+                          bounds=(MAX_LINEAR_COMMAND, MAX_ANGULAR_COMMAND))
+        old = getattr(self, 'gates', None)
+        self.gates = {'accel_cmd': InputGate('accel_cmd', gate),
+                      'cmd_vel': InputGate('cmd_vel', gate)}
+        if old is not None:  # keep the counts and the order of the commands
+            for name, g in old.items():
+                self.gates[name].dropped, self.gates[name].last = g.dropped, g.last
+                self.gates[name].admitted = g.admitted
+
+    def update_config(self, config: BridgeConfig) -> None:
+        """Apply tunable parameters (limits, timeouts, odometry noise) from the next step."""
+        self._configure(config)
+        self.limiter.limits = config.limits
+        self.limiter.linear.limits = config.limits.linear
+        self.limiter.angular.limits = config.limits.angular
+        self.odometry.noise = config.odom_noise
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def activate(self, now_s: float, now_mono_s: float, enable: bool) -> None:
+        """The lifecycle activation: from rest, enabled only if ``enable`` (autostart)."""
+        self.active = True
+        self._activated_mono_s = now_mono_s
+        self.run_state = RunState.DISABLED
+        self.fault_reason = ''
+        self._reset_motion()
+        if enable:
+            self._enable(now_mono_s)
+
+    def deactivate(self) -> None:
+        """The lifecycle deactivation (the node then runs :func:`stop_drives`)."""
+        self.active = False
+        self.run_state = RunState.DISABLED
+
+    # ------------------------------------------------------------------ commands
+
+    def on_accel_cmd(self, stamp_s: float, accel_m_s2: float, alpha_rad_s2: float,
+                     now_s: float, now_mono_s: float) -> bool:
+        """Take an acceleration command; return True if admitted."""
+        if self.gates['accel_cmd'].admit(stamp_s, (accel_m_s2, alpha_rad_s2), now_s,
+                                         now_mono_s) is None:
+            return False
+        if self.run_state is RunState.ENABLED and self._drives_enabled():
+            # What was current acted until now, the new acceleration acts from now.
+            self._control_step(now_s, now_mono_s, send_sync=False)
+        self._accel = (accel_m_s2, alpha_rad_s2)
+        self._note_command()
+        if self.run_state is RunState.ENABLED and self._drives_enabled():
+            self._control_step(now_s, now_mono_s, send_sync=False)
+        return True
+
+    def on_cmd_vel(self, stamp_s: float, v_m_s: float, omega_rad_s: float, now_s: float,
+                   now_mono_s: float) -> bool:
+        """Take a velocity command (teleoperation); return True if admitted."""
+        if self.gates['cmd_vel'].admit(stamp_s, (v_m_s, omega_rad_s), now_s,
+                                       now_mono_s) is None:
+            return False
+        self._vel = (v_m_s, omega_rad_s)
+        self._note_command()
+        return True
+
+    def _note_command(self) -> None:
+        if self.run_state is RunState.ENABLED:
+            self._commanded_since_enable = True
+
+    def _fresh(self, name: str, now_s: float, now_mono_s: float) -> bool:
+        return self.gates[name].fresh(self.config.cmd_timeout_s, now_s, now_mono_s)
+
+    # ------------------------------------------------------------------ services
+
+    def request_enable(self, now_mono_s: float) -> tuple[bool, str]:
+        """``~/enable``: leave DISABLED, HALTED or STOPPED (refused in FAULT)."""
+        if not self.active:
+            return False, 'not active (lifecycle)'
+        if self.run_state in (RunState.FAULT, RunState.RECOVERING):
+            return False, f'in fault ({self.fault_reason}); call ~/recover'
+        if self.run_state is RunState.ENABLED:
+            return True, 'already enabled'
+        self._reset_motion(from_measured=True)
+        self._enable(now_mono_s)
+        return True, 'enable requested'
+
+    def request_disable(self) -> tuple[bool, str]:
+        """``~/disable``: ramp to zero, then Switch On Disabled."""
+        return self._stop_request(RunState.DISABLED)
+
+    def request_halt(self) -> tuple[bool, str]:
+        """``~/halt``: ramp to zero, then Quick Stop Active."""
+        return self._stop_request(RunState.HALTED)
+
+    def _stop_request(self, run_state: RunState) -> tuple[bool, str]:
+        if not self.active:
+            return False, 'not active (lifecycle)'
+        if self.run_state in (RunState.FAULT, RunState.RECOVERING):
+            return True, 'in fault: the drives are stopped'
+        self.run_state = run_state
+        self._enable_deadline_mono_s = None
+        return True, f'{run_state.value}: ramping to zero, then quick stop'
+
+    def request_recover(self, now_mono_s: float) -> tuple[bool, str]:
+        """``~/recover``: fault reset and enable, retried by policy (only from FAULT)."""
+        if not self.active:
+            return False, 'not active (lifecycle)'
+        if self.run_state is not RunState.FAULT:
+            return True, f'nothing to recover ({self.run_state.value})'
+        timeout_s = self.config.drive_heartbeat_timeout_s
+        causes = [f'{d.config.name} drive heartbeat lost' for d in self.drives
+                  if d.heartbeat_age_s(now_mono_s) > timeout_s]
+        if self.master.bus_off:
+            causes.append('CAN bus-off')
+        if not self.master.heartbeat_running:
+            causes.append('the bridge heartbeat stopped after a send error; reconfigure')
+        if causes:
+            return False, 'cannot recover: ' + '; '.join(causes)
+        self.run_state = RunState.RECOVERING
+        self._recover_attempt = 0
+        self._reset_motion()
+        self._start_recovery_attempt(now_mono_s)
+        return True, (f'recovery started (up to {self.config.recover_max_attempts} attempts); '
+                      'see /diagnostics')
+
+    # ------------------------------------------------------------------ faults
+
+    def latch_fault(self, reason: str) -> None:
+        """Quick-stop both drives and stay in FAULT until ``~/recover`` (first reason kept)."""
+        for drive in self.drives:
+            drive.request_state(State.QUICK_STOP_ACTIVE)
+        if self.run_state is RunState.FAULT:
+            return
+        logger.error('FAULT, stopping both drives: %s', reason)
+        self.fault_reason = reason
+        self._fault_origin = reason
+        self.run_state = RunState.FAULT
+        self._enable_deadline_mono_s = None
+        self._reset_motion()
+
+    def callback_failed(self, where: str, err: BaseException) -> None:
+        """An exception at a callback boundary: latch FAULT and send zero targets."""
+        self.counters['callback_exceptions'] += 1
+        self.latch_fault(f'exception in {where}: {type(err).__name__}: {err}')
+        try:
+            for drive in self.drives:
+                drive.send_setpoint(0)
+        except CanLayerError:
+            pass
+
+    def on_emcy(self, node_id: int, code: int, words: str, is_reset: bool) -> None:
+        """An EMCY frame: every one but an error reset latches FAULT."""
+        if not is_reset:
+            self.latch_fault(f'EMCY from the {self._name(node_id)} drive: 0x{code:04X} {words}')
+
+    def on_heartbeat_event(self, event: HeartbeatEvent) -> None:
+        """A boot-up, or an NMT state change of a drive, while active."""
+        if not self.active:
+            return
+        since_s = event.received_monotonic_s - self._activated_mono_s
+        if since_s <= 0.0:
+            return  # from configure
+        name = self._name(event.node_id)
+        if event.kind is HeartbeatEventKind.BOOTUP:
+            self.latch_fault(f'the {name} drive rebooted')
+        elif event.nmt_state != NMT_OPERATIONAL and since_s > (
+                NMT_GRACE_PERIODS * self.config.left.heartbeat_period_ms / 1000.0):
+            self.latch_fault(f'the {name} drive left NMT operational '
+                             f'({nmt_state_name(event.nmt_state)})')
+
+    def _name(self, node_id: int) -> str:
+        for drive in self.drives:
+            if drive.config.node_id == node_id:
+                return drive.config.name
+        return f'node {node_id}'
+
+    def _in_fault_reason(self, drive: DrivePort) -> str:
+        emcy = getattr(drive, 'last_emcy', None)
+        last = f'0x{emcy.code:04X} {emcy.words}' if emcy else 'none'
+        return f'{drive.config.name} drive in Fault (last EMCY: {last})'
+
+    def _check_health(self, now_mono_s: float) -> None:
+        timeout_s = self.config.drive_heartbeat_timeout_s
+        for drive in self.drives:
+            age = drive.heartbeat_age_s(now_mono_s)
+            if age > timeout_s:
+                self.latch_fault(f'{drive.config.name} drive heartbeat lost '
+                                 f'({age:.3f} s > {timeout_s:g} s)')
+            feedback = drive.feedback
+            since = max(self._activated_mono_s,
+                        feedback.received_monotonic_s if feedback else 0.0)
+            if now_mono_s - since > timeout_s:
+                self.latch_fault(f'no TPDO from the {drive.config.name} drive for '
+                                 f'{now_mono_s - since:.3f} s (> {timeout_s:g} s)')
+            if drive.state is State.FAULT and self.run_state is not RunState.RECOVERING:
+                self.latch_fault(self._in_fault_reason(drive))
+        if self.master.bus_off:
+            self.latch_fault('CAN bus-off')
+        enabled = self._drives_enabled()
+        if self.run_state is RunState.ENABLED and self._were_enabled and not enabled:
+            left = [f'{d.config.name}: {d.state.value}' for d in self.drives
+                    if d.state is not State.OPERATION_ENABLED]
+            self.latch_fault('a drive left Operation Enabled without being asked '
+                             f'({", ".join(left)}): its quick-stop input, STO or supply?')
+        self._were_enabled = enabled and self.run_state is RunState.ENABLED
+
+    # ------------------------------------------------------------------ the control step
+
+    def step(self, now_s: float, now_mono_s: float) -> None:
+        """One SYNC period: health, run state, RPDOs, SYNC and the bridge heartbeat."""
+        self._check_health(now_mono_s)
+        self._control_step(now_s, now_mono_s, send_sync=True)
+
+    def _drives_enabled(self) -> bool:
+        return all(d.state is State.OPERATION_ENABLED for d in self.drives)
+
+    def _control_step(self, now_s: float, now_mono_s: float, send_sync: bool) -> None:
+        period = self.config.sync_period_s
+        last = self._last_step_mono_s
+        dt = 0.0 if last is None else min(max(0.0, now_mono_s - last), MAX_STEP_PERIODS * period)
+        self._last_step_mono_s = now_mono_s
+        enabled = self._drives_enabled()
+        moving = False
+        state = self.run_state
+        if state is RunState.RECOVERING:
+            self._step_recovery(now_mono_s, enabled)
+        elif state is RunState.ENABLED:
+            if enabled:
+                self._enable_deadline_mono_s = None
+                self._step_commands(dt, now_s, now_mono_s)
+                moving = True
+            else:
+                self._check_enable_deadline(now_mono_s)
+        elif state in (RunState.HALTED, RunState.DISABLED, RunState.STOPPED) and enabled:
+            self.setpoint = self.limiter.step_towards(dt, 0.0, 0.0, stop=True)
+            moving = True
+            if self.limiter.at_rest:
+                wanted = (State.SWITCH_ON_DISABLED if state is RunState.DISABLED
+                          else State.QUICK_STOP_ACTIVE)
+                for drive in self.drives:
+                    drive.request_state(wanted)
+        if not moving:
+            self.limiter.reset()
+            self.setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        try:
+            if send_sync or not self._rpdo_sent_between_syncs:
+                for drive, target in zip(self.drives, self.drive_targets()):
+                    drive.send_setpoint(target)
+                self._rpdo_sent_between_syncs = not send_sync
+            if send_sync:
+                self.master.send_sync()
+                self._sync_index += 1
+                self._syncs.append((self._sync_index, now_mono_s, now_s))
+                self.master.tick_heartbeat(now_mono_s)
+        except CanLayerError as err:
+            self.counters['send_errors'] += 1
+            self.master.stop_heartbeat()  # the drives stop by themselves if frames still flow
+            self.latch_fault(f'CAN send error: {err}')
+
+    def _step_commands(self, dt: float, now_s: float, now_mono_s: float) -> None:
+        """Limiter step from the fresh command, or the watchdog ramp to zero then STOPPED."""
+        if self._fresh('accel_cmd', now_s, now_mono_s):
+            self.setpoint = self.limiter.step(dt, *self._accel)
+        elif self.config.cmd_vel_enabled and self._fresh('cmd_vel', now_s, now_mono_s):
+            self.setpoint = self.limiter.step_towards(dt, *self._vel)
+        else:
+            self.setpoint = self.limiter.step_towards(dt, 0.0, 0.0, stop=True)
+            if self.limiter.at_rest and self._commanded_since_enable:
+                self.run_state = RunState.STOPPED
+                self.counters['watchdog_stops'] += 1
+                logger.warning('no fresh command for cmd_timeout_s: wheels ramped to zero, '
+                               'quick stop; ~/enable to move again')
+                for drive in self.drives:
+                    drive.request_state(State.QUICK_STOP_ACTIVE)
+
+    def drive_targets(self) -> tuple[int, int]:
+        """Return the RPDO targets (inc/s, or per mille in torque mode) of the setpoint."""
+        geometry = self.config.geometry
+        sp = self.setpoint
+        if self.config.mode is not Mode.PROFILE_TORQUE:
+            return (geometry.wheel_to_drive_velocity('left', sp.left_rad_s),
+                    geometry.wheel_to_drive_velocity('right', sp.right_rad_s))
+        torque = self.config.torque
+        left_nm, right_nm = torque.wheel_torques_nm(geometry, sp.accel_m_s2, sp.alpha_rad_s2)
+        out = []
+        limit = self.config.limits.max_wheel_velocity_rad_s
+        for side, wheel_nm, drive in zip(('left', 'right'), (left_nm, right_nm), self.drives):
+            feedback = drive.feedback
+            if feedback is not None:  # torque mode: keep the wheel under its speed limit
+                speed = geometry.drive_to_wheel_velocity(side, feedback.velocity_inc_s)
+                if abs(speed) >= limit and wheel_nm * speed > 0.0:
+                    wheel_nm = 0.0
+            out.append(torque.drive_torque_permille(geometry, side, wheel_nm))
+        return out[0], out[1]
+
+    def _enable(self, now_mono_s: float) -> None:
+        self._enable_deadline_mono_s = now_mono_s + self.config.enable_timeout_s
+        self._commanded_since_enable = False
+        self._were_enabled = False
+        for gate in self.gates.values():
+            gate.rearm()
+        if self.run_state is not RunState.RECOVERING:
+            self.run_state = RunState.ENABLED
+        for drive in self.drives:
+            drive.request_state(State.OPERATION_ENABLED)
+
+    def _check_enable_deadline(self, now_mono_s: float) -> None:
+        deadline = self._enable_deadline_mono_s
+        if deadline is not None and now_mono_s > deadline:
+            states = ', '.join(f'{d.config.name}: {d.state.value}' for d in self.drives)
+            self.latch_fault(f'drives did not reach operation enabled ({states})')
+
+    def _step_recovery(self, now_mono_s: float, enabled: bool) -> None:
+        if enabled:
+            logger.info('recovered after %d attempt(s)', self._recover_attempt)
+            self.run_state = RunState.ENABLED
+            self.fault_reason = ''
+            self._reset_motion()
+            self._commanded_since_enable = False
+            self._were_enabled = False
+            for gate in self.gates.values():
+                gate.rearm()
+            self._enable_deadline_mono_s = None
+            return
+        deadline = self._enable_deadline_mono_s
+        if deadline is not None and now_mono_s <= deadline:
+            return
+        if self._recover_attempt >= self.config.recover_max_attempts:
+            states = ', '.join(f'{d.config.name}: {d.state.value}' for d in self.drives)
+            self.run_state = RunState.FAULT
+            self.fault_reason = (f'recovery failed after {self._recover_attempt} attempts '
+                                 f'({states}); fault: {self._fault_origin}')
+            logger.error('%s', self.fault_reason)
+            for drive in self.drives:
+                drive.request_state(State.QUICK_STOP_ACTIVE)
+            return
+        self._start_recovery_attempt(now_mono_s)
+
+    def _start_recovery_attempt(self, now_mono_s: float) -> None:
+        self._recover_attempt += 1
+        self.counters['recover_attempts'] += 1
+        self._enable_deadline_mono_s = now_mono_s + self.config.enable_timeout_s
+        for drive in self.drives:
+            drive.request_fault_reset()
+            drive.request_state(State.OPERATION_ENABLED)
+
+    def _reset_motion(self, from_measured: bool = False) -> None:
+        """Restart the limiter: at rest, or at the wheels' measured velocity."""
+        self.limiter.reset()
+        v, omega = self.measured_body_velocity() if from_measured else (0.0, 0.0)
+        self.limiter.linear.reset(v)
+        self.limiter.angular.reset(omega)
+        self.setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        self._accel = (0.0, 0.0)
+        self._vel = (0.0, 0.0)
+        self._last_step_mono_s = None
+
+    def measured_body_velocity(self) -> tuple[float, float]:
+        """Return (v [m/s], omega [rad/s]) from the drives' latest velocities (0 if none)."""
+        geometry = self.config.geometry
+        rates = []
+        for side, drive in zip(('left', 'right'), self.drives):
+            feedback = drive.feedback
+            rates.append(0.0 if feedback is None
+                         else geometry.drive_to_wheel_velocity(side, feedback.velocity_inc_s))
+        return geometry.wheels_to_body(rates[0], rates[1])
+
+    def wheels_at_rest(self) -> bool:
+        """Return True when both drives report a stopped wheel outside Operation Enabled."""
+        geometry = self.config.geometry
+        for drive, side in zip(self.drives, ('left', 'right')):
+            feedback = drive.feedback
+            if feedback is None or feedback.state is State.OPERATION_ENABLED:
+                return False
+            speed = geometry.drive_to_wheel_velocity(side, feedback.velocity_inc_s)
+            if abs(speed) > STOPPED_WHEEL_RAD_S:
+                return False
+        return True
+
+    # ------------------------------------------------------------------ feedback
+
+    def on_feedback(self, feedback: Feedback, now_s: float, now_mono_s: float
+                    ) -> OdomSample | None:
+        """Take one drive's TPDO; return the odometry when it completes its SYNC's pair."""
+        if feedback.state is State.FAULT and self.active and self.run_state not in (
+                RunState.FAULT, RunState.RECOVERING):
+            drive = next(d for d in self.drives if d.config.node_id == feedback.node_id)
+            self.latch_fault(self._in_fault_reason(drive))
+        index = self._sync_of(feedback.received_monotonic_s)
+        if index is None:
+            self.counters['feedback_unpaired'] += 1
+            return None
+        pending = self._pending.setdefault(index, {})
+        pending[feedback.node_id] = feedback
+        left_id, right_id = self.config.left.node_id, self.config.right.node_id
+        if left_id not in pending or right_id not in pending:
+            return None
+        for older in [k for k in self._pending if k <= index]:
+            if older < index:
+                self.counters['feedback_unpaired'] += 1
+            del self._pending[older]
+        sync_mono_s, sync_s = self._sync_times(index)
+        if now_mono_s - sync_mono_s > FEEDBACK_MAX_AGE_S:
+            self.counters['feedback_stale'] += 1
+            return None
+        return self._odometry_step(pending[left_id], pending[right_id], sync_mono_s, sync_s)
+
+    def _sync_of(self, received_mono_s: float) -> int | None:
+        """Return the index of the last SYNC sent before ``received_mono_s``."""
+        for index, mono_s, _ in reversed(self._syncs):
+            if mono_s <= received_mono_s:
+                return index
+        return None
+
+    def _sync_times(self, index: int) -> tuple[float, float]:
+        for i, mono_s, ros_s in self._syncs:
+            if i == index:
+                return mono_s, ros_s
+        raise KeyError(index)
+
+    def _odometry_step(self, left: Feedback, right: Feedback, sync_mono_s: float,
+                       sync_s: float) -> OdomSample | None:
+        geometry = self.config.geometry
+        base = self._odom_base
+        self._odom_base = {left.node_id: left, right.node_id: right}
+        dt = sync_mono_s - self._odom_base_sync_mono_s
+        self._odom_base_sync_mono_s = sync_mono_s
+        if base is None:
+            return None
+        d_left = geometry.drive_to_wheel_angle('left', position_delta_inc(
+            left.position_inc, base[left.node_id].position_inc))
+        d_right = geometry.drive_to_wheel_angle('right', position_delta_inc(
+            right.position_inc, base[right.node_id].position_inc))
+        self._wheel_angle_rad[0] += d_left
+        self._wheel_angle_rad[1] += d_right
+        rates = (geometry.drive_to_wheel_velocity('left', left.velocity_inc_s),
+                 geometry.drive_to_wheel_velocity('right', right.velocity_inc_s))
+        state = self.odometry.update(d_left, d_right, dt, rates)
+        torque = self.config.torque
+        efforts = tuple(fb.torque_permille / 1000.0 * torque.motor_rated_torque_nm
+                        * geometry.gear_ratio for fb in (left, right))
+        return OdomSample(sync_s, state, (self._wheel_angle_rad[0], self._wheel_angle_rad[1]),
+                          rates, (efforts[0], efforts[1]))
+
+    def reset_odometry_pairing(self) -> None:
+        """Forget the TPDO pairing (after a configure: positions start again)."""
+        self._pending.clear()
+        self._odom_base = None
+        self._wheel_angle_rad = [0.0, 0.0]
+
+    # ------------------------------------------------------------------ health
+
+    def counter_values(self) -> dict[str, int]:
+        """Return every counter: the gates' drops and the bridge's own (zeros included)."""
+        out: dict[str, int] = {}
+        for gate in self.gates.values():
+            out.update(gate.counters())
+        for name in ('send_errors', 'watchdog_stops', 'recover_attempts', 'callback_exceptions',
+                     'feedback_unpaired', 'feedback_stale'):
+            out[name] = self.counters[name]
+        return out
+
+    def status(self) -> Status:
+        """Return the bridge's health (ERROR in FAULT and after a watchdog stop)."""
+        values: dict[str, object] = {'run_state': self.run_state.value, 'active': self.active,
+                                     'fault': self.fault_reason or 'none',
+                                     **self.counter_values()}
+        if self.run_state is RunState.FAULT:
+            return Status('ERROR', self.fault_reason, values)
+        if self.run_state is RunState.STOPPED:
+            return Status('ERROR', 'stopped by the command watchdog (no fresh command for '
+                          f'{self.config.cmd_timeout_s:g} s); ~/enable to move again', values)
+        if self.run_state is RunState.RECOVERING:
+            return Status('WARN', 'recovering', values)
+        return Status('OK', self.run_state.value, values)
+
+
+def stop_drives(core: BridgeCore, timeout_s: float, ramp_timeout_s: float,
+                disable_periods: int, sleep: Callable[[float], None] = time.sleep,
+                monotonic: Callable[[], float] = time.monotonic) -> bool:
+    """
+    Bring both drives to a stop and disable them (blocking, each phase bounded).
+
+    Unless in FAULT, the setpoint first ramps to zero at the deceleration limits (for at most
+    ``ramp_timeout_s``), as a person on the chair expects.  Then a zero setpoint with QUICK
+    STOP is sent each SYNC period until both wheels are at rest or ``timeout_s`` [s] passes,
+    then DISABLE VOLTAGE for ``disable_periods``.  The bridge heartbeat is ticked throughout.
+    Returns True when the wheels were seen at rest.  Raises :class:`CanLayerError` when the
+    bus cannot send (the drives then stop by themselves: no heartbeat, no RPDO).
+    """
+    period = core.config.sync_period_s
+    master, drives = core.master, core.drives
+
+    def send(targets: Sequence[int]) -> None:
+        for drive, value in zip(drives, targets):
+            drive.send_setpoint(value)
+        master.send_sync()
+        master.tick_heartbeat(monotonic())
+
+    limiter = core.limiter
+    deadline = monotonic() + ramp_timeout_s
+    last = monotonic()
+    while (core.run_state is not RunState.FAULT and not limiter.at_rest
+           and monotonic() < deadline and core._drives_enabled()):
+        sleep(period)
+        now = monotonic()
+        core.setpoint = limiter.step_towards(now - last, 0.0, 0.0, stop=True)
+        last = now
+        send(core.drive_targets())
+    for drive in drives:
+        drive.request_state(State.QUICK_STOP_ACTIVE)
+    stopped = False
+    deadline = monotonic() + timeout_s
+    while monotonic() < deadline:
+        send((0, 0))
+        stopped = core.wheels_at_rest()
+        if stopped:
+            break
+        sleep(period)
+    for drive in drives:
+        drive.request_state(State.SWITCH_ON_DISABLED)
+    disabled = 0
+    while disabled < disable_periods and monotonic() < deadline + timeout_s:
+        send((0, 0))
+        sleep(period)
+        if all(d.state in (State.SWITCH_ON_DISABLED, State.FAULT) for d in drives):
+            disabled += 1
+    core._reset_motion()
+    return stopped
+
+
+__all__ = ['BoundedEventQueue', 'BridgeCore', 'DrivePort', 'MasterPort', 'OdomSample',
+           'RunState', 'Status', 'stop_drives']
