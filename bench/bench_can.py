@@ -10,9 +10,10 @@ baseline measured in the same run, because these machines are shared:
   frame's send timestamp), p50 / p99;
 - TPDO frame on the bus (its send timestamp) -> ``odom`` published, p50 / p99;
   baseline of both: one bare python-can hop, frame send -> a ``can.Notifier`` listener;
-- CPU of the bridge's threads (executor, canopen notifier, heartbeat, DDS) in % of one core,
-  against a bare python-can master doing the same frames (2 RPDOs + SYNC at 100 Hz, TPDOs
-  received and decoded) with the same simulated drives.  The drives' own threads are excluded.
+- CPU of the bridge's threads (executor, SYNC loop with the heartbeat, canopen notifier, DDS)
+  in % of one core, against a bare python-can master doing the same frames (2 RPDOs + SYNC at
+  100 Hz, a heartbeat every 50 ms, TPDOs received and decoded) with the same simulated drives.
+  The drives' own threads are excluded.
 """
 
 from __future__ import annotations
@@ -243,8 +244,6 @@ def run_bare_master(seconds: float) -> dict[str, Any]:
     bus = can.Bus(interface='virtual', channel=channel, receive_own_messages=False)
     master = BareMaster()
     notifier = can.Notifier(bus, [master], timeout=0.1)
-    heartbeat = bus.send_periodic(can.Message(arbitration_id=0x77F, data=[5],
-                                              is_extended_id=False), 0.05)
     stop = threading.Event()
 
     def loop() -> None:
@@ -258,6 +257,8 @@ def run_bare_master(seconds: float) -> dict[str, Any]:
                 bus.send(can.Message(arbitration_id=0x200 + node_id, is_extended_id=False,
                                      data=struct.pack('<Hi', cw, 1000 * tick % 50000)))
             bus.send(can.Message(arbitration_id=0x80, is_extended_id=False, data=b''))
+            if tick % 5 == 0:  # the master heartbeat every 50 ms, from the loop as the bridge
+                bus.send(can.Message(arbitration_id=0x77F, is_extended_id=False, data=[5]))
             tick += 1
             next_t += period
             time.sleep(max(0.0, next_t - time.monotonic()))
@@ -273,7 +274,6 @@ def run_bare_master(seconds: float) -> dict[str, Any]:
     received = (master.received - received0) / wall
     stop.set()
     thread.join(timeout=2.0)
-    heartbeat.stop()
     notifier.stop()
     bus.shutdown()
     sim.stop()

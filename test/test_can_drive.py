@@ -55,6 +55,7 @@ class Rig:
         for drive, target in zip(self.drives, targets):
             drive.send_setpoint(target)
         self.master.send_sync()
+        self.master.tick_heartbeat()  # the heartbeat lives as long as this loop
 
     def run(self, predicate: Callable[[], bool], targets: tuple[int, int] = (0, 0)) -> bool:
         return wait_until(predicate, tick=lambda: self.cycle(targets))
@@ -70,7 +71,7 @@ def make_rig(mode: Mode = Mode.CYCLIC_SYNC_VELOCITY, params=None) -> tuple[Rig, 
     channel = f'test-can-{uuid.uuid4().hex}'
     sim = start_sim_drives(channel, [1, 2], params=params)
     master = CanMaster('virtual', channel, 500000, MASTER_ID, receive_own_messages=False)
-    master.start_heartbeat(0.05)
+    master.arm_heartbeat(0.05)
     events: queue.SimpleQueue = queue.SimpleQueue()
     drives = [Cia402Drive(master.network, drive_config(1, 'left', mode), events),
               Cia402Drive(master.network, drive_config(2, 'right', mode), events)]
@@ -289,7 +290,7 @@ def test_on_vcan0_when_present():
     sim = start_sim_drives('vcan0', [1, 2], interface='socketcan')
     master = CanMaster('socketcan', 'vcan0', 500000, MASTER_ID)
     try:
-        master.start_heartbeat(0.05)
+        master.arm_heartbeat(0.05)
         drives = [Cia402Drive(master.network, drive_config(1, 'left')),
                   Cia402Drive(master.network, drive_config(2, 'right'))]
         made = Rig(master, sim, drives, queue.SimpleQueue())
@@ -304,7 +305,7 @@ def test_sim_drives_stepped_by_a_platform_model():
     sim = start_sim_drives(channel, [1, 2], physics_rate_hz=None)
     master = CanMaster('virtual', channel, 500000, MASTER_ID, receive_own_messages=False)
     try:
-        master.start_heartbeat(0.05)
+        master.arm_heartbeat(0.05)
         drives = [Cia402Drive(master.network, drive_config(1, 'left')),
                   Cia402Drive(master.network, drive_config(2, 'right'))]
         made = Rig(master, sim, drives, queue.SimpleQueue())

@@ -2,17 +2,25 @@
 The CANopen master side of the bridge: bus, network, SYNC and the master's heartbeat.
 
 :class:`CanMaster` opens a python-can bus (``socketcan`` on the chair, ``virtual`` in tests),
-wraps it in a :class:`canopen.Network`, produces the master's heartbeat (so that the drives can
-stop by themselves when it stops) and sends SYNC on demand (the bridge calls :meth:`send_sync`
-once per control period, right after the RPDOs).  Error frames and the bus state are watched so
-that the bridge can stop on bus-off.
+wraps it in a :class:`canopen.Network`, sends SYNC on demand (the bridge calls :meth:`send_sync`
+once per control period, right after the RPDOs) and the master's heartbeat.  Error frames and the
+bus state are watched so that the bridge can stop on bus-off.
+
+The heartbeat is the drives' proof that the bridge's control loop runs: the drives consume it
+(0x1016) and stop by themselves when it stops.  So it is produced by that loop and by nothing
+else: :meth:`CanMaster.arm_heartbeat` sets the period, and the loop calls
+:meth:`CanMaster.tick_heartbeat` once per control step, which sends the frame when a period is
+due.  No kernel task (``send_periodic``, SocketCAN's broadcast manager) or thread sends it, so a
+dead, deadlocked or hung loop, a killed process or a computer without power all stop it.
 """
 
 from __future__ import annotations
 
 import logging
 import threading
+import time
 from typing import Any
+import warnings
 
 import can
 import canopen
@@ -27,6 +35,9 @@ MASTER_NMT_STATE = 0x05
 NOTIFIER_STOP_TIMEOUT_S = 1.0
 #: Longest blocking receive of the notifier thread [s] (bounds the time to close).
 NOTIFIER_CYCLE_S = 0.1
+#: A heartbeat is due this much before its instant [s]: the float rounding of a stepped clock
+#: (10 ms steps summed), never a real loop's jitter.
+HEARTBEAT_DUE_TOLERANCE_S = 1e-6
 
 
 class _BusMonitor(can.Listener):
@@ -76,7 +87,9 @@ class CanMaster:
         self._errors = _BusMonitor()
         self.frames_sent = 0
         self.send_errors = 0
-        self._heartbeat_task: can.broadcastmanager.CyclicSendTaskABC | None = None
+        self._heartbeat_armed = False
+        self._heartbeat_period_s = 0.0
+        self._heartbeat_due_s: float | None = None
         try:
             kwargs = dict(bus_kwargs)
             if interface != 'socketcan':
@@ -92,26 +105,96 @@ class CanMaster:
         self.network.listeners.append(self._errors)  # type: ignore[arg-type]
         self.network.connect()
 
-    def start_heartbeat(self, period_s: float) -> None:
-        """Start producing the master's heartbeat every ``period_s`` [s]."""
-        self.stop_heartbeat()
-        msg = can.Message(arbitration_id=0x700 + self.master_node_id,
-                          data=[MASTER_NMT_STATE], is_extended_id=False)
+    def arm_heartbeat(self, period_s: float) -> None:
+        """
+        Arm the master's heartbeat: from now on :meth:`tick_heartbeat` sends it every ``period_s``.
+
+        Nothing is sent by this call or in the background; the first frame goes out at the next
+        tick.  Arming again restarts the period and clears a stop after a send error.
+
+        Parameters
+        ----------
+        period_s:
+            Heartbeat period [s]; the drives' consumer time (0x1016) must be longer than the
+            period plus one control period, since a frame goes out at the first tick at or after
+            its instant.
+
+        Raises
+        ------
+        ValueError
+            ``period_s`` is not positive.
+        """
+        if not period_s > 0.0:
+            raise ValueError(f'heartbeat period must be positive, got {period_s!r} s')
+        self._heartbeat_period_s = float(period_s)
+        self._heartbeat_due_s = None
+        self._heartbeat_armed = True
+
+    def tick_heartbeat(self, now_monotonic_s: float | None = None) -> bool:
+        """
+        Send the master's heartbeat (0x700 + id, NMT Operational) if a period is due.
+
+        Call it from the control loop once per control step (next to :meth:`send_sync`): the
+        heartbeat then lives exactly as long as the loop does.  The frames keep to a grid of
+        ``period_s`` (no drift on a jittery loop); after a stall of more than a period one frame
+        goes out and the grid restarts from it (no burst to catch up).
+
+        Parameters
+        ----------
+        now_monotonic_s:
+            The loop's time on a monotonic clock [s], ``time.monotonic()`` by default.
+
+        Returns
+        -------
+        bool
+            True when a frame was sent.
+
+        Raises
+        ------
+        BusError
+            The frame could not be sent; the heartbeat is stopped (:attr:`heartbeat_running`
+            turns False) until :meth:`arm_heartbeat` is called again.
+        """
+        if not self._heartbeat_armed:
+            return False
+        now = time.monotonic() if now_monotonic_s is None else now_monotonic_s
+        period = self._heartbeat_period_s
+        due = self._heartbeat_due_s
+        if due is not None and now < due - HEARTBEAT_DUE_TOLERANCE_S:
+            return False
         try:
-            self._heartbeat_task = self.bus.send_periodic(msg, period_s)
-        except can.CanError as err:
-            raise BusError(f'cannot start the master heartbeat: {err}') from err
+            self.network.send_message(0x700 + self.master_node_id, bytes([MASTER_NMT_STATE]))
+        except (can.CanError, OSError, RuntimeError, AttributeError) as err:
+            self.send_errors += 1
+            self._heartbeat_armed = False
+            raise BusError(f'master heartbeat not sent (heartbeat stopped): {err}') from err
+        self.frames_sent += 1
+        if due is None or now - due > period:
+            self._heartbeat_due_s = now + period
+        else:
+            self._heartbeat_due_s = due + period
+        return True
+
+    def start_heartbeat(self, period_s: float) -> None:
+        """
+        Arm the heartbeat (deprecated name of :meth:`arm_heartbeat`).
+
+        Unlike before, it sends nothing by itself: the control loop must call
+        :meth:`tick_heartbeat`, else the drives stop.
+        """
+        warnings.warn('CanMaster.start_heartbeat is now arm_heartbeat: the frames come only from '
+                      'tick_heartbeat, called by the control loop', DeprecationWarning,
+                      stacklevel=2)
+        self.arm_heartbeat(period_s)
 
     def stop_heartbeat(self) -> None:
-        """Stop the master's heartbeat (the drives then stop by themselves)."""
-        if self._heartbeat_task is not None:
-            self._heartbeat_task.stop()
-            self._heartbeat_task = None
+        """Disarm the master's heartbeat: ticks send nothing (the drives then stop)."""
+        self._heartbeat_armed = False
 
     @property
     def heartbeat_running(self) -> bool:
-        """Return True while the master heartbeat is produced."""
-        return self._heartbeat_task is not None
+        """Return True while armed and not stopped (by :meth:`stop_heartbeat`, a send error)."""
+        return self._heartbeat_armed
 
     def send_sync(self) -> None:
         """Send one SYNC frame; raise :class:`BusError` if it cannot be sent."""
@@ -145,7 +228,7 @@ class CanMaster:
             return False
 
     def close(self) -> None:
-        """Stop the heartbeat and the notifier, and shut the bus down (idempotent)."""
+        """Disarm the heartbeat, stop the notifier and shut the bus down (idempotent)."""
         self.stop_heartbeat()
         if self.network.bus is None:
             return

@@ -198,7 +198,7 @@ class CanBridge(Node):
             bus_kwargs = {'receive_own_messages': False} if config.interface == 'virtual' else {}
             self.master = CanMaster(config.interface, config.channel, config.bitrate,
                                     config.master_node_id, **bus_kwargs)
-            self.master.start_heartbeat(config.heartbeat_period_s)
+            self.master.arm_heartbeat(config.heartbeat_period_s)
             self.drives = [Cia402Drive(self.master.network, config.left, self._events),
                            Cia402Drive(self.master.network, config.right, self._events)]
             for drive in self.drives:
@@ -366,6 +366,7 @@ class CanBridge(Node):
             while time.monotonic() < deadline:
                 self._send_all((0, 0))
                 self.master.send_sync()
+                self.master.tick_heartbeat()
                 stopped = self._wheels_at_rest()
                 if stopped:
                     break
@@ -376,6 +377,7 @@ class CanBridge(Node):
             while disabled < DISABLE_PERIODS and time.monotonic() < deadline + timeout_s:
                 self._send_all((0, 0))
                 self.master.send_sync()
+                self.master.tick_heartbeat()
                 time.sleep(period)
                 if all(d.state in (State.SWITCH_ON_DISABLED, State.FAULT) for d in self.drives):
                     disabled += 1
@@ -407,6 +409,7 @@ class CanBridge(Node):
             last = now
             self._send_all(self._drive_targets())
             self.master.send_sync()
+            self.master.tick_heartbeat()
 
     def _wheels_at_rest(self) -> bool:
         assert self.config is not None
@@ -633,6 +636,7 @@ class CanBridge(Node):
                 self._rpdo_sent_between_syncs = not send_sync
             if send_sync:
                 self.master.send_sync()
+                self.master.tick_heartbeat()
         except CanLayerError as err:
             self.counters['send_errors'] += 1
             self.master.stop_heartbeat()  # the drives stop by themselves if frames still flow
