@@ -30,13 +30,15 @@ import rclpy
 from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from polling import wait_until
 from wheelchair_control.can.cia402 import State
 from wheelchair_control.can.sim_drive import FaultKind, SimDriveParams
 from wheelchair_control.can.sim_drives import SimDrivesHandle, start_sim_drives
-from wheelchair_control.nodes.can_bridge import CanBridge, main, RunState
+from wheelchair_control.can.bridge_core import RunState
+from wheelchair_control.nodes.can_bridge import CanBridge, LATCHED, main
 
 pytestmark = pytest.mark.ros
 
@@ -80,6 +82,7 @@ class Bench:
     odom: list[Odometry] = field(default_factory=list)
     joints: list[JointState] = field(default_factory=list)
     diagnostics: list[DiagnosticArray] = field(default_factory=list)
+    states: list[str] = field(default_factory=list)
 
     def start(self, **params: Any) -> CanBridge:
         # Heartbeat timeouts with room for a loaded two-core test machine, whose stalls stop the
@@ -155,6 +158,8 @@ def bench():
     probe.create_subscription(Odometry, 'odom', made.odom.append, 10)
     probe.create_subscription(JointState, 'joint_states', made.joints.append, 10)
     probe.create_subscription(DiagnosticArray, '/diagnostics', made.diagnostics.append, 10)
+    probe.create_subscription(String, 'bridge_state', lambda m: made.states.append(m.data),
+                              LATCHED)
     made.clients = {name: probe.create_client(Trigger, f'/can_bridge/{name}')
                     for name in ('enable', 'disable', 'halt', 'recover')}
     executor.add_node(probe)
@@ -185,16 +190,22 @@ def test_autostart_enables_both_drives_and_reports(bench):
     assert wait_until(lambda: len(bench.odom) > 5 and len(bench.joints) > 5)
     assert wait_until(lambda: bench.bridge_status() is not None)
     assert bench.bridge_status().level == DiagnosticStatus.OK
+    assert wait_until(lambda: bench.states and bench.states[-1] == 'enabled')
     odom = bench.odom[-1]
     assert odom.header.frame_id == 'odom' and odom.child_frame_id == 'base_link'
     assert bench.joints[-1].name == ['left_wheel_joint', 'right_wheel_joint']
     names = {s.name for s in bench.diagnostics[-1].status}
     assert {'can_bridge: left drive', 'can_bridge: right drive'} <= names
-    left = next(s for s in bench.diagnostics[-1].status if s.name == 'can_bridge: left drive')
-    values = {kv.key: kv.value for kv in left.values}
+
+    def left_drive() -> dict[str, str]:
+        left = next(s for s in bench.diagnostics[-1].status
+                    if s.name == 'can_bridge: left drive')
+        return {kv.key: kv.value for kv in left.values}
+
+    # Without any command the drives stay enabled at rest (nothing to time out).
+    assert wait_until(lambda: left_drive()['cia402_state'] == 'operation enabled')
+    values = left_drive()
     assert values['nmt_state'] == 'OPERATIONAL'
-    # Without commands the watchdog quick-stops the drives after cmd_timeout_s.
-    assert values['cia402_state'] in ('operation enabled', 'quick stop active')
     assert values['mode'] == 'CYCLIC_SYNC_VELOCITY' and 'heartbeat_age_s' in values
 
 
@@ -234,7 +245,7 @@ def test_wheel_speed_limit_holds_under_a_command_storm(bench):
         alpha = rng.choice(absurd) if rng.random() < 0.3 else rng.uniform(-100.0, 100.0)
         bench.accel(a, alpha)
         time.sleep(0.003)
-    assert wait_until(lambda: node.counters['dropped_non_finite'] > 0)
+    assert wait_until(lambda: node.counters['accel_cmd.nonfinite'] > 0)
     limit_inc_s = MAX_WHEEL_RAD_S * COUNTS_PER_WHEEL_RAD + 1
     for node_id in (1, 2):
         targets = bench.recorder.targets[node_id]
@@ -243,7 +254,7 @@ def test_wheel_speed_limit_holds_under_a_command_storm(bench):
     assert node.run_state is RunState.ENABLED  # absurd values are limited, not faults
 
 
-def test_watchdog_ramps_to_zero_then_quick_stops_and_resumes(bench):
+def test_watchdog_ramps_to_zero_then_quick_stops_until_enable(bench):
     # A command is fresh for cmd_timeout_s from its stamp; 0.3 s rides out this machine's DDS
     # delivery tail (p99 0.3 s seen here under load) while the probe keeps the wheels going.
     node = bench.start(**{'cmd_timeout_s': 0.3})
@@ -253,11 +264,11 @@ def test_watchdog_ramps_to_zero_then_quick_stops_and_resumes(bench):
                       tick=lambda: stamps.append(bench.accel(0.8)), period_s=0.02)
     # The last command may still be on its way; until the bridge has it (or dropped it as
     # stale), it can rightly start the wheels again.
-    dropped = node.counters['dropped_stale_on_arrival']
-    assert wait_until(lambda: (node._accel_cmd is not None
-                               and node._accel_cmd[2] >= stamps[-1] - 1e-6)
-                      or node.counters['dropped_stale_on_arrival'] > dropped
-                      or node._watchdog_stopped)
+    dropped = node.counters['accel_cmd.stale_on_arrival']
+    gate = node.core.gates['accel_cmd']
+    assert wait_until(lambda: (gate.last is not None and gate.last.stamp_s >= stamps[-1] - 1e-6)
+                      or node.counters['accel_cmd.stale_on_arrival'] > dropped
+                      or node.run_state is RunState.STOPPED)
     n_before = len(bench.recorder.targets[1])
     # Commands stop: ramp at the deceleration limit, then quick stop.
     assert wait_until(lambda: bench.all_in(State.QUICK_STOP_ACTIVE))
@@ -277,7 +288,12 @@ def test_watchdog_ramps_to_zero_then_quick_stops_and_resumes(bench):
     # v_peak / decel (load on the test machine can only make it last longer).
     v_peak_m_s = ramp[peak] / COUNTS_PER_WHEEL_RAD * 0.17
     assert times[-1] - times[peak] >= 0.9 * v_peak_m_s / 1.5 - 0.02
-    # Fresh commands again: the bridge re-enables and moves.
+    # Stopped, ERROR: fresh commands alone do not move the chair again; ~/enable does.
+    assert node.run_state is RunState.STOPPED
+    assert wait_until(lambda: bench.states[-1] == 'stopped')
+    _no_motion_until_recovered(bench)
+    assert bench.all_in(State.QUICK_STOP_ACTIVE)
+    assert bench.call('enable').success
     assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED),
                       tick=lambda: bench.accel(0.5), period_s=0.02), (
         node.run_state, node.fault_reason, node.counters)
@@ -293,8 +309,8 @@ def test_commands_stamped_too_old_or_in_the_future_are_refused(bench):
         bench.accel(0.8, stamp_offset_s=+10.0)
         time.sleep(0.01)
     # (a keep-last-10 queue may drop some of the 40 messages before the bridge takes them)
-    assert wait_until(lambda: node.counters['refused_stale'] >= 5
-                      and node.counters['refused_future'] >= 5)
+    assert wait_until(lambda: node.counters['accel_cmd.stale_on_arrival'] >= 5
+                      and node.counters['accel_cmd.future'] >= 5)
     assert all(t == 0 for t in bench.recorder.targets[1])
     assert bench.wheel_speeds() == [0.0, 0.0]
 
@@ -306,14 +322,13 @@ def test_a_command_delayed_past_the_timeout_or_out_of_order_is_dropped(bench):
     for _ in range(10):      # stamped 2 s ago: within cmd_max_age_s, but stale on arrival
         bench.accel(0.8, stamp_offset_s=-2.0)
         time.sleep(0.01)
-    assert wait_until(lambda: node.counters['dropped_stale_on_arrival'] >= 5)
+    assert wait_until(lambda: node.counters['accel_cmd.stale_on_arrival'] >= 5)
     assert all(t == 0 for t in bench.recorder.targets[1])
     bench.accel(0.0)                          # fresh, then one stamped before it
     bench.accel(0.8, stamp_offset_s=-0.5)
-    assert wait_until(lambda: node.counters['dropped_out_of_order'] >= 1)
+    assert wait_until(lambda: node.counters['accel_cmd.out_of_order'] >= 1)
     assert all(t == 0 for t in bench.recorder.targets[1])
     assert bench.wheel_speeds() == [0.0, 0.0]
-    assert node.counters['refused_stale'] == 0
 
 
 def test_cmd_vel_for_teleoperation_with_accel_cmd_priority(bench):
@@ -321,8 +336,8 @@ def test_cmd_vel_for_teleoperation_with_accel_cmd_priority(bench):
     assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
     # Both fresh: accel_cmd (zero acceleration) wins, nothing moves.  The two topics are not
     # ordered with each other, so accel_cmd is on the bridge before the first cmd_vel is sent.
-    assert wait_until(lambda: node._accel_cmd is not None, tick=lambda: bench.accel(0.0),
-                      period_s=0.02)
+    assert wait_until(lambda: node.core.gates['accel_cmd'].last is not None,
+                      tick=lambda: bench.accel(0.0), period_s=0.02)
     for _ in range(40):
         bench.accel(0.0)
         bench.twist(0.5)
@@ -330,7 +345,8 @@ def test_cmd_vel_for_teleoperation_with_accel_cmd_priority(bench):
     assert max(abs(t) for t in bench.recorder.targets[1]) == 0
     # accel_cmd goes quiet: cmd_vel takes over and v reaches 0.5 m/s.
     assert wait_until(lambda: abs(bench.wheel_speeds()[0] * 0.17 - 0.5) < 0.01,
-                      tick=lambda: bench.twist(0.5), period_s=0.02)
+                      tick=lambda: bench.twist(0.5), period_s=0.02), (
+        node.run_state, node.counters, bench.wheel_speeds())
 
 
 def _expect_fault(bench: Bench, node: CanBridge, words: str) -> None:
@@ -455,7 +471,7 @@ def test_exception_in_a_callback_stops_the_drives(bench, monkeypatch):
     def broken(*args: Any) -> None:
         raise ZeroDivisionError('injected')
 
-    monkeypatch.setattr(node._limiter, 'step', broken)
+    monkeypatch.setattr(node.core.limiter, 'step', broken)
     _expect_fault(bench, node, 'ZeroDivisionError: injected')
     assert node.counters['callback_exceptions'] >= 1
     assert wait_until(lambda: bench.all_in(State.QUICK_STOP_ACTIVE))
@@ -509,7 +525,7 @@ def test_destroy_while_moving_disables_the_drives(bench):
 ])
 def test_bad_configuration_fails_at_configure_with_the_parameter_name(bench, name, value, words):
     node = bench.start(**{name: value, 'drives.boot_timeout_s': 0.2})
-    assert node.master is None and not node._active
+    assert node.master is None and node.core is None
     assert words in node.fault_reason
     assert bench.sim.drives[2].state is not State.OPERATION_ENABLED
 
