@@ -38,7 +38,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
 from wheelchair_control.can.cia402 import State  # noqa: E402
-from wheelchair_control.can.drive import Cia402Drive  # noqa: E402
+from wheelchair_control.can.drive import Cia402Drive, Feedback  # noqa: E402
 from wheelchair_control.can.master import CanMaster  # noqa: E402
 from wheelchair_control.can.bridge_params import bridge_config  # noqa: E402
 from wheelchair_control.can.sim_drive import SimDriveParams  # noqa: E402
@@ -113,23 +113,23 @@ class InstrumentedBridge(CanBridge):
     def __init__(self, **kwargs: Any) -> None:
         self.commands: list[tuple[float, int, int]] = []  # (received wall s, before, after)
         self.odom_latencies_s: list[float] = []
+        self._frame_s: dict[int, float] = {}
         super().__init__(**kwargs)
 
     def _on_accel_cmd(self, msg: AccelStamped) -> None:
         received = time.time()
-        before = self._drive_targets()[0] if self.config else 0
+        before = self.core.drive_targets()[0] if self.core else 0
         super()._on_accel_cmd(msg)
-        after = self._drive_targets()[0] if self.config else 0
+        after = self.core.drive_targets()[0] if self.core else 0
         self.commands.append((received, before, after))
 
-    def _on_feedback(self, feedback: Any) -> None:
+    def _on_event(self, event: Any) -> None:
         published = self.odom_published
-        pair = dict(self._latest)
-        pair[feedback.node_id] = feedback
-        super()._on_feedback(feedback)
+        if isinstance(event, Feedback):
+            self._frame_s[event.node_id] = event.bus_timestamp_s
+        super()._on_event(event)
         if self.odom_published != published:
-            frame_s = max(fb.bus_timestamp_s for fb in pair.values())
-            self.odom_latencies_s.append(time.time() - frame_s)
+            self.odom_latencies_s.append(time.time() - max(self._frame_s.values()))
 
 
 def command_latencies_s(bridge: InstrumentedBridge, spy: RpdoSpy) -> list[float]:
@@ -178,7 +178,7 @@ def run_bridge(seconds: float) -> dict[str, Any]:
             time.sleep(0.01)
         bridge_tids = all_tids() - excluded - drive_heartbeat_tids() - {threading.get_native_id()}
         cpu0, wall0 = thread_cpu_s(bridge_tids), time.monotonic()
-        syncs0 = bridge.master.frames_sent
+        syncs0 = bridge.master.frames_sent + bridge.core.counters['rpdos_sent']
         hop.latencies_s.clear()
         period = 1.0 / COMMAND_RATE_HZ
         next_t = time.monotonic()
@@ -188,9 +188,10 @@ def run_bridge(seconds: float) -> dict[str, Any]:
             msg = AccelStamped()
             msg.header.stamp = probe.get_clock().now().to_msg()
             # Accelerate and brake in turns, so that each command changes the wheel target.
-            if bridge._setpoint.v_m_s > 2.0:
+            # (between 0.5 m/s and 1.0 m/s, under the 1.2 m/s limit)
+            if bridge.core.setpoint.v_m_s > 1.0:
                 sign = -1.0
-            elif bridge._setpoint.v_m_s < 0.5:
+            elif bridge.core.setpoint.v_m_s < 0.5:
                 sign = 1.0
             msg.accel.linear.x = 0.8 * sign
             publisher.publish(msg)
@@ -198,7 +199,8 @@ def run_bridge(seconds: float) -> dict[str, Any]:
             time.sleep(max(0.0, next_t - time.monotonic()))
         wall = time.monotonic() - wall0
         cpu = thread_cpu_s(bridge_tids) - cpu0
-        frames_per_s = (bridge.master.frames_sent - syncs0) / wall
+        frames_per_s = (bridge.master.frames_sent + bridge.core.counters['rpdos_sent']
+                        - syncs0) / wall
         result = {
             'command_s': command_latencies_s(bridge, spy),
             'odom_s': list(bridge.odom_latencies_s),

@@ -501,6 +501,7 @@ class BridgeCore:
             if send_sync or not self._rpdo_sent_between_syncs:
                 for drive, target in zip(self.drives, self.drive_targets()):
                     drive.send_setpoint(target)
+                    self.counters['rpdos_sent'] += 1
                 self._rpdo_sent_between_syncs = not send_sync
             if send_sync:
                 self.master.send_sync()
@@ -711,7 +712,7 @@ class BridgeCore:
         for gate in self.gates.values():
             out.update(gate.counters())
         for name in ('send_errors', 'watchdog_stops', 'recover_attempts', 'callback_exceptions',
-                     'feedback_unpaired', 'feedback_stale'):
+                     'feedback_unpaired', 'feedback_stale', 'rpdos_sent'):
             out[name] = self.counters[name]
         return out
 

@@ -398,7 +398,7 @@ class CanBridge(Node):
         if master is not None and config is not None:
             sent, then = self._frames_at_last_diag
             now = time.monotonic()
-            frames = master.frames_sent + master.frames_received
+            frames = master.frames_sent + core.counters['rpdos_sent'] + master.frames_received
             load = (frames - sent) * BITS_PER_FRAME / max(now - then, 1e-3) / config.bitrate
             self._frames_at_last_diag = (frames, now)
             values.update({'bus': f'{config.interface}/{config.channel}',
