@@ -26,6 +26,7 @@ it configures and activates itself.
 from __future__ import annotations
 
 import functools
+import math
 import threading
 import time
 from typing import Any, Callable
@@ -47,13 +48,13 @@ from std_srvs.srv import Trigger
 from wheelchair_control.can.bridge_core import (BoundedEventQueue, BridgeCore, OdomSample,
                                                 RunState, stop_drives)
 from wheelchair_control.can.bridge_params import BridgeConfig, bridge_config, CAN_BRIDGE
-from wheelchair_control.can.cia402 import State
 from wheelchair_control.can.drive import Cia402Drive, DriveEvent, Feedback, HeartbeatEvent
 from wheelchair_control.can.emcy import EmcyEvent
 from wheelchair_control.can.errors import CanLayerError
 from wheelchair_control.can.master import CanMaster
 from wheelchair_control.core.errors import ConfigError
-from wheelchair_control.nodes.can_msgs_util import (declare_from_spec, diagnostic_status,
+from wheelchair_control.nodes.can_msgs_util import (BusLoad, declare_from_spec,
+                                                    diagnostic_status, drive_diagnostic_status,
                                                     joint_state_msg, odometry_msg,
                                                     parameter_values)
 from wheelchair_control.nodes.conversions import s_to_stamp, stamp_to_s
@@ -68,8 +69,6 @@ DISABLE_PERIODS = 3
 FEEDBACK_POLL_S = 0.1
 #: Drive events queued at most (1 s of TPDOs, heartbeats and EMCYs of two drives at 100 Hz).
 EVENT_QUEUE_LENGTH = 400
-#: Bits on the wire of one CAN 2.0A frame with 8 data bytes, with stuffing, for bus load [bit].
-BITS_PER_FRAME = 135
 #: QoS of ``bridge_state``: the last state is there for a controller that starts later.
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -91,7 +90,7 @@ class CanBridge(Node):
         self._threads: dict[str, tuple[threading.Thread, threading.Event]] = {}
         self._subscriptions_made: list[Any] = []
         self._published_state: RunState | None = None
-        self._frames_at_last_diag = (0, time.monotonic())
+        self._bus_load = BusLoad(time.monotonic())
         self.odom_published = 0
         self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
         self.joint_pub = self.create_publisher(JointState, 'joint_states', 10)
@@ -396,34 +395,16 @@ class CanBridge(Node):
         values: dict[str, Any] = {**status.values, 'odom_published': self.odom_published,
                                   'events_dropped': self._events.dropped}
         if master is not None and config is not None:
-            sent, then = self._frames_at_last_diag
-            now = time.monotonic()
             frames = master.frames_sent + core.counters['rpdos_sent'] + master.frames_received
-            load = (frames - sent) * BITS_PER_FRAME / max(now - then, 1e-3) / config.bitrate
-            self._frames_at_last_diag = (frames, now)
+            load = self._bus_load.update(frames, time.monotonic(), config.bitrate)
             values.update({'bus': f'{config.interface}/{config.channel}',
                            'bus_load': f'{100.0 * load:.1f} %',
                            'error_frames': master.error_frames, 'bus_off': master.bus_off,
                            'heartbeat_running': master.heartbeat_running})
-        statuses = [diagnostic_status('can_bridge: bridge', 'can_bridge', status.level,
-                                      status.message, values)]
-        timeout_s = config.drive_heartbeat_timeout_s if config is not None else float('inf')
-        for drive in self.drives:
-            feedback, emcy = drive.feedback, drive.last_emcy
-            lost = drive.heartbeat_age_s() > timeout_s
-            level = ('ERROR' if drive.state is State.FAULT or lost
-                     else 'WARN' if status.level == 'ERROR' else 'OK')
-            statuses.append(diagnostic_status(
-                f'can_bridge: {drive.config.name} drive', f'CANopen node {drive.config.node_id}',
-                level, drive.state.value, {
-                    'nmt_state': drive.nmt_state, 'cia402_state': drive.state.value,
-                    'target_state': drive.target_state.value, 'mode': drive.config.mode.name,
-                    'mode_display': feedback.mode_display if feedback else 'none',
-                    'last_emcy': str(emcy) if emcy else 'none',
-                    'heartbeat_age_s': f'{drive.heartbeat_age_s():.3f}',
-                    'position_inc': feedback.position_inc if feedback else 'none',
-                    'velocity_inc_s': feedback.velocity_inc_s if feedback else 'none'}))
-        msg.status = statuses
+        timeout_s = config.drive_heartbeat_timeout_s if config is not None else math.inf
+        msg.status = [diagnostic_status('can_bridge: bridge', 'can_bridge', status.level,
+                                        status.message, values),
+                      *(drive_diagnostic_status(d, timeout_s, status.level) for d in self.drives)]
         self._publish(self.diag_pub, msg)
 
 

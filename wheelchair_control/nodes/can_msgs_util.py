@@ -94,3 +94,45 @@ def diagnostic_status(name: str, hardware_id: str, level: str, message: str,
     return DiagnosticStatus(level=LEVELS[level], name=name, hardware_id=hardware_id,
                             message=message,
                             values=[KeyValue(key=str(k), value=str(v)) for k, v in items])
+
+
+#: Bits on the wire of one CAN 2.0A frame with 8 data bytes, with stuffing, for bus load [bit].
+BITS_PER_FRAME = 135
+
+
+class BusLoad:
+    """The bus load between two diagnostics, from frame counts (``now_s`` monotonic [s])."""
+
+    def __init__(self, now_s: float) -> None:
+        self._frames, self._then_s = 0, now_s
+
+    def update(self, frames: int, now_s: float, bitrate: int) -> float:
+        """Return the fraction of the bit rate used since the last call."""
+        load = ((frames - self._frames) * BITS_PER_FRAME / max(now_s - self._then_s, 1e-3)
+                / bitrate)
+        self._frames, self._then_s = frames, now_s
+        return load
+
+
+def drive_diagnostic_status(drive: Any, heartbeat_timeout_s: float,
+                            bridge_level: str) -> DiagnosticStatus:
+    """
+    Return the status of one drive (a :class:`~wheelchair_control.can.drive.Cia402Drive`).
+
+    ERROR in Fault or with its heartbeat older than ``heartbeat_timeout_s`` [s]; WARN while the
+    bridge is in ERROR; else OK.
+    """
+    feedback, emcy = drive.feedback, drive.last_emcy
+    lost = drive.heartbeat_age_s() > heartbeat_timeout_s
+    level = ('ERROR' if drive.state.value == 'fault' or lost
+             else 'WARN' if bridge_level == 'ERROR' else 'OK')
+    return diagnostic_status(
+        f'can_bridge: {drive.config.name} drive', f'CANopen node {drive.config.node_id}', level,
+        drive.state.value, {
+            'nmt_state': drive.nmt_state, 'cia402_state': drive.state.value,
+            'target_state': drive.target_state.value, 'mode': drive.config.mode.name,
+            'mode_display': feedback.mode_display if feedback else 'none',
+            'last_emcy': str(emcy) if emcy else 'none',
+            'heartbeat_age_s': f'{drive.heartbeat_age_s():.3f}',
+            'position_inc': feedback.position_inc if feedback else 'none',
+            'velocity_inc_s': feedback.velocity_inc_s if feedback else 'none'})
