@@ -70,8 +70,9 @@ from typing import Callable, Generic, Protocol, Sequence, TypeVar
 
 from wheelchair_control.can.bridge_params import BridgeConfig
 from wheelchair_control.can.cia402 import Mode, State
-from wheelchair_control.can.drive import DriveConfig, Feedback, HeartbeatEvent, \
-    HeartbeatEventKind, NMT_OPERATIONAL, nmt_state_name
+from wheelchair_control.can.drive import (DriveConfig, DriveEvent, Feedback, HeartbeatEvent,
+                                          HeartbeatEventKind, NMT_OPERATIONAL, nmt_state_name)
+from wheelchair_control.can.emcy import EmcyEvent
 from wheelchair_control.can.errors import CanLayerError
 from wheelchair_control.can.limiter import BodyLimiter, WheelSetpoint
 from wheelchair_control.can.odometry import EncoderOdometry, OdometryState
@@ -94,6 +95,12 @@ SYNCS_KEPT = 16
 NMT_GRACE_PERIODS = 3
 #: Wheel speed under which a wheel counts as stopped [rad/s].
 STOPPED_WHEEL_RAD_S = 0.01
+#: Longest controlled ramp to zero when stopping the bridge [s] (1.2 m/s at 1.5 m/s^2: 0.8 s).
+RAMP_TIMEOUT_S = 3.0
+#: Longest time to bring the wheels to rest by quick stop when stopping the bridge [s].
+STOP_TIMEOUT_S = 1.5
+#: Number of SYNC periods of DISABLE VOLTAGE sent after a stop.
+DISABLE_PERIODS = 3
 
 
 class RunState(enum.Enum):
@@ -378,6 +385,14 @@ class BridgeCore:
         return True, (f'recovery started (up to {self.config.recover_max_attempts} attempts); '
                       'see /diagnostics')
 
+    def request(self, name: str, now_mono_s: float) -> tuple[bool, str]:
+        """Run the service ``name`` (``enable``, ``disable``, ``halt``, ``recover``)."""
+        if name == 'enable':
+            return self.request_enable(now_mono_s)
+        if name == 'recover':
+            return self.request_recover(now_mono_s)
+        return {'disable': self.request_disable, 'halt': self.request_halt}[name]()
+
     # ------------------------------------------------------------------ faults
 
     def latch_fault(self, reason: str) -> None:
@@ -635,6 +650,17 @@ class BridgeCore:
 
     # ------------------------------------------------------------------ feedback
 
+    def on_event(self, event: DriveEvent, now_s: float, now_mono_s: float
+                 ) -> OdomSample | None:
+        """Take one drive event off the bus; return the odometry a TPDO completes."""
+        if isinstance(event, Feedback):
+            return self.on_feedback(event, now_s, now_mono_s)
+        if isinstance(event, EmcyEvent):
+            self.on_emcy(event.node_id, event.code, event.words, event.is_reset)
+        elif isinstance(event, HeartbeatEvent):
+            self.on_heartbeat_event(event)
+        return None
+
     def on_feedback(self, feedback: Feedback, now_s: float, now_mono_s: float
                     ) -> OdomSample | None:
         """Take one drive's TPDO; return the odometry when it completes its SYNC's pair."""
@@ -731,8 +757,27 @@ class BridgeCore:
         return Status('OK', self.run_state.value, values)
 
 
-def stop_drives(core: BridgeCore, timeout_s: float, ramp_timeout_s: float,
-                disable_periods: int, sleep: Callable[[float], None] = time.sleep,
+def run_every(period_s: float, stop: threading.Event, step: Callable[[], None],
+              monotonic: Callable[[], float] = time.monotonic) -> None:
+    """
+    Call ``step`` every ``period_s`` [s] until ``stop`` is set (the bridge's SYNC thread).
+
+    An overrun by more than a period does not catch up: the next step comes one period later.
+    """
+    next_s = monotonic()
+    while not stop.is_set():
+        next_s += period_s
+        delay = next_s - monotonic()
+        if delay < -period_s:
+            next_s = monotonic()
+        elif delay > 0.0 and stop.wait(delay):
+            return
+        step()
+
+
+def stop_drives(core: BridgeCore, timeout_s: float = STOP_TIMEOUT_S,
+                ramp_timeout_s: float = RAMP_TIMEOUT_S, disable_periods: int = DISABLE_PERIODS,
+                sleep: Callable[[float], None] = time.sleep,
                 monotonic: Callable[[], float] = time.monotonic) -> bool:
     """
     Bring both drives to a stop and disable them (blocking, each phase bounded).
@@ -786,4 +831,4 @@ def stop_drives(core: BridgeCore, timeout_s: float, ramp_timeout_s: float,
 
 
 __all__ = ['BoundedEventQueue', 'BridgeCore', 'DrivePort', 'MasterPort', 'OdomSample',
-           'RunState', 'Status', 'stop_drives']
+           'run_every', 'RunState', 'Status', 'stop_drives']

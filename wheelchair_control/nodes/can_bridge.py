@@ -26,7 +26,6 @@ it configures and activates itself.
 from __future__ import annotations
 
 import functools
-import math
 import threading
 import time
 from typing import Any, Callable
@@ -46,25 +45,18 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from wheelchair_control.can.bridge_core import (BoundedEventQueue, BridgeCore, OdomSample,
-                                                RunState, stop_drives)
+                                                run_every, RunState, STOP_TIMEOUT_S,
+                                                stop_drives)
 from wheelchair_control.can.bridge_params import BridgeConfig, bridge_config, CAN_BRIDGE
-from wheelchair_control.can.drive import Cia402Drive, DriveEvent, Feedback, HeartbeatEvent
-from wheelchair_control.can.emcy import EmcyEvent
+from wheelchair_control.can.drive import Cia402Drive, DriveEvent
 from wheelchair_control.can.errors import CanLayerError
 from wheelchair_control.can.master import CanMaster
 from wheelchair_control.core.errors import ConfigError
-from wheelchair_control.nodes.can_msgs_util import (BusLoad, declare_from_spec,
-                                                    diagnostic_status, drive_diagnostic_status,
-                                                    joint_state_msg, odometry_msg,
-                                                    parameter_values)
+from wheelchair_control.nodes.can_msgs_util import (bridge_diagnostics, BusLoad,
+                                                    declare_from_spec, joint_state_msg,
+                                                    odometry_msg, parameter_values)
 from wheelchair_control.nodes.conversions import s_to_stamp, stamp_to_s
 
-#: Longest controlled ramp to zero when stopping the bridge [s] (1.2 m/s at 1.5 m/s^2: 0.8 s).
-RAMP_TIMEOUT_S = 3.0
-#: Longest time to bring the wheels to rest by quick stop when stopping the bridge [s].
-STOP_TIMEOUT_S = 1.5
-#: Number of SYNC periods of DISABLE VOLTAGE sent after a stop.
-DISABLE_PERIODS = 3
 #: Longest wait of the feedback thread for an event, which bounds its stop time [s].
 FEEDBACK_POLL_S = 0.1
 #: Drive events queued at most (1 s of TPDOs, heartbeats and EMCYs of two drives at 100 Hz).
@@ -230,9 +222,8 @@ class CanBridge(Node):
         with self._lock:
             if self.core is None or not self.core.active:
                 return
-            self.core.deactivate()
             try:
-                if not stop_drives(self.core, STOP_TIMEOUT_S, RAMP_TIMEOUT_S, DISABLE_PERIODS):
+                if not stop_drives(self.core):
                     self.get_logger().error('the wheels did not stop within '
                                             f'{STOP_TIMEOUT_S:g} s')
                 for drive in self.drives:
@@ -242,6 +233,7 @@ class CanBridge(Node):
                                         'themselves (no heartbeat, no RPDO)')
                 if self.master is not None:
                     self.master.stop_heartbeat()
+            self.core.deactivate()
         self._publish_state()
 
     def _teardown(self) -> None:
@@ -263,19 +255,8 @@ class CanBridge(Node):
     # ------------------------------------------------------------------ threads
 
     def _sync_loop(self, stop: threading.Event) -> None:
-        """Call the core's step once per SYNC period until stopped (the SYNC thread)."""
         assert self.config is not None
-        period = self.config.sync_period_s
-        step = self._guarded(self._step)
-        next_s = time.monotonic()
-        while not stop.is_set():
-            next_s += period
-            delay = next_s - time.monotonic()
-            if delay < -period:
-                next_s = time.monotonic()  # overrun by more than a period: do not catch up
-            elif delay > 0.0 and stop.wait(delay):
-                return
-            step()
+        run_every(self.config.sync_period_s, stop, self._guarded(self._step))
 
     def _step(self) -> None:
         assert self.core is not None
@@ -291,18 +272,11 @@ class CanBridge(Node):
                 handle(event)
 
     def _on_event(self, event: DriveEvent) -> None:
-        core = self.core
-        if core is None:
-            return
-        if isinstance(event, Feedback):
-            sample = core.on_feedback(event, self._now_s(), time.monotonic())
+        if self.core is not None:
+            sample = self.core.on_event(event, self._now_s(), time.monotonic())
             if sample is not None:
                 self._publish_odometry(sample)
-        elif isinstance(event, EmcyEvent):
-            core.on_emcy(event.node_id, event.code, event.words, event.is_reset)
-        elif isinstance(event, HeartbeatEvent):
-            core.on_heartbeat_event(event)
-        self._publish_state()
+            self._publish_state()
 
     # ------------------------------------------------------------------ messages
 
@@ -355,11 +329,7 @@ class CanBridge(Node):
                 if self.core is None:
                     response.success, response.message = False, 'not active (lifecycle)'
                     return response
-                now_mono = time.monotonic()
-                calls = {'enable': lambda: self.core.request_enable(now_mono),
-                         'disable': self.core.request_disable, 'halt': self.core.request_halt,
-                         'recover': lambda: self.core.request_recover(now_mono)}
-                response.success, response.message = calls[name]()
+                response.success, response.message = self.core.request(name, time.monotonic())
             self._publish_state()
             return response
         return handler
@@ -382,30 +352,10 @@ class CanBridge(Node):
 
     def publish_diagnostics(self) -> None:
         """Publish one DiagnosticArray: the bridge and each drive."""
-        msg = DiagnosticArray()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        core, config, master = self.core, self.config, self.master
-        if core is None:
-            level = 'ERROR' if self._config_error else 'OK'
-            msg.status = [diagnostic_status('can_bridge: bridge', 'can_bridge', level,
-                                            self._config_error or 'unconfigured', {})]
-            self._publish(self.diag_pub, msg)
-            return
-        status = core.status()
-        values: dict[str, Any] = {**status.values, 'odom_published': self.odom_published,
-                                  'events_dropped': self._events.dropped}
-        if master is not None and config is not None:
-            frames = master.frames_sent + core.counters['rpdos_sent'] + master.frames_received
-            load = self._bus_load.update(frames, time.monotonic(), config.bitrate)
-            values.update({'bus': f'{config.interface}/{config.channel}',
-                           'bus_load': f'{100.0 * load:.1f} %',
-                           'error_frames': master.error_frames, 'bus_off': master.bus_off,
-                           'heartbeat_running': master.heartbeat_running})
-        timeout_s = config.drive_heartbeat_timeout_s if config is not None else math.inf
-        msg.status = [diagnostic_status('can_bridge: bridge', 'can_bridge', status.level,
-                                        status.message, values),
-                      *(drive_diagnostic_status(d, timeout_s, status.level) for d in self.drives)]
-        self._publish(self.diag_pub, msg)
+        extra = {'odom_published': self.odom_published, 'events_dropped': self._events.dropped}
+        self._publish(self.diag_pub, bridge_diagnostics(
+            self.get_clock().now().to_msg(), self.core, self.master, self.drives,
+            self._bus_load, self._config_error, extra))
 
 
 def main(args: list[str] | None = None) -> None:

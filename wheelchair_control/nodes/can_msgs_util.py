@@ -7,10 +7,11 @@ Stamps, quaternions and parameter descriptors come from the node layer's shared
 
 from __future__ import annotations
 
+import time
 from typing import Any, Iterable, Mapping, Sequence
 
 from builtin_interfaces.msg import Time as TimeMsg
-from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -136,3 +137,35 @@ def drive_diagnostic_status(drive: Any, heartbeat_timeout_s: float,
             'heartbeat_age_s': f'{drive.heartbeat_age_s():.3f}',
             'position_inc': feedback.position_inc if feedback else 'none',
             'velocity_inc_s': feedback.velocity_inc_s if feedback else 'none'})
+
+
+def bridge_diagnostics(stamp: TimeMsg, core: Any, master: Any, drives: Sequence[Any],
+                       bus_load: BusLoad, config_error: str,
+                       extra: Mapping[str, Any]) -> DiagnosticArray:
+    """
+    Return the bridge's ``/diagnostics``.
+
+    The status of its :class:`~wheelchair_control.can.bridge_core.BridgeCore` with the bus
+    figures and ``extra``, then one status per drive.
+    """
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp
+    if core is None:
+        msg.status = [diagnostic_status('can_bridge: bridge', 'can_bridge',
+                                        'ERROR' if config_error else 'OK',
+                                        config_error or 'unconfigured', {})]
+        return msg
+    status, config = core.status(), core.config
+    values: dict[str, Any] = {**status.values, **extra}
+    if master is not None:
+        frames = master.frames_sent + core.counters['rpdos_sent'] + master.frames_received
+        load = bus_load.update(frames, time.monotonic(), config.bitrate)
+        values.update({'bus': f'{config.interface}/{config.channel}',
+                       'bus_load': f'{100.0 * load:.1f} %',
+                       'error_frames': master.error_frames, 'bus_off': master.bus_off,
+                       'heartbeat_running': master.heartbeat_running})
+    msg.status = [diagnostic_status('can_bridge: bridge', 'can_bridge', status.level,
+                                    status.message, values),
+                  *(drive_diagnostic_status(d, config.drive_heartbeat_timeout_s, status.level)
+                    for d in drives)]
+    return msg
