@@ -14,3 +14,5 @@ os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 def pytest_configure(config):
     config.addinivalue_line('markers', 'slow: a test that takes more than a few seconds')
     config.addinivalue_line('markers', 'ros: a test that starts real rclpy over DDS')
+    config.addinivalue_line('markers', 'realtime: depends on wall-clock or real DDS/bus timing '
+                            '(make test runs a failed one once more)')

@@ -49,6 +49,7 @@ def recorded(tmp_path_factory):
     return cmd, bag, report, proc
 
 
+@pytest.mark.realtime
 def test_metrics_json_has_the_wheelchair_sim_schema_and_the_core_values(recorded):
     _, _, report, proc = recorded
     data = json.loads(report.read_text())
@@ -75,6 +76,7 @@ def _rosbags_counts(bag):
         return counts, msg
 
 
+@pytest.mark.realtime
 def test_bag_reads_back_with_rosbags(recorded):
     _, bag, _, _ = recorded
     counts, msg = _rosbags_counts(bag)
@@ -85,6 +87,7 @@ def test_bag_reads_back_with_rosbags(recorded):
     assert (bag / 'metadata.yaml').exists()
 
 
+@pytest.mark.realtime
 def test_bag_reads_back_with_the_mcap_package(recorded):
     _, bag, _, _ = recorded
     (path,) = bag.glob('*.mcap')
@@ -101,6 +104,7 @@ def test_bag_reads_back_with_the_mcap_package(recorded):
     assert counts == _rosbags_counts(bag)[0]
 
 
+@pytest.mark.realtime
 def test_existing_outputs_are_not_overwritten(recorded):
     cmd, bag, report, _ = recorded
     before = report.read_bytes(), sorted(p.name for p in bag.iterdir())
@@ -111,6 +115,7 @@ def test_existing_outputs_are_not_overwritten(recorded):
     assert (report.read_bytes(), sorted(p.name for p in bag.iterdir())) == before
 
 
+@pytest.mark.realtime
 def test_clock_driven_lockstep_runs_faster_than_real_time_and_matches_the_core():
     with ros_context(fresh_domain()) as context:
         from rclpy.executors import SingleThreadedExecutor
@@ -134,6 +139,7 @@ def test_bad_params_file_is_refused_naming_the_parameter(tmp_path):
     assert 'itc.k_x' in proc.stderr
 
 
+@pytest.mark.realtime
 def test_recorded_accel_cmd_is_reproduced_by_control_loop_offline(recorded):
     """The replay contract: the bag's inputs through ControlLoop give its accel_cmd to 1e-9."""
     _, bag, _, _ = recorded

@@ -40,7 +40,7 @@ from wheelchair_control.can.sim_drives import SimDrivesHandle, start_sim_drives
 from wheelchair_control.can.bridge_core import RunState
 from wheelchair_control.nodes.can_bridge import CanBridge, LATCHED, main
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.realtime]
 
 #: Longest wait for a condition [s]; conditions come true within a few SYNC periods.
 WAIT_S = 5.0

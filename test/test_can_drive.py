@@ -93,6 +93,7 @@ def enable(rig: Rig) -> None:
     assert rig.run(lambda: all(d.state is State.OPERATION_ENABLED for d in rig.drives))
 
 
+@pytest.mark.realtime
 def test_boot_to_operation_enabled(rig):
     enable(rig)
     for drive in rig.drives:
@@ -108,6 +109,7 @@ def test_boot_to_operation_enabled(rig):
     assert kinds.count(HeartbeatEventKind.BOOTUP) == 2
 
 
+@pytest.mark.realtime
 def test_setpoints_arrive_in_drive_units(rig):
     enable(rig)
     left, right = GEOMETRY.body_to_wheels(0.5, 0.2)
@@ -121,6 +123,7 @@ def test_setpoints_arrive_in_drive_units(rig):
                    and abs(sims[1].wheel_speed_rad_s - right) < 1e-3, targets)
 
 
+@pytest.mark.realtime
 def test_encoder_odometry_matches_the_simulated_motion(rig):
     enable(rig)
     odom = EncoderOdometry(0.17, 0.17, 0.55)
@@ -169,6 +172,7 @@ def test_encoder_odometry_matches_the_simulated_motion(rig):
     assert chord > travel * math.sin(theta / 2) / (theta / 2) * 0.95
 
 
+@pytest.mark.realtime
 def test_drive_stops_by_itself_when_the_master_heartbeat_stops(rig):
     enable(rig)
     sims = rig.sim.drives
@@ -182,6 +186,7 @@ def test_drive_stops_by_itself_when_the_master_heartbeat_stops(rig):
                                   for e in rig.drain()))
 
 
+@pytest.mark.realtime
 def test_emcy_is_decoded_and_fault_recovers(rig):
     enable(rig)
     rig.drain()
@@ -205,6 +210,7 @@ def test_emcy_is_decoded_and_fault_recovers(rig):
     assert rig.run(lambda: rig.drives[1].state is State.OPERATION_ENABLED)
 
 
+@pytest.mark.realtime
 def test_persistent_fault_does_not_reset(rig):
     enable(rig)
     rig.sim.drives[1].inject_fault(FaultKind.ENCODER, persistent=True)
@@ -218,6 +224,7 @@ def test_persistent_fault_does_not_reset(rig):
     assert rig.run(lambda: rig.drives[0].state is State.OPERATION_ENABLED)
 
 
+@pytest.mark.realtime
 def test_following_error_trips_when_the_wheel_is_blocked():
     params = [SimDriveParams(following_error_window_inc_s=2000.0,
                              following_error_time_s=0.05)] * 2
@@ -233,6 +240,7 @@ def test_following_error_trips_when_the_wheel_is_blocked():
         made.sim.stop()
 
 
+@pytest.mark.realtime
 def test_external_wheel_speed_reaches_the_encoder(rig):
     enable(rig)
     rig.sim.drives[1].set_measured_wheel_speed(1.5)
@@ -242,6 +250,7 @@ def test_external_wheel_speed_reaches_the_encoder(rig):
     assert rig.sim.drives[1].wheel_speed_rad_s == pytest.approx(0.0, abs=1e-6)
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize('mode', [Mode.PROFILE_VELOCITY, Mode.PROFILE_TORQUE])
 def test_profile_modes(mode):
     made, _ = make_rig(mode)
@@ -263,6 +272,7 @@ def test_profile_modes(mode):
         made.sim.stop()
 
 
+@pytest.mark.realtime
 def test_encoder_resolution_mismatch_fails_configure(rig):
     drive = Cia402Drive(rig.master.network, drive_config(1, 'left', counts=1024))
     rig.master.network.nodes.pop(1, None)
@@ -281,6 +291,7 @@ def test_missing_drive_times_out():
         master.close()
 
 
+@pytest.mark.realtime
 def test_on_vcan0_when_present():
     try:
         probe = can.Bus(interface='socketcan', channel='vcan0')
@@ -300,6 +311,7 @@ def test_on_vcan0_when_present():
         sim.stop()
 
 
+@pytest.mark.realtime
 def test_sim_drives_stepped_by_a_platform_model():
     channel = f'test-can-{uuid.uuid4().hex}'
     sim = start_sim_drives(channel, [1, 2], physics_rate_hz=None)
@@ -325,6 +337,7 @@ def test_sim_drives_stepped_by_a_platform_model():
         sim.stop()
 
 
+@pytest.mark.realtime
 def test_sim_drives_executable_runs_until_sigterm():
     import os
     import signal

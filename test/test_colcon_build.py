@@ -75,6 +75,7 @@ def test_installed_executable_runs_from_the_install_tree(workspace, tmp_path):
     assert 'itc.k_x' in proc.stdout
 
 
+@pytest.mark.realtime
 def test_installed_bringup_runs_the_scenario_from_the_install_tree(workspace, tmp_path):
     lib = workspace / 'install' / PACKAGE / 'lib' / PACKAGE
     env = _installed_env(workspace)

@@ -26,7 +26,7 @@ from wheelchair_control.nodes.controller import Controller
 from wheelchair_control.nodes.conversions import platform_odometry, yaw_to_quaternion
 from wheelchair_control.core.geometry import integrate_arc, Pose
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.realtime]
 
 PERIOD_S = 0.1
 A_M = 0.25

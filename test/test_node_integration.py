@@ -27,7 +27,7 @@ from wheelchair_control.core.scenarios import get_scenario, resolve_scenario
 from wheelchair_control.nodes.bringup import metrics_window_s, TopicSamples
 from wheelchair_control.nodes.common import latched, reliable
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.realtime]
 
 SEED = 4
 #: Control period of the scenario [s], and how long before a state ~/start is called [s].

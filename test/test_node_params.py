@@ -97,6 +97,7 @@ def _get_remote(node: Node, executor, target: str, names: list[str]) -> list:
     return future.result().values
 
 
+@pytest.mark.realtime
 def test_params_file_loaded_by_the_installed_executable(tmp_path):
     domain = fresh_domain()
     with ros_context(domain) as context, node_processes() as procs:
@@ -127,6 +128,7 @@ def _double(value: float) -> ParameterValue:
     return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
 
 
+@pytest.mark.realtime
 def test_runtime_changes_through_the_parameter_service(context):
     controller = Controller(context=context)
     probe = Node('param_probe', context=context)
@@ -183,6 +185,7 @@ def test_help_lists_the_parameters():
         assert p.name in proc.stdout
 
 
+@pytest.mark.realtime
 def test_platform_refuses_runtime_changes_of_its_model(context):
     platform = SimPlatform(context=context)
     probe = Node('param_probe', context=context)

@@ -90,6 +90,7 @@ def context():
         yield ctx
 
 
+@pytest.mark.realtime
 def test_trajectory_publisher_waits_starts_stops_and_finishes(context):
     node = TrajectoryPublisher(context=context, parameter_overrides=[
         Parameter('trajectory.type', value='line'), Parameter('trajectory.speed_mps', value=2.0),
@@ -133,6 +134,7 @@ def test_trajectory_publisher_waits_starts_stops_and_finishes(context):
         listener.destroy_node()
 
 
+@pytest.mark.realtime
 def test_lockstep_platform_waits_for_commands_and_times_out_reporting(context):
     platform = SimPlatform(context=context, parameter_overrides=[
         Parameter('lockstep', value=True), Parameter('publish_clock', value=True),

@@ -92,6 +92,7 @@ def test_a_chair_with_still_wheels_does_not_drift():
     assert chair.true_pose() != (0.0, 0.0, 0.0)
 
 
+@pytest.mark.realtime
 @pytest.mark.slow
 @pytest.mark.ros
 def test_sim_can_tracks_the_paper_scenario_within_50_percent_of_the_sim_platform_loop():
