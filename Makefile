@@ -29,12 +29,11 @@ demo: $(STAMP)
 	mkdir -p out
 	$(BIN)/wheelchair-sim --scenario paper-table1 --seeds 20 --json out/paper-table1.json --plot out/paper-table1.png
 
-# The ROS and CAN tests run real DDS and bus timing on a shared machine; a test that fails is
-# run once more on its own (pytest --last-failed), and both runs are printed.
+# The suite runs once; if tests failed and every one is marked realtime (real DDS, bus or
+# wall-clock timing on a shared machine), those run once more on their own; any other failure
+# fails at once. The closing summary names each flake (see .ci/run_tests.py).
 test: $(STAMP)
-	$(PY) -m pytest -q -o cache_dir=.pytest_cache || { \
-	  echo 'make test: running the failed tests once more, on their own'; \
-	  $(PY) -m pytest -q -o cache_dir=.pytest_cache --last-failed --last-failed-no-failures none; }
+	$(PY) .ci/run_tests.py $(PYTEST_ARGS)
 
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -o cache_dir=.pytest_cache -m 'not slow'
@@ -43,7 +42,7 @@ bench: $(STAMP)
 	$(PY) bench/run_all.py
 
 lint: $(STAMP)
-	$(PY) -m flake8 wheelchair_control test bench
+	$(PY) -m flake8 wheelchair_control test bench launch setup.py .ci
 	$(PY) -m mypy wheelchair_control/core
 
 clean:

@@ -15,7 +15,7 @@ def run(*args: str) -> subprocess.CompletedProcess:
 
 
 def test_flake8():
-    result = run('flake8', 'wheelchair_control', 'test', 'bench', 'launch', 'setup.py')
+    result = run('flake8', 'wheelchair_control', 'test', 'bench', 'launch', 'setup.py', '.ci')
     assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-2000:]
 
 
