@@ -1,11 +1,16 @@
-"""The algorithm layers import with rclpy and every message package blocked."""
+"""
+The layers' import rules: the algorithm layers import with rclpy and every message package
+blocked, and no two modules of the package import each other, directly or round a cycle.
+"""
 
 from __future__ import annotations
 
+import ast
+from pathlib import Path
 import pkgutil
 import subprocess
 import sys
-from pathlib import Path
+import textwrap
 
 import wheelchair_control
 
@@ -56,3 +61,128 @@ def test_the_blocker_really_blocks():
     result = subprocess.run([sys.executable, '-c', BLOCKER, 'rclpy'], capture_output=True,
                             text=True, timeout=60)
     assert result.returncode != 0 and 'blocked: rclpy' in result.stderr
+
+
+# -- import cycles
+
+PACKAGE_ROOT = Path(wheelchair_control.__file__).parent
+
+
+def package_modules() -> dict[str, Path]:
+    """Return every module of the package (``__init__`` as the package's name) and its file."""
+    modules = {}
+    for path in sorted(PACKAGE_ROOT.rglob('*.py')):
+        parts = list(path.relative_to(PACKAGE_ROOT.parent).with_suffix('').parts)
+        if parts[-1] == '__init__':
+            parts.pop()
+        modules['.'.join(parts)] = path
+    return modules
+
+
+def imported_names(module: str, source: str, is_package: bool = False) -> set[str]:
+    """
+    Return the absolute names ``source`` imports, wherever the statement is.
+
+    Every ``import`` and ``from ... import`` counts: at module level, inside functions and
+    under ``if TYPE_CHECKING:``.  ``from a import b`` gives ``a`` and ``a.b`` (``b`` may be a
+    submodule); relative imports are resolved against ``module``.
+    """
+    names = set()
+    package = module if is_package else module.rpartition('.')[0]
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ''
+            if node.level:
+                anchor = package.split('.')
+                anchor = anchor[:len(anchor) - (node.level - 1)]
+                base = '.'.join([*anchor, base] if base else anchor)
+            names.add(base)
+            names.update(f'{base}.{alias.name}' for alias in node.names if alias.name != '*')
+    return names
+
+
+def import_graph(modules: dict[str, Path]) -> dict[str, set[str]]:
+    """Return, per package module, the package modules it imports (a name's longest match)."""
+    graph = {}
+    for module, path in modules.items():
+        targets = set()
+        for name in imported_names(module, path.read_text(encoding='utf-8'),
+                                   path.name == '__init__.py'):
+            while name and name not in modules:
+                name = name.rpartition('.')[0]
+            if name and name != module:
+                targets.add(name)
+        graph[module] = targets
+    return graph
+
+
+def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Return the strongly connected groups of more than one module (Tarjan), sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    groups = []
+
+    def visit(node: str) -> None:
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        on_stack.add(node)
+        for target in sorted(graph.get(node, ())):
+            if target not in index:
+                visit(target)
+                low[node] = min(low[node], low[target])
+            elif target in on_stack:
+                low[node] = min(low[node], index[target])
+        if low[node] == index[node]:
+            group = []
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                group.append(member)
+                if member == node:
+                    break
+            if len(group) > 1:
+                groups.append(sorted(group))
+
+    for node in sorted(graph):
+        if node not in index:
+            visit(node)
+    return sorted(groups)
+
+
+def test_no_import_cycle_between_package_modules():
+    modules = package_modules()
+    assert 'wheelchair_control.nodes.bringup' in modules
+    graph = import_graph(modules)
+    assert 'wheelchair_control.nodes.sim_can' in graph['wheelchair_control.nodes.bringup']
+    cycles = import_cycles(graph)
+    assert not cycles, 'import cycles (each group imports itself round a loop):\n' + '\n'.join(
+        ' <-> '.join(group) for group in cycles)
+
+
+def test_function_level_type_checking_and_relative_imports_are_seen():
+    source = textwrap.dedent('''
+        from typing import TYPE_CHECKING
+        from . import sibling
+        from ..core import params
+
+        if TYPE_CHECKING:
+            from pkg.nodes.bringup import Bringup
+
+        def build():
+            import pkg.can.drive
+            from pkg.nodes.backend import config_dir
+    ''')
+    names = imported_names('pkg.nodes.sim_can', source)
+    assert {'pkg.nodes.sibling', 'pkg.core.params', 'pkg.nodes.bringup', 'pkg.can.drive',
+            'pkg.nodes.backend'} <= names
+    assert 'pkg.nodes.backend.config_dir' in names        # resolved to its module later
+
+
+def test_a_cycle_is_found_and_named():
+    graph = {'a': {'b'}, 'b': {'c'}, 'c': {'a'}, 'd': {'a'}, 'e': set()}
+    assert import_cycles(graph) == [['a', 'b', 'c']]
+    assert import_cycles({'a': {'b'}, 'b': set()}) == []

@@ -20,7 +20,9 @@ it saw (``accel_cmd``, ``ground_truth``, ``reference``); ``--json OUT`` writes t
 schema of ``wheelchair-sim``.  Existing outputs are never overwritten unless ``--force``.
 
 Back-ends: :data:`BACKENDS` maps a subcommand to a function that builds the platform-side
-nodes from the :class:`Bringup` (resolved parameters and options).  ``sim-can``
+nodes from the :class:`Bringup` (resolved parameters and options; a back-end sees it as the
+:class:`~wheelchair_control.nodes.backend.BackendSetup` it needs, so that the back-ends'
+modules do not import this one).  ``sim-can``
 (:mod:`wheelchair_control.nodes.sim_can`) replaces ``sim_platform`` with the real CAN bridge,
 simulated CiA 402 drives on a virtual bus and the chair their wheels move: the chain a chair
 runs.  It always runs on the wall clock (the bridge's SYNC does), and its default files add
@@ -59,15 +61,13 @@ from wheelchair_control.core.params import params_for_node, write_params_file
 from wheelchair_control.core.runner import control_period
 from wheelchair_control.core.scenarios import get_scenario
 from wheelchair_control.core.simulate import step_count
+from wheelchair_control.nodes.backend import Backend, BackendSetup, config_dir, SIM_PARAMS_FILES
 from wheelchair_control.nodes.controller import Controller
 from wheelchair_control.nodes import conversions as conv
 from wheelchair_control.nodes.sim_can import build_sim_can_backend
 from wheelchair_control.nodes.sim_platform import SimPlatform
 from wheelchair_control.nodes.trajectory_publisher import TrajectoryPublisher
 
-PACKAGE = 'wheelchair_control'
-#: The simulation params files, in the order they are read.
-SIM_PARAMS_FILES = ('controller.yaml', 'trajectory_publisher.yaml', 'sim_platform.yaml')
 #: Added to the defaults by back-ends that run through a real bus (see the file's comment).
 BUS_PARAMS_FILES = {'sim-can': ('controller_sim_can.yaml',)}
 #: Back-ends that can only run on the wall clock.
@@ -82,18 +82,6 @@ LOCKSTEP_SYNC_WAIT_S = 1.0
 DISCOVERY_PERIOD_S = 0.25
 #: Spins after the end, so that the last messages reach the recorder.
 DRAIN_SPINS = 20
-
-
-def config_dir() -> Path:
-    """Return the installed ``share/wheelchair_control/config``, else the source tree's."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        installed = Path(get_package_share_directory(PACKAGE)) / 'config'
-        if all((installed / name).exists() for name in SIM_PARAMS_FILES):
-            return installed
-    except (ImportError, LookupError, OSError, ValueError):
-        pass
-    return Path(__file__).resolve().parents[2] / 'config'
 
 
 def default_params_files() -> list[Path]:
@@ -333,7 +321,7 @@ def resolve(backend: str, params_files: Sequence[str | Path] = (), controller_ty
     return Bringup(backend, params, overrides, files, realtime, default)
 
 
-def build_sim_backend(bringup: Bringup, context: Context | None = None) -> list[Node]:
+def build_sim_backend(bringup: BackendSetup, context: Context | None = None) -> list[Node]:
     """Build the ``sim`` back-end: ``sim_platform``."""
     return [SimPlatform(context=context, parameter_overrides=bringup.parameters('sim_platform'))]
 
@@ -341,7 +329,7 @@ def build_sim_backend(bringup: Bringup, context: Context | None = None) -> list[
 #: Platform back-ends by subcommand: ``(bringup, context) -> nodes`` that stand for the chair.
 #: A back-end's nodes must publish ``ground_truth`` (the controller's pose) and ``odom``, and
 #: follow ``accel_cmd``; they are destroyed in the order given.
-BACKENDS: dict[str, Callable[[Bringup, Context | None], list[Node]]] = {
+BACKENDS: dict[str, Backend] = {
     'sim': build_sim_backend, 'sim-can': build_sim_can_backend}
 
 

@@ -21,7 +21,7 @@ import os
 from pathlib import Path
 import threading
 import time
-from typing import Any, TYPE_CHECKING
+from typing import Any
 
 from nav_msgs.msg import Odometry
 from rclpy.context import Context
@@ -35,12 +35,10 @@ from wheelchair_control.can.sim_drives import start_sim_drives
 from wheelchair_control.core.config import bias_config
 from wheelchair_control.core.params import params_for_node
 from wheelchair_control.core.wheel_platform import WheelDrivenPlatform, WheelPlatformConfig
+from wheelchair_control.nodes.backend import BackendSetup, config_dir
 from wheelchair_control.nodes.can_bridge import CanBridge
 from wheelchair_control.nodes.common import reliable
 from wheelchair_control.nodes.conversions import platform_odometry
-
-if TYPE_CHECKING:
-    from wheelchair_control.nodes.bringup import Bringup
 
 #: Rate of the physics thread that steps drives and platform [Hz].
 PHYSICS_RATE_HZ = 500.0
@@ -202,15 +200,14 @@ def bridge_values(params_files: list[Path], config_dir: Path,
     return CAN_BRIDGE.resolve(values)
 
 
-def build_sim_can_backend(bringup: Bringup, context: Context | None = None) -> list[Node]:
+def build_sim_can_backend(bringup: BackendSetup, context: Context | None = None
+                          ) -> list[Node]:
     """
     Build the ``sim-can`` back-end: the simulated chair and drives, then the CAN bridge.
 
     The drives must be on the bus before the bridge configures itself; the bridge is returned
     first so that it is destroyed first, ramping the wheels down while the chair still runs.
     """
-    from wheelchair_control.nodes.bringup import config_dir
-
     values = bridge_values(list(bringup.params_files), config_dir(),
                            bringup.params['controller'])
     chair = SimChair(bringup.params['sim_platform'], values, context=context)
