@@ -117,13 +117,20 @@ def test_sim_can_tracks_the_paper_scenario_within_50_percent_of_the_sim_platform
         assert all(abs(p - round(p)) < 1e-6 for p in periods)  # the truth is on a 0.1 s grid
         assert abs(result.metrics.samples - core.samples) <= 3
         assert result.metrics.max_lateral_error < 0.1
-    # what a failure needs to be read: how each run started and its longest command gap
+    # What a failure needs to be read: how each run started, and how long the commands acted.
+    # The bridge applies each acceleration from its arrival to the next one's, so one late
+    # command at a step of the reference (the 4 m/s^2 start step, the turn at 10 s) leaves
+    # its acceleration on for longer: 80 ms more on the first command gives 3x that seed's
+    # MSE_x.  The stamps are on the pose grid whatever the delays; the arrivals show them.
     timing = []
     for result in runs:
         stamps_ns = sorted(result.samples.accel)
+        arrivals = [result.samples.arrival_s[s] for s in stamps_ns]
+        gaps = [b - a for a, b in zip(arrivals, arrivals[1:])]
         timing.append(f'reference {(stamps_ns[0] - min(result.samples.reference)) / 1e9:.3f} s '
-                      f'before the first command, largest command gap '
-                      f'{max(b - a for a, b in zip(stamps_ns, stamps_ns[1:])) / 1e9:.3f} s')
+                      f'before the first command, which acted {gaps[0]:.3f} s, largest gap '
+                      f'between command arrivals {max(gaps):.3f} s at '
+                      f't = {(stamps_ns[gaps.index(max(gaps))] - stamps_ns[0]) / 1e9:.1f} s')
     # the paper's MSEs are means over runs (Table 1); so are these, over three seeds
     for key in MSE:
         sim_can = sum(getattr(r.metrics, key) for r in runs) / len(seeds)

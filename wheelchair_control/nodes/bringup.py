@@ -99,10 +99,13 @@ class TopicSamples:
     Feed it ``accel_cmd``, ``ground_truth`` (the true pose of C) and ``reference`` messages
     (:meth:`add`); :meth:`metrics` pairs each command with the true pose of the same stamp and
     the reference at that stamp (``reference_at``: exact in lockstep, moved along its arc in
-    real time), as ``core.simulate`` records one row per control step.
+    real time), as ``core.simulate`` records one row per control step.  ``arrival_s`` holds
+    when each command arrived (``time.monotonic()`` [s]): through a bus each acceleration acts
+    from its arrival to the next one's, so these gaps, not the stamps, show a late command.
     """
 
     accel: dict[int, tuple[float, float]] = field(default_factory=dict)
+    arrival_s: dict[int, float] = field(default_factory=dict)
     truth: dict[int, tuple[float, float, float]] = field(default_factory=dict)
     reference: dict[int, tuple[float, float, float, float, float]] = field(default_factory=dict)
 
@@ -115,6 +118,7 @@ class TopicSamples:
         if name == 'accel_cmd':
             command = conv.accel_to_command(msg)[1]
             self.accel[stamp] = (command.v_dot, command.omega_dot)
+            self.arrival_s.setdefault(stamp, time.monotonic())
         elif name == 'ground_truth':
             self.truth[stamp] = conv.odometry_to_pose_args(msg)[1:]
         else:
