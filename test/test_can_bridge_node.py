@@ -38,7 +38,8 @@ from wheelchair_control.can.cia402 import State
 from wheelchair_control.can.sim_drive import FaultKind, SimDriveParams
 from wheelchair_control.can.sim_drives import SimDrivesHandle, start_sim_drives
 from wheelchair_control.can.bridge_core import RunState
-from wheelchair_control.nodes.can_bridge import CanBridge, LATCHED, main
+from wheelchair_control.nodes.can_bridge import CanBridge, main
+from wheelchair_control.nodes.common import latched
 
 pytestmark = [pytest.mark.ros, pytest.mark.realtime]
 
@@ -159,7 +160,7 @@ def bench():
     probe.create_subscription(JointState, 'joint_states', made.joints.append, 10)
     probe.create_subscription(DiagnosticArray, '/diagnostics', made.diagnostics.append, 10)
     probe.create_subscription(String, 'bridge_state', lambda m: made.states.append(m.data),
-                              LATCHED)
+                              latched())
     made.clients = {name: probe.create_client(Trigger, f'/can_bridge/{name}')
                     for name in ('enable', 'disable', 'halt', 'recover')}
     executor.add_node(probe)

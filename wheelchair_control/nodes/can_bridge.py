@@ -2,25 +2,14 @@
 ``can_bridge``: the CiA 402 CAN bridge between the controller and the two wheel drives.
 
 Every rule (command gate, watchdog, run states, recovery, health checks, odometry pairing,
-limiter) is in :class:`~wheelchair_control.can.bridge_core.BridgeCore`, documented there and
-tested on a fake clock; this node opens the bus, converts messages and calls it, as the
-``controller`` node does over ``ControlLoop``.  A managed (lifecycle) node; with ``autostart``
-it configures and activates itself.
-
-- configure: check the parameters, open the bus, boot and configure both drives by NMT and SDO
-  (heartbeats both ways, RPDO deadline, ramps, PDO mapping).  Bad configuration fails here
-  with a message that names the parameter.
-- activate: the SYNC thread calls ``BridgeCore.step`` every SYNC period (monotonic clock); the
-  step sends the RPDOs, SYNC and the bridge heartbeat, so the drives stop by themselves when
-  this loop stops for any reason.  Activation requests Operation Enabled.
-- feedback: TPDOs, heartbeats and EMCYs arrive on canopen's notifier thread, go through a
-  bounded queue (never blocks; the oldest is dropped and counted) to the feedback thread,
-  which calls the core and publishes ``odom`` and ``joint_states``.
-- ``bridge_state`` (``std_msgs/String``, latched): the run state, so that the controller stops
-  tracking whenever the wheels are not under its command.
-- one lock around every call into the core; an exception at a callback boundary latches
-  FAULT.  deactivate, cleanup, shutdown, errors and SIGINT ramp the drives down and disable them
-  before the bus closes.
+limiter) is in :class:`~wheelchair_control.can.bridge_core.BridgeCore`, documented and tested on
+a fake clock there; this managed (lifecycle) node opens the bus, converts messages and calls it.
+configure: boot and configure both drives by NMT and SDO (bad configuration fails, naming the
+parameter).  activate: the SYNC thread steps the core every SYNC period; the step sends the
+RPDOs, SYNC and the bridge heartbeat, so the drives stop by themselves when it stops.  Drive
+events go from canopen's notifier thread through a bounded queue to the feedback thread, which
+publishes ``odom`` and ``joint_states``.  ``bridge_state`` (latched) tells the controller
+whether the wheels follow its commands.  One lock around every call into the core.
 """
 
 from __future__ import annotations
@@ -39,7 +28,6 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.lifecycle import Node, State as LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -55,15 +43,13 @@ from wheelchair_control.core.errors import ConfigError
 from wheelchair_control.nodes.can_msgs_util import (bridge_diagnostics, BusLoad,
                                                     declare_from_spec, joint_state_msg,
                                                     odometry_msg, parameter_values)
+from wheelchair_control.nodes.common import latched
 from wheelchair_control.nodes.conversions import s_to_stamp, stamp_to_s
 
 #: Longest wait of the feedback thread for an event, which bounds its stop time [s].
 FEEDBACK_POLL_S = 0.1
 #: Drive events queued at most (1 s of TPDOs, heartbeats and EMCYs of two drives at 100 Hz).
 EVENT_QUEUE_LENGTH = 400
-#: QoS of ``bridge_state``: the last state is there for a controller that starts later.
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class CanBridge(Node):
@@ -87,7 +73,7 @@ class CanBridge(Node):
         self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
         self.joint_pub = self.create_publisher(JointState, 'joint_states', 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.state_pub = self.create_publisher(String, 'bridge_state', LATCHED)
+        self.state_pub = self.create_publisher(String, 'bridge_state', latched())
         self._publish_state(force=True)
         for name in ('enable', 'disable', 'halt', 'recover'):
             self.create_service(Trigger, f'~/{name}', self._service(name))
@@ -98,8 +84,6 @@ class CanBridge(Node):
         if self.get_parameter('autostart').value:
             if self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
                 self.trigger_activate()
-
-    # ------------------------------------------------------------------ what tests look at
 
     @property
     def run_state(self) -> RunState:
@@ -115,8 +99,6 @@ class CanBridge(Node):
     def counters(self) -> dict[str, int]:
         """Return the core's counters (drops by reason, stops, errors)."""
         return self.core.counter_values() if self.core is not None else {}
-
-    # ------------------------------------------------------------------ parameters
 
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
         values = parameter_values(self, CAN_BRIDGE)
@@ -135,8 +117,6 @@ class CanBridge(Node):
             self.config = config
             self.core.update_config(config)
         self.get_logger().info('parameters applied: ' + ', '.join(p.name for p in params))
-
-    # ------------------------------------------------------------------ lifecycle
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         try:
@@ -162,10 +142,8 @@ class CanBridge(Node):
             self._subscriptions_made.append(self.create_subscription(
                 TwistStamped, 'cmd_vel', self._guarded(self._on_cmd_vel), 10))
         self._start_thread('feedback', self._feedback_loop)
-        self.get_logger().info(
-            f'configured on {config.interface}/{config.channel}: drives {config.left.node_id} '
-            f'(left) and {config.right.node_id} (right) in mode {config.mode.name}, SYNC every '
-            f'{config.sync_period_s * 1000:g} ms')
+        self.get_logger().info(f'configured on {config.interface}/{config.channel}, mode '
+                               f'{config.mode.name}, SYNC every {config.sync_period_s:g} s')
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -252,11 +230,8 @@ class CanBridge(Node):
             self.master.close()
         self.master, self.drives, self.core = None, [], None
 
-    # ------------------------------------------------------------------ threads
-
     def _sync_loop(self, stop: threading.Event) -> None:
-        assert self.config is not None
-        run_every(self.config.sync_period_s, stop, self._guarded(self._step))
+        run_every(self.config.sync_period_s, stop, self._guarded(self._step))  # type: ignore
 
     def _step(self) -> None:
         assert self.core is not None
@@ -278,19 +253,15 @@ class CanBridge(Node):
                 self._publish_odometry(sample)
             self._publish_state()
 
-    # ------------------------------------------------------------------ messages
-
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_accel_cmd(self, msg: AccelStamped) -> None:
-        assert self.core is not None
-        self.core.on_accel_cmd(stamp_to_s(msg.header.stamp), msg.accel.linear.x,
+        self.core.on_accel_cmd(stamp_to_s(msg.header.stamp), msg.accel.linear.x,  # type: ignore
                                msg.accel.angular.z, self._now_s(), time.monotonic())
 
     def _on_cmd_vel(self, msg: TwistStamped) -> None:
-        assert self.core is not None
-        self.core.on_cmd_vel(stamp_to_s(msg.header.stamp), msg.twist.linear.x,
+        self.core.on_cmd_vel(stamp_to_s(msg.header.stamp), msg.twist.linear.x,  # type: ignore
                              msg.twist.angular.z, self._now_s(), time.monotonic())
 
     def _publish_odometry(self, sample: OdomSample) -> None:
@@ -321,8 +292,6 @@ class CanBridge(Node):
             if self.context.ok():
                 raise
 
-    # ------------------------------------------------------------------ services, guards
-
     def _service(self, name: str) -> Callable[[Any, Any], Any]:
         def handler(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
             with self._lock:
@@ -348,10 +317,11 @@ class CanBridge(Node):
                     return None
         return wrapper
 
-    # ------------------------------------------------------------------ diagnostics
-
     def publish_diagnostics(self) -> None:
-        """Publish one DiagnosticArray: the bridge and each drive."""
+        """Publish one DiagnosticArray: the bridge and each drive; notice a dead SYNC thread."""
+        sync = self._threads.get('sync')
+        if self.core is not None and self.core.active and sync and not sync[0].is_alive():
+            self.core.latch_fault('the SYNC loop stopped (the drives stop by themselves)')
         extra = {'odom_published': self.odom_published, 'events_dropped': self._events.dropped}
         self._publish(self.diag_pub, bridge_diagnostics(
             self.get_clock().now().to_msg(), self.core, self.master, self.drives,
