@@ -30,6 +30,7 @@ controller:
       angular: {max_velocity: 1.5, max_acceleration: 10.0}
     reverse: {offset_m: 0.25, hysteresis_mps: 0.02}
     input_timeout_s: 0.5
+    input_max_future_s: 0.2
     braking_timeout_s: 5.0
     standstill_velocity: 0.01
     max_step_s: 0.5

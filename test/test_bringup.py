@@ -138,24 +138,25 @@ def test_recorded_accel_cmd_is_reproduced_by_control_loop_offline(recorded):
     """The replay contract: the bag's inputs through ControlLoop give its accel_cmd to 1e-9."""
     _, bag, _, _ = recorded
     values = read_params_file(bag / bringup.PARAMS_FILE_NAME)['controller']
-    loop = ControlLoop(CONTROLLER.resolve(values))
+    loop = ControlLoop(CONTROLLER.resolve(values), bridge_state_input=False)
     replayed: dict[int, tuple[float, float]] = {}
     recorded_cmds: dict[int, tuple[float, float]] = {}
     topics = ['/reference', '/odom', '/ground_truth', '/accel_cmd']
     with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         connections = [c for c in reader.connections if c.topic in topics]
-        for connection, _, raw in reader.messages(connections=connections):
+        for connection, log_ns, raw in reader.messages(connections=connections):
             msg = reader.deserialize(raw, connection.msgtype)
+            arrival = {'now_s': log_ns * 1e-9, 'now_mono_s': log_ns * 1e-9}
             if connection.topic == '/accel_cmd':
                 stamp = msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
                 recorded_cmds[stamp] = (msg.accel.linear.x, msg.accel.angular.z)
                 continue
             if connection.topic == '/reference':
-                out = loop.on_reference(*conv.odometry_to_reference_args(msg))
+                out = loop.on_reference(*conv.odometry_to_reference_args(msg), **arrival)
             elif connection.topic == '/odom':
-                out = loop.on_odom(*conv.odometry_to_twist_args(msg))
+                out = loop.on_odom(*conv.odometry_to_twist_args(msg), **arrival)
             else:
-                out = loop.on_pose(*conv.odometry_to_pose_args(msg))
+                out = loop.on_pose(*conv.odometry_to_pose_args(msg), **arrival)
             if out is not None:
                 replayed[round(out.stamp_s * 1e9)] = (out.command.v_dot, out.command.omega_dot)
     assert len(replayed) >= 257

@@ -10,14 +10,28 @@ import numpy as np
 from numpy.testing import assert_allclose
 import pytest
 
-from wheelchair_control.core.config import make_platform, make_trajectory
-from wheelchair_control.core.control_loop import ControlLoop, Level, Mode, reference_at
+from wheelchair_control.core.config import make_controller, make_platform, make_trajectory
+from wheelchair_control.core.control_loop import (ControlLoop, ForwardClock, Level, Mode,
+                                                  reference_at)
+from wheelchair_control.core.controller import Measurement
 from wheelchair_control.core.param_specs import CONTROLLER
 from wheelchair_control.core.runner import run_once
 from wheelchair_control.core.scenarios import get_scenario, resolve_scenario
 from wheelchair_control.core.simulate import COLUMN, step_count
 
 T0 = 1000.0  # an arbitrary clock origin [s]: the loop only sees stamps
+MONO0 = 37.0  # the monotonic clock's origin differs from the node clock's [s]
+
+
+def at(t_s, mono_s=None):
+    """Return the arrival times of a message at node time ``t_s`` (monotonic: + MONO0)."""
+    return {'now_s': t_s, 'now_mono_s': t_s + MONO0 if mono_s is None else mono_s}
+
+
+def clock(t_s, mono_s=None):
+    """Return ``(now_s, now_mono_s)`` for check_timeouts / status at node time ``t_s``."""
+    times = at(t_s, mono_s)
+    return times['now_s'], times['now_mono_s']
 
 
 @pytest.fixture(scope='module')
@@ -30,6 +44,7 @@ def _feed_loop(params, controller_type, seed, order, sync_wait_s):
     values = dict(params['controller'], controller_type=controller_type,
                   sync_wait_s=sync_wait_s)
     loop = ControlLoop(values)
+    assert loop.on_bridge_state('enabled', **at(T0)) is None
     trajectory = make_trajectory(params['trajectory_publisher'])
     platform = make_platform(params['sim_platform'], seed)
     dt = params['controller']['control_period_s']
@@ -39,9 +54,10 @@ def _feed_loop(params, controller_type, seed, order, sync_wait_s):
         ref = trajectory.sample(k * dt)
         meas = platform.measurement()
         feeds = {'ref': lambda: loop.on_reference(stamp, ref.x, ref.y, ref.theta, ref.v,
-                                                  ref.omega),
-                 'odom': lambda: loop.on_odom(stamp, meas.v, meas.omega),
-                 'pose': lambda: loop.on_pose(stamp, meas.x, meas.y, meas.theta)}
+                                                  ref.omega, **at(stamp)),
+                 'odom': lambda: loop.on_odom(stamp, meas.v, meas.omega, **at(stamp)),
+                 'pose': lambda: loop.on_pose(stamp, meas.x, meas.y, meas.theta,
+                                              **at(stamp))}
         outputs = [feeds[name]() for name in order]
         produced = [o for o in outputs if o is not None]
         assert len(produced) == 1, f'step {k}: {len(produced)} outputs'
@@ -61,7 +77,7 @@ def test_lockstep_feed_reproduces_core_run(params, controller_type, order):
     assert accel.shape == expected.shape
     assert_allclose(accel, expected, rtol=1e-9, atol=1e-9)
     assert loop.mode is Mode.TRACKING
-    assert loop.status(T0 + 25.6).level is Level.OK
+    assert loop.status(*clock(T0 + 25.6)).level is Level.OK
 
 
 def test_real_time_feed_with_inputs_first_matches_core(params):
@@ -75,15 +91,21 @@ def _values(**overrides):
     return CONTROLLER.resolve(overrides)
 
 
-def _prime(loop, stamp, v=0.0):
+def _loop(**overrides):
+    """Return a loop without a bridge state input (as replay), with these parameters."""
+    return ControlLoop(_values(**overrides), bridge_state_input=False)
+
+
+def _prime(loop, stamp, v=0.0, now_s=None, mono_s=None):
     """Give the loop a reference, odometry and a pose at ``stamp``; return the output."""
-    loop.on_reference(stamp, 0.25 + v * 0.0, 0.0, 0.0, 0.4, 0.0)
-    loop.on_odom(stamp, v, 0.0)
-    return loop.on_pose(stamp, 0.0, 0.0, 0.0)
+    times = at(stamp if now_s is None else now_s, mono_s)
+    loop.on_reference(stamp, 0.25, 0.0, 0.0, 0.4, 0.0, **times)
+    loop.on_odom(stamp, v, 0.0, **times)
+    return loop.on_pose(stamp, 0.0, 0.0, 0.0, **times)
 
 
 def test_first_step_uses_control_period_then_stamps():
-    loop = ControlLoop(_values(control_period_s=0.05))
+    loop = _loop(control_period_s=0.05)
     first = _prime(loop, 10.0)
     assert first is not None and first.dt_s == 0.05
     second = _prime(loop, 10.08)
@@ -93,30 +115,53 @@ def test_first_step_uses_control_period_then_stamps():
 
 @pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf])
 def test_nonfinite_inputs_are_dropped_and_counted(bad):
-    loop = ControlLoop(_values())
+    loop = _loop()
     _prime(loop, 1.0)
-    assert loop.on_pose(1.1, bad, 0.0, 0.0) is None
-    assert loop.on_odom(1.1, bad, 0.0) is None
-    assert loop.on_reference(1.1, 0.0, 0.0, bad, 0.4, 0.0) is None
+    assert loop.on_pose(1.1, bad, 0.0, 0.0, **at(1.1)) is None
+    assert loop.on_odom(1.1, bad, 0.0, **at(1.1)) is None
+    assert loop.on_reference(1.1, 0.0, 0.0, bad, 0.4, 0.0, **at(1.1)) is None
     counts = loop.counters()
     assert counts['pose.nonfinite'] == 1
     assert counts['odom.nonfinite'] == 1
     assert counts['reference.nonfinite'] == 1
     # the loop goes on with the next good message
     assert _prime(loop, 1.2) is not None
-    assert loop.status(1.2).level is Level.WARN
+    assert loop.status(*clock(1.2)).level is Level.WARN
 
 
 def test_out_of_order_duplicate_and_absurd_inputs_are_dropped():
-    loop = ControlLoop(_values())
+    loop = _loop()
     _prime(loop, 2.0)
-    assert loop.on_pose(1.9, 0.0, 0.0, 0.0) is None
-    assert loop.on_pose(2.0, 0.0, 0.0, 0.0) is None
-    assert loop.on_odom(2.1, 50.0, 0.0) is None
+    assert loop.on_pose(1.9, 0.0, 0.0, 0.0, **at(2.0)) is None
+    assert loop.on_pose(2.0, 0.0, 0.0, 0.0, **at(2.0)) is None
+    assert loop.on_odom(2.1, 50.0, 0.0, **at(2.1)) is None
     counts = loop.counters()
     assert counts['pose.out_of_order'] == 1
     assert counts['pose.duplicate'] == 1
     assert counts['odom.absurd'] == 1
+
+
+def test_counters_name_every_reason_of_the_gate_and_superseded():
+    counts = _loop().counters()
+    for name in ('pose', 'odom', 'reference'):
+        for reason in ('nonfinite', 'absurd', 'unstamped', 'future', 'duplicate',
+                       'out_of_order', 'stale_on_arrival', 'superseded'):
+            assert counts[f'{name}.{reason}'] == 0
+
+
+@pytest.mark.parametrize('stamp, now, reason', [
+    (0.0, 5.0, 'unstamped'),
+    (5.0 + 0.25, 5.0, 'future'),
+    (5.0 - 0.6, 5.0, 'stale_on_arrival'),
+])
+def test_unstamped_future_and_late_inputs_are_dropped_by_the_gate(stamp, now, reason):
+    loop = _loop()
+    assert loop.on_pose(stamp, 0.0, 0.0, 0.0, **at(now)) is None
+    assert loop.on_odom(stamp, 0.0, 0.0, **at(now)) is None
+    assert loop.on_reference(stamp, 0.0, 0.0, 0.0, 0.4, 0.0, **at(now)) is None
+    counts = loop.counters()
+    for name in ('pose', 'odom', 'reference'):
+        assert counts[f'{name}.{reason}'] == 1
 
 
 def test_reference_is_moved_to_the_pose_stamp_along_its_arc():
@@ -126,41 +171,125 @@ def test_reference_is_moved_to_the_pose_stamp_along_its_arc():
     assert exact.x == 0.25
 
 
+def _track_for(loop, start_s, steps, v=0.3, period_s=0.1):
+    """Track ``steps`` periods from ``start_s`` (arrival at the stamp); return the next stamp."""
+    stamp = start_s
+    for _ in range(steps):
+        out = _prime(loop, stamp, v=v)
+        assert out is not None and out.mode is Mode.TRACKING
+        stamp += period_s
+    return stamp
+
+
 def test_stale_pose_brakes_to_standstill_with_error_then_idles():
-    loop = ControlLoop(_values())
-    stamp = 5.0
-    for _ in range(20):
-        out = _prime(loop, stamp, v=0.3)
-        stamp += 0.1
-    assert out is not None and out.mode is Mode.TRACKING
+    loop = _loop()
+    stamp = _track_for(loop, 5.0, 20)
     # the pose stops; the odometry keeps coming and shows the chair slowing down
     now = stamp + 0.6
-    out = loop.check_timeouts(now)
+    out = loop.check_timeouts(*clock(now))
     assert loop.mode is Mode.BRAKING
     assert out is not None and out.command.v_dot < 0.0 and out.diagnostics is None
-    assert loop.status(now).level is Level.ERROR
-    assert 'pose' in loop.status(now).message
+    assert loop.status(*clock(now)).level is Level.ERROR
+    assert 'pose' in loop.status(*clock(now)).message
     # without odometry the loop integrates its own braking to standstill, then goes quiet
-    outputs = [loop.check_timeouts(now + 0.1 * i) for i in range(1, 50)]
+    outputs = [loop.check_timeouts(*clock(now + 0.1 * i)) for i in range(1, 50)]
     assert outputs[-1] is None and loop.mode is Mode.IDLE
-    assert loop.status(now + 5.0).level is Level.ERROR
+    assert loop.status(*clock(now + 5.0)).level is Level.ERROR
+
+
+def test_clock_stepped_back_still_brakes_on_the_monotonic_age():
+    """Defect 2: with the node clock stepped back 5 s, a negative pose age was never stale."""
+    loop = _loop()
+    _track_for(loop, 5.0, 20)  # the last pose is stamped 6.9, arrived at 6.9
+    mono_last = 6.9 + MONO0
+    outputs = []
+    for k in range(1, 60):
+        # the node clock stepped back 5 s right after the last pose; monotonic time goes on
+        outputs.append(loop.check_timeouts(6.9 - 5.0 + 0.1 * k, mono_last + 0.1 * k))
+        if k == 4:  # 0.4 s after the last pose: not yet stale
+            assert loop.mode is Mode.TRACKING and outputs[-1] is None
+    braking = [o for o in outputs if o is not None]
+    assert braking and all(o.mode is Mode.BRAKING and o.command.v_dot < 0.0 for o in braking)
+    assert outputs[5] is not None  # 0.6 s after the last pose: the first braking command
+    assert loop.mode is Mode.IDLE
+    assert loop.stale_inputs(6.9 - 5.0 + 6.0, mono_last + 6.0) == ['pose', 'odom', 'reference']
+    assert loop.status(6.9 - 5.0 + 6.0, mono_last + 6.0).level is Level.ERROR
+
+
+def test_after_a_clock_step_back_only_an_explicit_request_accepts_the_new_stamps():
+    loop = _loop()
+    _track_for(loop, 5.0, 20)
+    mono = 6.9 + MONO0
+    # the clock steps back 5 s: every new stamp is older than the last accepted one
+    for k in range(1, 20):
+        assert _prime(loop, 1.9 + 0.1 * k, mono_s=mono + 0.1 * k) is None or \
+            loop.mode is not Mode.TRACKING
+        loop.check_timeouts(1.9 + 0.1 * k, mono + 0.1 * k)
+    assert loop.counters()['pose.out_of_order'] == 19
+    assert loop.mode is not Mode.TRACKING
+    assert loop.status(3.8, mono + 1.9).level is Level.ERROR
+    loop.set_enabled(True)  # the request: forget the stamps of the old time base
+    out = _prime(loop, 4.0, mono_s=mono + 2.1)
+    assert out is not None and out.mode is Mode.TRACKING
+    assert out.dt_s == loop.values['control_period_s']  # started afresh
+
+
+def test_one_future_pose_does_not_silence_the_real_ones():
+    """Defect 3: after one pose stamped +1000 s every real pose was dropped as out of order."""
+    loop = _loop()
+    stamp = _track_for(loop, 5.0, 20)
+    assert loop.on_pose(stamp + 1000.0, 0.0, 0.0, 0.0, **at(stamp)) is None
+    assert loop.counters()['pose.future'] == 1
+    stamp = _track_for(loop, stamp + 0.1, 20)  # every real pose steps
+    assert loop.counters()['pose.out_of_order'] == 0
+    assert loop.status(*clock(stamp)).level is Level.WARN  # tracking; one drop reported
+
+
+def test_future_poses_only_brake_with_error():
+    """Defect 3: a pose source whose clock runs ahead: the timer brakes, the status is ERROR."""
+    loop = _loop()
+    stamp = _track_for(loop, 5.0, 20)
+    outputs = []
+    for k in range(30):
+        now = stamp + 0.1 * k
+        loop.on_odom(now, 0.3, 0.0, **at(now))
+        loop.on_reference(now, 0.25, 0.0, 0.0, 0.4, 0.0, **at(now))
+        assert loop.on_pose(now + 1000.0, 0.0, 0.0, 0.0, **at(now)) is None
+        outputs.append(loop.check_timeouts(*clock(now)))
+    assert loop.counters()['pose.future'] == 30
+    assert any(o is not None and o.mode is Mode.BRAKING for o in outputs)
+    assert loop.status(*clock(stamp + 3.0)).level is Level.ERROR
+
+
+def test_a_stream_of_dropped_poses_before_any_step_is_an_error():
+    """Fault-class drops while the loop cannot track are ERROR, not 'waiting' (WARN)."""
+    loop = _loop()
+    for k in range(5):
+        t = 1.0 + 0.1 * k
+        loop.on_reference(t, 0.25, 0.0, 0.0, 0.4, 0.0, **at(t))
+        loop.on_odom(t, 0.0, 0.0, **at(t))
+        assert loop.on_pose(t, 0.0, 0.0, math.nan, **at(t)) is None  # a zero quaternion
+    status = loop.status(*clock(1.4))
+    assert status.level is Level.ERROR and 'pose nonfinite' in status.message
+    assert _prime(loop, 1.5) is not None  # one good pose: tracking, the drop is history
+    assert loop.status(*clock(1.5)).level is Level.WARN
 
 
 def test_resume_only_when_pose_agrees_with_reference():
-    loop = ControlLoop(_values(resume_position_tolerance_m=0.3))
-    loop.on_reference(1.0, 5.25, 0.0, 0.0, 0.4, 0.0)
-    loop.on_odom(1.0, 0.0, 0.0)
-    assert loop.on_pose(1.0, 0.0, 0.0, 0.0) is None
+    loop = _loop(resume_position_tolerance_m=0.3)
+    loop.on_reference(1.0, 5.25, 0.0, 0.0, 0.4, 0.0, **at(1.0))
+    loop.on_odom(1.0, 0.0, 0.0, **at(1.0))
+    assert loop.on_pose(1.0, 0.0, 0.0, 0.0, **at(1.0)) is None
     assert loop.mode is Mode.IDLE
-    assert 'waiting' in loop.status(1.0).message
-    loop.on_reference(1.1, 0.45, 0.0, 0.0, 0.4, 0.0)
-    loop.on_odom(1.1, 0.0, 0.0)
-    out = loop.on_pose(1.1, 0.0, 0.0, 0.0)
+    assert 'waiting' in loop.status(*clock(1.0)).message
+    loop.on_reference(1.1, 0.45, 0.0, 0.0, 0.4, 0.0, **at(1.1))
+    loop.on_odom(1.1, 0.0, 0.0, **at(1.1))
+    out = loop.on_pose(1.1, 0.0, 0.0, 0.0, **at(1.1))
     assert out is not None and loop.mode is Mode.TRACKING
 
 
 def test_disable_brakes_then_silence_and_enable_resumes():
-    loop = ControlLoop(_values())
+    loop = _loop()
     _prime(loop, 1.0)
     loop.set_enabled(False)
     out = _prime(loop, 1.1, v=0.3)
@@ -173,7 +302,7 @@ def test_disable_brakes_then_silence_and_enable_resumes():
 
 
 def test_gain_change_keeps_state_and_type_change_restarts():
-    loop = ControlLoop(_values())
+    loop = _loop()
     for k in range(10):
         _prime(loop, 1.0 + 0.1 * k, v=0.1 * k)
     theta = (loop.controller.mrac_v.theta1, loop.controller.mrac_v.theta2)
@@ -188,16 +317,48 @@ def test_gain_change_keeps_state_and_type_change_restarts():
     assert loop.controller.mrac_v.theta2 == 1.0  # KTC's theta(0)
 
 
+def test_gate_bounds_follow_runtime_parameter_changes():
+    loop = _loop()
+    loop.on_odom(4.2, 0.0, 0.0, **at(5.0))  # 0.8 s old on arrival
+    loop.on_pose(5.4, 0.0, 0.0, 0.0, **at(5.0))  # 0.4 s ahead
+    assert loop.counters()['odom.stale_on_arrival'] == 1
+    assert loop.counters()['pose.future'] == 1
+    loop.update_values(_values(input_max_future_s=0.5, input_timeout_s=1.0))
+    loop.on_odom(4.3, 0.0, 0.0, **at(5.0))
+    loop.on_pose(5.4, 0.0, 0.0, 0.0, **at(5.0))
+    assert loop.counters()['odom.stale_on_arrival'] == 1
+    assert loop.counters()['pose.future'] == 1
+
+
 def test_pending_pose_gives_up_waiting_after_sync_wait():
-    loop = ControlLoop(_values(sync_wait_s=0.05))
-    loop.on_reference(1.0, 0.25, 0.0, 0.0, 0.4, 0.0)
-    loop.on_odom(1.0, 0.0, 0.0)
-    assert loop.on_pose(1.0, 0.0, 0.0, 0.0) is not None
-    loop.on_odom(1.1, 0.0, 0.0)
-    assert loop.on_pose(1.1, 0.0, 0.0, 0.0) is None  # waits for the reference at 1.1
-    assert loop.check_timeouts(1.12) is None
-    out = loop.check_timeouts(1.16)
+    loop = _loop(sync_wait_s=0.05)
+    loop.on_reference(1.0, 0.25, 0.0, 0.0, 0.4, 0.0, **at(1.0))
+    loop.on_odom(1.0, 0.0, 0.0, **at(1.0))
+    assert loop.on_pose(1.0, 0.0, 0.0, 0.0, **at(1.0)) is not None
+    loop.on_odom(1.1, 0.0, 0.0, **at(1.1))
+    assert loop.on_pose(1.1, 0.0, 0.0, 0.0, **at(1.1)) is None  # waits for the reference
+    assert loop.check_timeouts(*clock(1.12)) is None
+    out = loop.check_timeouts(*clock(1.16))
     assert out is not None and out.reference_stamp_s == 1.0
+
+
+def test_a_paused_clock_ages_nothing_under_the_forward_clock():
+    """use_sim_time: the monotonic clock is the forward steps of /clock (a lockstep pause)."""
+    forward = ForwardClock()
+    assert forward.read(0.0) == 0.0  # no /clock yet
+    assert forward.read(1.0) == 0.0
+    assert forward.read(1.1) == pytest.approx(0.1)
+    assert forward.read(1.1) == pytest.approx(0.1)  # paused (wall time passes)
+    assert forward.read(0.5) == pytest.approx(0.1)  # stepped back: no step back here
+    assert forward.read(0.7) == pytest.approx(0.3)  # but the forward steps add up
+    loop = _loop(sync_wait_s=1.0)
+    forward = ForwardClock()
+    t = 1.0
+    m = forward.read(t)
+    _prime(loop, t, now_s=t, mono_s=m)
+    # the simulation waits for a slow machine: /clock stays at t for ever, nothing is stale
+    assert loop.check_timeouts(t, forward.read(t)) is None
+    assert loop.mode is Mode.TRACKING and loop.stale_inputs(t, forward.read(t)) == []
 
 
 def test_control_loop_imports_no_ros():
@@ -214,13 +375,168 @@ def test_control_loop_imports_no_ros():
     assert proc.returncode == 0, proc.stderr
 
 
-def test_fault_brakes_and_reports_error_until_tracking_resumes():
-    loop = ControlLoop(_values())
-    _prime(loop, 1.0, v=0.3)
-    loop.fault('ValueError: boom')
+# -- defect 4: a fault commands a stop and latches ---------------------------------------------
+
+def test_fault_brakes_at_once_and_latches_until_an_explicit_request():
+    """Defect 4: a one-off exception: the next pose resumed tracking and cleared the ERROR."""
+    loop = _loop()
+    stamp = _track_for(loop, 1.0, 10, v=0.3)
+    out = loop.fault('ValueError: boom', *clock(stamp))
+    assert out is not None and out.mode is Mode.BRAKING and out.command.v_dot < 0.0
     assert loop.mode is Mode.BRAKING
-    assert loop.status(1.0).level is Level.ERROR
-    assert 'boom' in loop.status(1.0).message
-    out = _prime(loop, 1.1, v=0.3)
-    assert out is not None and out.mode is Mode.TRACKING  # fresh, agreeing inputs
-    assert loop.status(1.1).level is Level.OK
+    status = loop.status(*clock(stamp))
+    assert status.level is Level.ERROR and 'boom' in status.message
+    # fresh, agreeing inputs: still only braking, then idle; the ERROR stays
+    velocities = [0.2, 0.1, 0.0, 0.0, 0.0]
+    outs = [_prime(loop, stamp + 0.1 * (k + 1), v=v) for k, v in enumerate(velocities)]
+    assert all(o.mode is Mode.BRAKING for o in outs[:2])
+    assert outs[2:] == [None, None, None] and loop.mode is Mode.IDLE
+    assert loop.status(*clock(stamp + 0.5)).level is Level.ERROR
+    assert 'latched' in loop.status(*clock(stamp + 0.5)).message
+    # the explicit request, then the normal resume check
+    loop.set_enabled(True)
+    out = _prime(loop, stamp + 0.6)
+    assert out is not None and out.mode is Mode.TRACKING
+    assert loop.status(*clock(stamp + 0.6)).level is not Level.ERROR
+
+
+def test_reset_clears_a_latched_fault():
+    loop = _loop()
+    _track_for(loop, 1.0, 3, v=0.0)
+    assert loop.fault('RuntimeError: x', *clock(1.3)) is None  # at a standstill: no command
+    assert _prime(loop, 1.4) is None and loop.mode is Mode.IDLE
+    loop.reset()
+    assert _prime(loop, 1.5) is not None
+
+
+def test_a_persistent_exception_in_the_tracking_code_never_runs_it_again(monkeypatch):
+    """Defect 4: with a persistent exception there was no command at all."""
+    loop = _loop()
+    stamp = _track_for(loop, 1.0, 10, v=0.3)
+
+    def boom(*args, **kwargs):
+        raise ZeroDivisionError('persistent')
+
+    monkeypatch.setattr(loop.controller, 'step', boom)
+    with pytest.raises(ZeroDivisionError):
+        _prime(loop, stamp, v=0.3)
+    out = loop.fault('ZeroDivisionError: persistent', *clock(stamp))
+    assert out is not None and out.mode is Mode.BRAKING
+    for k in range(1, 4):  # later poses brake with braking_command only: no exception
+        out = _prime(loop, stamp + 0.1 * k, v=0.3 - 0.1 * k)
+        assert out is None or out.mode is Mode.BRAKING
+    assert loop.mode is Mode.IDLE
+
+
+def _raise(*args, **kwargs):
+    raise KeyError('persistent')
+
+
+def test_a_persistent_exception_in_the_pose_path_still_brakes_to_a_standstill():
+    """Every pose raises before it reaches the loop and the node reports each: braking goes on."""
+    loop = _loop(**{'limits.linear.max_deceleration': 1.0})  # 0.1 m/s per period
+    stamp = _track_for(loop, 1.0, 10, v=0.3)
+    commands = []
+    v = 0.3
+    for k in range(12):
+        t = stamp + 0.1 * k
+        loop.on_odom(t, v, 0.0, **at(t))
+        # the pose callback raised (say in its conversion): the node reports it
+        for out in (loop.fault("KeyError: 'persistent'", *clock(t)),
+                    loop.check_timeouts(*clock(t))):
+            if out is not None:
+                assert out.mode is Mode.BRAKING
+                commands.append(out)
+                v = max(0.0, v + out.command.v_dot * out.dt_s)
+    assert len(commands) >= 3 and v == 0.0
+    assert loop.mode is Mode.IDLE
+    assert loop.status(*clock(stamp + 1.2)).level is Level.ERROR
+
+
+def test_with_a_latched_fault_the_timer_brakes_while_fresh_poses_bring_no_command(monkeypatch):
+    """The pose path fails after admission and nothing reports it again: the timer brakes."""
+    loop = _loop()
+    stamp = _track_for(loop, 1.0, 10, v=0.3)
+    assert loop.fault('KeyError: pose path', *clock(stamp)) is not None
+    monkeypatch.setattr(loop, '_try_pending', _raise)
+    outputs = []
+    for k in range(1, 9):
+        t = stamp + 0.05 * k
+        with pytest.raises(KeyError):  # the chair has not slowed yet: keep braking
+            loop.on_odom(t, 0.3, 0.0, **at(t))
+        with pytest.raises(KeyError):
+            loop.on_pose(t, 0.0, 0.0, 0.0, **at(t))
+        assert loop.stale_inputs(*clock(t)) == []
+        outputs.append(loop.check_timeouts(*clock(t)))
+    braking = [o for o in outputs if o is not None]
+    assert len(braking) >= 2 and all(o.mode is Mode.BRAKING for o in braking)
+
+
+# -- defect 5: the bridge's state ---------------------------------------------------------------
+
+def _bridge_loop(**overrides):
+    return ControlLoop(_values(**overrides))
+
+
+def test_nothing_is_commanded_before_the_bridge_state_says_enabled():
+    loop = _bridge_loop()
+    assert _prime(loop, 1.0) is None and loop.mode is Mode.IDLE
+    assert loop.check_timeouts(*clock(1.6)) is None
+    assert 'bridge_state' in loop.status(*clock(1.0)).message
+    assert loop.counters()['pose.superseded'] == 0
+    # the latched state arrives after the pose: the held pose steps through the resume check
+    out = loop.on_bridge_state('enabled', **at(1.05))
+    assert out is not None and out.mode is Mode.TRACKING and out.stamp_s == 1.0
+
+
+@pytest.mark.parametrize('state', ['disabled', 'halted', 'fault', 'recovering', 'stopped'])
+def test_a_bridge_stop_ends_tracking_at_once_and_resumes_only_through_the_check(state):
+    """Defect 5: the controller tracked on while the bridge held the wheels, then lurched."""
+    loop = _bridge_loop()
+    loop.on_bridge_state('enabled', **at(1.0))
+    _track_for(loop, 1.0, 10, v=0.3)
+    assert loop.on_bridge_state(state, **at(2.0)) is None
+    assert loop.mode is Mode.IDLE and state in loop.reason
+    expected = Level.ERROR if state == 'fault' else Level.WARN
+    assert loop.status(*clock(2.0)).level is expected
+    # the wheels stand; the reference goes on: no output at all, not even braking
+    for k in range(30):
+        t = 2.0 + 0.1 * k
+        loop.on_reference(t, 0.25 + 0.4 * (t - 2.0), 0.0, 0.0, 0.4, 0.0, **at(t))
+        loop.on_odom(t, 0.0, 0.0, **at(t))
+        assert loop.on_pose(t, 0.0, 0.0, 0.0, **at(t)) is None
+        assert loop.check_timeouts(*clock(t)) is None
+    # 'enabled' again: the pose is 1.2 m behind the reference: no resume
+    assert loop.on_bridge_state('enabled', **at(4.95)) is None
+    t = 5.0
+    loop.on_reference(t, 0.25 + 1.2, 0.0, 0.0, 0.4, 0.0, **at(t))
+    loop.on_odom(t, 0.0, 0.0, **at(t))
+    assert loop.on_pose(t, 0.0, 0.0, 0.0, **at(t)) is None
+    assert 'waiting' in loop.reason
+    # the reference comes back to the chair: resume from a fresh controller at the measured v
+    out = _prime(loop, 5.1, v=0.05)
+    assert out is not None and out.mode is Mode.TRACKING
+    fresh = make_controller(loop.values)
+    fresh.reset(0.05, 0.0)
+    expected, _ = fresh.step(loop.values['control_period_s'],
+                             Measurement(0.0, 0.0, 0.0, 0.05, 0.0), out.reference)
+    assert out.dt_s == loop.values['control_period_s']
+    assert (out.command.v_dot, out.command.omega_dot) == pytest.approx(
+        (expected.v_dot, expected.omega_dot), abs=1e-12)
+
+
+def test_a_bridge_stop_while_braking_ends_the_braking_commands():
+    loop = _bridge_loop()
+    loop.on_bridge_state('enabled', **at(1.0))
+    stamp = _track_for(loop, 1.0, 10, v=0.3)
+    assert loop.check_timeouts(*clock(stamp + 0.6)) is not None  # braking: pose stale
+    loop.on_bridge_state('halted', **at(stamp + 0.65))
+    assert loop.mode is Mode.IDLE
+    assert loop.check_timeouts(*clock(stamp + 0.7)) is None
+    assert loop.fault('ValueError: x', *clock(stamp + 0.7)) is None  # latched, no output
+
+
+def test_replay_switch_needs_no_bridge_state():
+    loop = _loop()
+    assert loop.bridge_state == 'enabled'
+    assert _prime(loop, 1.0) is not None

@@ -3,76 +3,129 @@ The controller node's step semantics as a plain class: :class:`ControlLoop` (no 
 
 The ``controller`` node converts messages to numbers and calls this class; bag replay feeds
 recorded messages through the same class, so that the same inputs give the same
-``accel_cmd`` online and offline.  Every time is a message stamp in seconds (``float``), every
+``accel_cmd`` online and offline.  Every stamp and time is in seconds (``float``), every
 quantity SI.
 
 Public API (stable; other tools build on it)
 --------------------------------------------
-``ControlLoop(values)``
+``ControlLoop(values, *, bridge_state_input=True)``
     ``values``: the resolved ``controller`` parameter map (``CONTROLLER.resolve(...)``).
-``on_reference(stamp_s, x, y, theta, v, omega) -> StepOutput | None``
+    ``bridge_state_input=False``: there is no bridge state input, the wheels are taken to
+    follow ``accel_cmd`` (offline bag replay); with ``True`` (the node) nothing is tracked
+    before :meth:`~ControlLoop.on_bridge_state` says ``'enabled'``.
+``on_reference(stamp_s, x, y, theta, v, omega, *, now_s, now_mono_s) -> StepOutput | None``
     Reference G pose [m, m, rad] and reference velocities at C [m/s, rad/s].
-``on_odom(stamp_s, v, omega) -> StepOutput | None``
+``on_odom(stamp_s, v, omega, *, now_s, now_mono_s) -> StepOutput | None``
     Wheel-encoder velocity at C [m/s, rad/s].
-``on_pose(stamp_s, x, y, theta) -> StepOutput | None``
+``on_pose(stamp_s, x, y, theta, *, now_s, now_mono_s) -> StepOutput | None``
     Pose of C [m, m, rad].  **One control step per accepted pose.**
-``check_timeouts(now_s) -> StepOutput | None``
-    Call periodically (every ``control_period_s``) with the node clock: detects a stale pose,
-    emits braking commands while no pose arrives, and resolves a pose waiting for inputs.
-``set_enabled(flag)``, ``reset()``, ``update_values(values)``, ``fault(reason)``,
-``status(now_s)``, ``status_level(now_s)``, ``counters()``, ``mode``.
+``on_bridge_state(state, *, now_s, now_mono_s) -> StepOutput | None``
+    The CAN bridge's run state (``bridge_state``): only ``'enabled'`` means that the wheels
+    follow ``accel_cmd``.
+``check_timeouts(now_s, now_mono_s) -> StepOutput | None``
+    Call periodically (every ``control_period_s``): detects a stale pose, emits braking
+    commands while no pose arrives, and resolves a pose waiting for inputs.
+``fault(reason, now_s, now_mono_s) -> StepOutput | None``
+    An exception outside the loop: latches a fault and returns the first braking command.
+``set_enabled(flag)``, ``reset()``, ``update_values(values)``, ``status(now_s, now_mono_s)``,
+``status_level(now_s, now_mono_s)``, ``stale_inputs(now_s, now_mono_s)``, ``counters()``,
+``mode``.
 
 The ``on_*`` methods return the output of a step when the message completed one (a pose, or
 the reference/odometry a waiting pose needed), else ``None``.  Publish ``StepOutput.command``
 on ``accel_cmd`` stamped ``StepOutput.stamp_s``; ``StepOutput.diagnostics`` is ``None`` for
 braking commands.
 
+Two clocks
+----------
+Every call that depends on time gets two (:mod:`~wheelchair_control.core.input_gate`):
+``now_s``, the node clock (the clock of the stamps: ROS time, ``/clock`` under
+``use_sim_time``), and ``now_mono_s``, a clock that never steps back.  On the chair that is
+``time.monotonic()``.  Under ``use_sim_time`` it is :class:`ForwardClock`: the sum of the
+forward steps of ``/clock``.  A lockstep simulation pauses ``/clock`` while it waits for the
+command (or for a slow machine), and the simulated chair does not move meanwhile, so wall time
+must not age the inputs there (that would stop the simulation spuriously); a ``/clock`` that
+steps back (a restarted simulation) still cannot keep an input fresh, because the forward
+steps after it keep adding up.  Offline replay passes the bag's receive time for both.
+The age of an input is the larger of its age on the node clock and its monotonic age since
+arrival (:meth:`InputGate.age_s <wheelchair_control.core.input_gate.InputGate.age_s>`).
+
 Step semantics
 --------------
-- **Input checks.**  A message with a NaN/inf field, an absurd value (:data:`MAX_POSITION_M`,
-  :data:`MAX_SPEED_MPS`, :data:`MAX_RATE_RADPS`), a stamp older than the last accepted one of
-  the same input (out of order) or equal to it (duplicate) is dropped, never used, and counted
-  in :meth:`counters` as ``'<input>.<reason>'``.
+- **Input checks.**  Each input has one
+  :class:`~wheelchair_control.core.input_gate.InputGate` (the gate the CAN bridge uses too).
+  A message with a NaN/inf field (``nonfinite``; a pose whose quaternion is not a rotation
+  arrives with a NaN heading), an absurd value (``absurd``: :data:`MAX_POSITION_M`,
+  :data:`MAX_SPEED_MPS`, :data:`MAX_RATE_RADPS`), no stamp (``unstamped``: dropped), a stamp
+  more than ``input_max_future_s`` ahead of the node clock (``future``: one message from the
+  future must not make every later one look out of order), equal to the last accepted one
+  (``duplicate``) or older (``out_of_order``), or older than ``input_timeout_s`` on arrival
+  (``stale_on_arrival``) is dropped, never used, and counted in :meth:`~ControlLoop.counters`
+  as ``'<input>.<reason>'``; a pose replaced while it waited for inputs as
+  ``'pose.superseded'``.  After a clock step back every new stamp is out of order until an
+  explicit request (``set_enabled(True)``, ``reset()``) while not tracking forgets the last
+  stamps (and the buffered inputs of the old time base).
 - **Reference for a pose stamp t.**  The buffered reference stamped t (within
   :data:`STAMP_TOLERANCE_S`) if there is one; otherwise the latest one stamped before t,
   moved forward to t along its own (v, omega) on the exact unicycle arc of its C point (exact
   on constant-velocity pieces of a trajectory).  No reference stamped at or before t: no step.
 - **Odometry for a pose stamp t.**  The latest encoder velocity stamped at or before t, else
-  the oldest one held.
+  the oldest one held.  Odometry or reference older than ``input_timeout_s`` (on the stamps,
+  or by the gate's age) counts as missing.
 - **Waiting for inputs (``sync_wait_s > 0``, lockstep).**  A pose waits until a reference and
   an odometry stamped at or after it have arrived, so the step uses exactly the inputs of the
   same instant whatever order DDS delivers them in; it gives up waiting after ``sync_wait_s``
-  of node time (:meth:`check_timeouts`) and then steps with what it has.  A newer pose
-  supersedes (drops, counted) a waiting one.  With ``sync_wait_s = 0`` (real time) a pose
+  (its age, :meth:`~ControlLoop.check_timeouts`) and then steps with what it has.  A newer
+  pose supersedes (drops, counted) a waiting one.  With ``sync_wait_s = 0`` (real time) a pose
   steps on arrival with the latest inputs.
 - **dt** is the difference of the stamps of this pose and of the previous stepped one; the
   first step after start, reset, resume, a controller-type change or a gap longer than
   ``max_step_s`` uses ``control_period_s`` and starts the controller afresh
   (``TrackingController.reset`` at the measured velocity: theta(0), no feed-forward spike).
 - **Modes** (:class:`Mode`): ``IDLE`` (publishes nothing), ``TRACKING``, ``BRAKING``.  Tracking
-  starts (and resumes after a stop) only when enabled, with pose, odometry and reference no
-  older than ``input_timeout_s`` and the pose of G within ``resume_position_tolerance_m`` of
-  the reference.  A stale input (older than ``input_timeout_s``; the timeout cannot be
-  disabled) or ``set_enabled(False)`` switches to ``BRAKING``: :func:`braking_command` from the
-  encoder velocity (or, when the odometry is stale too, from the velocity the braking
-  commands themselves imply) until the chair stands still (``standstill_velocity`` for v and
-  for ``a_m * omega``) or ``braking_timeout_s`` has passed, then ``IDLE``.  Braking commands
-  come one per pose, or one per ``control_period_s`` from :meth:`check_timeouts` while the pose
-  is stale.
-- **Runtime parameter changes** (:meth:`update_values`) take effect at the next step.  Gains,
-  rates, limits and bias means: the controller is rebuilt from the new values and its state
-  (theta, reference models, previous targets, bias estimates, driving direction) carried
-  over.  ``theta_init`` only applies at the next (re)start.  A ``controller_type`` change starts
-  the new controller afresh at the measured velocity.
+  starts (and resumes after any stop) only when enabled, with no latched fault, with the
+  bridge following the commands, with pose, odometry and reference no older than
+  ``input_timeout_s`` and the pose of C within ``resume_position_tolerance_m`` of the
+  reference's.  A stale input (older than ``input_timeout_s``; the timeout cannot be
+  disabled), ``set_enabled(False)`` or :meth:`~ControlLoop.fault` switches to ``BRAKING``:
+  :func:`braking_command` from the encoder velocity (or, when the odometry is stale too, from
+  the velocity the braking commands themselves imply) until the chair stands still
+  (``standstill_velocity`` for v and for ``a_m * omega``) or ``braking_timeout_s`` has passed,
+  then ``IDLE``.  Braking commands come one per pose, or one per ``control_period_s`` from
+  :meth:`~ControlLoop.check_timeouts` while the pose is stale (or, with a latched fault, while
+  no braking command went out for two periods).
+- **Faults latch.**  :meth:`~ControlLoop.fault` (an exception in a node callback) brakes at
+  once and latches: later poses only brake (``braking_command``, never the tracking code) to a
+  standstill, then ``IDLE``; the status stays ERROR.  Only ``set_enabled(True)`` or
+  :meth:`~ControlLoop.reset` clear it, and tracking then resumes through the resume check.
+- **The bridge.**  With ``bridge_state_input`` (the node), any bridge state other than
+  ``'enabled'`` (``'disabled'``, ``'halted'``, ``'fault'``, ``'recovering'``, ``'stopped'``, or
+  none received yet) ends tracking or braking at once: ``IDLE`` with a reason naming the
+  state, no output at all (the wheels do not follow ``accel_cmd``), the controller started
+  afresh at the next start.  A pose that arrives meanwhile is held (the latest only, not
+  counted); when ``'enabled'`` comes back tracking resumes only through the resume check,
+  from a controller reset at the measured velocity: never with an error that grew while the
+  wheels stood.
+- **Runtime parameter changes** (:meth:`~ControlLoop.update_values`) take effect at the next
+  step.  Gains, rates, limits and bias means: the controller is rebuilt from the new values
+  and its state (theta, reference models, previous targets, bias estimates, driving
+  direction) carried over.  ``theta_init`` only applies at the next (re)start.  A
+  ``controller_type`` change starts the new controller afresh at the measured velocity.
 
-Drop counters are never reset (they describe the node's life); :meth:`reset` only restarts
-the controller and the modes.
+Health (:meth:`~ControlLoop.status`): ERROR while a fault is latched, while an input is stale
+after tracking started (or while braking), while the last message of an input was dropped for
+a fault-class reason (:data:`~wheelchair_control.core.input_gate.FAULT_REASONS`) and the loop
+is not tracking, and while the bridge reports ``'fault'``; WARN while braking or idle for
+another reason, or when messages were dropped; OK while tracking.
+
+Drop counters are never reset (they describe the node's life); :meth:`~ControlLoop.reset`
+only restarts the controller and the modes.
 """
 
 from __future__ import annotations
 
 import bisect
-from collections import Counter, deque
+from collections import deque
 from dataclasses import dataclass, field
 import enum
 import math
@@ -82,10 +135,11 @@ from wheelchair_control.core.config import make_controller
 from wheelchair_control.core.controller import (braking_command, Command, Diagnostics,
                                                 Measurement, TrackingController)
 from wheelchair_control.core.geometry import c_from_g, g_from_c, integrate_arc, wrap_angle
+from wheelchair_control.core.input_gate import (Admitted, DropReason, FAULT_REASONS,
+                                                GateConfig, InputGate, STAMP_TOLERANCE_S,
+                                                Unstamped)
 from wheelchair_control.core.trajectories import Reference
 
-#: Two stamps closer than this are the same instant [s].
-STAMP_TOLERANCE_S = 1e-6
 #: Positions beyond this are absurd and dropped [m].
 MAX_POSITION_M = 1.0e5
 #: Linear velocities beyond this are absurd and dropped [m/s].
@@ -97,9 +151,20 @@ BUFFER_LENGTH = 64
 
 #: Names of the drop counters, ``'<input>.<reason>'``.
 INPUTS = ('pose', 'odom', 'reference')
-DROP_REASONS = ('nonfinite', 'absurd', 'out_of_order', 'duplicate', 'superseded')
-#: Drops that make the status WARN (duplicates and superseded poses are normal in lockstep).
-FAULT_REASONS = ('nonfinite', 'absurd', 'out_of_order')
+DROP_REASONS = tuple(r.value for r in DropReason) + ('superseded',)
+#: Bounds of the values of each input, in the order of its ``on_*`` method.
+INPUT_BOUNDS: dict[str, tuple[float, ...]] = {
+    'pose': (MAX_POSITION_M,) * 3,
+    'odom': (MAX_SPEED_MPS, MAX_RATE_RADPS),
+    'reference': (MAX_POSITION_M,) * 3 + (MAX_SPEED_MPS, MAX_RATE_RADPS),
+}
+#: The bridge state in which the wheels follow ``accel_cmd``.
+BRIDGE_ENABLED = 'enabled'
+#: The bridge states it publishes on ``bridge_state``.
+BRIDGE_STATES = ('disabled', 'enabled', 'halted', 'fault', 'recovering', 'stopped')
+#: Braking commands per control period the timer keeps up with a latched fault: it adds one
+#: when no braking command went out for this many periods (the pose path may be what fails).
+FAULT_BRAKING_PERIODS = 2.0
 
 
 class Mode(enum.Enum):
@@ -170,10 +235,6 @@ class _Ref:
     omega: float
 
 
-def _finite(*values: float) -> bool:
-    return all(math.isfinite(v) for v in values)
-
-
 def reference_at(stamp_s: float, ref_stamp_s: float, x: float, y: float, theta: float,
                  v: float, omega: float, a_m: float) -> Reference:
     """
@@ -207,6 +268,36 @@ def reference_at(stamp_s: float, ref_stamp_s: float, x: float, y: float, theta: 
     return Reference(stamp_s, x, y, theta, v, omega, 0.0, 0.0, x_c, y_c)
 
 
+class ForwardClock:
+    """
+    A clock that never steps back: the sum of the forward steps of another clock [s].
+
+    The controller's monotonic clock under ``use_sim_time`` (module docstring): a paused
+    ``/clock`` pauses it, a ``/clock`` stepped back does not take it back (the forward steps
+    after the step keep adding up).  Readings of 0 (ROS time before the first ``/clock``) are
+    not a time and are ignored.
+    """
+
+    def __init__(self) -> None:
+        self._last: float | None = None
+        self._total = 0.0
+
+    def read(self, clock_s: float) -> float:
+        """Return the forward time [s] after a reading ``clock_s`` [s] of the other clock."""
+        if clock_s == 0.0:
+            return self._total
+        if self._last is not None and clock_s > self._last:
+            self._total += clock_s - self._last
+        self._last = clock_s
+        return self._total
+
+
+def _since(stamp_s: float, now_at_s: float, mono_at_s: float, now_s: float,
+           now_mono_s: float) -> float:
+    """Return the time [s] since ``stamp_s`` (seen at ``now_at_s``, ``mono_at_s``), both clocks."""
+    return Admitted(stamp_s, now_at_s, mono_at_s).age_s(now_s, now_mono_s)
+
+
 class ControlLoop:
     """
     The controller node's behaviour (module docstring), driven by message stamps.
@@ -215,28 +306,37 @@ class ControlLoop:
     ----------
     values:
         Resolved ``controller`` parameters (dotted names, see ``core.param_specs``).
+    bridge_state_input:
+        True (the node): nothing is commanded until :meth:`on_bridge_state` reports
+        ``'enabled'``.  False (offline replay): there is no bridge state input and the wheels
+        are taken to follow the commands.
     """
 
-    def __init__(self, values: Mapping[str, Any]) -> None:
+    def __init__(self, values: Mapping[str, Any], *, bridge_state_input: bool = True) -> None:
         self._values = dict(values)
         self.controller: TrackingController = make_controller(self._values)
-        self._dropped: Counter[str] = Counter()
+        self._gates = {name: InputGate(name, self._gate_config(name)) for name in INPUTS}
+        self._ongoing: dict[str, DropReason | None] = {name: None for name in INPUTS}
+        self._superseded = 0
         self._refs: deque[_Ref] = deque(maxlen=BUFFER_LENGTH)
         self._odom: deque[tuple[float, float, float]] = deque(maxlen=BUFFER_LENGTH)
-        self._last_stamp = {name: -math.inf for name in INPUTS}
-        self._pending: tuple[float, float, float, float] | None = None
+        self._pending: tuple[Admitted, float, float, float] | None = None
+        self.bridge_state_input = bridge_state_input
+        self.bridge_state: str | None = None if bridge_state_input else BRIDGE_ENABLED
         self.enabled = bool(self._values['enabled'])
         self.mode = Mode.IDLE
-        self.reason = 'waiting for inputs'
+        self.reason = self._bridge_reason() if bridge_state_input else 'waiting for inputs'
         self.steps = 0
         self.restarts = 0
         self.last_output: StepOutput | None = None
+        self._last_output_at = (-math.inf, -math.inf)
         self._fresh_start = True
         self._prev_step_stamp = -math.inf
-        self._braking_since = math.nan
+        self._braking_since: tuple[float, float, float] | None = None
         self._v_est = 0.0
         self._w_est = 0.0
-        self._fault: str | None = None
+        self.latched_fault: str | None = None
+        self.last_fault: str | None = None
         self.faults = 0
 
     # -- configuration ---------------------------------------------------------------------
@@ -245,6 +345,11 @@ class ControlLoop:
     def values(self) -> dict[str, Any]:
         """The parameter values in use (a copy)."""
         return dict(self._values)
+
+    def _gate_config(self, name: str) -> GateConfig:
+        return GateConfig(max_age_s=self._values['input_timeout_s'],
+                          max_future_s=self._values['input_max_future_s'],
+                          bounds=INPUT_BOUNDS[name], unstamped=Unstamped.DROP)
 
     def update_values(self, values: Mapping[str, Any]) -> None:
         """Apply new resolved parameter values from the next step on (module docstring)."""
@@ -257,126 +362,207 @@ class ControlLoop:
             self._fresh_start = True
         self.controller = controller
         self._values = new
+        for name, gate in self._gates.items():
+            gate.config = self._gate_config(name)
 
     def set_enabled(self, enabled: bool) -> None:
-        """Enable tracking (it starts when the inputs allow) or brake to a stop and idle."""
+        """
+        Enable tracking (it starts when the inputs allow) or brake to a stop and idle.
+
+        Enabling is an explicit request: it clears a latched fault and, unless tracking,
+        forgets the last input stamps (see :meth:`_rearm`).
+        """
         self.enabled = bool(enabled)
-        if not self.enabled and self.mode is Mode.TRACKING:
+        if self.enabled:
+            self._clear_fault()
+            return
+        if self.mode is Mode.TRACKING:
             self._start_braking('disabled')
-        elif not self.enabled:
+        elif self.mode is Mode.IDLE:
             self.reason = 'disabled'
 
-    def fault(self, reason: str) -> None:
+    def fault(self, reason: str, now_s: float, now_mono_s: float) -> StepOutput | None:
         """
-        Report a failure outside the loop (an exception in a node callback).
+        Report a failure outside the loop (an exception in a node callback) and latch it.
 
-        Brakes to a stop if tracking; the status is ERROR until tracking resumes.
+        Starts braking and returns the first braking command (``None`` at a standstill or while
+        the bridge does not follow the commands); while braking already, the next one if none
+        went out for a control period.  Later poses only brake; the status is ERROR until
+        ``set_enabled(True)`` or :meth:`reset` (module docstring).
         """
         self.faults += 1
-        self._fault = reason
-        if self.mode is Mode.TRACKING:
+        self.latched_fault = reason
+        self.last_fault = reason
+        self._pending = None
+        if not self._bridge_follows():
+            return None
+        period = self._values['control_period_s']
+        if self.mode is Mode.BRAKING:
+            if self._since_output(now_s, now_mono_s) < period * (1.0 - 1e-6):
+                return None
+        else:
             self._start_braking(f'fault: {reason}')
+        return self._brake(now_s, period, self._odom_for(now_s), now_s, now_mono_s)
 
     def reset(self) -> None:
-        """Restart the controller from theta(0); tracking resumes when the inputs allow."""
+        """
+        Restart the controller from theta(0); tracking resumes when the inputs allow.
+
+        An explicit request: clears a latched fault and, unless tracking, forgets the last
+        input stamps.
+        """
         self.controller = make_controller(self._values)
         self._pending = None
         self._fresh_start = True
+        self._clear_fault()
         if self.mode is Mode.TRACKING:
             self.mode = Mode.IDLE
             self.reason = 'reset'
+
+    def _clear_fault(self) -> None:
+        self.latched_fault = None
+        if self.mode is not Mode.TRACKING:
+            self._rearm()
+
+    def _rearm(self) -> None:
+        """Forget the last stamps and the buffered inputs (a clock may have stepped back)."""
+        for gate in self._gates.values():
+            gate.rearm()
+        self._refs.clear()
+        self._odom.clear()
+        self._pending = None
+        self._prev_step_stamp = -math.inf
 
     # -- inputs ------------------------------------------------------------------------------
 
     def counters(self) -> dict[str, int]:
         """Return every drop counter, ``'<input>.<reason>'`` -> count (zeros included)."""
-        out = {f'{i}.{r}': 0 for i in INPUTS for r in DROP_REASONS}
-        out.update(self._dropped)
+        out: dict[str, int] = {}
+        for name in INPUTS:
+            out.update(self._gates[name].counters())
+            out[f'{name}.superseded'] = self._superseded if name == 'pose' else 0
         return out
 
-    def _accept(self, name: str, stamp_s: float, values: tuple[float, ...],
-                bounds: tuple[float, ...]) -> bool:
-        if not _finite(stamp_s, *values):
-            self._dropped[f'{name}.nonfinite'] += 1
-            return False
-        if any(abs(v) > b for v, b in zip(values, bounds)):
-            self._dropped[f'{name}.absurd'] += 1
-            return False
-        last = self._last_stamp[name]
-        if abs(stamp_s - last) <= STAMP_TOLERANCE_S:
-            self._dropped[f'{name}.duplicate'] += 1
-            return False
-        if stamp_s < last:
-            self._dropped[f'{name}.out_of_order'] += 1
-            return False
-        self._last_stamp[name] = stamp_s
-        return True
+    def _admit(self, name: str, stamp_s: float, values: tuple[float, ...], now_s: float,
+               now_mono_s: float) -> Admitted | None:
+        gate = self._gates[name]
+        before = gate.dropped.copy()
+        admitted = gate.admit(stamp_s, values, now_s, now_mono_s)
+        if admitted is not None:
+            self._ongoing[name] = None
+            return admitted
+        (reason,) = (gate.dropped - before).keys()
+        if reason in FAULT_REASONS:
+            self._ongoing[name] = reason
+        return None
 
     def on_reference(self, stamp_s: float, x: float, y: float, theta: float, v: float,
-                     omega: float) -> StepOutput | None:
+                     omega: float, *, now_s: float, now_mono_s: float) -> StepOutput | None:
         """Take a reference (G pose [m, m, rad], v [m/s], omega [rad/s] at C)."""
-        p, s, r = MAX_POSITION_M, MAX_SPEED_MPS, MAX_RATE_RADPS
-        if not self._accept('reference', stamp_s, (x, y, theta, v, omega), (p, p, p, s, r)):
+        if self._admit('reference', stamp_s, (x, y, theta, v, omega), now_s,
+                       now_mono_s) is None:
             return None
         self._refs.append(_Ref(stamp_s, x, y, theta, v, omega))
-        return self._try_pending()
+        return self._try_pending(now_s, now_mono_s)
 
-    def on_odom(self, stamp_s: float, v: float, omega: float) -> StepOutput | None:
+    def on_odom(self, stamp_s: float, v: float, omega: float, *, now_s: float,
+                now_mono_s: float) -> StepOutput | None:
         """Take the wheel-encoder velocity at C (v [m/s], omega [rad/s])."""
-        if not self._accept('odom', stamp_s, (v, omega), (MAX_SPEED_MPS, MAX_RATE_RADPS)):
+        if self._admit('odom', stamp_s, (v, omega), now_s, now_mono_s) is None:
             return None
         self._odom.append((stamp_s, v, omega))
-        return self._try_pending()
+        return self._try_pending(now_s, now_mono_s)
 
-    def on_pose(self, stamp_s: float, x: float, y: float, theta: float) -> StepOutput | None:
+    def on_pose(self, stamp_s: float, x: float, y: float, theta: float, *, now_s: float,
+                now_mono_s: float) -> StepOutput | None:
         """Take the pose of C ([m, m, rad]) and run one control step if the inputs allow."""
-        p = MAX_POSITION_M
-        if not self._accept('pose', stamp_s, (x, y, theta), (p, p, p)):
+        admitted = self._admit('pose', stamp_s, (x, y, theta), now_s, now_mono_s)
+        if admitted is None:
             return None
-        if self._pending is not None:
-            self._dropped['pose.superseded'] += 1
-        self._pending = (stamp_s, x, y, theta)
-        return self._try_pending()
+        if self._pending is not None and self._bridge_follows():
+            self._superseded += 1
+        self._pending = (admitted, x, y, theta)
+        return self._try_pending(now_s, now_mono_s)
+
+    def on_bridge_state(self, state: str, *, now_s: float, now_mono_s: float
+                        ) -> StepOutput | None:
+        """
+        Take the CAN bridge's run state; only ``'enabled'`` means the wheels follow the commands.
+
+        Any other state ends tracking or braking at once (``IDLE``, no output); ``'enabled'``
+        lets a held pose step through the resume check.
+        """
+        self.bridge_state = str(state)
+        if not self.bridge_state_input:
+            return None
+        if self._bridge_follows():
+            return self._try_pending(now_s, now_mono_s)
+        self.mode = Mode.IDLE
+        self.reason = self._bridge_reason()
+        self._fresh_start = True
+        self._braking_since = None
+        return None
+
+    def _bridge_follows(self) -> bool:
+        return not self.bridge_state_input or self.bridge_state == BRIDGE_ENABLED
+
+    def _bridge_reason(self) -> str:
+        if self.bridge_state is None:
+            return 'waiting for bridge_state: the wheels are not known to follow accel_cmd'
+        return f'bridge {self.bridge_state}: the wheels do not follow accel_cmd'
 
     # -- time ------------------------------------------------------------------------------
 
-    def check_timeouts(self, now_s: float) -> StepOutput | None:
+    def check_timeouts(self, now_s: float, now_mono_s: float) -> StepOutput | None:
         """
-        Handle the passing of node time ``now_s`` [s].
+        Handle the passing of time: node clock ``now_s``, monotonic ``now_mono_s`` [s].
 
         Gives up waiting for the inputs of a pending pose after ``sync_wait_s``; detects a
         stale pose while tracking; emits one braking command per ``control_period_s`` while
-        braking without poses.
+        braking without poses (or, with a latched fault, without braking commands).
         """
-        if self._pending is not None and now_s - self._pending[0] >= self._values['sync_wait_s']:
-            out = self._step_pending()
+        if not self._bridge_follows():
+            return None
+        if (self._pending is not None
+                and self._pending[0].age_s(now_s, now_mono_s) >= self._values['sync_wait_s']):
+            out = self._step_pending(now_s, now_mono_s)
             if out is not None:
                 return out
-        pose_age = now_s - self._last_stamp['pose']
-        if pose_age <= self._values['input_timeout_s']:
-            return None
-        if self.mode is Mode.TRACKING:
+        period = self._values['control_period_s']
+        pose_stale = not self._fresh('pose', now_s, now_mono_s)
+        if pose_stale and self.mode is Mode.TRACKING:
             self._start_braking('pose stale')
         if self.mode is not Mode.BRAKING:
             return None
-        last = self.last_output.stamp_s if self.last_output is not None else -math.inf
-        period = self._values['control_period_s']
-        if now_s - last < period * (1.0 - 1e-6):
+        since = self._since_output(now_s, now_mono_s)
+        if pose_stale:
+            due = since >= period * (1.0 - 1e-6)
+        else:
+            due = self.latched_fault is not None and since >= FAULT_BRAKING_PERIODS * period
+        if not due:
             return None
-        return self._brake(now_s, period, self._odom_for(now_s))
+        return self._brake(now_s, period, self._odom_for(now_s), now_s, now_mono_s)
+
+    def _fresh(self, name: str, now_s: float, now_mono_s: float) -> bool:
+        return self._gates[name].fresh(self._values['input_timeout_s'], now_s, now_mono_s)
+
+    def _since_output(self, now_s: float, now_mono_s: float) -> float:
+        if self.last_output is None:
+            return math.inf
+        return _since(self.last_output.stamp_s, *self._last_output_at, now_s, now_mono_s)
 
     # -- the step --------------------------------------------------------------------------
 
-    def _try_pending(self) -> StepOutput | None:
-        if self._pending is None:
+    def _try_pending(self, now_s: float, now_mono_s: float) -> StepOutput | None:
+        if self._pending is None or not self._bridge_follows():
             return None
         if self._values['sync_wait_s'] > 0.0:
-            stamp = self._pending[0] - STAMP_TOLERANCE_S
+            stamp = self._pending[0].stamp_s - STAMP_TOLERANCE_S
             have_ref = bool(self._refs) and self._refs[-1].stamp_s >= stamp
             have_odom = bool(self._odom) and self._odom[-1][0] >= stamp
             if not (have_ref and have_odom):
                 return None
-        return self._step_pending()
+        return self._step_pending(now_s, now_mono_s)
 
     def _odom_for(self, stamp_s: float) -> tuple[float, float] | None:
         """Return the encoder velocity for ``stamp_s`` if fresh, else ``None``."""
@@ -403,38 +589,61 @@ class ControlLoop:
                            self._values['geometry.a_m'])
         return ref, r.stamp_s
 
-    def _step_pending(self) -> StepOutput | None:
+    def _step_pending(self, now_s: float, now_mono_s: float) -> StepOutput | None:
         assert self._pending is not None
-        stamp, x, y, theta = self._pending
+        admitted, x, y, theta = self._pending
+        stamp = admitted.stamp_s
         self._pending = None
-        odom = self._odom_for(stamp)
-        found = self._reference_for(stamp)
+        odom = self._odom_for(stamp) if self._fresh('odom', now_s, now_mono_s) else None
+        # braking with a latched fault or disabled runs braking_command only
+        wanted = self.mode is Mode.TRACKING or (self.latched_fault is None and self.enabled)
+        found = (self._reference_for(stamp)
+                 if wanted and self._fresh('reference', now_s, now_mono_s) else None)
         dt = stamp - self._prev_step_stamp
         if self.mode is Mode.BRAKING:
-            if odom is not None and found is not None and self.enabled:
-                if self._agrees(x, y, found[0]):
-                    return self._track(stamp, x, y, theta, odom, found, restart=True)
+            if self._can_start(admitted, odom, found, x, y, now_s, now_mono_s):
+                assert odom is not None and found is not None
+                return self._track(stamp, x, y, theta, odom, found, True, now_s, now_mono_s)
             period = self._values['control_period_s']
             dt = dt if 0.0 < dt <= self._values['max_step_s'] else period
-            return self._brake(stamp, dt, odom)
+            return self._brake(stamp, dt, odom, now_s, now_mono_s)
         if self.mode is Mode.IDLE:
-            if not self.enabled:
-                self.reason = 'disabled'
+            if not self._can_start(admitted, odom, found, x, y, now_s, now_mono_s):
                 return None
-            if odom is None or found is None:
-                self.reason = self._missing(odom, found)
-                return None
-            if not self._agrees(x, y, found[0]):
-                return None
-            return self._track(stamp, x, y, theta, odom, found, restart=True)
+            assert odom is not None and found is not None
+            return self._track(stamp, x, y, theta, odom, found, True, now_s, now_mono_s)
         # tracking
         if odom is None or found is None:
             self._start_braking(self._missing(odom, found))
-            return self._brake(stamp, self._values['control_period_s'], odom)
+            return self._brake(stamp, self._values['control_period_s'], odom, now_s,
+                               now_mono_s)
         restart = self._fresh_start or not (0.0 < dt <= self._values['max_step_s'])
         if restart and not self._fresh_start:
             self.restarts += 1
-        return self._track(stamp, x, y, theta, odom, found, restart=restart)
+        return self._track(stamp, x, y, theta, odom, found, restart, now_s, now_mono_s)
+
+    def _can_start(self, pose: Admitted, odom: tuple[float, float] | None,
+                   found: tuple[Reference, float] | None, x: float, y: float, now_s: float,
+                   now_mono_s: float) -> bool:
+        """Return True if tracking may (re)start with this pose; else say why in ``reason``."""
+        if self.latched_fault is not None:
+            if self.mode is Mode.IDLE:
+                self.reason = (f'fault: {self.latched_fault} (latched: ~/enable or ~/reset '
+                               'to resume)')
+            return False
+        if not self.enabled:
+            if self.mode is Mode.IDLE:
+                self.reason = 'disabled'
+            return False
+        if odom is None or found is None:
+            if self.mode is Mode.IDLE:
+                self.reason = self._missing(odom, found)
+            return False
+        if pose.age_s(now_s, now_mono_s) > self._values['input_timeout_s']:
+            if self.mode is Mode.IDLE:
+                self.reason = 'pose stale'
+            return False
+        return self._agrees(x, y, found[0])
 
     def _missing(self, odom: object, found: object) -> str:
         names = [n for n, v in (('odometry', odom), ('reference', found)) if v is None]
@@ -451,8 +660,8 @@ class ControlLoop:
         return False
 
     def _track(self, stamp: float, x: float, y: float, theta: float,
-               odom: tuple[float, float], found: tuple[Reference, float], restart: bool
-               ) -> StepOutput:
+               odom: tuple[float, float], found: tuple[Reference, float], restart: bool,
+               now_s: float, now_mono_s: float) -> StepOutput:
         v, w = odom
         if restart:
             self.controller.reset(v, w)
@@ -464,36 +673,40 @@ class ControlLoop:
         cmd, diag = self.controller.step(dt, Measurement(x, y, theta, v, w), ref)
         self.mode = Mode.TRACKING
         self.reason = 'tracking'
-        self._fault = None
         self.steps += 1
         self._prev_step_stamp = stamp
-        out = StepOutput(stamp, cmd, dt, Mode.TRACKING, diag, ref, ref_stamp)
+        return self._output(StepOutput(stamp, cmd, dt, Mode.TRACKING, diag, ref, ref_stamp),
+                            now_s, now_mono_s)
+
+    def _output(self, out: StepOutput, now_s: float, now_mono_s: float) -> StepOutput:
         self.last_output = out
+        self._last_output_at = (now_s, now_mono_s)
         return out
 
     def _start_braking(self, reason: str) -> None:
         self.mode = Mode.BRAKING
         self.reason = reason
-        self._braking_since = math.nan
+        self._braking_since = None
         self._fresh_start = True
         if self._odom:
             self._v_est, self._w_est = self._odom[-1][1], self._odom[-1][2]
 
-    def _brake(self, stamp: float, dt: float, odom: tuple[float, float] | None
-               ) -> StepOutput | None:
+    def _brake(self, stamp: float, dt: float, odom: tuple[float, float] | None, now_s: float,
+               now_mono_s: float) -> StepOutput | None:
         """
         Return the next braking command, or ``None`` (and go idle) once stopped.
 
         ``odom`` is the fresh encoder velocity, or ``None``: then the velocity the previous
         braking commands imply is used.
         """
-        if math.isnan(self._braking_since):
-            self._braking_since = stamp
+        if self._braking_since is None:
+            self._braking_since = (stamp, now_s, now_mono_s)
         if odom is not None:
             self._v_est, self._w_est = odom
         still = self._values['standstill_velocity']
         a_m = self._values['geometry.a_m']
-        timed_out = stamp - self._braking_since > self._values['braking_timeout_s']
+        braking_s = _since(*self._braking_since, now_s, now_mono_s)
+        timed_out = braking_s > self._values['braking_timeout_s']
         if (abs(self._v_est) <= still and a_m * abs(self._w_est) <= still) or timed_out:
             self.mode = Mode.IDLE
             if timed_out:
@@ -503,63 +716,61 @@ class ControlLoop:
         self._v_est += cmd.v_dot * dt
         self._w_est += cmd.omega_dot * dt
         self._prev_step_stamp = stamp
-        out = StepOutput(stamp, cmd, dt, Mode.BRAKING)
-        self.last_output = out
-        return out
+        return self._output(StepOutput(stamp, cmd, dt, Mode.BRAKING), now_s, now_mono_s)
 
     # -- health ----------------------------------------------------------------------------
 
-    def stale_inputs(self, now_s: float) -> list[str]:
-        """Return the inputs older than ``input_timeout_s`` at ``now_s`` (never seen ones too)."""
-        timeout = self._values['input_timeout_s']
-        return [name for name in INPUTS if now_s - self._last_stamp[name] > timeout]
+    def stale_inputs(self, now_s: float, now_mono_s: float) -> list[str]:
+        """Return the inputs older than ``input_timeout_s`` (never seen ones too)."""
+        return [name for name in INPUTS if not self._fresh(name, now_s, now_mono_s)]
 
-    def status(self, now_s: float) -> Status:
-        """
-        Return the health at node time ``now_s`` [s].
+    def _health(self, now_s: float, now_mono_s: float) -> tuple[Level, str, list[str]]:
+        """Return the level, the message and the stale inputs (module docstring, Health)."""
+        stale = self.stale_inputs(now_s, now_mono_s)
+        ongoing = [f'{name} {reason.value}' for name, reason in self._ongoing.items()
+                   if reason is not None]
+        mode = self.mode.value
+        if self.latched_fault is not None:
+            return (Level.ERROR, f'fault: {self.latched_fault}; {mode} (latched until '
+                    '~/enable or ~/reset)', stale)
+        if stale and (self.steps > 0 or self.mode is Mode.BRAKING):
+            return Level.ERROR, f'inputs stale: {", ".join(stale)}; {mode}', stale
+        if ongoing and self.mode is not Mode.TRACKING:
+            return Level.ERROR, f'inputs dropped: {", ".join(ongoing)}; {mode}', stale
+        if self.bridge_state == 'fault' and self.mode is not Mode.TRACKING:
+            return Level.ERROR, f'idle: {self.reason}', stale
+        if self.mode is Mode.BRAKING:
+            return Level.WARN, f'braking: {self.reason}', stale
+        if self.mode is Mode.IDLE:
+            return Level.WARN, f'idle: {self.reason}', stale
+        dropped = sum(gate.faults for gate in self._gates.values())
+        if dropped:
+            return Level.WARN, f'tracking; {dropped} input messages dropped', stale
+        return Level.OK, 'tracking', stale
 
-        ERROR when an input is stale after tracking has started (or while braking for it);
-        WARN while idle for another reason (waiting, disabled, reset) or when messages were
-        dropped; OK while tracking.
+    def status(self, now_s: float, now_mono_s: float) -> Status:
         """
-        stale = self.stale_inputs(now_s)
+        Return the health at node time ``now_s``, monotonic time ``now_mono_s`` [s].
+
+        Levels as in the module docstring (Health), with the counters and the state as values.
+        """
+        level, message, stale = self._health(now_s, now_mono_s)
         values = {'mode': self.mode.value, 'controller_type': self._values['controller_type'],
                   'enabled': str(self.enabled), 'steps': str(self.steps),
-                  'restarts': str(self.restarts), 'stale_inputs': ','.join(stale)}
-        counters = self.counters()
-        values.update({f'dropped.{k}': str(v) for k, v in counters.items()})
-        dropped = sum(v for k, v in counters.items() if k.split('.')[1] in FAULT_REASONS)
+                  'restarts': str(self.restarts), 'stale_inputs': ','.join(stale),
+                  'bridge_state': (self.bridge_state or 'none received')
+                  if self.bridge_state_input else 'not used'}
+        values.update({f'dropped.{k}': str(v) for k, v in self.counters().items()})
         if self.last_output is not None:
             values['last_dt_s'] = f'{self.last_output.dt_s:.6f}'
         values['faults'] = str(self.faults)
-        if self._fault is not None:
-            values['last_fault'] = self._fault
-        if self._fault is not None:
-            level, message = Level.ERROR, f'fault: {self._fault}; {self.mode.value}'
-        elif stale and (self.steps > 0 or self.mode is Mode.BRAKING):
-            level = Level.ERROR
-            message = f'inputs stale: {", ".join(stale)}; {self.mode.value}'
-        elif self.mode is Mode.BRAKING:
-            level, message = Level.WARN, f'braking: {self.reason}'
-        elif self.mode is Mode.IDLE:
-            level, message = Level.WARN, f'idle: {self.reason}'
-        elif dropped:
-            level, message = Level.WARN, f'tracking; {dropped} input messages dropped'
-        else:
-            level, message = Level.OK, 'tracking'
+        if self.last_fault is not None:
+            values['last_fault'] = self.last_fault
         return Status(level, message, values)
 
-    def status_level(self, now_s: float) -> Level:
+    def status_level(self, now_s: float, now_mono_s: float) -> Level:
         """Return only the level of :meth:`status` (cheaper, for every message)."""
-        if self._fault is not None:
-            return Level.ERROR
-        stale = self.stale_inputs(now_s)
-        if stale and (self.steps > 0 or self.mode is Mode.BRAKING):
-            return Level.ERROR
-        if self.mode is not Mode.TRACKING:
-            return Level.WARN
-        faults = sum(self._dropped[f'{i}.{r}'] for i in INPUTS for r in FAULT_REASONS)
-        return Level.WARN if faults else Level.OK
+        return self._health(now_s, now_mono_s)[0]
 
 
 def _carry_state(old: TrackingController, new: TrackingController) -> None:
@@ -575,4 +786,5 @@ def _carry_state(old: TrackingController, new: TrackingController) -> None:
         dst.error = src.error
 
 
-__all__ = ['ControlLoop', 'Level', 'Mode', 'Status', 'StepOutput', 'reference_at']
+__all__ = ['BRIDGE_ENABLED', 'BRIDGE_STATES', 'ControlLoop', 'ForwardClock', 'Level', 'Mode',
+           'Status', 'StepOutput', 'reference_at']

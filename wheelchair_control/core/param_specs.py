@@ -86,7 +86,12 @@ CONTROLLER = NodeSpec('controller', _GEOMETRY + (
     P('reverse.hysteresis_mps', 'double', 0.02, 'v_R past which the driving direction '
       'switches', 'm/s', 0.0, 0.5),
     P('input_timeout_s', 'double', 0.5, 'Pose, odometry or reference older than this stops '
-      'the chair (cannot be disabled)', 's', 0.01, 5.0),
+      'the chair (cannot be disabled) and is dropped if it arrives so old; its age is the '
+      'larger of the node-clock age and the monotonic age since arrival (use_sim_time: the '
+      'forward steps of /clock, so a paused lockstep clock ages nothing)', 's', 0.01, 5.0),
+    P('input_max_future_s', 'double', 0.2, 'Pose, odometry or reference stamped more than '
+      'this ahead of the node clock is dropped (lockstep: at least one simulation period, '
+      'a state can arrive before its /clock)', 's', 0.0, 1.0),
     P('braking_timeout_s', 'double', 5.0, 'Braking commands stop after this long even if the '
       'chair is not seen to stand still', 's', 0.1, 60.0),
     P('standstill_velocity', 'double', 0.01, 'Encoder speed under which the chair stands '

@@ -9,6 +9,10 @@ Topics (relative names)
 in  ``pose`` (``nav_msgs/Odometry``): pose of C (``base_link``); one control step per message.
 in  ``odom`` (``nav_msgs/Odometry``): its twist is the wheel-encoder velocity at C.
 in  ``reference`` (``nav_msgs/Odometry``): reference G pose and (v_R, omega_R).
+in  ``bridge_state`` (``std_msgs/String``, reliable, transient local, depth 1): the CAN
+    bridge's run state (``sim_platform`` publishes ``'enabled'`` in simulation).  Nothing is
+    commanded before it says ``'enabled'``; any other state stops tracking at once, and
+    tracking comes back only through the resume check (``ControlLoop``).
 out ``accel_cmd`` (``geometry_msgs/AccelStamped``): ``accel.linear.x`` = v_dot [m/s^2],
     ``accel.angular.z`` = omega_dot [rad/s^2], stamped with the header stamp of the pose.
 out ``~/velocity_target`` (``TwistStamped``: v_T, omega_T), ``~/tracking_error``
@@ -20,13 +24,18 @@ out ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``): every ``diagnostics_
 Services: ``~/enable`` (``std_srvs/SetBool``), ``~/reset`` (``std_srvs/Trigger``).
 
 A timer at ``control_period_s`` on the node clock calls ``ControlLoop.check_timeouts`` (stale
-pose, braking without poses).  An exception in a callback commands a controlled stop, is
-logged once and reported on ``/diagnostics``.
+pose, braking without poses).  Every call gets the node clock and a monotonic clock:
+``time.monotonic()``, or under ``use_sim_time`` the forward steps of ``/clock``
+(``ControlLoop.ForwardClock``: a paused lockstep clock ages nothing).  Before the first
+``/clock`` (ROS time 0) a message is taken to arrive at its own stamp.  An exception in a
+callback latches a fault in ``ControlLoop``: its first braking command is published at once,
+it is logged once and reported on ``/diagnostics``; ``~/enable`` true or ``~/reset`` clear it.
 """
 
 from __future__ import annotations
 
 from collections import OrderedDict
+import time
 from typing import Any, Callable
 
 from builtin_interfaces.msg import Time as TimeMsg
@@ -35,13 +44,13 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
-from wheelchair_control.core.control_loop import ControlLoop, Level, StepOutput
+from wheelchair_control.core.control_loop import ControlLoop, ForwardClock, Level, StepOutput
 from wheelchair_control.core.param_specs import CONTROLLER
 from wheelchair_control.nodes import conversions as conv
-from wheelchair_control.nodes.common import reliable, run_node
+from wheelchair_control.nodes.common import latched, reliable, run_node
 from wheelchair_control.nodes.ros_params import SpecParameters
 
 NODE_NAME = CONTROLLER.node_name
@@ -57,6 +66,7 @@ class Controller(Node):
         self.params = SpecParameters(self, CONTROLLER, on_change=self._on_change)
         values = self.params.values
         self.loop = ControlLoop(values)
+        self._forward_clock = ForwardClock()
         self._fault_logged = False
         self._pose_stamps: OrderedDict[float, TimeMsg] = OrderedDict()
         self._last_level: Level | None = None
@@ -71,6 +81,8 @@ class Controller(Node):
         self.create_subscription(Odometry, 'odom', self._guard(self._on_odom), qos)
         self.create_subscription(Odometry, 'reference', self._guard(self._on_reference), qos)
         self.create_subscription(Odometry, 'pose', self._guard(self._on_pose), qos)
+        self.create_subscription(String, 'bridge_state', self._guard(self._on_bridge_state),
+                                 latched())
         self.create_service(SetBool, '~/enable', self._enable_srv)
         self.create_service(Trigger, '~/reset', self._reset_srv)
         self._control_timer = self.create_timer(values['control_period_s'],
@@ -81,15 +93,20 @@ class Controller(Node):
     # -- callbacks -----------------------------------------------------------------------------
 
     def _guard(self, callback: Callable[..., None]) -> Callable[..., None]:
-        """Wrap a callback: an exception brakes the chair, is logged once and reported."""
+        """Wrap a callback: an exception latches a fault and brakes at once, logged once."""
         def guarded(*args: Any) -> None:
             try:
                 callback(*args)
             except Exception as err:  # noqa: B902 - the callback boundary, by design
-                self.loop.fault(f'{type(err).__name__}: {err}')
                 if not self._fault_logged:
                     self.get_logger().error(f'controller callback failed, braking: {err!r}')
                     self._fault_logged = True
+                try:
+                    self._publish(self.loop.fault(f'{type(err).__name__}: {err}',
+                                                  *self._times()))
+                except Exception as again:  # noqa: B902 - nothing left to try here
+                    self.get_logger().error(f'braking command failed too: {again!r}',
+                                            throttle_duration_sec=1.0)
                 self._publish_diagnostics()
         return guarded
 
@@ -98,19 +115,41 @@ class Controller(Node):
         self._pose_stamps[args[0]] = msg.header.stamp
         while len(self._pose_stamps) > POSE_STAMPS_KEPT:
             self._pose_stamps.popitem(last=False)
-        self._publish(self.loop.on_pose(*args))
+        now_s, now_mono_s = self._arrival(args[0])
+        self._publish(self.loop.on_pose(*args, now_s=now_s, now_mono_s=now_mono_s))
 
     def _on_odom(self, msg: Odometry) -> None:
-        self._publish(self.loop.on_odom(*conv.odometry_to_twist_args(msg)))
+        args = conv.odometry_to_twist_args(msg)
+        now_s, now_mono_s = self._arrival(args[0])
+        self._publish(self.loop.on_odom(*args, now_s=now_s, now_mono_s=now_mono_s))
 
     def _on_reference(self, msg: Odometry) -> None:
-        self._publish(self.loop.on_reference(*conv.odometry_to_reference_args(msg)))
+        args = conv.odometry_to_reference_args(msg)
+        now_s, now_mono_s = self._arrival(args[0])
+        self._publish(self.loop.on_reference(*args, now_s=now_s, now_mono_s=now_mono_s))
+
+    def _on_bridge_state(self, msg: String) -> None:
+        now_s, now_mono_s = self._times()
+        self._publish(self.loop.on_bridge_state(msg.data, now_s=now_s, now_mono_s=now_mono_s))
+        self._publish_diagnostics()
 
     def _on_timer(self) -> None:
-        self._publish(self.loop.check_timeouts(self._now_s()))
+        self._publish(self.loop.check_timeouts(*self._times()))
 
-    def _now_s(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+    def _times(self) -> tuple[float, float]:
+        """Return the node clock and the monotonic clock [s] (module docstring)."""
+        clock = self.get_clock()
+        now_s = clock.now().nanoseconds * 1e-9
+        if clock.ros_time_is_active:
+            return now_s, self._forward_clock.read(now_s)
+        return now_s, time.monotonic()
+
+    def _arrival(self, stamp_s: float) -> tuple[float, float]:
+        """Return the arrival times of a message stamped ``stamp_s``: :meth:`_times`."""
+        now_s, now_mono_s = self._times()
+        if now_s == 0.0 and self.get_clock().ros_time_is_active:
+            return stamp_s, now_mono_s  # no /clock yet: the node cannot date it
+        return now_s, now_mono_s
 
     def _on_change(self, values: dict[str, Any]) -> None:
         self.loop.update_values(values)
@@ -137,6 +176,7 @@ class Controller(Node):
                    ) -> Trigger.Response:
         self.loop.reset()
         response.success, response.message = True, 'controller reset to theta(0)'
+        self._publish_diagnostics()
         return response
 
     # -- publishing ----------------------------------------------------------------------------
@@ -151,12 +191,11 @@ class Controller(Node):
                 self._target_pub.publish(conv.velocity_target(out.diagnostics, stamp, frame))
                 self._error_pub.publish(conv.tracking_error(out.diagnostics, stamp, frame))
                 self._adaptation_pub.publish(conv.adaptation(out.diagnostics))
-        if self.loop.status_level(self._now_s()) is not self._last_level:
+        if self.loop.status_level(*self._times()) is not self._last_level:
             self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
-        now = self._now_s()
-        status = self.loop.status(now)
+        status = self.loop.status(*self._times())
         self._last_level = status.level
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()

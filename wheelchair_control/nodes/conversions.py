@@ -30,6 +30,9 @@ from wheelchair_control.core.trajectories import Reference
 ADAPTATION_LABELS = ('theta_v1', 'theta_v2', 'theta_w1', 'theta_w2', 'v_model', 'omega_model',
                      'v_b_hat', 'omega_b_hat')
 
+#: Largest accepted distance of a quaternion's norm from 1 (float32 rounding, sloppy sources).
+QUATERNION_NORM_TOLERANCE = 0.01
+
 _LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
 
 
@@ -64,7 +67,16 @@ def yaw_to_quaternion(yaw_rad: float) -> Quaternion:
 
 
 def quaternion_to_yaw(q: Quaternion) -> float:
-    """Return the yaw [rad, in (-pi, pi]] of a quaternion (roll and pitch ignored)."""
+    """
+    Return the yaw [rad, in (-pi, pi]] of a quaternion (roll and pitch ignored).
+
+    NaN when ``q`` is not a rotation: a component NaN/inf, or a norm further than
+    :data:`QUATERNION_NORM_TOLERANCE` from 1 (an all-zero quaternion, never set, is not
+    heading 0), so that the input gate drops the message as ``nonfinite``.
+    """
+    norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
+    if not abs(norm - 1.0) <= QUATERNION_NORM_TOLERANCE:  # NaN fails it too
+        return math.nan
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 

@@ -10,6 +10,9 @@ out ``ground_truth`` (``nav_msgs/Odometry``): true pose of C and true velocity (
     the simulation bring-up feeds it to the controller's ``pose``.
 out ``joint_states`` (``sensor_msgs/JointState``): wheel positions [rad] and velocities [rad/s].
 out ``/clock`` (``rosgraph_msgs/Clock``) when ``publish_clock``.
+out ``bridge_state`` (``std_msgs/String``, transient local): ``'enabled'``, once at start-up.
+    The simulated platform stands in for the CAN bridge, and its wheels always follow
+    ``accel_cmd``; the controller tracks only while the bridge state is ``'enabled'``.
 out ``/diagnostics``: steps, lockstep time-outs, ignored and timed-out commands.
 
 Parameters are read at start-up; only :data:`LIVE_PARAMETERS` may change while it runs
@@ -51,14 +54,15 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from wheelchair_control.core.config import make_platform
-from wheelchair_control.core.control_loop import Level, Status
+from wheelchair_control.core.control_loop import BRIDGE_ENABLED, Level, Status
 from wheelchair_control.core.controller import braking_command, Command, Limits
 from wheelchair_control.core.errors import ConfigError
 from wheelchair_control.core.param_specs import SIM_PLATFORM
 from wheelchair_control.nodes import conversions as conv
-from wheelchair_control.nodes.common import reliable, run_node
+from wheelchair_control.nodes.common import latched, reliable, run_node
 from wheelchair_control.nodes.ros_params import SpecParameters
 
 NODE_NAME = SIM_PLATFORM.node_name
@@ -115,6 +119,8 @@ class SimPlatform(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos)
         self._clock_pub = (self.create_publisher(Clock, '/clock', qos)
                            if values['publish_clock'] else None)
+        self._bridge_state_pub = self.create_publisher(String, 'bridge_state', latched())
+        self._bridge_state_pub.publish(String(data=BRIDGE_ENABLED))
         command_sub = self.create_subscription(AccelStamped, 'accel_cmd', self._on_command, qos)
         self._command_topic = command_sub.topic_name
         self._published_wall = -float('inf')

@@ -110,6 +110,24 @@ def _row(out: Any, x: float, y: float, theta: float, a_m: float, t0: float) -> l
             diag.v_b_hat, diag.omega_b_hat]
 
 
+def arrival_times(bag: BagData, roles: tuple[str, ...], controller_values: Mapping[str, Any]
+                  ) -> dict[str, list[float]]:
+    """
+    Return the time each message of ``roles`` reached the controller [s], per role.
+
+    The recorder's receive time (log time) when the bag's log times are on the clock of its
+    stamps (recorded on the same clock: the median of log time - stamp of the pose within
+    ``(-input_max_future_s, input_timeout_s)``); else (a simulation recorded without
+    ``use_sim_time``) the stamps themselves.
+    """
+    pose = bag['pose']
+    lag_s = float(np.median(pose.log_ns - pose.stamp_ns)) * 1e-9 if len(pose) else 0.0
+    same_clock = (-controller_values['input_max_future_s'] < lag_s
+                  <= controller_values['input_timeout_s'])
+    return {role: ((bag[role].log_ns if same_clock else bag[role].stamp_ns) * 1e-9).tolist()
+            for role in roles}
+
+
 def replay_open_loop(bag: BagData, controller_values: Mapping[str, Any],
                      progress: ProgressFn | None = None) -> Replay:
     """
@@ -118,9 +136,13 @@ def replay_open_loop(bag: BagData, controller_values: Mapping[str, Any],
     ``controller_values`` is a resolved ``controller`` map.  Poses give ``x, y, theta`` of C;
     odometry its twist (encoder v, omega); the reference its G pose and twist (v_R, omega_R).
     When the bag has a ``clock`` role (simulated time), each ``/clock`` message is the node's
-    timer: :meth:`ControlLoop.check_timeouts` at that time.
+    timer: :meth:`ControlLoop.check_timeouts` at that time.  A message arrives at the time the
+    recorder received it (the bag's log time), on both of the loop's clocks
+    (:func:`arrival_times`).  The bag has no
+    bridge state: the loop runs without one (``bridge_state_input=False``), the wheels taken
+    to follow the commands as they did while recording.
     """
-    loop = ControlLoop(controller_values)
+    loop = ControlLoop(controller_values, bridge_state_input=False)
     a_m = float(controller_values['geometry.a_m'])
     pose, odom, ref = bag['pose'], bag['odom'], bag['reference']
     columns = {
@@ -129,11 +151,17 @@ def replay_open_loop(bag: BagData, controller_values: Mapping[str, Any],
         'reference': [ref.stamp_s.tolist()] + [ref[k].tolist()
                                                for k in ('x', 'y', 'theta', 'v', 'omega')],
     }
+    roles = tuple(columns) + (('clock',) if bag.has('clock') else ())
+    arrivals = arrival_times(bag, roles, controller_values)
     if bag.has('clock'):
-        columns['clock'] = [bag['clock'].stamp_s.tolist()]
+        columns['clock'] = []
+
+    def clock(*, now_s: float, now_mono_s: float) -> Any:
+        return loop.check_timeouts(now_s, now_mono_s)
+
     handlers: dict[str, Callable[..., Any]] = {
         'pose': loop.on_pose, 'odom': loop.on_odom, 'reference': loop.on_reference,
-        'clock': loop.check_timeouts}
+        'clock': clock}
     events = _events(bag)
     total = len(events)
     every = max(1, total // 100)
@@ -147,7 +175,8 @@ def replay_open_loop(bag: BagData, controller_values: Mapping[str, Any],
         args = [c[i] for c in cols]
         if role == 'pose':
             last_pose = (args[1], args[2], args[3])
-        out = handlers[role](*args)
+        arrival = arrivals[role][i]
+        out = handlers[role](*args, now_s=arrival, now_mono_s=arrival)
         if out is not None:
             if out.mode is Mode.TRACKING:
                 if math.isnan(t0):
