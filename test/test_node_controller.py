@@ -139,6 +139,14 @@ def rig():
         chair.destroy_node()
 
 
+def _call(chair, executor, service, srv_type, request):
+    client = chair.create_client(srv_type, service)
+    assert client.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT_S)
+    future = client.call_async(request)
+    spin_until(executor, future.done, DISCOVERY_TIMEOUT_S, service)
+    return future.result()
+
+
 def test_stale_pose_brakes_to_a_stop_and_reports_error(rig):
     controller, chair, executor = rig
     assert chair.v > 0.2
@@ -159,11 +167,17 @@ def test_stale_pose_brakes_to_a_stop_and_reports_error(rig):
     assert chair.diagnostics[-1].level == DiagnosticStatus.ERROR
 
 
-def test_nan_pose_is_dropped_and_counted(rig):
+@pytest.mark.parametrize('bad', ['nan_x', 'zero_quaternion'])
+def test_nan_pose_is_dropped_and_counted(rig, bad):
+    """A NaN position, or a quaternion that is not a rotation (defect 8: it was heading 0)."""
     controller, chair, executor = rig
-    chair.send_pose(math.nan, 0.0, 0.0)
+    if bad == 'nan_x':
+        chair.send_pose(math.nan, 0.0, 0.0)
+    else:
+        chair.send_pose(chair.x, chair.y, 0.0, orientation=Quaternion(x=0.0, y=0.0, z=0.0,
+                                                                      w=0.0))
     spin_until(executor, lambda: controller.loop.counters()['pose.nonfinite'] == 1,
-               DISCOVERY_TIMEOUT_S, 'the NaN pose')
+               DISCOVERY_TIMEOUT_S, 'the bad pose')
     steps = controller.loop.steps
     spin_until(executor, lambda: controller.loop.steps > steps + 3, DISCOVERY_TIMEOUT_S,
                'more steps')
@@ -177,11 +191,8 @@ def test_nan_pose_is_dropped_and_counted(rig):
 
 def test_disable_brakes_then_publishes_nothing(rig):
     controller, chair, executor = rig
-    client = chair.create_client(SetBool, 'controller/enable')
-    assert client.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT_S)
-    future = client.call_async(SetBool.Request(data=False))
-    spin_until(executor, future.done, DISCOVERY_TIMEOUT_S, '~/enable')
-    assert future.result().success
+    assert _call(chair, executor, 'controller/enable', SetBool,
+                 SetBool.Request(data=False)).success
     disabled_t = chair.now_s()
     spin_until(executor, lambda: controller.loop.mode is Mode.IDLE, DISCOVERY_TIMEOUT_S,
                'standstill')
@@ -191,25 +202,6 @@ def test_disable_brakes_then_publishes_nothing(rig):
     spin_for(executor, 0.5)
     assert chair.accels_since(quiet_from) == []
     assert controller.loop.mode is Mode.IDLE and not controller.loop.enabled
-
-
-def test_zero_quaternion_pose_is_dropped_as_nonfinite(rig):
-    controller, chair, executor = rig
-    chair.send_pose(chair.x, chair.y, 0.0, orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=0.0))
-    spin_until(executor, lambda: controller.loop.counters()['pose.nonfinite'] == 1,
-               DISCOVERY_TIMEOUT_S, 'the zero-quaternion pose dropped')
-    steps = controller.loop.steps
-    spin_until(executor, lambda: controller.loop.steps > steps + 3, DISCOVERY_TIMEOUT_S,
-               'more steps')
-    assert controller.loop.mode is Mode.TRACKING
-
-
-def _call(chair, executor, service, srv_type, request):
-    client = chair.create_client(srv_type, service)
-    assert client.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT_S)
-    future = client.call_async(request)
-    spin_until(executor, future.done, DISCOVERY_TIMEOUT_S, service)
-    return future.result()
 
 
 def test_an_exception_in_the_pose_callback_brakes_at_once_and_latches(rig, monkeypatch):
