@@ -26,7 +26,7 @@ Services: ``~/enable`` (``std_srvs/SetBool``), ``~/reset`` (``std_srvs/Trigger``
 A timer at ``control_period_s`` on the node clock calls ``ControlLoop.check_timeouts`` (stale
 pose, braking without poses).  Every call gets the node clock and a monotonic clock:
 ``time.monotonic()``, or under ``use_sim_time`` the forward steps of ``/clock``
-(``ControlLoop.ForwardClock``: a paused lockstep clock ages nothing).  Before the first
+(``core.control_loop.ForwardClock``: a paused lockstep clock ages nothing).  Before the first
 ``/clock`` (ROS time 0) a message is taken to arrive at its own stamp.  An exception in a
 callback latches a fault in ``ControlLoop``: its first braking command is published at once,
 it is logged once and reported on ``/diagnostics``; ``~/enable`` true or ``~/reset`` clear it.
