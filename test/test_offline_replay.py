@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -115,3 +116,20 @@ def test_recorded_trajectory_moves_the_reference_between_messages():
     assert mid.theta == pytest.approx(before.theta + 0.05 * ref['omega'][120], abs=1e-9)
     end = trajectory.sample(trajectory.duration_s + 5.0)
     assert end.v == 0.0 and end.x == pytest.approx(ref['x'][-1], abs=1e-12)
+
+
+def test_open_loop_on_a_bag_recorded_on_another_clock_takes_the_stamps_as_arrivals():
+    """A simulation recorded without use_sim_time: log times on the wall clock, stamps not."""
+    controller, _ = _values('paper_itc_line_circle')
+    bag = _read(BAGS / 'paper_itc_line_circle')
+    wall = bag_reader.BagData(bag.info, {
+        role: dataclasses.replace(series, log_ns=series.log_ns + 1_700_000_000 * 10 ** 9)
+        for role, series in bag.series.items()})
+    values = replay.lockstep_values(wall, controller)[0]
+    arrivals = replay.arrival_times(wall, ('pose', 'clock'), values)
+    np.testing.assert_array_equal(arrivals['pose'], wall['pose'].stamp_s)
+    assert replay.arrival_times(bag, ('pose',), values)['pose'] == \
+        (bag['pose'].log_ns * 1e-9).tolist()
+    s = _open_loop(wall, controller).summary
+    assert s['accel_cmd_matched'] == s['accel_cmd_recorded'] == s['steps']
+    assert s['accel_cmd_max_abs_diff'] <= 1e-9 and s['dropped'] == {}

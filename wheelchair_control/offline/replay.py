@@ -328,5 +328,5 @@ def replay_closed_loop(bag: BagData, controller_values: Mapping[str, Any],
     return Replay('closed-loop', result.series, stamp, summary)
 
 
-__all__ = ['Replay', 'RecordedTrajectory', 'SERIES_COLUMNS', 'compare_commands',
+__all__ = ['Replay', 'RecordedTrajectory', 'SERIES_COLUMNS', 'arrival_times', 'compare_commands',
            'recorded_period_s', 'replay_closed_loop', 'replay_open_loop']
