@@ -43,6 +43,7 @@ can_bridge:
     cmd_timeout_s: 0.25
     cmd_max_age_s: 0.5
     cmd_max_future_s: 0.05
+    accel_cmd: {period_s: 0.1}
     cmd_vel: {enabled: true}
     frames: {odom: odom, base: base_link}
     joints: {left: left_wheel_joint, right: right_wheel_joint}

@@ -433,3 +433,18 @@ def test_the_feedback_queue_is_bounded_and_never_blocks():
         q.put(k)
     assert q.dropped == 2
     assert [q.get(0.0) for _ in range(4)] == [2, 3, 4, None]
+
+
+def test_a_late_command_does_not_stretch_the_previous_acceleration():
+    """One accel_cmd acts for accel_cmd.period_s (0.1 s), then the wheels hold their speed."""
+    rig = Rig()
+    rig.tick(3)
+    rig.drive_at(0.8, 0.5)
+    rig.accel(0.8)
+    rig.tick(10)
+    v_at_period_end = rig.v
+    rig.tick(10)  # the next command is 0.1 s late (still fresh for cmd_timeout_s 0.25 s)
+    jerk_tail = 0.8 * 0.8 / (2.0 * JERK)  # the acceleration ramps to 0 at the jerk limit
+    assert rig.v <= v_at_period_end + jerk_tail + 1e-9
+    assert rig.core.setpoint.accel_m_s2 < 0.8 - 0.05 * JERK + 1e-9
+    assert rig.core.run_state is RunState.ENABLED

@@ -24,8 +24,10 @@ Calls
     NaN/inf, unstamped, future, duplicate, out-of-order or stale-on-arrival commands are
     dropped and counted (``'<input>.<reason>'``).  A command is fresh for ``cmd_timeout_s``
     from its stamp, bounded by the monotonic time since its arrival, so a clock step cannot
-    keep the chair going.  An accel_cmd also moves the wheels at once (at most one RPDO
-    between two SYNCs, so a command storm cannot flood the bus).
+    keep the chair going.  An accel_cmd acts for ``accel_cmd_period_s`` from its arrival (the
+    controller's period), then the wheels hold their velocity: a late command does not stretch
+    the previous acceleration.  It also moves the wheels at once (at most one RPDO between two
+    SYNCs, so a command storm cannot flood the bus).
 ``on_feedback(feedback, now_s, now_mono_s) -> OdomSample | None``
     One drive's TPDO.  TPDOs are paired by the SYNC they answer (the last SYNC sent before
     their reception), never by arrival order: a lost frame drops that period's pair, it does
@@ -531,7 +533,10 @@ class BridgeCore:
     def _step_commands(self, dt: float, now_s: float, now_mono_s: float) -> None:
         """Limiter step from the fresh command, or the watchdog ramp to zero then STOPPED."""
         if self._fresh('accel_cmd', now_s, now_mono_s):
-            self.setpoint = self.limiter.step(dt, *self._accel)
+            gate = self.gates['accel_cmd']
+            acting = (gate.last is not None and now_mono_s - gate.last.arrival_mono_s
+                      <= self.config.accel_cmd_period_s)
+            self.setpoint = self.limiter.step(dt, *(self._accel if acting else (0.0, 0.0)))
         elif self.config.cmd_vel_enabled and self._fresh('cmd_vel', now_s, now_mono_s):
             self.setpoint = self.limiter.step_towards(dt, *self._vel)
         else:

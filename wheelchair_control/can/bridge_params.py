@@ -135,6 +135,10 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('cmd_max_future_s', 'double', 0.05,
               'commands stamped further in the future than this are refused and counted', 's',
               min_value=0.0, max_value=1.0),
+    ParamSpec('accel_cmd.period_s', 'double', 0.1,
+              "how long one accel_cmd acts from its arrival (the controller's control_period_s); "
+              'a command that is late leaves the wheels at their velocity, not accelerating',
+              's', min_value=0.001, max_value=1.0),
     ParamSpec('cmd_vel.enabled', 'bool', True,
               'accept velocity commands on cmd_vel (accel_cmd wins while fresh)', read_only=True),
     ParamSpec('frames.odom', 'string', 'odom', 'frame id of the odometry'),
@@ -196,6 +200,7 @@ class BridgeConfig:
     cmd_max_age_s: float
     cmd_max_future_s: float
     cmd_vel_enabled: bool
+    accel_cmd_period_s: float
     odom_noise: OdometryNoise
     odom_frame: str
     base_frame: str
@@ -271,6 +276,7 @@ def bridge_config(values: Mapping[str, Any]) -> BridgeConfig:
         boot_timeout_s=v['drives.boot_timeout_s'], enable_timeout_s=v['drives.enable_timeout_s'],
         cmd_timeout_s=v['cmd_timeout_s'], cmd_max_age_s=v['cmd_max_age_s'],
         cmd_max_future_s=v['cmd_max_future_s'], cmd_vel_enabled=v['cmd_vel.enabled'],
+        accel_cmd_period_s=v['accel_cmd.period_s'],
         odom_noise=OdometryNoise(k_wheel_m=v['odom.wheel_variance_per_m']),
         odom_frame=v['frames.odom'], base_frame=v['frames.base'], left_joint=v['joints.left'],
         right_joint=v['joints.right'], diagnostics_period_s=1.0 / v['diagnostics_rate_hz'],
