@@ -20,6 +20,8 @@ can_bridge:
       heartbeat_period_ms: 50
       heartbeat_timeout_s: 0.3
       master_heartbeat_timeout_ms: 300
+      # the drives stop by themselves 10 SYNC periods after the last setpoint (0x1400:5)
+      rpdo_timeout_ms: 100
       profile_acceleration: 15.0
       quick_stop_deceleration: 15.0
       boot_timeout_s: 2.0

@@ -17,10 +17,12 @@ can_bridge:
       right: {node_id: 2, inverted: true}  # sim_drives --invert-right
       mode: cyclic_sync_velocity
       heartbeat_period_ms: 50
-      # 1 s, not the chair's 0.3 s: the simulated drives run in the bridge's process, so a stall
-      # of that process stops both heartbeats at once (0.3-0.5 s stalls seen on a shared VM)
+      # 1 s, not the chair's 0.3 s (and 0.1 s of RPDO deadline): the simulated drives run in the
+      # bridge's process, so a stall of that process stops both heartbeats and the setpoints at
+      # once (0.3-0.5 s stalls seen on a shared VM)
       heartbeat_timeout_s: 1.0
       master_heartbeat_timeout_ms: 1000
+      rpdo_timeout_ms: 1000
       profile_acceleration: 15.0
       quick_stop_deceleration: 15.0
       boot_timeout_s: 2.0

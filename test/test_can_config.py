@@ -41,8 +41,17 @@ def test_chair_and_sim_values():
     sim = CAN_BRIDGE.resolve(params_for_node([CONFIG / 'can_bridge_sim.yaml'], 'can_bridge'))
     assert sim['can.interface'] == 'virtual'
     differ = {k for k in chair if chair[k] != sim[k]}
-    # the bus, the simulated right drive's mounting, and heartbeat timeouts for drives that
-    # share the bridge's process
+    # the bus, the simulated right drive's mounting, and heartbeat and RPDO timeouts for drives
+    # that share the bridge's process
     assert differ == {'can.interface', 'can.channel', 'drives.right.inverted',
-                      'drives.heartbeat_timeout_s', 'drives.master_heartbeat_timeout_ms'}
+                      'drives.heartbeat_timeout_s', 'drives.master_heartbeat_timeout_ms',
+                      'drives.rpdo_timeout_ms'}
     assert sim['drives.heartbeat_timeout_s'] > chair['drives.heartbeat_timeout_s']
+    assert sim['drives.rpdo_timeout_ms'] > chair['drives.rpdo_timeout_ms']
+
+
+def test_chair_rpdo_deadline():
+    chair = bridge_config(params_for_node([CONFIG / 'can_bridge.yaml'], 'can_bridge'))
+    # ten SYNC periods: late or lost setpoints are ridden through, a stopped loop is not
+    assert chair.left.rpdo_timeout_ms == chair.right.rpdo_timeout_ms == 100
+    assert chair.left.rpdo_timeout_ms >= 3000 * chair.sync_period_s

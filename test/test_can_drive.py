@@ -41,7 +41,8 @@ def drive_config(node_id: int, name: str, mode: Mode = Mode.CYCLIC_SYNC_VELOCITY
     return DriveConfig(node_id=node_id, name=name, mode=mode, master_node_id=MASTER_ID,
                        master_heartbeat_timeout_ms=200, heartbeat_period_ms=50,
                        profile_acceleration_inc_s2=200000, profile_deceleration_inc_s2=200000,
-                       quick_stop_deceleration_inc_s2=400000, encoder_counts_per_rev=counts)
+                       quick_stop_deceleration_inc_s2=400000, encoder_counts_per_rev=counts,
+                       rpdo_timeout_ms=200)
 
 
 @dataclass

@@ -153,6 +153,17 @@ def test_eds_shipped_copy_is_config_copy_and_loads():
         assert obj[index].pdo_mappable
 
 
+@pytest.mark.parametrize('index', [0x1400, 0x1401])
+def test_eds_rpdo_communication_has_the_event_timer(index):
+    # CiA 301 RPDO communication parameter: sub 5 is the event timer (deadline monitoring)
+    obj = canopen.import_od(str(od.eds_path()), 5)[index]
+    assert obj[0].default == 5
+    assert obj[3].name == 'Inhibit time'
+    assert obj[3].data_type == canopen.objectdictionary.UNSIGNED16
+    assert obj[5].data_type == canopen.objectdictionary.UNSIGNED16 and obj[5].writable
+    assert obj[5].default == 0  # off until the master writes it
+
+
 def test_can_layer_imports_without_rclpy():
     code = ('import sys\n'
             'class Block:\n'
@@ -175,6 +186,7 @@ def test_bridge_defaults_build_a_config():
     config = bridge_config({})
     assert config.left.node_id == 1 and config.right.node_id == 2
     assert config.sync_period_s == pytest.approx(0.01)
+    assert config.left.rpdo_timeout_ms == config.right.rpdo_timeout_ms == 100
     for spec in CAN_BRIDGE.params:
         assert spec.description and (spec.type != 'double' or isinstance(spec.default, float))
 
@@ -182,8 +194,16 @@ def test_bridge_defaults_build_a_config():
 @pytest.mark.parametrize('name, value', [
     ('drives.right.node_id', 1), ('cmd_timeout_s', 0.015), ('geometry.wheel_separation', -1.0),
     ('can.interface', 'carrier-pigeon'), ('limits.linear.x.min_velocity', 0.5),
-    ('drives.heartbeat_timeout_s', 0.05)])
+    ('drives.heartbeat_timeout_s', 0.05), ('drives.rpdo_timeout_ms', 0),
+    ('drives.rpdo_timeout_ms', 29)])
 def test_bad_bridge_config_names_the_parameter(name, value):
     from wheelchair_control.can.bridge_params import bridge_config
     with pytest.raises(ConfigError, match=name.replace('.', r'\.')):
         bridge_config({name: value})
+
+
+def test_rpdo_timeout_is_at_least_three_sync_periods():
+    from wheelchair_control.can.bridge_params import bridge_config
+    assert bridge_config({'drives.rpdo_timeout_ms': 30}).left.rpdo_timeout_ms == 30
+    with pytest.raises(ConfigError, match=r'drives\.rpdo_timeout_ms .*3 SYNC periods'):
+        bridge_config({'drives.rpdo_timeout_ms': 59, 'can.sync_rate_hz': 50.0})

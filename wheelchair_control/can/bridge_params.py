@@ -23,6 +23,10 @@ from wheelchair_control.core.params import NodeSpec, ParamSpec
 NODE_NAME = 'can_bridge'
 
 INTERFACES = ('socketcan', 'virtual', 'pcan', 'kvaser', 'slcan', 'ixxat', 'vector')
+#: Shortest RPDO deadline, in SYNC periods: a setpoint late by a period or one lost frame is
+#: ridden through.
+RPDO_TIMEOUT_MIN_PERIODS = 3
+
 MODES = {'profile_velocity': Mode.PROFILE_VELOCITY,
          'cyclic_sync_velocity': Mode.CYCLIC_SYNC_VELOCITY,
          'profile_torque': Mode.PROFILE_TORQUE}
@@ -86,6 +90,11 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('drives.master_heartbeat_timeout_ms', 'int', 300,
               'the drives stop by themselves when the bridge heartbeat is older (0x1016)', 'ms',
               min_value=20, max_value=5000, read_only=True),
+    ParamSpec('drives.rpdo_timeout_ms', 'int', 100,
+              'the drives stop by themselves when no setpoint (RPDO1) came for this long '
+              '(0x1400:5, CiA 301 deadline monitoring, EMCY 0x8250); at least 3 SYNC periods, '
+              'cannot be disabled; 100 ms is 10 periods at 100 Hz', 'ms',
+              min_value=1, max_value=5000, read_only=True),
     ParamSpec('drives.profile_acceleration', 'double', 15.0,
               'wheel acceleration and deceleration of profile velocity mode (0x6083/0x6084)',
               'rad/s^2', min_value=0.1, max_value=500.0, read_only=True),
@@ -173,6 +182,13 @@ def _check_cross(values: Mapping[str, Any]) -> None:
     if values['drives.master_heartbeat_timeout_ms'] < 2000.0 * values['can.heartbeat_period_s']:
         raise ConfigError('parameter drives.master_heartbeat_timeout_ms must be at least twice '
                           'can.heartbeat_period_s')
+    rpdo_min_ms = RPDO_TIMEOUT_MIN_PERIODS * 1000.0 * period_s
+    if values['drives.rpdo_timeout_ms'] < rpdo_min_ms - 1e-9:
+        raise ConfigError(f'parameter drives.rpdo_timeout_ms ({values["drives.rpdo_timeout_ms"]} '
+                          f'ms) must be at least {RPDO_TIMEOUT_MIN_PERIODS} SYNC periods '
+                          f'({rpdo_min_ms:g} ms at can.sync_rate_hz '
+                          f'{values["can.sync_rate_hz"]:g} Hz): one late or lost setpoint must '
+                          'not stop the chair')
 
 
 CAN_BRIDGE = NodeSpec(NODE_NAME, PARAMS, cross_checks=(_check_cross,))
@@ -263,7 +279,8 @@ def bridge_config(values: Mapping[str, Any]) -> BridgeConfig:
             profile_deceleration_inc_s2=int(round(v['drives.profile_acceleration'] * per_rad)),
             quick_stop_deceleration_inc_s2=int(round(v['drives.quick_stop_deceleration']
                                                      * per_rad)),
-            encoder_counts_per_rev=v['geometry.encoder_counts_per_rev'])
+            encoder_counts_per_rev=v['geometry.encoder_counts_per_rev'],
+            rpdo_timeout_ms=v['drives.rpdo_timeout_ms'])
 
     return BridgeConfig(
         interface=v['can.interface'], channel=v['can.channel'], bitrate=v['can.bitrate'],

@@ -6,8 +6,9 @@ A CiA 402 velocity drive behind canopen's ``RemoteNode``.
 - :meth:`Cia402Drive.configure` (blocking, SDO; call it outside control loops): NMT reset of
   communication and boot-up, identity and encoder checks, heartbeat producer (0x1017) and consumer
   of the master's heartbeat (0x1016), quick stop and abort-connection options, mode of operation,
-  profile ramps, PDO mapping (RPDO1: controlword + target; TPDO1: statusword + position actual,
-  TPDO2: velocity actual + mode display + torque actual, all synchronous), then NMT start.
+  profile ramps, PDO mapping (RPDO1: controlword + target, its event timer the deadline of the
+  command stream; TPDO1: statusword + position actual, TPDO2: velocity actual + mode display +
+  torque actual, all synchronous), then NMT start.
 - Non-blocking run-time API: :meth:`request_state` sets the wanted CiA 402 state,
   :meth:`send_setpoint` sends one RPDO whose controlword walks the state machine one transition
   towards it.  One call per SYNC period.
@@ -36,6 +37,7 @@ from wheelchair_control.can.cia402 import (Controlword, decode_statusword, Mode,
                                            next_controlword, State)
 from wheelchair_control.can.emcy import EmcyEvent
 from wheelchair_control.can.errors import BusError, DriveConfigError, DriveTimeoutError
+from wheelchair_control.core.errors import ConfigError
 
 logger = logging.getLogger(__name__)
 
@@ -50,6 +52,8 @@ NMT_RESET_COMMUNICATION = 0x82
 #: NMT state code of a boot-up message.
 NMT_BOOTUP = 0x00
 NMT_OPERATIONAL = 0x05
+#: Largest RPDO event timer (0x1400:5 is UNSIGNED16) [ms].
+RPDO_TIMEOUT_MAX_MS = 0xFFFF
 
 
 @dataclass(frozen=True)
@@ -76,10 +80,21 @@ class DriveConfig:
         Ramps of profile velocity mode and of quick stop (0x6083, 0x6084, 0x6085) [inc/s^2].
     encoder_counts_per_rev:
         Expected encoder resolution [inc/rev]; configure fails if 0x608F disagrees.
+    rpdo_timeout_ms:
+        RPDO1 event timer (0x1400:5) [ms]: CiA 301 deadline monitoring of the command stream.
+        When no RPDO1 came for this long the drive reacts as on a lost connection (0x6007)
+        and sends EMCY 0x8250, so it stops by itself when the bridge stops sending setpoints,
+        even while its heartbeat goes on.  1 to 65535; 0 (off) is refused.
     quick_stop_option:
         0x605A; 6 = stop on the quick-stop ramp and stay in Quick Stop Active.
     abort_connection_option:
-        0x6007 on loss of the master heartbeat; 3 = quick stop, 1 = fault.
+        0x6007 on a lost connection (master heartbeat, RPDO deadline, NMT stop);
+        3 = quick stop, 1 = fault.
+
+    Raises
+    ------
+    ConfigError
+        ``rpdo_timeout_ms`` is out of range (0 would switch the supervision off).
     """
 
     node_id: int
@@ -92,8 +107,15 @@ class DriveConfig:
     profile_deceleration_inc_s2: int
     quick_stop_deceleration_inc_s2: int
     encoder_counts_per_rev: int
+    rpdo_timeout_ms: int
     quick_stop_option: int = 6
     abort_connection_option: int = 3
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.rpdo_timeout_ms <= RPDO_TIMEOUT_MAX_MS:
+            raise ConfigError(f'drive {self.name}: rpdo_timeout_ms must be 1 to '
+                              f'{RPDO_TIMEOUT_MAX_MS} ms (the RPDO deadline cannot be switched '
+                              f'off), got {self.rpdo_timeout_ms!r}')
 
 
 @dataclass(frozen=True)
@@ -295,7 +317,16 @@ class Cia402Drive:
             pdo_map.cob_id = cob_base + node_id
             pdo_map.trans_type = 1  # synchronous, every SYNC
             pdo_map.enabled = bool(objects)
+            if pdo_map is rpdo[1]:
+                # The deadline of the command stream: canopen's save() writes sub 5 of an RPDO
+                # as of a TPDO; read back below, since a drive may clamp it.
+                pdo_map.event_timer = self.config.rpdo_timeout_ms
             pdo_map.save()
+        written = int(rpdo[1].com_record[5].raw)
+        if written != self.config.rpdo_timeout_ms:
+            raise DriveConfigError(
+                f'drive {self.config.name} (node {node_id}): RPDO1 event timer 0x1400:5 reads '
+                f'{written} ms after {self.config.rpdo_timeout_ms} ms was written')
         tpdo[1].add_callback(self._on_tpdo1)
         tpdo[2].add_callback(self._on_tpdo2)
 
