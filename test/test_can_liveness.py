@@ -9,13 +9,22 @@ drives' physics and their clock are stepped by the test, so that every deadline 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+import queue
 import uuid
 
 import can
 import pytest
 
+from polling import wait_until
+from wheelchair_control.can.cia402 import Mode, State
+from wheelchair_control.can.drive import Cia402Drive, DriveConfig
+from wheelchair_control.can.emcy import EmcyEvent
 from wheelchair_control.can.errors import BusError
 from wheelchair_control.can.master import CanMaster
+from wheelchair_control.can.sim_drive import EMCY_HEARTBEAT_LOST, EMCY_RPDO_TIMEOUT
+from wheelchair_control.can.sim_drives import SimDrivesHandle, start_sim_drives
+from wheelchair_control.core.errors import ConfigError
 
 MASTER_ID = 127
 #: Longest wait for frames to cross the virtual bus [s] (they take well under a millisecond).
@@ -121,3 +130,216 @@ def test_heartbeat_period_must_be_positive(master_and_spy):
     master, _ = master_and_spy
     with pytest.raises(ValueError, match='period'):
         master.arm_heartbeat(0.0)
+
+
+# ------------------------------------------------------------------ the drives, on a stepped clock
+
+PERIOD_S = 0.01  # the 100 Hz SYNC of the bridge
+RPDO_TIMEOUT_MS = 100
+MASTER_HEARTBEAT_TIMEOUT_MS = 200
+QUICK_STOP_INC_S2 = 400000
+SPEED_INC_S = 20000
+
+
+class FakeClock:
+    """A monotonic clock that the test steps (the drives' time base)."""
+
+    def __init__(self, start_s: float = 1000.0) -> None:
+        self.now_s = start_s
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
+def liveness_config(node_id: int, name: str, rpdo_timeout_ms: int = RPDO_TIMEOUT_MS,
+                    abort_connection_option: int = 3) -> DriveConfig:
+    return DriveConfig(node_id=node_id, name=name, mode=Mode.CYCLIC_SYNC_VELOCITY,
+                       master_node_id=MASTER_ID,
+                       master_heartbeat_timeout_ms=MASTER_HEARTBEAT_TIMEOUT_MS,
+                       heartbeat_period_ms=50, profile_acceleration_inc_s2=200000,
+                       profile_deceleration_inc_s2=200000,
+                       quick_stop_deceleration_inc_s2=QUICK_STOP_INC_S2,
+                       encoder_counts_per_rev=4096, rpdo_timeout_ms=rpdo_timeout_ms,
+                       abort_connection_option=abort_connection_option)
+
+
+@dataclass
+class Lockstep:
+    """
+    The bridge's loop and the drives' physics in lock step on one fake clock.
+
+    Each :meth:`period` sends what the bridge's control step sends (RPDOs, heartbeat tick,
+    SYNC), waits until the simulated drives have handled it and the driver has their TPDOs
+    (frames cross the virtual bus on notifier threads), then steps the drives' physics by one
+    period and the clock with it.  Only waits on conditions, never on time.
+    """
+
+    clock: FakeClock
+    master: CanMaster
+    sim: SimDrivesHandle
+    drives: list[Cia402Drive]
+    events: queue.SimpleQueue
+    last_heartbeat_s: float | None = None
+
+    def period(self, targets: tuple[int, int] = (0, 0), *, rpdo: bool = True,
+               heartbeat: bool = True, sync: bool = True) -> None:
+        sims = list(self.sim.drives.values())
+        before = [(s.rpdos_received, s.master_heartbeats_received, s.syncs_received)
+                  for s in sims]
+        feedback = [d.feedback for d in self.drives]
+        sent_heartbeat = False
+        if rpdo:
+            for drive, target in zip(self.drives, targets):
+                drive.send_setpoint(target)
+        if heartbeat:
+            sent_heartbeat = self.master.tick_heartbeat(self.clock())
+            if sent_heartbeat:
+                self.last_heartbeat_s = self.clock()
+        if sync:
+            self.master.send_sync()
+
+        def handled() -> bool:
+            for s, (rpdos, beats, syncs) in zip(sims, before):
+                if rpdo and s.rpdos_received == rpdos:
+                    return False
+                if sent_heartbeat and s.master_heartbeats_received == beats:
+                    return False
+                if sync and s.syncs_received == syncs:
+                    return False
+            if sync and any(s.nmt_operational for s in sims):
+                return all(d.feedback is not f for d, f in zip(self.drives, feedback))
+            return True
+
+        assert wait_until(handled, period_s=0.0005)
+        self.sim.step(PERIOD_S)
+        self.clock.now_s += PERIOD_S
+
+    def run(self, seconds: float, targets: tuple[int, int] = (0, 0), **kwargs) -> None:
+        for _ in range(int(round(seconds / PERIOD_S))):
+            self.period(targets, **kwargs)
+
+    def enable(self) -> None:
+        for drive in self.drives:
+            drive.configure()
+            drive.request_state(State.OPERATION_ENABLED)
+        for _ in range(10):
+            self.period()
+            if all(d.state is State.OPERATION_ENABLED for d in self.drives):
+                return
+        raise AssertionError(f'not enabled: {[d.state for d in self.drives]}')
+
+    def emcy_codes(self) -> list[int]:
+        codes = []
+        while not self.events.empty():
+            event = self.events.get()
+            if isinstance(event, EmcyEvent):
+                codes.append(event.code)
+        return codes
+
+    def speeds(self) -> list[float]:
+        return [s.velocity_inc_s for s in self.sim.drives.values()]
+
+
+def make_lockstep(configs: tuple[DriveConfig, DriveConfig] | None = None) -> Lockstep:
+    channel = _channel()
+    clock = FakeClock()
+    sim = start_sim_drives(channel, [1, 2], physics_rate_hz=None, clock=clock)
+    master = CanMaster('virtual', channel, 500000, MASTER_ID, receive_own_messages=False)
+    master.arm_heartbeat(0.05)
+    events: queue.SimpleQueue = queue.SimpleQueue()
+    configs = configs or (liveness_config(1, 'left'), liveness_config(2, 'right'))
+    drives = [Cia402Drive(master.network, config, events) for config in configs]
+    return Lockstep(clock, master, sim, drives, events)
+
+
+@pytest.fixture
+def lockstep():
+    made = make_lockstep()
+    yield made
+    made.master.close()
+    made.sim.stop()
+
+
+def test_configure_writes_the_rpdo_event_timer(lockstep):
+    for drive in lockstep.drives:
+        drive.configure()
+        assert drive.node.sdo[0x1400][5].raw == RPDO_TIMEOUT_MS  # read back from the drive
+        sim = lockstep.sim.drives[drive.config.node_id]
+        assert sim.rpdo_timeout_s == pytest.approx(RPDO_TIMEOUT_MS / 1000.0)
+        assert drive.node.sdo[0x1400][0].raw == 5  # highest sub-index supported
+
+
+def test_drive_stops_when_rpdos_stop_while_heartbeat_and_sync_go_on(lockstep):
+    lockstep.enable()
+    lockstep.run(0.5, (SPEED_INC_S, SPEED_INC_S))
+    assert lockstep.speeds() == pytest.approx([SPEED_INC_S] * 2, abs=10)
+    lockstep.emcy_codes()
+    # The RPDOs stop (a hung command path); heartbeat and SYNC go on.
+    for _ in range(RPDO_TIMEOUT_MS // 10 - 1):
+        lockstep.period(rpdo=False)
+    assert all(s.state is State.OPERATION_ENABLED for s in lockstep.sim.drives.values())
+    lockstep.run(0.02, rpdo=False)
+    assert all(s.state is State.QUICK_STOP_ACTIVE for s in lockstep.sim.drives.values())
+    assert all(s.rpdo_timed_out and not s.heartbeat_lost for s in lockstep.sim.drives.values())
+    # Stopped on the quick-stop ramp (20000 inc/s at 400000 inc/s^2: 50 ms), then the 20 ms
+    # velocity loop settles.
+    lockstep.run(0.25, rpdo=False)
+    assert lockstep.speeds() == pytest.approx([0.0, 0.0], abs=1.0)
+    assert all(s.emcy_sent == [EMCY_RPDO_TIMEOUT] for s in lockstep.sim.drives.values())
+    assert wait_until(lambda: all(d.last_emcy is not None for d in lockstep.drives))
+    for drive in lockstep.drives:
+        assert drive.last_emcy.code == EMCY_RPDO_TIMEOUT
+        assert drive.last_emcy.register & 0x10  # the communication bit of the error register
+
+
+def test_rpdo_deadline_starts_at_the_first_rpdo(lockstep):
+    for drive in lockstep.drives:
+        drive.configure()
+    lockstep.run(0.5, rpdo=False)  # configured, no RPDO yet: nothing to supervise
+    assert not any(s.rpdo_timed_out for s in lockstep.sim.drives.values())
+    assert not any(s.emcy_sent for s in lockstep.sim.drives.values())
+
+
+def test_drive_stops_when_the_heartbeat_ticks_stop():
+    # An RPDO deadline longer than the heartbeat's, so that the consumer acts first.
+    made = make_lockstep((liveness_config(1, 'left', rpdo_timeout_ms=1000),
+                          liveness_config(2, 'right', rpdo_timeout_ms=1000)))
+    try:
+        made.enable()
+        made.run(0.5, (SPEED_INC_S, SPEED_INC_S))
+        last_heartbeat_s = made.last_heartbeat_s
+        # The loop stops ticking the heartbeat and sending setpoints; SYNC goes on.
+        timeout_s = MASTER_HEARTBEAT_TIMEOUT_MS / 1000.0
+        while made.clock() < last_heartbeat_s + timeout_s - PERIOD_S:
+            made.period(rpdo=False, heartbeat=False)
+        assert all(s.state is State.OPERATION_ENABLED for s in made.sim.drives.values())
+        made.run(2 * PERIOD_S, rpdo=False, heartbeat=False)
+        sims = made.sim.drives.values()
+        assert all(s.heartbeat_lost and s.state is State.QUICK_STOP_ACTIVE for s in sims)
+        assert all(not s.rpdo_timed_out for s in sims)
+        assert all(s.emcy_sent == [EMCY_HEARTBEAT_LOST] for s in sims)
+        made.run(0.25, rpdo=False, heartbeat=False)
+        assert made.speeds() == pytest.approx([0.0, 0.0], abs=1.0)
+    finally:
+        made.master.close()
+        made.sim.stop()
+
+
+def test_rpdo_timeout_with_abort_option_fault():
+    made = make_lockstep((liveness_config(1, 'left', abort_connection_option=1),
+                          liveness_config(2, 'right', abort_connection_option=1)))
+    try:
+        made.enable()
+        made.run(0.2, (SPEED_INC_S, SPEED_INC_S))
+        made.run(0.3, rpdo=False)
+        assert all(s.state is State.FAULT for s in made.sim.drives.values())
+        assert all(s.error_code == EMCY_RPDO_TIMEOUT for s in made.sim.drives.values())
+        assert made.speeds() == pytest.approx([0.0, 0.0], abs=1.0)
+    finally:
+        made.master.close()
+        made.sim.stop()
+
+
+def test_rpdo_timeout_must_not_be_disabled():
+    with pytest.raises(ConfigError, match='rpdo_timeout_ms'):
+        liveness_config(1, 'left', rpdo_timeout_ms=0)

@@ -14,6 +14,9 @@ ERROR_REGISTER = 0x1001
 CONSUMER_HEARTBEAT = 0x1016
 PRODUCER_HEARTBEAT = 0x1017
 IDENTITY = 0x1018
+RPDO1_COMMUNICATION = 0x1400
+#: Sub-index of the event timer in a PDO communication record (RPDO: deadline monitoring) [ms].
+PDO_EVENT_TIMER = 5
 # CiA 402 objects.
 ABORT_CONNECTION_OPTION = 0x6007
 ERROR_CODE = 0x603F

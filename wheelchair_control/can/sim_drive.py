@@ -20,6 +20,14 @@ model calls it.  A platform model reads :attr:`SimDrive.wheel_speed_rad_s` (what
 and may impose what the wheel actually does with :meth:`SimDrive.set_measured_wheel_speed`.
 
 Faults (:meth:`SimDrive.inject_fault`) and the loss of the master's heartbeat send an EMCY.
+
+Supervision of the master, as a real drive is configured to do it: the consumer of the master's
+heartbeat (0x1016) and the deadline of RPDO1 (its event timer 0x1400:5, CiA 301).  Each starts
+with the first frame after it is configured; when it expires the drive reacts as on a lost
+connection (0x6007, in Operation Enabled) and sends EMCY 0x8130 or 0x8250 with the
+communication bit of the error register.  The arrival of every frame is timed on the drive's
+clock (``time.monotonic`` unless a test injects a stepped one), the clock that :meth:`step`
+checks the deadlines against.
 """
 
 from __future__ import annotations
@@ -31,7 +39,7 @@ import math
 import struct
 import threading
 import time
-from typing import Any
+from typing import Any, Callable
 
 import canopen
 from canopen.sdo import SdoVariable
@@ -46,6 +54,8 @@ logger = logging.getLogger(__name__)
 _NMT_START, _NMT_STOP, _NMT_PRE_OP, _NMT_RESET_NODE, _NMT_RESET_COMM = 0x01, 0x02, 0x80, 0x81, 0x82
 #: EMCY code of a lost heartbeat (CiA 301).
 EMCY_HEARTBEAT_LOST = 0x8130
+#: EMCY code of an RPDO deadline missed (CiA 301: RPDO timeout).
+EMCY_RPDO_TIMEOUT = 0x8250
 #: Error register bits (0x1001).
 _ERR_GENERIC, _ERR_CURRENT, _ERR_COMMUNICATION, _ERR_PROFILE = 0x01, 0x02, 0x10, 0x20
 
@@ -132,11 +142,16 @@ class SimDrive:
         Motor and loop parameters.
     eds:
         Path of the EDS; the package's by default.
+    clock:
+        Monotonic clock [s] that times the arrival of frames (RPDO, master heartbeat) and is the
+        default time of :meth:`step`; a test passes a stepped one.
     """
 
     def __init__(self, network: canopen.Network, node_id: int,
-                 params: SimDriveParams | None = None, eds: str | None = None) -> None:
+                 params: SimDriveParams | None = None, eds: str | None = None, *,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self.params = params or SimDriveParams()
+        self._clock = clock
         self.node_id = node_id
         self.network = network
         self.node = canopen.LocalNode(node_id, str(eds or objects.eds_path()))
@@ -156,7 +171,14 @@ class SimDrive:
         self.active_fault: FaultKind | None = None
         self.persistent_fault = False
         self.heartbeat_lost = False
+        #: RPDO1 missed its deadline (0x1400:5) and no RPDO1 came since.
+        self.rpdo_timed_out = False
         self.emcy_sent: list[int] = []
+        #: Frames handled, for tests that wait for the bus: RPDO1, SYNC, master heartbeats.
+        self.rpdos_received = 0
+        self.syncs_received = 0
+        self.master_heartbeats_received = 0
+        self._last_rpdo_s: float | None = None
         self._pending_rpdo: dict[int, int] | None = None
         self._following_error_s = 0.0
         self._master_id = 0
@@ -199,6 +221,8 @@ class SimDrive:
                 self._master_id = 0
                 self._master_timeout_s = 0.0
                 self._last_master_heartbeat_s = None
+                self._last_rpdo_s = None
+                self.rpdo_timed_out = False
                 self._cache.clear()
             self._boot()
         elif command in (_NMT_PRE_OP, _NMT_STOP):
@@ -218,7 +242,8 @@ class SimDrive:
 
     def _on_master_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
         with self._lock:
-            self._last_master_heartbeat_s = time.monotonic()
+            self.master_heartbeats_received += 1
+            self._last_master_heartbeat_s = self._clock()
             self.heartbeat_lost = False
 
     def _configure_consumer(self, value: int) -> None:
@@ -240,6 +265,10 @@ class SimDrive:
             self._cache[(index, subindex)] = value
         if index == objects.CONSUMER_HEARTBEAT and subindex == 1:
             self._configure_consumer(int(value))
+        elif index == objects.RPDO1_COMMUNICATION and subindex == objects.PDO_EVENT_TIMER:
+            with self._lock:  # the deadline monitoring starts again with the next RPDO1
+                self._last_rpdo_s = None
+                self.rpdo_timed_out = False
         elif index == objects.CONTROLWORD:
             with self._lock:
                 self._apply_controlword(int(value))
@@ -271,12 +300,23 @@ class SimDrive:
 
     # ---------------------------------------------------------------- PDO and SYNC
 
+    @property
+    def rpdo_timeout_s(self) -> float:
+        """Return the RPDO1 deadline (event timer 0x1400:5) [s]; 0 when not monitored."""
+        with self._lock:
+            return self._stored(objects.RPDO1_COMMUNICATION, objects.PDO_EVENT_TIMER) / 1000.0
+
     def _on_rpdo(self, pdo_map: Any) -> None:
         values = {var.index: int(var.raw) for var in pdo_map.map if var.length}
         with self._lock:
+            self.rpdos_received += 1
+            self._last_rpdo_s = self._clock()
+            self.rpdo_timed_out = False
             self._pending_rpdo = values
 
     def _on_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        with self._lock:
+            self.syncs_received += 1
         if not self.nmt_operational:
             return
         with self._lock:
@@ -304,7 +344,7 @@ class SimDrive:
     def _live_values(self) -> dict[int, int]:
         return {
             objects.STATUSWORD: self.statusword,
-            objects.POSITION_ACTUAL: self._position_sampled_inc(time.monotonic()),
+            objects.POSITION_ACTUAL: self._position_sampled_inc(self._clock()),
             objects.VELOCITY_ACTUAL: int(round(self.velocity_inc_s)),
             objects.MODES_DISPLAY: self.mode,
             objects.TORQUE_ACTUAL: self.torque_actual_permille,
@@ -425,17 +465,37 @@ class SimDrive:
         if self.heartbeat_lost or now_s - self._last_master_heartbeat_s <= self._master_timeout_s:
             return False
         self.heartbeat_lost = True
-        self._abort_connection()
+        self._abort_connection(EMCY_HEARTBEAT_LOST)
         return True
 
-    def _abort_connection(self) -> None:
-        """React to a lost connection as 0x6007 says, when in Operation Enabled (CiA 402)."""
+    def _check_rpdo_deadline(self, now_s: float) -> bool:
+        """
+        Return True when RPDO1 has just missed its deadline (CiA 301 RPDO deadline monitoring).
+
+        Monitored in NMT Operational (where PDOs flow), from the first RPDO1 after the event
+        timer was written; an event timer of 0 switches it off.
+        """
+        timer_ms = self._stored(objects.RPDO1_COMMUNICATION, objects.PDO_EVENT_TIMER)
+        if not timer_ms or self._last_rpdo_s is None or self.rpdo_timed_out:
+            return False
+        if not self.nmt_operational or now_s - self._last_rpdo_s <= timer_ms / 1000.0:
+            return False
+        self.rpdo_timed_out = True
+        self._abort_connection(EMCY_RPDO_TIMEOUT)
+        return True
+
+    def _abort_connection(self, code: int = EMCY_HEARTBEAT_LOST) -> None:
+        """
+        React to a lost connection as 0x6007 says, when in Operation Enabled (CiA 402).
+
+        ``code`` is the error code that a fault (option 1) reports in 0x603F.
+        """
         if self.state is not State.OPERATION_ENABLED:
             return
         option = self._stored(objects.ABORT_CONNECTION_OPTION)
         if option == 1:
             self.active_fault = None
-            self.error_code = EMCY_HEARTBEAT_LOST
+            self.error_code = code
             self.error_register = _ERR_GENERIC | _ERR_COMMUNICATION
             self.state = State.FAULT_REACTION_ACTIVE
         elif option == 2:
@@ -521,13 +581,16 @@ class SimDrive:
         dt_s:
             Time step [s]; steps of 0 or less only run the heartbeat check.
         now_monotonic_s:
-            Time for the heartbeat check [s], ``time.monotonic()`` by default.
+            Time for the heartbeat and RPDO deadline checks [s], on the drive's clock (by
+            default its reading).
         """
-        now = time.monotonic() if now_monotonic_s is None else now_monotonic_s
-        emcy: tuple[int, int] | None = None
+        now = self._clock() if now_monotonic_s is None else now_monotonic_s
+        emcys: list[tuple[int, int]] = []
         with self._lock:
             if self._check_master_heartbeat(now):
-                emcy = (EMCY_HEARTBEAT_LOST, _ERR_GENERIC | _ERR_COMMUNICATION)
+                emcys.append((EMCY_HEARTBEAT_LOST, _ERR_GENERIC | _ERR_COMMUNICATION))
+            if self._check_rpdo_deadline(now):
+                emcys.append((EMCY_RPDO_TIMEOUT, _ERR_GENERIC | _ERR_COMMUNICATION))
             if dt_s > 0.0:
                 self._reference_step(dt_s)
                 if self.state is not State.SWITCH_ON_DISABLED or self.mode == 0:
@@ -535,12 +598,14 @@ class SimDrive:
                     wanted = p.velocity_gain * self.reference_inc_s
                     alpha = min(1.0, dt_s / p.velocity_time_constant_s)
                     self.velocity_inc_s += alpha * (wanted - self.velocity_inc_s)
-                emcy = emcy or self._check_following_error(dt_s)
+                following = self._check_following_error(dt_s)
+                if following is not None:
+                    emcys.append(following)
                 actual = (self.velocity_inc_s if self.measured_velocity_inc_s is None
                           else self.measured_velocity_inc_s)
                 self.position_inc += actual * dt_s
             self._stepped_at_s = now
-        if emcy is not None:
+        for emcy in emcys:
             self._send_emcy(*emcy)
 
     def _check_following_error(self, dt_s: float) -> tuple[int, int] | None:

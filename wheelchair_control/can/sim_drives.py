@@ -20,7 +20,7 @@ import logging
 import signal
 import threading
 import time
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import can
 import canopen
@@ -93,7 +93,8 @@ def start_sim_drives(channel: str, node_ids: Sequence[int], *, interface: str = 
                      bitrate: int = 500000, params: Sequence[SimDriveParams] | None = None,
                      physics_rate_hz: float | None = PHYSICS_RATE_HZ,
                      encoder_counts_per_rev: int | None = None,
-                     gear_ratio: int | None = None) -> SimDrivesHandle:
+                     gear_ratio: int | None = None,
+                     clock: Callable[[], float] = time.monotonic) -> SimDrivesHandle:
     """
     Start simulated drives on ``interface``/``channel``.
 
@@ -113,6 +114,9 @@ def start_sim_drives(channel: str, node_ids: Sequence[int], *, interface: str = 
         Rate of the physics thread [Hz]; ``None`` when the caller steps the drives itself.
     encoder_counts_per_rev, gear_ratio:
         Override the EDS values of 0x608F:1 [inc/rev] and 0x6091:1 [motor rev per wheel rev].
+    clock:
+        The drives' monotonic clock [s] (see :class:`SimDrive`); a test that steps the drives
+        itself (``physics_rate_hz=None``) passes a stepped one.
     """
     kwargs: dict[str, Any] = {}
     if interface == 'virtual':
@@ -130,7 +134,7 @@ def start_sim_drives(channel: str, node_ids: Sequence[int], *, interface: str = 
     drives: dict[int, SimDrive] = {}
     for i, node_id in enumerate(node_ids):
         drive_params = params[i] if params is not None else SimDriveParams()
-        drive = SimDrive(network, node_id, drive_params)
+        drive = SimDrive(network, node_id, drive_params, clock=clock)
         if encoder_counts_per_rev is not None:
             drive.sdo_variable(objects.ENCODER_RESOLUTION, 1).raw = encoder_counts_per_rev
         if gear_ratio is not None:
