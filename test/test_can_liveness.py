@@ -10,6 +10,7 @@ drives' physics and their clock are stepped by the test, so that every deadline 
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 import queue
 import uuid
 
@@ -17,13 +18,14 @@ import can
 import pytest
 
 from polling import wait_until
-from wheelchair_control.can.cia402 import Mode, State
-from wheelchair_control.can.drive import Cia402Drive, DriveConfig
+from wheelchair_control.can.cia402 import Mode, State, SW_VOLTAGE_ENABLED
+from wheelchair_control.can.drive import (Cia402Drive, DriveConfig, HeartbeatEvent,
+                                          HeartbeatEventKind)
 from wheelchair_control.can.emcy import EmcyEvent
 from wheelchair_control.can.errors import BusError
 from wheelchair_control.can.master import CanMaster
-from wheelchair_control.can.sim_drive import EMCY_HEARTBEAT_LOST, EMCY_RPDO_TIMEOUT
-from wheelchair_control.can.sim_drives import SimDrivesHandle, start_sim_drives
+from wheelchair_control.can.sim_drive import DisableKind, EMCY_HEARTBEAT_LOST, EMCY_RPDO_TIMEOUT
+from wheelchair_control.can.sim_drives import FrameLoss, SimDrivesHandle, start_sim_drives
 from wheelchair_control.core.errors import ConfigError
 
 MASTER_ID = 127
@@ -183,31 +185,33 @@ class Lockstep:
 
     def period(self, targets: tuple[int, int] = (0, 0), *, rpdo: bool = True,
                heartbeat: bool = True, sync: bool = True) -> None:
-        sims = list(self.sim.drives.values())
-        before = [(s.rpdos_received, s.master_heartbeats_received, s.syncs_received)
-                  for s in sims]
+        network = self.sim.network
+        handled_before = network.frames_handled
+        syncs_before = {i: s.syncs_received for i, s in self.sim.drives.items()}
         feedback = [d.feedback for d in self.drives]
-        sent_heartbeat = False
+        frames = 0
         if rpdo:
             for drive, target in zip(self.drives, targets):
                 drive.send_setpoint(target)
-        if heartbeat:
-            sent_heartbeat = self.master.tick_heartbeat(self.clock())
-            if sent_heartbeat:
-                self.last_heartbeat_s = self.clock()
+            frames += len(self.drives)
+        if heartbeat and self.master.tick_heartbeat(self.clock()):
+            self.last_heartbeat_s = self.clock()
+            frames += 1
         if sync:
             self.master.send_sync()
+            frames += 1
+        loss = self.sim.frame_loss
+        tpdos_may_be_lost = loss is not None and loss.transmit
 
         def handled() -> bool:
-            for s, (rpdos, beats, syncs) in zip(sims, before):
-                if rpdo and s.rpdos_received == rpdos:
+            if network.frames_handled < handled_before + frames:
+                return False
+            for drive, last in zip(self.drives, feedback):  # the TPDOs of this SYNC
+                sim = self.sim.drives[drive.config.node_id]
+                if (sim.syncs_received > syncs_before[drive.config.node_id]
+                        and sim.nmt_operational and not tpdos_may_be_lost
+                        and drive.feedback is last):
                     return False
-                if sent_heartbeat and s.master_heartbeats_received == beats:
-                    return False
-                if sync and s.syncs_received == syncs:
-                    return False
-            if sync and any(s.nmt_operational for s in sims):
-                return all(d.feedback is not f for d, f in zip(self.drives, feedback))
             return True
 
         assert wait_until(handled, period_s=0.0005)
@@ -228,13 +232,14 @@ class Lockstep:
                 return
         raise AssertionError(f'not enabled: {[d.state for d in self.drives]}')
 
-    def emcy_codes(self) -> list[int]:
-        codes = []
+    def drain(self) -> list:
+        out = []
         while not self.events.empty():
-            event = self.events.get()
-            if isinstance(event, EmcyEvent):
-                codes.append(event.code)
-        return codes
+            out.append(self.events.get())
+        return out
+
+    def emcy_codes(self) -> list[int]:
+        return [e.code for e in self.drain() if isinstance(e, EmcyEvent)]
 
     def speeds(self) -> list[float]:
         return [s.velocity_inc_s for s in self.sim.drives.values()]
@@ -343,3 +348,166 @@ def test_rpdo_timeout_with_abort_option_fault():
 def test_rpdo_timeout_must_not_be_disabled():
     with pytest.raises(ConfigError, match='rpdo_timeout_ms'):
         liveness_config(1, 'left', rpdo_timeout_ms=0)
+
+
+# ------------------------------------------------------------- a drive leaves Operation Enabled
+
+
+@pytest.mark.parametrize('kind, stopped', [
+    (DisableKind.QUICK_STOP_INPUT, State.QUICK_STOP_ACTIVE),
+    (DisableKind.STO, State.SWITCH_ON_DISABLED),
+    (DisableKind.UNDERVOLTAGE, State.SWITCH_ON_DISABLED)])
+def test_inject_disable_leaves_operation_enabled_without_a_fault(lockstep, kind, stopped):
+    lockstep.enable()
+    targets = (SPEED_INC_S, SPEED_INC_S)
+    lockstep.run(0.3, targets)
+    left, right = lockstep.sim.drives[1], lockstep.sim.drives[2]
+    left.inject_disable(kind)
+    assert left.disable_input is kind
+    lockstep.period(targets)
+    assert left.state is stopped and lockstep.drives[0].state is stopped  # in the statusword
+    voltage_enabled = bool(lockstep.drives[0].feedback.statusword & SW_VOLTAGE_ENABLED)
+    assert voltage_enabled is (kind is DisableKind.QUICK_STOP_INPUT)
+    # The master goes on asking for Operation Enabled: while held, the drive does not go back.
+    speeds = []
+    for _ in range(30):
+        lockstep.period(targets)
+        speeds.append(left.velocity_inc_s)
+        assert left.state is stopped
+    # Ramped down no harder than the quick-stop deceleration (400000 inc/s^2: 4000 inc/s a
+    # period; speeds[1] is three periods after the injection), to a standstill.
+    assert speeds[1] >= SPEED_INC_S - 3 * PERIOD_S * QUICK_STOP_INC_S2 - 1.0
+    assert all(b <= a + 1e-9 for a, b in zip(speeds, speeds[1:]))
+    assert abs(speeds[-1]) < 1.0
+    assert right.state is State.OPERATION_ENABLED  # the other drive knows nothing
+    assert right.velocity_inc_s == pytest.approx(SPEED_INC_S, abs=10)
+    assert left.active_fault is None and not left.emcy_sent and left.error_code == 0
+    left.release_disable()
+    assert left.disable_input is None
+    assert left.state is stopped  # released: no motion until the master enables it again
+    for _ in range(5):
+        lockstep.period(targets)
+    assert left.state is State.OPERATION_ENABLED
+
+
+def test_inject_disable_holds_against_every_controlword(lockstep):
+    lockstep.enable()
+    sim = lockstep.sim.drives[1]
+    sim.inject_disable(DisableKind.STO)
+    for target in (State.SWITCHED_ON, State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE):
+        lockstep.drives[0].request_state(target)
+        for _ in range(5):
+            lockstep.period()
+            assert sim.state is State.SWITCH_ON_DISABLED
+
+
+# ------------------------------------------------------------------ reboot (power cycle) mid-run
+
+
+def test_reboot_mid_run_boots_up_and_loses_the_configuration(lockstep):
+    lockstep.enable()
+    targets = (SPEED_INC_S, SPEED_INC_S)
+    lockstep.run(0.3, targets)
+    sim = lockstep.sim.drives[1]
+    lockstep.drain()
+    sim.reboot()
+    assert wait_until(lambda: any(isinstance(e, HeartbeatEvent) and e.node_id == 1
+                                  and e.kind is HeartbeatEventKind.BOOTUP
+                                  for e in lockstep.drain()))
+    assert sim.state is State.SWITCH_ON_DISABLED and not sim.nmt_operational
+    # What the master wrote by SDO is gone: EDS defaults again.
+    assert sim.rpdo_timeout_s == 0.0
+    assert sim.sdo_variable(0x1016, 1).raw == 0
+    assert sim.sdo_variable(0x1017).raw == 0
+    assert sim.mode == 0
+    lockstep.run(0.3, targets)  # pre-operational: the RPDOs do nothing, the brake stops it
+    assert sim.state is State.SWITCH_ON_DISABLED
+    assert abs(sim.velocity_inc_s) < 1.0
+    assert lockstep.sim.drives[2].state is State.OPERATION_ENABLED
+    # Configured again, it runs again.
+    lockstep.drives[0].configure()
+    lockstep.drives[0].request_state(State.OPERATION_ENABLED)
+    for _ in range(10):
+        lockstep.period(targets)
+    assert sim.state is State.OPERATION_ENABLED
+    assert sim.rpdo_timeout_s == pytest.approx(RPDO_TIMEOUT_MS / 1000.0)
+
+
+def test_reboot_keeps_the_drive_s_stored_settings():
+    channel = _channel()
+    sim = start_sim_drives(channel, [1], physics_rate_hz=None, encoder_counts_per_rev=1024,
+                           gear_ratio=30)
+    try:
+        drive = sim.drives[1]
+        drive.reboot()
+        assert drive.sdo_variable(0x608F, 1).raw == 1024  # non-volatile, as on a real drive
+        assert drive.sdo_variable(0x6091, 1).raw == 30
+    finally:
+        sim.stop()
+
+
+# ------------------------------------------------------------------ frame loss
+
+
+@pytest.mark.parametrize('probability', [0.01, 0.1, 0.5])
+def test_frame_loss_rate_is_as_set_and_seeded(probability):
+    n = 10000
+    loss, again = FrameLoss(probability, seed=7), FrameLoss(probability, seed=7)
+    decisions = [loss.drop_received(0x80) for _ in range(n)]
+    assert decisions == [again.drop_received(0x80) for _ in range(n)]  # the same every run
+    assert decisions != [FrameLoss(probability, seed=8).drop_received(0x80) for _ in range(n)]
+    sigma = math.sqrt(probability * (1.0 - probability) / n)
+    assert sum(decisions) / n == pytest.approx(probability, abs=4 * sigma)
+    assert (loss.received, loss.received_dropped, loss.sent) == (n, sum(decisions), 0)
+    sent = [loss.drop_sent(0x181) for _ in range(n)]
+    assert sum(sent) / n == pytest.approx(probability, abs=4 * sigma)
+    assert (loss.sent, loss.sent_dropped) == (n, sum(sent))
+
+
+def test_frame_loss_spares_configuration_and_the_directions_not_chosen():
+    loss = FrameLoss(1.0, seed=1, transmit=False)
+    assert loss.drop_received(0x201) and loss.drop_received(0x77F) and loss.drop_received(0x80)
+    assert not loss.drop_received(0x000) and not loss.drop_received(0x601)  # NMT, SDO
+    assert not loss.drop_sent(0x181)
+    assert FrameLoss(1.0, configuration=True).drop_received(0x601)
+    with pytest.raises(ValueError, match='probability'):
+        FrameLoss(1.5)
+
+
+def test_frame_loss_on_the_bus_received_and_sent(lockstep):
+    lockstep.enable()
+    sims = lockstep.sim
+    spy = can.Bus(interface='virtual', channel=lockstep.master.channel,
+                  receive_own_messages=False,
+                  can_filters=[{'can_id': 0x181, 'can_mask': 0x7FF},
+                               {'can_id': 0x182, 'can_mask': 0x7FF}])  # the TPDO1s
+    try:
+        loss = sims.set_frame_loss(0.1, seed=3)
+        assert sims.frame_loss is loss
+        syncs = {i: s.syncs_received for i, s in sims.drives.items()}
+        n = 1000
+        for _ in range(n):
+            lockstep.period()
+        received_syncs = [s.syncs_received - syncs[i] for i, s in sims.drives.items()]
+        # every frame the drives were sent is decided once: 2 RPDOs, SYNC, 1 in 5 a heartbeat
+        assert loss.received == n * 3 + n // 5
+        dropped_syncs = n - received_syncs[0]
+        assert received_syncs[0] == received_syncs[1]  # one decision for both drives
+        assert dropped_syncs / n == pytest.approx(0.1, abs=0.04)
+        tpdos = 0
+        while spy.recv(timeout=0.2) is not None:
+            tpdos += 1
+        sent_tpdos = 2 * received_syncs[0]  # TPDO1 on each SYNC handled, per drive
+        assert tpdos / sent_tpdos == pytest.approx(0.9, abs=0.04)
+        assert sims.set_frame_loss(0.0) is None and sims.frame_loss is None
+    finally:
+        spy.shutdown()
+
+
+def test_one_percent_loss_is_ridden_through(lockstep):
+    lockstep.enable()
+    lockstep.sim.set_frame_loss(0.01, seed=11, transmit=False)
+    lockstep.run(10.0, (SPEED_INC_S, SPEED_INC_S))  # 1000 periods, about 30 frames lost
+    assert lockstep.sim.frame_loss.received_dropped > 10
+    assert all(s.state is State.OPERATION_ENABLED for s in lockstep.sim.drives.values())
+    assert not any(s.emcy_sent for s in lockstep.sim.drives.values())

@@ -20,6 +20,9 @@ model calls it.  A platform model reads :attr:`SimDrive.wheel_speed_rad_s` (what
 and may impose what the wheel actually does with :meth:`SimDrive.set_measured_wheel_speed`.
 
 Faults (:meth:`SimDrive.inject_fault`) and the loss of the master's heartbeat send an EMCY.
+Inputs that take the drive out of Operation Enabled without a fault
+(:meth:`SimDrive.inject_disable`: its quick-stop input, STO, undervoltage) send none and hold
+until released.  :meth:`SimDrive.reboot` power-cycles it mid-run.
 
 Supervision of the master, as a real drive is configured to do it: the consumer of the master's
 heartbeat (0x1016) and the deadline of RPDO1 (its event timer 0x1400:5, CiA 301).  Each starts
@@ -47,6 +50,10 @@ from canopen.sdo import SdoVariable
 from wheelchair_control.can import od as objects
 from wheelchair_control.can.cia402 import (Command, decode_controlword, encode_statusword,
                                            Mode, State)
+
+#: Controlword bits that a held input forces low (CiA 402: bit 1 enable voltage, bit 2 quick
+#: stop, active low).
+_CW_ENABLE_VOLTAGE, _CW_QUICK_STOP = 0x0002, 0x0004
 
 logger = logging.getLogger(__name__)
 
@@ -82,6 +89,22 @@ class FaultKind(enum.Enum):
     def register(self) -> int:
         """Return the error register (0x1001) value reported with it."""
         return self.value[1]
+
+
+class DisableKind(enum.Enum):
+    """
+    Inputs that take a drive out of Operation Enabled without a fault (no EMCY), while held.
+
+    ``QUICK_STOP_INPUT``: the drive's quick-stop input, as controlword bit 2 held low: Quick Stop
+    Active by 0x605A (from Operation Enabled), else Switch On Disabled.  ``STO`` (safe torque
+    off) and ``UNDERVOLTAGE`` (DC link too low): the power stage loses its voltage, as
+    controlword bit 1 held low: Switch On Disabled with the voltage-enabled bit (statusword bit
+    4) clear; undervoltage also sets the warning bit (7).
+    """
+
+    QUICK_STOP_INPUT = 'quick-stop input'
+    STO = 'safe torque off'
+    UNDERVOLTAGE = 'undervoltage'
 
 
 @dataclass(frozen=True)
@@ -179,6 +202,9 @@ class SimDrive:
         self.syncs_received = 0
         self.master_heartbeats_received = 0
         self._last_rpdo_s: float | None = None
+        #: The held input that keeps the drive out of Operation Enabled, if any.
+        self.disable_input: DisableKind | None = None
+        self._nonvolatile: dict[tuple[int, int], int] = {}
         self._pending_rpdo: dict[int, int] | None = None
         self._following_error_s = 0.0
         self._master_id = 0
@@ -197,7 +223,8 @@ class SimDrive:
     def _boot(self) -> None:
         """Power-on or reset: boot-up frame, pre-operational, state machine to SOD."""
         with self._lock:
-            self.state = State.SWITCH_ON_DISABLED
+            self.state = (State.FAULT if self.active_fault is not None and self.persistent_fault
+                          else State.SWITCH_ON_DISABLED)
             self.reference_inc_s = 0.0
             self.target_velocity_inc_s = 0
             self.target_torque_permille = 0
@@ -212,19 +239,7 @@ class SimDrive:
         if target not in (0, self.node_id):
             return
         if command in (_NMT_RESET_NODE, _NMT_RESET_COMM):
-            with self._lock:
-                for index in list(self.node.data_store):
-                    if index < 0x2000 or command == _NMT_RESET_NODE:
-                        del self.node.data_store[index]
-                if self._master_id:
-                    self.network.unsubscribe(0x700 + self._master_id, self._on_master_heartbeat)
-                self._master_id = 0
-                self._master_timeout_s = 0.0
-                self._last_master_heartbeat_s = None
-                self._last_rpdo_s = None
-                self.rpdo_timed_out = False
-                self._cache.clear()
-            self._boot()
+            self._reset(application=command == _NMT_RESET_NODE)
         elif command in (_NMT_PRE_OP, _NMT_STOP):
             with self._lock:  # leaving Operational ends the RPDOs: stop as on a lost connection
                 self._abort_connection()
@@ -234,6 +249,55 @@ class SimDrive:
             self.node.rpdo.read()
             if self._on_rpdo not in self.node.rpdo[1].callbacks:
                 self.node.rpdo[1].add_callback(self._on_rpdo)
+
+    def _reset(self, application: bool) -> None:
+        """
+        Reset communication (objects below 0x2000), or the node (every object), and boot.
+
+        Objects return to their EDS defaults, except the drive's stored settings
+        (:meth:`set_nonvolatile`).
+        """
+        with self._lock:
+            for index in list(self.node.data_store):
+                if index < 0x2000 or application:
+                    del self.node.data_store[index]
+            for (index, subindex), value in self._nonvolatile.items():
+                self.node.set_data(index, subindex,
+                                   self.sdo_variable(index, subindex).od.encode_raw(value))
+            if self._master_id:
+                self.network.unsubscribe(0x700 + self._master_id, self._on_master_heartbeat)
+            self._master_id = 0
+            self._master_timeout_s = 0.0
+            self._last_master_heartbeat_s = None
+            self.heartbeat_lost = False
+            self._last_rpdo_s = None
+            self.rpdo_timed_out = False
+            self._cache.clear()
+        self._boot()
+
+    def reboot(self) -> None:
+        """
+        Power-cycle the drive mid-run: as an NMT reset node, without a command.
+
+        The drive sends its boot-up frame and comes up pre-operational in Switch On Disabled
+        (the brake stops the wheel); everything the master wrote by SDO is lost (heartbeats,
+        RPDO deadline, mode, PDO mapping once started again), its stored settings are kept; a
+        fault that is not persistent is gone.  The master must configure it again.
+        """
+        with self._lock:
+            if not self.persistent_fault:
+                self.active_fault = None
+                self.error_code = 0
+                self.error_register = 0
+            self.controlword = 0
+            self._sync_count = 0
+            self._following_error_s = 0.0
+        self._reset(application=True)
+
+    def set_nonvolatile(self, index: int, subindex: int, value: int) -> None:
+        """Set a stored setting of the drive (kept over resets and reboots, e.g. 0x608F)."""
+        self.sdo_variable(index, subindex).raw = value
+        self._nonvolatile[(index, subindex)] = int(value)
 
     @property
     def nmt_operational(self) -> bool:
@@ -361,7 +425,11 @@ class SimDrive:
     def statusword(self) -> int:
         """Return the statusword (0x6041) of the current state."""
         reached = abs(self.velocity_inc_s - self.target_velocity_inc_s) < 1.0
-        return encode_statusword(self.state, target_reached=reached)
+        held = self.disable_input
+        return encode_statusword(
+            self.state, target_reached=reached,
+            voltage_enabled=held not in (DisableKind.STO, DisableKind.UNDERVOLTAGE),
+            warning=held is DisableKind.UNDERVOLTAGE)
 
     @property
     def position_actual_inc(self) -> int:
@@ -392,6 +460,10 @@ class SimDrive:
     def _apply_controlword(self, controlword: int) -> None:
         rising_reset = bool(controlword & 0x80) and not self.controlword & 0x80
         self.controlword = controlword
+        if self.disable_input is DisableKind.QUICK_STOP_INPUT:
+            controlword &= ~_CW_QUICK_STOP
+        elif self.disable_input is not None:
+            controlword &= ~_CW_ENABLE_VOLTAGE
         command = decode_controlword(controlword)
         s = self.state
         if s is State.FAULT:
@@ -450,6 +522,25 @@ class SimDrive:
         """Let the next fault reset succeed."""
         with self._lock:
             self.persistent_fault = False
+
+    def inject_disable(self, kind: DisableKind) -> None:
+        """
+        Take the drive out of Operation Enabled without a fault, and hold it there.
+
+        The input acts at once, as if the controlword had its bit low (see
+        :class:`DisableKind`): the wheel ramps to zero at the quick-stop deceleration (0x6085),
+        no EMCY is sent, and until :meth:`release_disable` no controlword brings the drive back
+        to Operation Enabled.
+        """
+        with self._lock:
+            self.disable_input = kind
+            if self.state not in (State.FAULT, State.FAULT_REACTION_ACTIVE):
+                self._apply_controlword(self.controlword)
+
+    def release_disable(self) -> None:
+        """Release the held input; the drive stays where it is until the master enables it."""
+        with self._lock:
+            self.disable_input = None
 
     def _send_emcy(self, code: int, register: int) -> None:
         self.emcy_sent.append(code)

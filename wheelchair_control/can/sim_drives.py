@@ -7,6 +7,12 @@ steps them itself) a physics thread that calls :meth:`SimDrive.step` at ``physic
 It returns a :class:`SimDrivesHandle`; the same in-process set-up serves the tests, the
 benchmark and a full-stack simulation.
 
+Frame loss for fault injection: :meth:`SimDrivesHandle.set_frame_loss` drops, with a seeded
+probability, frames that the drives receive (RPDO, SYNC, the master's heartbeat) and send
+(TPDO, EMCY, their heartbeat).  SDO and NMT commands pass unless asked for, so that the master
+can still configure the drives.  One decision per frame for all the drives of the handle (they
+share one bus connection).
+
 The executable ``sim_drives`` runs two drives until SIGINT::
 
     sim_drives --interface virtual --channel wheelchair --node-ids 1 2
@@ -17,6 +23,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import dataclass, field
 import logging
+import random
 import signal
 import threading
 import time
@@ -39,6 +46,133 @@ NOTIFIER_CYCLE_S = 0.1
 THREAD_STOP_TIMEOUT_S = 2.0
 
 
+def _configuration_frame(can_id: int) -> bool:
+    """Return True for NMT commands (0x000) and SDO requests and responses (0x581-0x67F)."""
+    return can_id == 0 or 0x580 < can_id < 0x680
+
+
+class FrameLoss:
+    """
+    Seeded random loss of frames, one decision per frame and direction.
+
+    Parameters
+    ----------
+    probability:
+        Probability that a frame subject to loss is dropped [-], 0 to 1.
+    seed:
+        Seed of the two :class:`random.Random` streams (received and sent frames), so that the
+        decisions for the same sequence of frames are the same in every run.
+    receive, transmit:
+        Drop frames that the drives receive / send.
+    configuration:
+        Drop NMT commands and SDO frames too (by default they pass: configuring must work).
+
+    Attributes
+    ----------
+    received, received_dropped, sent, sent_dropped:
+        Frames subject to loss in each direction, and how many of them were dropped.
+    """
+
+    def __init__(self, probability: float, seed: int = 0, *, receive: bool = True,
+                 transmit: bool = True, configuration: bool = False) -> None:
+        if not 0.0 <= probability <= 1.0:
+            raise ValueError(f'frame loss probability must be in [0, 1], got {probability!r}')
+        self.probability = float(probability)
+        self.seed = seed
+        self.receive = receive
+        self.transmit = transmit
+        self.configuration = configuration
+        self._rx = random.Random(f'{seed}-receive')
+        self._tx = random.Random(f'{seed}-transmit')
+        self._lock = threading.Lock()
+        self.received = self.received_dropped = 0
+        self.sent = self.sent_dropped = 0
+
+    def _subject(self, can_id: int, direction: bool) -> bool:
+        return direction and (self.configuration or not _configuration_frame(can_id))
+
+    def drop_received(self, can_id: int) -> bool:
+        """Return True when the received frame ``can_id`` is to be dropped (counted)."""
+        if not self._subject(can_id, self.receive):
+            return False
+        with self._lock:
+            self.received += 1
+            dropped = self._rx.random() < self.probability
+            self.received_dropped += dropped
+        return dropped
+
+    def drop_sent(self, can_id: int) -> bool:
+        """Return True when the frame ``can_id`` about to be sent is to be dropped (counted)."""
+        if not self._subject(can_id, self.transmit):
+            return False
+        with self._lock:
+            self.sent += 1
+            dropped = self._tx.random() < self.probability
+            self.sent_dropped += dropped
+        return dropped
+
+
+class SimNetwork(canopen.Network):
+    """
+    The simulated drives' canopen network: frames pass through an optional :class:`FrameLoss`.
+
+    Received frames are filtered before canopen dispatches them, sent ones before the bus, and
+    the periodic heartbeats of the drives go through the same filter (a thread per heartbeat,
+    named as python-can names its own).  :attr:`frames_handled` counts the received frames
+    whose callbacks have run (dropped ones included), for tests that wait for the bus.
+    """
+
+    def __init__(self, bus: can.BusABC | None = None) -> None:
+        super().__init__(bus)
+        self.frame_loss: FrameLoss | None = None
+        self.frames_handled = 0
+
+    def notify(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        """Dispatch a received frame unless it is lost."""
+        loss = self.frame_loss
+        if loss is None or not loss.drop_received(can_id):
+            super().notify(can_id, data, timestamp)
+        self.frames_handled += 1  # one notifier thread writes it
+
+    def send_message(self, can_id: int, data: bytes, remote: bool = False) -> None:
+        """Send a frame unless it is lost."""
+        loss = self.frame_loss
+        if loss is not None and loss.drop_sent(can_id):
+            return
+        super().send_message(can_id, data, remote)
+
+    def send_periodic(self, can_id: int, data: bytes, period: float,
+                      remote: bool = False) -> canopen.network.PeriodicMessageTask:
+        """Start a periodic frame whose every transmission may be lost."""
+        return _LossyPeriodicTask(self, can_id, data, period, remote)
+
+    def send_lossy(self, msg: can.Message) -> None:
+        """Send ``msg`` on the bus unless it is lost (the periodic tasks' transmit)."""
+        loss = self.frame_loss
+        if loss is not None and loss.drop_sent(msg.arbitration_id):
+            return
+        if self.bus is None:
+            raise RuntimeError('not connected to a CAN bus')
+        self.bus.send(msg)
+
+
+class _LossyPeriodicTask(canopen.network.PeriodicMessageTask):
+    """canopen's periodic task on a python-can thread that sends through the loss filter."""
+
+    def __init__(self, network: SimNetwork, can_id: int, data: bytes, period: float,
+                 remote: bool) -> None:
+        self._network = network
+        super().__init__(can_id, data, period, network.bus, remote)
+
+    def _start(self) -> None:
+        self._task = can.broadcastmanager.ThreadBasedCyclicSendTask(
+            self, self._network.send_lock, self.msg, self.period)
+
+    def send(self, msg: can.Message) -> None:
+        """Send one transmission (called by the python-can thread under the send lock)."""
+        self._network.send_lossy(msg)
+
+
 @dataclass
 class SimDrivesHandle:
     """
@@ -57,6 +191,27 @@ class SimDrivesHandle:
     _stop: threading.Event = field(default_factory=threading.Event)
     _thread: threading.Thread | None = None
     _last_step_s: float | None = None
+
+    def set_frame_loss(self, probability: float, seed: int = 0, *, receive: bool = True,
+                       transmit: bool = True, configuration: bool = False) -> FrameLoss | None:
+        """
+        Drop the drives' frames at random from now on (see :class:`FrameLoss`); 0 stops it.
+
+        Returns
+        -------
+        FrameLoss or None
+            The filter in force, with its counters (None for ``probability`` 0).
+        """
+        loss = (FrameLoss(probability, seed, receive=receive, transmit=transmit,
+                          configuration=configuration) if probability > 0.0 else None)
+        assert isinstance(self.network, SimNetwork)
+        self.network.frame_loss = loss
+        return loss
+
+    @property
+    def frame_loss(self) -> FrameLoss | None:
+        """Return the frame loss in force, if any."""
+        return getattr(self.network, 'frame_loss', None)
 
     def step(self, dt_s: float) -> None:
         """Advance every drive by ``dt_s`` [s] (for a platform model that owns the clock)."""
@@ -128,7 +283,7 @@ def start_sim_drives(channel: str, node_ids: Sequence[int], *, interface: str = 
     except (can.CanError, OSError, ValueError, ImportError) as err:
         raise BusError(f'cannot open CAN interface {interface!r} channel {channel!r}: '
                        f'{err}') from err
-    network = canopen.Network(bus)
+    network = SimNetwork(bus)
     network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
     network.connect()
     drives: dict[int, SimDrive] = {}
@@ -136,9 +291,9 @@ def start_sim_drives(channel: str, node_ids: Sequence[int], *, interface: str = 
         drive_params = params[i] if params is not None else SimDriveParams()
         drive = SimDrive(network, node_id, drive_params, clock=clock)
         if encoder_counts_per_rev is not None:
-            drive.sdo_variable(objects.ENCODER_RESOLUTION, 1).raw = encoder_counts_per_rev
+            drive.set_nonvolatile(objects.ENCODER_RESOLUTION, 1, encoder_counts_per_rev)
         if gear_ratio is not None:
-            drive.sdo_variable(objects.GEAR_RATIO, 1).raw = gear_ratio
+            drive.set_nonvolatile(objects.GEAR_RATIO, 1, gear_ratio)
         drives[node_id] = drive
     handle = SimDrivesHandle(network, drives)
     if physics_rate_hz:
