@@ -12,6 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 import queue
+import threading
+import time
 import uuid
 
 import can
@@ -511,3 +513,66 @@ def test_one_percent_loss_is_ridden_through(lockstep):
     assert lockstep.sim.frame_loss.received_dropped > 10
     assert all(s.state is State.OPERATION_ENABLED for s in lockstep.sim.drives.values())
     assert not any(s.emcy_sent for s in lockstep.sim.drives.values())
+
+
+# ------------------------------------------------------------------ end to end, in real time
+
+#: Speed below which a wheel is at a standstill [inc/s] (0.004 rad/s of wheel, 0.7 mm/s).
+STANDSTILL_INC_S = 50.0
+#: Settling of the simulated 20 ms velocity loop after the ramp, to STANDSTILL_INC_S [s].
+VELOCITY_LOOP_SETTLE_S = 0.1
+#: Scheduling margin of a loaded two-core test machine [s].
+MARGIN_S = 0.3
+
+
+@pytest.mark.realtime
+def test_drives_stop_by_themselves_when_the_control_loop_stops():
+    channel = _channel()
+    sim = start_sim_drives(channel, [1, 2])  # physics thread on the wall clock
+    master = CanMaster('virtual', channel, 500000, MASTER_ID, receive_own_messages=False)
+    try:
+        master.arm_heartbeat(0.05)
+        drives = [Cia402Drive(master.network, liveness_config(1, 'left')),
+                  Cia402Drive(master.network, liveness_config(2, 'right'))]
+        for drive in drives:
+            drive.configure()
+            drive.request_state(State.OPERATION_ENABLED)
+        stop = threading.Event()
+        last_sent: list[float] = []
+
+        def control_loop() -> None:  # what the bridge's SYNC thread sends, nothing else
+            next_s = time.monotonic()
+            while not stop.is_set():
+                for drive in drives:
+                    drive.send_setpoint(SPEED_INC_S)
+                master.send_sync()
+                master.tick_heartbeat()
+                last_sent[:] = [time.monotonic()]
+                next_s += PERIOD_S
+                time.sleep(max(0.0, next_s - time.monotonic()))
+
+        thread = threading.Thread(target=control_loop, name='test-control-loop', daemon=True)
+        thread.start()
+        sims = list(sim.drives.values())
+        assert wait_until(lambda: all(s.state is State.OPERATION_ENABLED
+                                      and abs(s.velocity_inc_s - SPEED_INC_S) < 10
+                                      for s in sims))
+        stop.set()  # the loop hangs: the bus, the master and the drives stay as they are
+        thread.join(timeout=RECV_TIMEOUT_S)
+        hung_at = last_sent[0]
+
+        def stopped() -> bool:
+            return all(s.state is not State.OPERATION_ENABLED
+                       and abs(s.velocity_inc_s) < STANDSTILL_INC_S for s in sims)
+
+        assert wait_until(stopped, period_s=0.002)
+        took_s = time.monotonic() - hung_at
+        bound_s = (RPDO_TIMEOUT_MS / 1000.0 + SPEED_INC_S / QUICK_STOP_INC_S2
+                   + VELOCITY_LOOP_SETTLE_S + MARGIN_S)
+        assert took_s <= bound_s, f'standstill {took_s:.3f} s after the loop hung'
+        # the RPDO deadline, 100 ms, acted before the heartbeat consumer, 200 ms
+        assert all(s.emcy_sent and s.emcy_sent[0] == EMCY_RPDO_TIMEOUT for s in sims)
+        assert all(s.state is State.QUICK_STOP_ACTIVE for s in sims)
+    finally:
+        master.close()
+        sim.stop()
