@@ -91,7 +91,7 @@ class Bench:
         # stopping it.
         overrides = {'autostart': True, 'can.interface': 'virtual', 'can.channel': self.channel,
                      'drives.right.inverted': True, 'drives.heartbeat_timeout_s': 1.0,
-                     'drives.master_heartbeat_timeout_ms': 1000}
+                     'drives.master_heartbeat_timeout_ms': 1000, 'drives.rpdo_timeout_ms': 1000}
         overrides.update(params)
         self.node = CanBridge(context=self.context, parameter_overrides=[
             Parameter(k, value=v) for k, v in overrides.items()])
@@ -354,8 +354,8 @@ def _expect_fault(bench: Bench, node: CanBridge, words: str) -> None:
     assert wait_until(lambda: node.run_state is RunState.FAULT)
     assert words in node.fault_reason
     assert wait_until(lambda: bench.bridge_status() is not None
-                      and bench.bridge_status().level == DiagnosticStatus.ERROR)
-    assert words in bench.bridge_status().message
+                      and bench.bridge_status().level == DiagnosticStatus.ERROR
+                      and words in bench.bridge_status().message), bench.bridge_status()
 
 
 def _get_moving(bench: Bench) -> None:
