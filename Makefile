@@ -12,7 +12,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= $(shell $(PYTHON) -c 'import random; print(random.randint(1, 100))')
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 
-.PHONY: all venv demo test test-fast bench lint colcon clean
+.PHONY: all venv demo test test-fast bench faults lint colcon clean
 
 all: test
 
@@ -41,6 +41,13 @@ test-fast: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) bench/run_all.py
+
+# The fault campaign over the whole simulated chain (issue 9): every class, 10 injections each;
+# the table goes into RELIABILITY.md, the plot beside it, the JSON and the bags into out/.
+faults: $(STAMP)
+	mkdir -p out
+	$(PY) -m wheelchair_control.cli.faults --injections 10 --seed 0 --json out/faults.json \
+	  --report RELIABILITY.md --out out/faults
 
 lint: $(STAMP)
 	$(PY) -m flake8 wheelchair_control test bench

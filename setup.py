@@ -39,6 +39,7 @@ setup(
             'wheelchair-replay = wheelchair_control.cli.replay:main',
             'wheelchair-identify = wheelchair_control.cli.identify:main',
             'wheelchair-tune = wheelchair_control.cli.tune:main',
+            'wheelchair-faults = wheelchair_control.cli.faults:main',
         ],
     },
 )

@@ -14,3 +14,5 @@ os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 def pytest_configure(config):
     config.addinivalue_line('markers', 'slow: a test that takes more than a few seconds')
     config.addinivalue_line('markers', 'ros: a test that starts real rclpy over DDS')
+    config.addinivalue_line('markers', 'realtime: a test that runs on the wall clock (timing '
+                            'of a shared machine can fail it)')

@@ -1,0 +1,132 @@
+"""
+``wheelchair-faults``: the fault campaign over the whole simulated chain (issue 9).
+
+::
+
+    wheelchair-faults [--classes A,B,...] [--injections 10] [--seed 0] [--json OUT]
+                      [--report RELIABILITY.md] [--out DIR] [--list]
+
+For each fault class (all by default; ``--list`` prints them) one ``sim-can`` chain is built
+(controller, CAN bridge, simulated drives on python-can's virtual bus, simulated chair, a bag
+recorder), the fault is injected ``--injections`` times at seeded random instants and speeds
+up to the configured maximum, and each injection is measured from the chair's ground truth
+(:mod:`wheelchair_control.core.fault_metrics`).  ``--json OUT`` writes
+``{"classes": {"<class>": {"injections", "runaways", "unrequested_resumes",
+"max_stop_distance_m", "d_max_m", "max_time_to_standstill_s", "passed", ...}}}``;
+``--report FILE`` puts the table between the markers of FILE and writes the speed plot
+beside it (``reliability_speed.png``).  Bags go to ``--out`` (default ``out/faults``).
+
+Exit status: 0 when every class passed, 1 when one failed, 2 on a usage error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+import sys
+import time
+from typing import Any, Sequence
+
+EXIT_FAILED = 1
+EXIT_USAGE = 2
+#: File name of the plot, beside the report.
+PLOT_NAME = 'reliability_speed.png'
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """Parse the command line (module docstring)."""
+    parser = argparse.ArgumentParser(prog='wheelchair-faults',
+                                     description=__doc__.split('\n\n')[0].strip())
+    parser.add_argument('--classes', default='', help='comma-separated fault classes '
+                        '(default: all)')
+    parser.add_argument('--injections', type=int, default=10, help='injections per class')
+    parser.add_argument('--seed', type=int, default=0, help='seed of instants and speeds')
+    parser.add_argument('--json', type=Path, metavar='OUT', help='results JSON to write')
+    parser.add_argument('--report', type=Path, metavar='RELIABILITY.md',
+                        help='Markdown file to put the table in (and the plot beside it)')
+    parser.add_argument('--out', type=Path, default=Path('out/faults'),
+                        help='directory of the bags')
+    parser.add_argument('--no-bags', action='store_true', help='do not record bags')
+    parser.add_argument('--list', action='store_true', help='list the classes and exit')
+    return parser.parse_args(argv)
+
+
+def report_text(classes: dict[str, Any], meta: dict[str, Any], plot_name: str,
+                descriptions: dict[str, str]) -> str:
+    """Return the generated part of RELIABILITY.md."""
+    from wheelchair_control.offline.fault_report import failure_notes, markdown_table
+
+    failed = [n for n, c in classes.items() if not c['passed']]
+    text = (f"Last run: `wheelchair-faults --injections {meta['injections']} --seed "
+            f"{meta['seed']}`, {len(classes)} classes, {meta['wall_s']:.0f} s wall time; "
+            f"{len(classes) - len(failed)} passed, {len(failed)} failed.\n\n")
+    text += markdown_table(classes, descriptions)
+    if failed:
+        text += '\nWhy the failed classes failed (notes of their failed injections):\n\n'
+        text += failure_notes(classes)
+    text += f'\n![speed around the injections]({plot_name})\n'
+    return text
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``wheelchair-faults``; return the exit status."""
+    args = parse_args(argv)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    import rclpy
+
+    from wheelchair_control.nodes.fault_harness import CLASSES, run_class
+    from wheelchair_control.offline.fault_report import (plot_speed, update_reliability,
+                                                         write_json)
+
+    if args.list:
+        for name, cls in CLASSES.items():
+            print(f'{name:26s} {cls.expect.value:7s} {cls.description}')
+        return 0
+    names = [n.strip() for n in args.classes.split(',') if n.strip()] or list(CLASSES)
+    unknown = [n for n in names if n not in CLASSES]
+    if unknown or args.injections < 1:
+        print(f'wheelchair-faults: unknown classes {unknown} (see --list)' if unknown else
+              'wheelchair-faults: --injections must be >= 1', file=sys.stderr)
+        return EXIT_USAGE
+    out_dir = None if args.no_bags else args.out
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    start = time.monotonic()
+    summaries: dict[str, Any] = {}
+    windows: dict[str, Any] = {}
+    rclpy.init()
+    try:
+        for name in names:
+            print(f'{name}: {args.injections} injections', flush=True)
+            run = run_class(CLASSES[name], args.injections, args.seed, out_dir,
+                            log=lambda line: print(line, flush=True))
+            summaries[name] = dict(run.summary, wall_s=round(run.wall_s, 1))
+            windows[name] = run.windows
+            c = run.summary
+            print(f'{name}: {"passed" if c["passed"] else "FAILED"}, runaways {c["runaways"]}, '
+                  f'unrequested resumes {c["unrequested_resumes"]}, max stop '
+                  f'{c["max_stop_distance_m"]} m, d_max {c["d_max_m"]} m, '
+                  f'{run.wall_s:.0f} s', flush=True)
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        rclpy.try_shutdown()
+    wall = time.monotonic() - start
+    meta = {'injections': args.injections, 'seed': args.seed, 'wall_s': round(wall, 1),
+            'classes_run': names}
+    if args.json is not None:
+        write_json(args.json, summaries, meta)
+    if args.report is not None:
+        plot = args.report.parent / PLOT_NAME
+        plot_speed(plot, windows)
+        update_reliability(args.report, report_text(
+            summaries, meta, PLOT_NAME, {n: CLASSES[n].description for n in names}))
+    failed = [n for n, c in summaries.items() if not c['passed']]
+    print(f'wheelchair-faults: {len(names) - len(failed)}/{len(names)} classes passed in '
+          f'{wall:.0f} s' + (f'; failed: {", ".join(failed)}' if failed else ''))
+    return EXIT_FAILED if failed else 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,1107 @@
+"""
+The fault campaign's harness: the whole ``sim-can`` chain, fault injectors, one run per class.
+
+A :class:`FaultChain` is the chain ``wheelchair-bringup sim-can`` builds (its
+:func:`~wheelchair_control.nodes.bringup.resolve`, its ``sim-can`` back-end, its
+:class:`~wheelchair_control.nodes.bringup.BagRecorder`), with two changes:
+
+- the controller's inputs and output run through an **interposer** (the harness node
+  ``fault_harness``): ``ground_truth -> faults/pose``, ``odom -> faults/odom``,
+  ``reference -> faults/reference``, ``faults/accel_cmd -> accel_cmd``; it passes every
+  message on unchanged until an injector tells it to drop, delay, corrupt, reorder, re-stamp
+  or repeat them;
+- the trajectory is a straight line started for each injection from where the chair stands
+  (``~/reset`` then ``~/start`` of the trajectory publisher), at the speed the campaign drew,
+  and the simulated chair runs without the paper's random motion bias (it moves a chair whose
+  wheels turn at all, even at 1e-9 rad/s, by up to 0.1 m/s, so no standstill could be seen).
+
+The executor spins in its own thread; a sampler thread reads the simulated chair's ground
+truth (true velocity and pose of C), the bridge's run state, the simulated drives' CiA 402
+states and the controller's mode at :data:`SAMPLE_RATE_HZ` into a
+:class:`~wheelchair_control.core.fault_metrics.Trace`.  The main thread runs the campaign:
+for each injection it prepares the chain by explicit requests only (bridge ``~/recover`` when
+in fault, else ``~/enable``; a lifecycle reconfigure when recovery is refused; controller
+``~/enable``; trajectory ``~/start``), waits for a seeded random instant at cruise speed,
+injects, observes until a standstill (or the class's deadline), releases the fault, watches
+for :data:`RESUME_WATCH_S` that nothing moves without a request, then measures
+(:func:`~wheelchair_control.core.fault_metrics.measure_injection`).
+
+An injector is a small class with ``start(chain)``, ``stop(chain)`` and ``repair(chain)``
+(what a supervisor would do after the measurement: restart a dead thread or a crashed node).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+import gc
+import math
+from pathlib import Path
+import queue
+import random
+import shutil
+import threading
+import time
+from typing import Any, Callable
+
+import can
+from geometry_msgs.msg import AccelStamped, Vector3Stamped
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
+from nav_msgs.msg import Odometry
+import numpy as np
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_srvs.srv import SetBool, Trigger
+
+from wheelchair_control.can.cia402 import State
+from wheelchair_control.can.sim_drive import FaultKind, SimDriveParams
+from wheelchair_control.core.control_loop import Mode
+from wheelchair_control.core.fault_metrics import (Expect, InjectionResult, measure_injection,
+                                                   StopBound, summarise_class, Trace)
+from wheelchair_control.nodes import bringup as bu
+from wheelchair_control.nodes.common import reliable
+from wheelchair_control.nodes.controller import Controller
+from wheelchair_control.nodes.trajectory_publisher import TrajectoryPublisher
+from wheelchair_control.offline.fault_report import check_bag
+
+#: Rate of the sampler thread [Hz].
+SAMPLE_RATE_HZ = 200.0
+#: After a standstill, how long the harness watches for motion before its next request [s].
+RESUME_WATCH_S = 1.5
+#: Lowest speed drawn for an injection [m/s].
+MIN_SPEED_MPS = 0.2
+#: Acceleration of the reference's ramp to the drawn speed [m/s^2].
+RAMP_ACCEL_MPS2 = 1.0
+#: Random time at cruise speed before the injection [s] (uniform in this range).
+CRUISE_DELAY_S = (0.1, 0.8)
+#: Longest observation after the detection bound of the class [s].
+OBSERVE_EXTRA_S = 2.5
+#: Time to wait for the bridge and drives to be enabled after a request [s].
+ENABLE_WAIT_S = 3.0
+#: Time to wait for a standstill after the harness asked for a stop [s].
+STOP_WAIT_S = 6.0
+#: Service call timeout [s].
+SERVICE_TIMEOUT_S = 5.0
+#: Length of the line driven for one injection [s of travel at the drawn speed].
+LINE_S = 60.0
+#: Longest gap between two ``ground_truth`` messages in an intact recording of a window [s].
+MAX_TRUTH_GAP_S = 0.5
+
+
+# ------------------------------------------------------------------------------ interposer
+
+class Filter:
+    """Pass-through: what an injector's filter replaces.  ``due`` releases held messages."""
+
+    def process(self, msg: Any, now_s: float) -> list[Any]:
+        """Return the messages to publish now for ``msg``."""
+        return [msg]
+
+    def due(self, now_s: float) -> list[Any]:
+        """Return held messages whose time has come."""
+        return []
+
+    def flush(self) -> list[Any]:
+        """Return every held message (the fault ends)."""
+        return []
+
+
+class Drop(Filter):
+    """Lose every message."""
+
+    def process(self, msg: Any, now_s: float) -> list[Any]:
+        return []
+
+
+class Delay(Filter):
+    """Deliver every message ``delay_s`` late (stamps unchanged)."""
+
+    def __init__(self, delay_s: float) -> None:
+        self.delay_s = delay_s
+        self.held: deque[tuple[float, Any]] = deque()
+
+    def process(self, msg: Any, now_s: float) -> list[Any]:
+        self.held.append((now_s + self.delay_s, msg))
+        return self.due(now_s)
+
+    def due(self, now_s: float) -> list[Any]:
+        out = []
+        while self.held and self.held[0][0] <= now_s:
+            out.append(self.held.popleft()[1])
+        return out
+
+    def flush(self) -> list[Any]:
+        out = [m for _, m in self.held]
+        self.held.clear()
+        return out
+
+
+class Hold(Filter):
+    """Hold every message; deliver them all at once when the fault ends (a late backlog)."""
+
+    def __init__(self) -> None:
+        self.held: list[Any] = []
+
+    def process(self, msg: Any, now_s: float) -> list[Any]:
+        self.held.append(msg)
+        return []
+
+    def flush(self) -> list[Any]:
+        out, self.held = self.held, []
+        return out
+
+
+class Corrupt(Filter):
+    """Set a field of every message to ``value`` (NaN, inf)."""
+
+    def __init__(self, setter: Callable[[Any, float], None], value: float) -> None:
+        self.setter, self.value = setter, value
+
+    def process(self, msg: Any, now_s: float) -> list[Any]:
+        self.setter(msg, self.value)
+        return [msg]
+
+
+class Swap(Filter):
+    """Deliver the messages in pairs, the later one first (out of order)."""
+
+    def __init__(self) -> None:
+        self.held: Any = None
+
+    def process(self, msg: Any, now_s: float) -> list[Any]:
+        if self.held is None:
+            self.held = msg
+            return []
+        first, self.held = self.held, None
+        return [msg, first]
+
+    def flush(self) -> list[Any]:
+        out = [] if self.held is None else [self.held]
+        self.held = None
+        return out
+
+
+class FutureStamp(Filter):
+    """Stamp the next ``count`` messages ``offset_s`` in the future, then pass."""
+
+    def __init__(self, offset_s: float, count: int = 1) -> None:
+        self.offset_ns, self.count = int(offset_s * 1e9), count
+
+    def process(self, msg: Any, now_s: float) -> list[Any]:
+        if self.count > 0:
+            self.count -= 1
+            ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec + self.offset_ns
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+        return [msg]
+
+
+class Repeat(Filter):
+    """Deliver every message ``times`` times (a command storm)."""
+
+    def __init__(self, times: int) -> None:
+        self.times = times
+
+    def process(self, msg: Any, now_s: float) -> list[Any]:
+        return [msg] * self.times
+
+
+def set_pose_x(msg: Odometry, value: float) -> None:
+    """Corrupt the position of a pose."""
+    msg.pose.pose.position.x = value
+
+
+def set_twist_v(msg: Odometry, value: float) -> None:
+    """Corrupt the velocity of an odometry."""
+    msg.twist.twist.linear.x = value
+
+
+#: Interposed streams: name -> (source topic, topic the controller reads/writes, type).
+STREAMS = {'pose': ('ground_truth', 'faults/pose', Odometry),
+           'odom': ('odom', 'faults/odom', Odometry),
+           'reference': ('reference', 'faults/reference', Odometry),
+           'accel_cmd': ('faults/accel_cmd', 'accel_cmd', AccelStamped)}
+#: The controller's remaps onto the interposer.
+CONTROLLER_REMAPS = ['--ros-args', '-r', 'pose:=faults/pose', '-r', 'odom:=faults/odom',
+                     '-r', 'reference:=faults/reference', '-r', 'accel_cmd:=faults/accel_cmd']
+
+
+class HarnessNode(Node):
+    """The interposer, the tracking-error probe and the service clients of the harness."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('fault_harness', **kwargs)
+        self.filters: dict[str, Filter] = {name: Filter() for name in STREAMS}
+        self._pubs: dict[str, Any] = {}
+        for name, (source, target, kind) in STREAMS.items():
+            self._pubs[name] = self.create_publisher(kind, target, reliable(50))
+            self.create_subscription(kind, source, self._receiver(name), reliable(50))
+        self.tracking_error: tuple[float, float] = (math.nan, 0.0)  # (m, monotonic s)
+        self.create_subscription(Vector3Stamped, 'controller/tracking_error',
+                                 self._on_tracking_error, reliable(10))
+        self.create_timer(0.005, self._release_due)
+        self.clients_by_name = {
+            'bridge_enable': self.create_client(Trigger, 'can_bridge/enable'),
+            'bridge_recover': self.create_client(Trigger, 'can_bridge/recover'),
+            'bridge_halt': self.create_client(Trigger, 'can_bridge/halt'),
+            'bridge_lifecycle': self.create_client(ChangeState, 'can_bridge/change_state'),
+            'controller_enable': self.create_client(SetBool, 'controller/enable'),
+            'trajectory_reset': self.create_client(Trigger, 'trajectory_publisher/reset'),
+            'trajectory_start': self.create_client(Trigger, 'trajectory_publisher/start'),
+        }
+
+    def _receiver(self, name: str) -> Callable[[Any], None]:
+        def receive(msg: Any) -> None:
+            for out in self.filters[name].process(msg, time.monotonic()):
+                self._pubs[name].publish(out)
+        return receive
+
+    def _release_due(self) -> None:
+        now = time.monotonic()
+        for name, filt in self.filters.items():
+            for out in filt.due(now):
+                self._pubs[name].publish(out)
+
+    def set_filter(self, name: str, filt: Filter | None) -> None:
+        """Replace a stream's filter (``None``: pass-through); flush what the old one held."""
+        old = self.filters[name]
+        self.filters[name] = filt or Filter()
+        for out in old.flush():
+            self._pubs[name].publish(out)
+
+    def _on_tracking_error(self, msg: Vector3Stamped) -> None:
+        self.tracking_error = (math.hypot(msg.vector.x, msg.vector.y), time.monotonic())
+
+
+# ------------------------------------------------------------------------------ the chain
+
+class ChainError(RuntimeError):
+    """The harness could not bring the chain into the state an injection needs."""
+
+
+class FaultChain:
+    """
+    The ``sim-can`` chain with the interposer, spun in a thread and sampled (module docstring).
+
+    Parameters
+    ----------
+    bag_dir:
+        Where to record the bag (must not exist); ``None``: no recording.
+    context:
+        rclpy context (initialised).
+    """
+
+    def __init__(self, bag_dir: Path | None, context: Context | None = None) -> None:
+        self.context = context
+        self.bringup = bu.resolve('sim-can', realtime=True)
+        platform = self.bringup.params['sim_platform']
+        platform['bias.kind'] = 'none'
+        traj = self.bringup.params['trajectory_publisher']
+        traj.update({'trajectory.type': 'line', 'trajectory.speed_mps': 0.5,
+                     'trajectory.length_m': 30.0, 'trajectory.ramp_s': 0.5,
+                     'wait_for_start': True})
+        self.controller_values = self.bringup.params['controller']
+        self._work: queue.SimpleQueue[tuple[Callable[[], Any], Any]] = queue.SimpleQueue()
+        self._stop = threading.Event()
+        self.rows: list[tuple[float, ...]] = []
+        self.states: list[tuple[float, str, bool, str]] = []
+        self.requests: list[tuple[float, str]] = []
+        self.truth_arrivals: list[float] = []
+        self.topic_counts: dict[str, int] = {}
+        self._rows_lock = threading.Lock()
+        self.bag_dir = bag_dir
+        self.writer = None
+        if bag_dir is not None:
+            from rosbags.rosbag2 import StoragePlugin, Writer
+            self.writer = Writer(bag_dir, version=9, storage_plugin=StoragePlugin.MCAP)
+            self.writer.open()
+        self.executor = SingleThreadedExecutor(context=context)
+        self.nodes: list[Node] = []
+        gc.collect()
+        gc.freeze()
+        try:
+            self._build()
+        except Exception:
+            self._teardown_nodes()
+            raise
+        self._spin_thread = threading.Thread(target=self._spin, name='faults-spin', daemon=True)
+        self._spin_thread.start()
+        self._sample_thread = threading.Thread(target=self._sample, name='faults-sample',
+                                               daemon=True)
+        self._sample_thread.start()
+
+    # -- construction --------------------------------------------------------------------
+
+    def _build(self) -> None:
+        self.recorder = bu.BagRecorder(
+            self.writer, self._on_message,
+            dict(bu.SIM_TOPICS, **{'/faults/pose': ('nav_msgs/msg/Odometry', False),
+                                   '/faults/odom': ('nav_msgs/msg/Odometry', False),
+                                   '/faults/reference': ('nav_msgs/msg/Odometry', False),
+                                   '/faults/accel_cmd': ('geometry_msgs/msg/AccelStamped',
+                                                         False)}),
+            context=self.context)
+        self._add(self.recorder)
+        self.harness = HarnessNode(context=self.context)
+        self._add(self.harness)
+        backend = bu.BACKENDS['sim-can'](self.bringup, self.context)
+        self.bridge, self.chair = backend[0], backend[1]
+        for node in backend:
+            self._add(node)
+        self.bridge_values = {p.name: p.value for p in
+                              self.bridge._parameters.values()}  # resolved, as in force
+        self.trajectory = TrajectoryPublisher(
+            context=self.context,
+            parameter_overrides=self.bringup.parameters('trajectory_publisher'))
+        self._add(self.trajectory)
+        self.controller: Controller | None = None
+        self.controller = self.new_controller(enabled=False)
+
+    def new_controller(self, enabled: bool) -> Controller:
+        """Build a controller on the interposer (``enabled`` as its parameter) and add it."""
+        params = self.bringup.parameters('controller')
+        params = [p for p in params if p.name != 'enabled'] + [Parameter('enabled', value=enabled)]
+        node = Controller(context=self.context, parameter_overrides=params,
+                          cli_args=CONTROLLER_REMAPS)
+        self._add(node)
+        return node
+
+    def _add(self, node: Node) -> None:
+        self.nodes.append(node)
+        self.executor.add_node(node)
+
+    def remove_node(self, node: Node) -> None:
+        """Take a node off the executor and destroy it (call in the executor thread)."""
+        self.executor.remove_node(node)
+        if node in self.nodes:
+            self.nodes.remove(node)
+        node.destroy_node()
+
+    def _on_message(self, topic: str, msg: Any) -> None:
+        self.topic_counts[topic] = self.topic_counts.get(topic, 0) + 1
+        if topic == '/ground_truth':
+            self.truth_arrivals.append(time.monotonic())
+
+    # -- threads -------------------------------------------------------------------------
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self.executor.spin_once(timeout_sec=0.01)
+            except Exception as err:  # noqa: B902 - keep the chain alive, say so
+                print(f'wheelchair-faults: executor: {type(err).__name__}: {err}')
+            while True:
+                try:
+                    fn, box = self._work.get_nowait()
+                except queue.Empty:
+                    break
+                try:
+                    box['result'] = fn()
+                except Exception as err:  # noqa: B902 - handed back to the caller
+                    box['error'] = err
+                box['done'].set()
+
+    def in_executor(self, fn: Callable[[], Any], timeout_s: float = 30.0) -> Any:
+        """Run ``fn`` in the executor's thread between two spins; return its result."""
+        box: dict[str, Any] = {'done': threading.Event()}
+        self._work.put((fn, box))
+        if not box['done'].wait(timeout_s):
+            raise ChainError('the executor thread did not run the work in time')
+        if 'error' in box:
+            raise box['error']
+        return box.get('result')
+
+    def _sample(self) -> None:
+        period = 1.0 / SAMPLE_RATE_HZ
+        chair = self.chair
+        ids = list(chair.drives.drives)
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            next_t += period
+            delay = next_t - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            else:
+                next_t = time.monotonic()
+            t = time.monotonic()
+            with chair._lock:
+                v, w = chair.platform.true_velocity()
+                pose = chair.platform.true_pose()
+            bridge = self.bridge
+            bridge_state = bridge.run_state.value if bridge is not None else 'gone'
+            drives_on = all(chair.drives.drives[i].state is State.OPERATION_ENABLED for i in ids)
+            ctrl = self.controller
+            mode = ctrl.loop.mode.value if ctrl is not None else 'gone'
+            detected = (bridge_state != 'enabled' or not drives_on
+                        or mode != Mode.TRACKING.value)
+            err, err_t = self.harness.tracking_error
+            if t - err_t > 0.3:
+                err = math.nan
+            with self._rows_lock:
+                self.rows.append((t, v, w, pose.x, pose.y, 1.0 if detected else 0.0, err))
+                self.states.append((t, bridge_state, drives_on, mode))
+
+    # -- reading -------------------------------------------------------------------------
+
+    @property
+    def track_m(self) -> float:
+        """Return the chair's wheel separation [m]."""
+        return float(self.bridge_values['geometry.wheel_separation'])
+
+    def trace(self, t0_s: float = -math.inf) -> Trace:
+        """Return the samples from ``t0_s`` on."""
+        with self._rows_lock:
+            rows = [r for r in self.rows if r[0] >= t0_s] if t0_s > -math.inf else list(
+                self.rows)
+        return Trace.from_rows(rows, self.track_m)
+
+    def speed_now(self) -> float:
+        """Return the latest sampled speed [m/s]."""
+        with self._rows_lock:
+            if not self.rows:
+                return 0.0
+            _, v, w, *_ = self.rows[-1]
+        return abs(v) + abs(w) * 0.5 * self.track_m
+
+    def still_for(self, hold_s: float, threshold_mps: float = 0.01) -> bool:
+        """Return True when the speed has stayed below ``threshold_mps`` for ``hold_s``."""
+        now = time.monotonic()
+        with self._rows_lock:
+            recent = [r for r in self.rows[-int(SAMPLE_RATE_HZ * (hold_s + 0.5)):]
+                      if r[0] >= now - hold_s]
+        if len(recent) < max(2, int(hold_s * SAMPLE_RATE_HZ * 0.5)):
+            return False
+        half = 0.5 * self.track_m
+        return all(abs(r[1]) + abs(r[2]) * half < threshold_mps for r in recent)
+
+    def last_state(self) -> tuple[float, str, bool, str]:
+        """Return the latest (t, bridge state, drives enabled, controller mode)."""
+        with self._rows_lock:
+            return self.states[-1] if self.states else (0.0, 'unknown', False, 'unknown')
+
+    def truth_gap_s(self, t0_s: float, t1_s: float) -> float:
+        """Return the longest gap between recorded ``ground_truth`` messages in a window [s]."""
+        times = [t for t in list(self.truth_arrivals) if t0_s <= t <= t1_s]
+        edges = [t0_s, *times, t1_s]
+        return float(np.max(np.diff(edges))) if len(edges) > 1 else math.inf
+
+    def chair_pose(self) -> tuple[float, float, float]:
+        """Return the true C pose."""
+        with self.chair._lock:
+            p = self.chair.platform.true_pose()
+        return float(p.x), float(p.y), float(p.theta)
+
+    # -- requests ------------------------------------------------------------------------
+
+    def call(self, name: str, request: Any, timeout_s: float = SERVICE_TIMEOUT_S) -> Any:
+        """Call one of the harness's services and return the response (logged as a request)."""
+        client = self.harness.clients_by_name[name]
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            raise ChainError(f'service of {name} not available')
+        self.requests.append((time.monotonic(), name))
+        future = client.call_async(request)
+        deadline = time.monotonic() + timeout_s
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise ChainError(f'{name}: no response within {timeout_s:g} s')
+            time.sleep(0.002)
+        return future.result()
+
+    def trigger(self, name: str) -> Any:
+        """Call a Trigger service."""
+        return self.call(name, Trigger.Request())
+
+    def enable_controller(self, flag: bool) -> Any:
+        """Call the controller's ``~/enable``."""
+        return self.call('controller_enable', SetBool.Request(data=flag))
+
+    def lifecycle(self, transition: int) -> bool:
+        """Ask the bridge for a lifecycle transition; return its success."""
+        req = ChangeState.Request()
+        req.transition.id = transition
+        return bool(self.call('bridge_lifecycle', req, timeout_s=20.0).success)
+
+    def wait_until(self, predicate: Callable[[], bool], timeout_s: float,
+                   period_s: float = 0.01) -> bool:
+        """Poll ``predicate`` until it holds or ``timeout_s`` passes."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            time.sleep(period_s)
+        return predicate()
+
+    def bridge_ready(self) -> bool:
+        """Return True with the bridge enabled and both drives Operation Enabled."""
+        _, state, drives_on, _ = self.last_state()
+        return state == 'enabled' and drives_on
+
+    def stop_chair(self) -> bool:
+        """Bring a moving chair to rest by requests (controller disable, bridge halt)."""
+        if self.still_for(0.2):
+            return True
+        if self.controller is not None:
+            self.enable_controller(False)
+        if self.wait_until(lambda: self.still_for(0.2), 2.0):
+            return True
+        if self.bridge is not None:
+            self.trigger('bridge_halt')
+        return self.wait_until(lambda: self.still_for(0.2), STOP_WAIT_S)
+
+    def reconfigure_bridge(self) -> bool:
+        """Deactivate, clean up, configure and activate the bridge (lifecycle requests)."""
+        for transition in (Transition.TRANSITION_DEACTIVATE, Transition.TRANSITION_CLEANUP,
+                           Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
+            try:
+                self.lifecycle(transition)
+            except ChainError:
+                return False
+        return self.wait_until(self.bridge_ready, ENABLE_WAIT_S)
+
+    def enable_bridge(self) -> bool:
+        """Enable the bridge: ``~/recover`` in fault, else ``~/enable``; reconfigure if refused."""
+        _, state, _, _ = self.last_state()
+        if state in ('fault', 'recovering'):
+            self.trigger('bridge_recover')
+            if self.wait_until(self.bridge_ready, ENABLE_WAIT_S):
+                return True
+        self.trigger('bridge_enable')
+        if self.wait_until(self.bridge_ready, ENABLE_WAIT_S):
+            return True
+        return self.reconfigure_bridge()
+
+    def start_line(self, speed_mps: float) -> float:
+        """
+        Start a line at ``speed_mps`` from where the chair stands; return the ramp time [s].
+
+        Bridge enable/recover, controller ``~/enable``, trajectory ``~/reset`` and ``~/start``.
+        """
+        ramp_s = speed_mps / RAMP_ACCEL_MPS2
+        x, y, theta = self.chair_pose()
+        params = [Parameter('trajectory.speed_mps', value=float(speed_mps)),
+                  Parameter('trajectory.ramp_s', value=float(ramp_s)),
+                  Parameter('trajectory.length_m', value=float(speed_mps * LINE_S)),
+                  Parameter('trajectory.start_pose', value=[x, y, theta])]
+        results = self.in_executor(lambda: self.trajectory.set_parameters(params))
+        if not all(r.successful for r in results):
+            raise ChainError(f'trajectory parameters refused: {[r.reason for r in results]}')
+        self.trigger('trajectory_reset')
+        if not self.enable_bridge():
+            raise ChainError(f'the bridge did not enable: {self.last_state()}')
+        self.enable_controller(True)
+        self.trigger('trajectory_start')
+        return ramp_s
+
+    # -- end -----------------------------------------------------------------------------
+
+    def _teardown_nodes(self) -> None:
+        for node in list(self.nodes):
+            try:
+                self.executor.remove_node(node)
+            except Exception:  # noqa: B902 - tearing down
+                pass
+            node.destroy_node()
+        self.nodes = []
+
+    def close(self) -> None:
+        """Stop the threads, destroy the nodes (bridge first), close the bag."""
+        try:
+            self.in_executor(self._teardown_nodes, timeout_s=60.0)
+        finally:
+            self._stop.set()
+            self._spin_thread.join(5.0)
+            self._sample_thread.join(5.0)
+            self.executor.shutdown()
+            gc.unfreeze()
+            if self.writer is not None:
+                self.writer.close()
+
+
+# ------------------------------------------------------------------------------ injectors
+
+class Injector:
+    """A fault: ``start`` injects it, ``stop`` ends it, ``repair`` restores the chain after."""
+
+    def start(self, chain: FaultChain) -> None:
+        """Inject the fault."""
+
+    def stop(self, chain: FaultChain) -> None:
+        """End the fault."""
+
+    def repair(self, chain: FaultChain) -> None:
+        """What a supervisor does after the fault (restart a thread, a node)."""
+
+
+class StreamFault(Injector):
+    """An input fault at the interposer: ``make()`` is the filter of ``stream``."""
+
+    def __init__(self, stream: str, make: Callable[[], Filter]) -> None:
+        self.stream, self.make = stream, make
+
+    def start(self, chain: FaultChain) -> None:
+        filt = self.make()
+        chain.in_executor(lambda: chain.harness.set_filter(self.stream, filt))
+
+    def stop(self, chain: FaultChain) -> None:
+        chain.in_executor(lambda: chain.harness.set_filter(self.stream, None))
+
+
+class ControllerCrash(Injector):
+    """The controller node dies (destroyed); a supervisor restarts it disabled afterwards."""
+
+    def start(self, chain: FaultChain) -> None:
+        ctrl = chain.controller
+
+        def crash() -> None:
+            chain.controller = None
+            if ctrl is not None:
+                chain.remove_node(ctrl)
+        chain.in_executor(crash)
+
+    def repair(self, chain: FaultChain) -> None:
+        if chain.controller is None:
+            def restart() -> None:
+                chain.controller = chain.new_controller(enabled=False)
+            chain.in_executor(restart)
+            time.sleep(0.5)  # discovery of the new node's services
+
+
+class ControllerHang(Injector):
+    """
+    The controller stops producing anything (its outputs are swallowed while hung).
+
+    A real blocking call would stop every node of this one-process chain (one executor); from
+    outside, a hung controller is a controller that publishes nothing.
+    """
+
+    def start(self, chain: FaultChain) -> None:
+        ctrl = chain.controller
+        assert ctrl is not None
+        ctrl._publish = lambda out: None  # type: ignore[method-assign]
+
+    def stop(self, chain: FaultChain) -> None:
+        ctrl = chain.controller
+        if ctrl is not None and '_publish' in vars(ctrl):
+            del ctrl._publish
+
+
+class _SyncEvent:
+    """Stands in for the bridge's SYNC stop event: can hang the SYNC loop or kill its thread."""
+
+    def __init__(self, real: threading.Event, mode: str) -> None:
+        self.real, self.mode = real, mode
+        self.released = threading.Event()
+
+    def is_set(self) -> bool:
+        return self.real.is_set()
+
+    def set(self) -> None:
+        self.real.set()
+        self.released.set()
+
+    def clear(self) -> None:
+        self.real.clear()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        if self.mode == 'die' and not self.released.is_set():
+            raise RuntimeError('injected: the SYNC thread dies')
+        while self.mode == 'hang' and not self.released.is_set() and not self.real.is_set():
+            self.released.wait(0.05)
+        return self.real.wait(timeout)
+
+
+class SyncLoopFault(Injector):
+    """The bridge's SYNC loop hangs (``hang``) or its thread dies (``die``)."""
+
+    def __init__(self, mode: str) -> None:
+        self.mode = mode
+        self._event: _SyncEvent | None = None
+
+    def start(self, chain: FaultChain) -> None:
+        bridge = chain.bridge
+        self._event = _SyncEvent(bridge._sync_stop, self.mode)
+        bridge._sync_stop = self._event
+
+    def stop(self, chain: FaultChain) -> None:
+        if self.mode == 'hang' and self._event is not None:
+            chain.bridge._sync_stop = self._event.real
+            self._event.released.set()
+
+    def repair(self, chain: FaultChain) -> None:
+        bridge = chain.bridge
+        if self._event is not None:
+            bridge._sync_stop = self._event.real
+            self._event.released.set()
+        thread = bridge._sync_thread
+        if self.mode == 'die' and bridge._active and (thread is None or not thread.is_alive()):
+            # a supervisor restarting the dead thread (as a process restart would)
+            bridge._sync_thread = threading.Thread(target=bridge._sync_loop,
+                                                   name='can_bridge-sync', daemon=True)
+            bridge._sync_thread.start()
+        self._event = None
+
+
+def _left_drive(chain: FaultChain) -> Any:
+    return chain.chair.drives.drives[chain.bridge_values['drives.left.node_id']]
+
+
+class DriveHeartbeatLost(Injector):
+    """One drive stops producing its heartbeat (it keeps driving)."""
+
+    def start(self, chain: FaultChain) -> None:
+        _left_drive(chain).node.nmt.stop_heartbeat()
+
+    def stop(self, chain: FaultChain) -> None:
+        _left_drive(chain).node.nmt.start_heartbeat(
+            int(chain.bridge_values['drives.heartbeat_period_ms']))
+
+
+class Emcy(Injector):
+    """One drive sends an EMCY (DC link over-voltage) and carries on; EMCY reset at the end."""
+
+    def start(self, chain: FaultChain) -> None:
+        _left_drive(chain)._send_emcy(0x3210, 0x05)
+
+    def stop(self, chain: FaultChain) -> None:
+        _left_drive(chain).node.emcy.reset()
+
+
+class DriveFault(Injector):
+    """One drive trips an over-current fault (Fault Reaction Active, EMCY, Fault)."""
+
+    def start(self, chain: FaultChain) -> None:
+        _left_drive(chain).inject_fault(FaultKind.OVER_CURRENT)
+
+
+class DriveDisable(Injector):
+    """One drive leaves Operation Enabled without a fault (its STO / quick-stop input)."""
+
+    def start(self, chain: FaultChain) -> None:
+        drive = _left_drive(chain)
+        with drive._lock:
+            drive.state = State.SWITCH_ON_DISABLED
+
+
+class DriveReboot(Injector):
+    """One drive reboots (power dip): NMT reset of itself, boot-up frame, pre-operational."""
+
+    def start(self, chain: FaultChain) -> None:
+        drive = _left_drive(chain)
+        drive._on_nmt(0, bytearray([0x81, drive.node_id]), 0.0)
+
+
+class BusWrap(Injector):
+    """
+    Wrap ``send`` of the bridge's bus (and optionally of the drives' bus).
+
+    ``loss``: drop each frame with this probability (seeded); ``fail``: every send raises
+    ``CanOperationError``; ``bus_off``: a bus-off error frame reaches the bridge and its sends
+    fail, as a CAN controller that went off the bus.
+    """
+
+    def __init__(self, loss: float = 0.0, fail: bool = False, bus_off: bool = False,
+                 drives_too: bool = False, seed: int = 0) -> None:
+        self.loss, self.fail, self.bus_off, self.drives_too = loss, fail, bus_off, drives_too
+        self.rng = random.Random(seed)
+        self._wrapped: list[Any] = []
+
+    def _buses(self, chain: FaultChain) -> list[Any]:
+        buses = [chain.bridge.master.bus]
+        if self.drives_too:
+            buses.append(chain.chair.drives.network.bus)
+        return buses
+
+    def start(self, chain: FaultChain) -> None:
+        if self.bus_off:
+            foreign = can.Bus(interface='virtual', channel=chain.bridge_values['can.channel'],
+                              receive_own_messages=False)
+            foreign.send(can.Message(arbitration_id=0x040, is_error_frame=True,
+                                     is_extended_id=False, data=bytes(8)))
+            foreign.shutdown()
+        for bus in self._buses(chain):
+            real = bus.send
+
+            def send(msg: Any, timeout: float | None = None, _real: Any = real) -> None:
+                if self.fail or self.bus_off:
+                    raise can.CanOperationError('injected: send failed')
+                if self.loss and self.rng.random() < self.loss:
+                    return
+                _real(msg, timeout)
+            bus.send = send
+            self._wrapped.append(bus)
+
+    def stop(self, chain: FaultChain) -> None:
+        for bus in self._wrapped:
+            if 'send' in vars(bus):
+                del bus.send
+        self._wrapped = []
+
+
+class Flood(Injector):
+    """A foreign node floods the bus with high-priority frames (``rate_hz`` frames/s)."""
+
+    def __init__(self, rate_hz: float = 3000.0) -> None:
+        self.rate_hz = rate_hz
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self, chain: FaultChain) -> None:
+        self._stop.clear()
+        bus = can.Bus(interface='virtual', channel=chain.bridge_values['can.channel'],
+                      receive_own_messages=False)
+
+        def run() -> None:
+            msg = can.Message(arbitration_id=0x001, data=bytes(8), is_extended_id=False)
+            burst = max(1, int(self.rate_hz / 100.0))
+            try:
+                while not self._stop.wait(0.01):
+                    for _ in range(burst):
+                        bus.send(msg)
+            finally:
+                bus.shutdown()
+        self._thread = threading.Thread(target=run, name='faults-flood', daemon=True)
+        self._thread.start()
+
+    def stop(self, chain: FaultChain) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(2.0)
+
+
+# ------------------------------------------------------------------------------ classes
+
+#: Detection bounds: name -> (what it is, function of (controller, bridge values) -> s).
+BOUNDS: dict[str, tuple[str, Callable[[dict[str, Any], dict[str, Any]], float]]] = {
+    'input': ('controller input_timeout_s + control_period_s',
+              lambda c, b: c['input_timeout_s'] + c['control_period_s']),
+    'cmd': ('bridge cmd_timeout_s', lambda c, b: b['cmd_timeout_s']),
+    'drive_heartbeat': ('bridge drives.heartbeat_timeout_s',
+                        lambda c, b: b['drives.heartbeat_timeout_s']),
+    'master_heartbeat': ('drives master_heartbeat_timeout_ms',
+                         lambda c, b: b['drives.master_heartbeat_timeout_ms'] / 1000.0),
+    'immediate': ('at once (event on the bus)', lambda c, b: 0.0),
+}
+
+
+@dataclass(frozen=True)
+class FaultClass:
+    """
+    One fault class of the campaign.
+
+    ``make(seed)`` returns a fresh :class:`Injector`; ``active_s`` is the least time the fault
+    stays on (a ride-through is judged over it); ``bound`` keys :data:`BOUNDS`.
+    """
+
+    name: str
+    description: str
+    expect: Expect
+    bound: str
+    make: Callable[[int], Injector]
+    active_s: float = 0.0
+    tracking_bound_m: float = 0.3
+    notes: str = ''
+
+
+def _stream(stream: str, make: Callable[[], Filter]) -> Callable[[int], Injector]:
+    return lambda seed: StreamFault(stream, make)
+
+
+CLASSES: dict[str, FaultClass] = {c.name: c for c in [
+    FaultClass('pose_lost', 'every pose lost (localisation gone)', Expect.STOP, 'input',
+               _stream('pose', Drop)),
+    FaultClass('odom_lost', 'every odometry message lost', Expect.STOP, 'input',
+               _stream('odom', Drop)),
+    FaultClass('reference_lost', 'every reference lost (trajectory publisher gone)',
+               Expect.STOP, 'input', _stream('reference', Drop)),
+    FaultClass('pose_backlog', 'poses held 1.5 s, then delivered at once (a late backlog)',
+               Expect.STOP, 'input', _stream('pose', Hold), active_s=1.5),
+    FaultClass('pose_delay_short', 'every pose 0.2 s late (< input_timeout_s) for 2 s',
+               Expect.RIDE, 'input', _stream('pose', lambda: Delay(0.2)), active_s=2.0),
+    FaultClass('pose_nan', 'poses with x = NaN', Expect.STOP, 'input',
+               _stream('pose', lambda: Corrupt(set_pose_x, math.nan)), active_s=1.0),
+    FaultClass('odom_inf', 'odometry with v = inf', Expect.STOP, 'input',
+               _stream('odom', lambda: Corrupt(set_twist_v, math.inf)), active_s=1.0),
+    FaultClass('pose_out_of_order', 'poses delivered in swapped pairs for 2 s',
+               Expect.EITHER, 'input', _stream('pose', Swap), active_s=2.0),
+    FaultClass('pose_future_stamp', 'one pose stamped 1000 s in the future, then normal',
+               Expect.EITHER, 'input', _stream('pose', lambda: FutureStamp(1000.0)),
+               active_s=2.0),
+    FaultClass('controller_crash', 'the controller node dies', Expect.STOP, 'cmd',
+               lambda seed: ControllerCrash()),
+    FaultClass('controller_hang', 'the controller publishes nothing (hung)', Expect.STOP,
+               'cmd', lambda seed: ControllerHang()),
+    FaultClass('bridge_sync_hang', "the bridge's SYNC loop hangs", Expect.STOP,
+               'master_heartbeat', lambda seed: SyncLoopFault('hang')),
+    FaultClass('bridge_sync_thread_death', "the bridge's SYNC thread dies", Expect.STOP,
+               'master_heartbeat', lambda seed: SyncLoopFault('die')),
+    FaultClass('drive_heartbeat_lost', 'the left drive stops its heartbeat (keeps driving)',
+               Expect.STOP, 'drive_heartbeat', lambda seed: DriveHeartbeatLost()),
+    FaultClass('emcy', 'the left drive sends an EMCY (0x3210) and keeps driving',
+               Expect.STOP, 'immediate', lambda seed: Emcy()),
+    FaultClass('drive_fault', 'the left drive trips an over-current fault', Expect.STOP,
+               'immediate', lambda seed: DriveFault()),
+    FaultClass('drive_leaves_op_enabled', 'the left drive drops to Switch On Disabled (STO)',
+               Expect.STOP, 'immediate', lambda seed: DriveDisable()),
+    FaultClass('drive_reboot', 'the left drive reboots (boot-up mid-run)', Expect.STOP,
+               'immediate', lambda seed: DriveReboot()),
+    FaultClass('bus_off', "the bridge's CAN controller goes bus-off", Expect.STOP,
+               'immediate', lambda seed: BusWrap(bus_off=True)),
+    FaultClass('send_errors', "every send of the bridge fails", Expect.STOP, 'immediate',
+               lambda seed: BusWrap(fail=True)),
+    FaultClass('frame_loss_1pct', '1 % of the frames of both sides lost for 2 s',
+               Expect.RIDE, 'master_heartbeat',
+               lambda seed: BusWrap(loss=0.01, drives_too=True, seed=seed), active_s=2.0),
+    FaultClass('frame_loss_10pct', '10 % of the frames of both sides lost for 2 s',
+               Expect.EITHER, 'master_heartbeat',
+               lambda seed: BusWrap(loss=0.10, drives_too=True, seed=seed), active_s=2.0),
+    FaultClass('frame_loss_50pct', '50 % of the frames of both sides lost for 2 s',
+               Expect.EITHER, 'master_heartbeat',
+               lambda seed: BusWrap(loss=0.50, drives_too=True, seed=seed), active_s=2.0),
+    FaultClass('foreign_flood', 'a foreign node sends 3000 frames/s of id 0x001 for 2 s',
+               Expect.EITHER, 'master_heartbeat', lambda seed: Flood(3000.0), active_s=2.0),
+    FaultClass('command_storm', 'every accel_cmd delivered 20 times for 2 s', Expect.RIDE,
+               'cmd', _stream('accel_cmd', lambda: Repeat(20)), active_s=2.0),
+]}
+
+
+def stop_bound(cls: FaultClass, controller: dict[str, Any], bridge: dict[str, Any]
+               ) -> StopBound:
+    """Return the class's :class:`StopBound` from the parameters in force."""
+    name, fn = BOUNDS[cls.bound]
+    radius = min(bridge['geometry.left_wheel_radius'], bridge['geometry.right_wheel_radius'])
+    return StopBound(detect_bound_s=float(fn(controller, bridge)), detect_bound_name=name,
+                     sync_period_s=1.0 / bridge['can.sync_rate_hz'],
+                     reaction_s=SimDriveParams().velocity_time_constant_s,
+                     decel_mps2=bridge['drives.quick_stop_deceleration'] * radius)
+
+
+def max_speed_mps(controller: dict[str, Any], bridge: dict[str, Any]) -> float:
+    """Return the configured maximum forward speed (controller, bridge, wheel limits) [m/s]."""
+    radius = min(bridge['geometry.left_wheel_radius'], bridge['geometry.right_wheel_radius'])
+    return min(controller['limits.linear.max_velocity'], bridge['limits.linear.x.max_velocity'],
+               bridge['limits.wheel.max_velocity'] * radius)
+
+
+# ------------------------------------------------------------------------------ campaign
+
+@dataclass
+class ClassRun:
+    """What one class's run produced."""
+
+    name: str
+    summary: dict[str, Any]
+    results: list[InjectionResult]
+    windows: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+    wall_s: float = 0.0
+
+
+def run_class(cls: FaultClass, injections: int, seed: int, out_dir: Path | None,
+              context: Context | None = None, log: Callable[[str], None] = print) -> ClassRun:
+    """Run one chain and inject ``cls`` ``injections`` times (module docstring)."""
+    start_wall = time.monotonic()
+    rng = random.Random(f'{seed}:{cls.name}')
+    bag = None
+    if out_dir is not None:
+        bag = out_dir / f'bag_{cls.name}'
+        if bag.exists():
+            shutil.rmtree(bag)
+    chain = FaultChain(bag, context)
+    results: list[InjectionResult] = []
+    windows: list[tuple[np.ndarray, np.ndarray]] = []
+    windows_meta: list[tuple[float, float]] = []
+    try:
+        bound = stop_bound(cls, chain.controller_values, chain.bridge_values)
+        v_max = max_speed_mps(chain.controller_values, chain.bridge_values)
+        if not chain.wait_until(chain.bridge_ready, 10.0):
+            chain.enable_bridge()
+        for i in range(injections):
+            v = rng.uniform(MIN_SPEED_MPS, v_max)
+            delay = rng.uniform(*CRUISE_DELAY_S)
+            result = _inject_once(chain, cls, i, v, delay, rng.randrange(1 << 30), bound)
+            results.append(result[0])
+            windows_meta.append((result[0].t_inject_s, result[1]))
+            r = result[0]
+            log(f'  {cls.name} #{i}: v {r.v_inject_mps:.2f} m/s, detect '
+                f'{_s(r.detection_s)}, still {_s(r.time_to_standstill_s)}, '
+                f'{r.distance_m:.3f} m (d_max {r.d_max_m:.3f}), peak {r.peak_speed_mps:.2f}, '
+                f'{"PASS" if r.passed else "FAIL"}{": " + "; ".join(r.notes) if r.notes else ""}')
+        trace = chain.trace()
+        if out_dir is not None:
+            states = list(chain.states)
+            np.savez_compressed(out_dir / f'trace_{cls.name}.npz', t=trace.t_s, v=trace.v_mps,
+                                w=trace.omega_radps, x=trace.x_m, y=trace.y_m,
+                                detected=trace.detected, err=trace.tracking_error_m,
+                                states=np.array([f'{b}|{d}|{m}' for _, b, d, m in states]),
+                                injections=np.array(windows_meta))
+        for t_inj, _ in windows_meta:
+            w = trace.window(t_inj - 1.0, t_inj + 4.0)
+            windows.append((w.t_s - t_inj, w.speed))
+        for r, (t_inj, t_req) in zip(results, windows_meta):
+            gap = chain.truth_gap_s(t_inj, t_req)
+            if gap > MAX_TRUTH_GAP_S:
+                r.bag_intact = False
+                r.notes.append(f'ground_truth gap {gap:.2f} s in the recording')
+        counts = dict(chain.topic_counts)
+    finally:
+        chain.close()
+    if bag is not None:
+        intact, _, problems = check_bag(bag, counts)
+        if not intact:
+            for r in results:
+                r.bag_intact = False
+                r.notes.append('bag: ' + '; '.join(problems[:3]))
+        for r in results:
+            r.passed = r.passed and r.bag_intact
+    summary = summarise_class(results, bound, cls.expect, cls.tracking_bound_m)
+    summary['description'] = cls.description
+    return ClassRun(cls.name, summary, results, windows, time.monotonic() - start_wall)
+
+
+def _s(value: float | None) -> str:
+    return '-' if value is None else f'{value:.3f} s'
+
+
+def _inject_once(chain: FaultChain, cls: FaultClass, index: int, v: float, delay_s: float,
+                 injector_seed: int, bound: StopBound) -> tuple[InjectionResult, float]:
+    """Prepare, inject, observe, release, watch, measure; return (result, t_request)."""
+    notes: list[str] = []
+    for attempt in range(3):
+        chain.stop_chair()
+        ramp_s = chain.start_line(v)
+        time.sleep(ramp_s + delay_s)
+        _, state, drives_on, mode = chain.last_state()
+        if state == 'enabled' and drives_on and mode == Mode.TRACKING.value:
+            break
+        notes.append(f'attempt {attempt}: not tracking at the injection ({state}, '
+                     f'drives on {drives_on}, {mode})')
+    injector = cls.make(injector_seed)
+    v_inject = chain.speed_now()
+    t_inject = time.monotonic()
+    injector.start(chain)
+    deadline = t_inject + max(bound.detect_bound_s + OBSERVE_EXTRA_S, cls.active_s)
+    release_at = t_inject + cls.active_s
+    still = False
+    while time.monotonic() < deadline:
+        time.sleep(0.02)
+        still = chain.still_for(0.2)
+        now = time.monotonic()
+        if now >= release_at and (still or cls.expect is not Expect.STOP and
+                                  chain.last_state()[1:] == ('enabled', True,
+                                                             Mode.TRACKING.value)):
+            break
+    injector.stop(chain)
+    if still or chain.still_for(0.2):
+        time.sleep(RESUME_WATCH_S)
+    else:
+        time.sleep(0.3)
+    t_request = time.monotonic()
+    result = measure_injection(chain.trace(t_inject - 0.5), index, t_inject, t_request, bound,
+                               cls.expect, cls.tracking_bound_m, v_inject_mps=v_inject)
+    result.notes[:0] = notes
+    try:
+        chain.stop_chair()
+    finally:
+        injector.repair(chain)
+    return result, t_request
