@@ -48,6 +48,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument('--out', type=Path, default=Path('out/faults'),
                         help='directory of the bags')
     parser.add_argument('--no-bags', action='store_true', help='do not record bags')
+    parser.add_argument('--jobs', type=int, default=1,
+                        help='classes run at once, each chain in its own process and ROS domain')
+    parser.add_argument('--windows', type=Path, help=argparse.SUPPRESS)  # a job's plot data
     parser.add_argument('--list', action='store_true', help='list the classes and exit')
     return parser.parse_args(argv)
 
@@ -67,6 +70,79 @@ def report_text(classes: dict[str, Any], meta: dict[str, Any], plot_name: str,
         text += failure_notes(classes)
     text += f'\n![speed around the injections]({plot_name})\n'
     return text
+
+
+def save_windows(path: Path, windows: dict[str, Any]) -> None:
+    """Save the plot windows (class -> [(t, speed)]) to an ``.npz``."""
+    import numpy as np
+    arrays = {}
+    for name, items in windows.items():
+        for i, (t, s) in enumerate(items):
+            arrays[f'{name}|{i}|t'] = t
+            arrays[f'{name}|{i}|s'] = s
+    np.savez_compressed(path, **arrays)
+
+
+def load_windows(path: Path) -> dict[str, Any]:
+    """Load what :func:`save_windows` saved."""
+    import numpy as np
+    out: dict[str, dict[int, list[Any]]] = {}
+    with np.load(path) as data:
+        for key in data.files:
+            name, i, kind = key.split('|')
+            pair = out.setdefault(name, {}).setdefault(int(i), [None, None])
+            pair[0 if kind == 't' else 1] = data[key]
+    return {name: [tuple(p) for _, p in sorted(items.items())] for name, items in out.items()}
+
+
+def run_jobs(names: list[str], args: argparse.Namespace, out_dir: Path | None
+             ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """
+    Run the classes in ``args.jobs`` processes at once, one class per process.
+
+    Each process gets its own ROS domain (the parent's ``ROS_DOMAIN_ID`` + 1 + slot, modulo
+    101), so that two chains never see each other's topics; its output is printed when it ends.
+    """
+    import json
+    import subprocess
+    import tempfile
+
+    base = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
+    work = Path(tempfile.mkdtemp(prefix='wheelchair-faults-'))
+    pending = list(names)
+    running: dict[int, tuple[str, subprocess.Popen[bytes], Path]] = {}
+    summaries: dict[str, Any] = {}
+    windows: dict[str, Any] = {}
+    while pending or running:
+        for slot in range(args.jobs):
+            if slot in running or not pending:
+                continue
+            name = pending.pop(0)
+            env = dict(os.environ, ROS_DOMAIN_ID=str((base + 1 + slot) % 101))
+            cmd = [sys.executable, '-m', 'wheelchair_control.cli.faults', '--classes', name,
+                   '--injections', str(args.injections), '--seed', str(args.seed),
+                   '--json', str(work / f'{name}.json'), '--windows', str(work / f'{name}.npz')]
+            cmd += ['--no-bags'] if out_dir is None else ['--out', str(out_dir)]
+            log = work / f'{name}.log'
+            with open(log, 'wb') as fh:
+                running[slot] = (name, subprocess.Popen(cmd, env=env, stdout=fh,
+                                                        stderr=subprocess.STDOUT), log)
+        time.sleep(0.2)
+        for slot, (name, proc, log) in list(running.items()):
+            if proc.poll() is None:
+                continue
+            del running[slot]
+            text = log.read_text(encoding='utf-8', errors='replace')
+            print('\n'.join(line for line in text.splitlines()
+                            if not line.startswith(('[INFO]', '[WARN]'))), flush=True)
+            result = work / f'{name}.json'
+            if result.exists():
+                summaries.update(json.loads(result.read_text(encoding='utf-8'))['classes'])
+                windows.update(load_windows(work / f'{name}.npz'))
+            else:
+                print(f'wheelchair-faults: {name}: the job ended with status {proc.returncode} '
+                      'and no result', file=sys.stderr)
+    return summaries, windows
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -95,12 +171,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     start = time.monotonic()
     summaries: dict[str, Any] = {}
     windows: dict[str, Any] = {}
-    rclpy.init()
+    if args.jobs > 1:
+        summaries, windows = run_jobs(names, args, out_dir)
+        names = [n for n in names if n in summaries]
+    else:
+        rclpy.init()
     try:
-        for name in names:
+        for name in names if args.jobs <= 1 else []:
             print(f'{name}: {args.injections} injections', flush=True)
-            run = run_class(CLASSES[name], args.injections, args.seed, out_dir,
-                            log=lambda line: print(line, flush=True))
+            try:
+                run = run_class(CLASSES[name], args.injections, args.seed, out_dir,
+                                log=lambda line: print(line, flush=True))
+            except Exception as err:  # noqa: B902 - one class's harness error fails that class
+                print(f'{name}: harness error: {type(err).__name__}: {err}', flush=True)
+                summaries[name] = {'injections': 0, 'runaways': None,
+                                   'unrequested_resumes': None, 'max_stop_distance_m': None,
+                                   'd_max_m': None, 'max_time_to_standstill_s': None,
+                                   'passed': False, 'error': f'{type(err).__name__}: {err}',
+                                   'description': CLASSES[name].description}
+                continue
             summaries[name] = dict(run.summary, wall_s=round(run.wall_s, 1))
             windows[name] = run.windows
             c = run.summary
@@ -111,13 +200,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         return 130
     finally:
-        rclpy.try_shutdown()
+        if args.jobs <= 1:
+            rclpy.try_shutdown()
     wall = time.monotonic() - start
+    if args.windows is not None:
+        save_windows(args.windows, windows)
     meta = {'injections': args.injections, 'seed': args.seed, 'wall_s': round(wall, 1),
             'classes_run': names}
     if args.json is not None:
         write_json(args.json, summaries, meta)
     if args.report is not None:
+        args.report.parent.mkdir(parents=True, exist_ok=True)
         plot = args.report.parent / PLOT_NAME
         plot_speed(plot, windows)
         update_reliability(args.report, report_text(

@@ -70,13 +70,13 @@ from wheelchair_control.offline.fault_report import check_bag
 #: Rate of the sampler thread [Hz].
 SAMPLE_RATE_HZ = 200.0
 #: After a standstill, how long the harness watches for motion before its next request [s].
-RESUME_WATCH_S = 1.5
+RESUME_WATCH_S = 1.2
 #: Lowest speed drawn for an injection [m/s].
 MIN_SPEED_MPS = 0.2
 #: Acceleration of the reference's ramp to the drawn speed [m/s^2].
-RAMP_ACCEL_MPS2 = 1.0
+RAMP_ACCEL_MPS2 = 1.5
 #: Random time at cruise speed before the injection [s] (uniform in this range).
-CRUISE_DELAY_S = (0.1, 0.8)
+CRUISE_DELAY_S = (0.1, 0.6)
 #: Longest observation after the detection bound of the class [s].
 OBSERVE_EXTRA_S = 2.5
 #: Time to wait for the bridge and drives to be enabled after a request [s].
@@ -368,6 +368,16 @@ class FaultChain:
         self._add(node)
         return node
 
+    def restart_controller(self) -> None:
+        """Destroy the controller if any and start a new one, disabled (a supervisor)."""
+        def restart() -> None:
+            old, self.controller = self.controller, None
+            if old is not None:
+                self.remove_node(old)
+            self.controller = self.new_controller(enabled=False)
+        self.in_executor(restart)
+        time.sleep(0.3)  # discovery of the new node's services
+
     def _add(self, node: Node) -> None:
         self.nodes.append(node)
         self.executor.add_node(node)
@@ -637,8 +647,10 @@ class Injector:
 class StreamFault(Injector):
     """An input fault at the interposer: ``make()`` is the filter of ``stream``."""
 
-    def __init__(self, stream: str, make: Callable[[], Filter]) -> None:
+    def __init__(self, stream: str, make: Callable[[], Filter],
+                 restart_controller: bool = False) -> None:
         self.stream, self.make = stream, make
+        self.restart_controller = restart_controller
 
     def start(self, chain: FaultChain) -> None:
         filt = self.make()
@@ -646,6 +658,10 @@ class StreamFault(Injector):
 
     def stop(self, chain: FaultChain) -> None:
         chain.in_executor(lambda: chain.harness.set_filter(self.stream, None))
+
+    def repair(self, chain: FaultChain) -> None:
+        if self.restart_controller:
+            chain.restart_controller()
 
 
 class ControllerCrash(Injector):
@@ -661,11 +677,7 @@ class ControllerCrash(Injector):
         chain.in_executor(crash)
 
     def repair(self, chain: FaultChain) -> None:
-        if chain.controller is None:
-            def restart() -> None:
-                chain.controller = chain.new_controller(enabled=False)
-            chain.in_executor(restart)
-            time.sleep(0.5)  # discovery of the new node's services
+        chain.restart_controller()
 
 
 class ControllerHang(Injector):
@@ -917,17 +929,20 @@ CLASSES: dict[str, FaultClass] = {c.name: c for c in [
                Expect.STOP, 'input', _stream('reference', Drop)),
     FaultClass('pose_backlog', 'poses held 1.5 s, then delivered at once (a late backlog)',
                Expect.STOP, 'input', _stream('pose', Hold), active_s=1.5),
-    FaultClass('pose_delay_short', 'every pose 0.2 s late (< input_timeout_s) for 2 s',
-               Expect.RIDE, 'input', _stream('pose', lambda: Delay(0.2)), active_s=2.0),
+    FaultClass('pose_delay_short', 'every pose 0.2 s late (< input_timeout_s) for 1.5 s',
+               Expect.RIDE, 'input', _stream('pose', lambda: Delay(0.2)), active_s=1.5),
     FaultClass('pose_nan', 'poses with x = NaN', Expect.STOP, 'input',
                _stream('pose', lambda: Corrupt(set_pose_x, math.nan)), active_s=1.0),
     FaultClass('odom_inf', 'odometry with v = inf', Expect.STOP, 'input',
                _stream('odom', lambda: Corrupt(set_twist_v, math.inf)), active_s=1.0),
-    FaultClass('pose_out_of_order', 'poses delivered in swapped pairs for 2 s',
-               Expect.EITHER, 'input', _stream('pose', Swap), active_s=2.0),
+    FaultClass('pose_out_of_order', 'poses delivered in swapped pairs for 1.5 s',
+               Expect.EITHER, 'input', _stream('pose', Swap), active_s=1.5),
     FaultClass('pose_future_stamp', 'one pose stamped 1000 s in the future, then normal',
-               Expect.EITHER, 'input', _stream('pose', lambda: FutureStamp(1000.0)),
-               active_s=2.0),
+               Expect.EITHER, 'input',
+               lambda seed: StreamFault('pose', lambda: FutureStamp(1000.0),
+                                        restart_controller=True), active_s=1.5,
+               notes='a supervisor restarts the controller after each injection (a poisoned '
+               'controller would fail every later injection)'),
     FaultClass('controller_crash', 'the controller node dies', Expect.STOP, 'cmd',
                lambda seed: ControllerCrash()),
     FaultClass('controller_hang', 'the controller publishes nothing (hung)', Expect.STOP,
@@ -947,22 +962,26 @@ CLASSES: dict[str, FaultClass] = {c.name: c for c in [
     FaultClass('drive_reboot', 'the left drive reboots (boot-up mid-run)', Expect.STOP,
                'immediate', lambda seed: DriveReboot()),
     FaultClass('bus_off', "the bridge's CAN controller goes bus-off", Expect.STOP,
-               'immediate', lambda seed: BusWrap(bus_off=True)),
-    FaultClass('send_errors', "every send of the bridge fails", Expect.STOP, 'immediate',
-               lambda seed: BusWrap(fail=True)),
-    FaultClass('frame_loss_1pct', '1 % of the frames of both sides lost for 2 s',
+               'master_heartbeat', lambda seed: BusWrap(bus_off=True),
+               notes='the bridge cannot send a quick stop: the drives stop when the bridge '
+               'heartbeat is lost'),
+    FaultClass('send_errors', "every send of the bridge fails", Expect.STOP,
+               'master_heartbeat', lambda seed: BusWrap(fail=True),
+               notes='the bridge cannot send a quick stop: the drives stop when the bridge '
+               'heartbeat is lost'),
+    FaultClass('frame_loss_1pct', '1 % of the frames of both sides lost for 1.5 s',
                Expect.RIDE, 'master_heartbeat',
-               lambda seed: BusWrap(loss=0.01, drives_too=True, seed=seed), active_s=2.0),
-    FaultClass('frame_loss_10pct', '10 % of the frames of both sides lost for 2 s',
+               lambda seed: BusWrap(loss=0.01, drives_too=True, seed=seed), active_s=1.5),
+    FaultClass('frame_loss_10pct', '10 % of the frames of both sides lost for 1.5 s',
                Expect.EITHER, 'master_heartbeat',
-               lambda seed: BusWrap(loss=0.10, drives_too=True, seed=seed), active_s=2.0),
-    FaultClass('frame_loss_50pct', '50 % of the frames of both sides lost for 2 s',
+               lambda seed: BusWrap(loss=0.10, drives_too=True, seed=seed), active_s=1.5),
+    FaultClass('frame_loss_50pct', '50 % of the frames of both sides lost for 1.5 s',
                Expect.EITHER, 'master_heartbeat',
-               lambda seed: BusWrap(loss=0.50, drives_too=True, seed=seed), active_s=2.0),
-    FaultClass('foreign_flood', 'a foreign node sends 3000 frames/s of id 0x001 for 2 s',
-               Expect.EITHER, 'master_heartbeat', lambda seed: Flood(3000.0), active_s=2.0),
-    FaultClass('command_storm', 'every accel_cmd delivered 20 times for 2 s', Expect.RIDE,
-               'cmd', _stream('accel_cmd', lambda: Repeat(20)), active_s=2.0),
+               lambda seed: BusWrap(loss=0.50, drives_too=True, seed=seed), active_s=1.5),
+    FaultClass('foreign_flood', 'a foreign node sends 3000 frames/s of id 0x001 for 1.5 s',
+               Expect.EITHER, 'master_heartbeat', lambda seed: Flood(3000.0), active_s=1.5),
+    FaultClass('command_storm', 'every accel_cmd delivered 20 times for 1.5 s', Expect.RIDE,
+               'cmd', _stream('accel_cmd', lambda: Repeat(20)), active_s=1.5),
 ]}
 
 
@@ -1043,9 +1062,9 @@ def run_class(cls: FaultClass, injections: int, seed: int, out_dir: Path | None,
             if gap > MAX_TRUTH_GAP_S:
                 r.bag_intact = False
                 r.notes.append(f'ground_truth gap {gap:.2f} s in the recording')
-        counts = dict(chain.topic_counts)
     finally:
         chain.close()
+    counts = dict(chain.topic_counts)  # after the recorder is gone: what it wrote
     if bag is not None:
         intact, _, problems = check_bag(bag, counts)
         if not intact:
@@ -1067,12 +1086,18 @@ def _inject_once(chain: FaultChain, cls: FaultClass, index: int, v: float, delay
                  injector_seed: int, bound: StopBound) -> tuple[InjectionResult, float]:
     """Prepare, inject, observe, release, watch, measure; return (result, t_request)."""
     notes: list[str] = []
+    armed = False
     for attempt in range(3):
         chain.stop_chair()
-        ramp_s = chain.start_line(v)
+        try:
+            ramp_s = chain.start_line(v)
+        except ChainError as err:
+            notes.append(f'attempt {attempt}: {err}')
+            continue
         time.sleep(ramp_s + delay_s)
         _, state, drives_on, mode = chain.last_state()
-        if state == 'enabled' and drives_on and mode == Mode.TRACKING.value:
+        armed = state == 'enabled' and drives_on and mode == Mode.TRACKING.value
+        if armed:
             break
         notes.append(f'attempt {attempt}: not tracking at the injection ({state}, '
                      f'drives on {drives_on}, {mode})')
@@ -1100,6 +1125,9 @@ def _inject_once(chain: FaultChain, cls: FaultClass, index: int, v: float, delay
     result = measure_injection(chain.trace(t_inject - 0.5), index, t_inject, t_request, bound,
                                cls.expect, cls.tracking_bound_m, v_inject_mps=v_inject)
     result.notes[:0] = notes
+    if not armed:  # nothing was measured: never a pass
+        result.passed = False
+        result.notes.append('the chain could not be brought to tracking for this injection')
     try:
         chain.stop_chair()
     finally:

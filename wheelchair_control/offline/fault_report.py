@@ -83,6 +83,10 @@ def markdown_table(classes: Mapping[str, Mapping[str, Any]],
             'ride-throughs | bags | passed |')
     lines = [head, '|' + '---|' * (head.count('|') - 1)]
     for name, c in classes.items():
+        if 'error' in c:
+            lines.append(f"| `{name}` | harness error: {c['error']} |" + ' |' * 11
+                         + ' **FAIL** |')
+            continue
         bound = c.get('bound', {})
         lines.append('| ' + ' | '.join([
             f'`{name}`', c.get('expect', '-'), _fmt(c['injections']), _fmt(c['runaways']),
