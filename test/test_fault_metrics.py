@@ -121,6 +121,9 @@ def test_ride_through_passes_on_tracking_and_fails_on_a_stop():
     big = trace_of(lambda t: 0.6, error_fn=lambda t: 0.5)
     r = measure_injection(big, 0, 1.0, 4.0, BOUND, Expect.RIDE, 0.3)
     assert not r.rode_through and not r.passed and not r.runaway
+    silent = trace_of(lambda t: 0.6, error_fn=lambda t: 0.1 if t < 1.5 else math.nan)
+    r = measure_injection(silent, 0, 1.0, 4.0, BOUND, Expect.RIDE, 0.3)
+    assert not r.rode_through and not r.passed  # moving on, nobody controlling
     stop = trace_of(braking(0.6, 1.0, 1.1, 2.5), detected_fn=lambda t: t >= 1.1)
     r = measure_injection(stop, 0, 1.0, 4.0, BOUND, Expect.RIDE, 0.3)
     assert not r.passed and not r.runaway

@@ -30,8 +30,9 @@ runaway
     Not at a standstill within ``d_max`` (or never), or faster after the injection than at it
     (by more than :data:`FASTER_TOLERANCE_MPS`).
 ride-through
-    A class whose fault the chair should ride through passes when nothing detected a fault and
-    the tracking error (G to its reference) stayed within ``tracking_bound_m``.
+    A class whose fault the chair should ride through passes when nothing detected a fault,
+    the controller published a tracking error (G to its reference) for at least
+    :data:`MIN_TRACKING_COVERAGE` of the samples, and it stayed within ``tracking_bound_m``.
 """
 
 from __future__ import annotations
@@ -51,6 +52,9 @@ STANDSTILL_HOLD_S = 0.2
 RESUME_MPS = 0.05
 #: Speed above the speed at the injection that counts as going faster [m/s].
 FASTER_TOLERANCE_MPS = 0.05
+#: Share of a ride-through's samples that must have a fresh tracking error (the controller
+#: stepping on), so that a chair moving on with nobody controlling it is not a ride-through.
+MIN_TRACKING_COVERAGE = 0.9
 #: Added to every stopping distance bound [m] (the issue's 0.05 m).
 D_MAX_MARGIN_M = 0.05
 
@@ -260,11 +264,13 @@ def measure_injection(trace: Trace, index: int, t_inject_s: float, t_request_s: 
     if still is not None:
         after = speeds[w.t_s > still]
         resumed = bool(np.any(after > RESUME_MPS))
-    errors = w.tracking_error_m[np.isfinite(w.tracking_error_m)]
+    finite = np.isfinite(w.tracking_error_m)
+    errors = w.tracking_error_m[finite]
     max_error = float(np.max(errors)) if len(errors) else None
+    coverage = float(np.mean(finite)) if len(finite) else 0.0
     faster = peak > v0 + FASTER_TOLERANCE_MPS
     rode = (expect is not Expect.STOP and detection is None and still is None
-            and max_error is not None
+            and coverage >= MIN_TRACKING_COVERAGE and max_error is not None
             and max_error <= tracking_bound_m and not faster)
     notes: list[str] = []
     stopped_in_bound = still is not None and distance <= d_max
@@ -283,8 +289,9 @@ def measure_injection(trace: Trace, index: int, t_inject_s: float, t_request_s: 
     if expect is Expect.RIDE and not rode:
         if detection is not None:
             notes.append(f'stopped instead of riding through (detected after {detection:.3f} s)')
-        elif max_error is None:
-            notes.append('no tracking error published during the window')
+        elif max_error is None or coverage < MIN_TRACKING_COVERAGE:
+            notes.append(f'no tracking error for {100 * (1 - coverage):.0f} % of the window '
+                         '(the controller did not step)')
         elif max_error > tracking_bound_m:
             notes.append(f'tracking error {max_error:.3f} m > {tracking_bound_m:g} m')
     if expect is Expect.RIDE:

@@ -198,6 +198,13 @@ class FutureStamp(Filter):
         return [msg]
 
 
+class Restamp(FutureStamp):
+    """Add ``offset_s`` to the stamp of every message (a clock stepped under its source)."""
+
+    def __init__(self, offset_s: float) -> None:
+        super().__init__(offset_s, count=1 << 62)
+
+
 class Repeat(Filter):
     """Deliver every message ``times`` times (a command storm)."""
 
@@ -755,6 +762,46 @@ class SyncLoopFault(Injector):
         self._event = None
 
 
+class ClockStep(Injector):
+    """
+    The computer's clock steps by ``offset_s`` (an NTP/chrony step), through an injectable clock.
+
+    The offset is added where the bridge, the controller and the trajectory publisher read
+    their node clock (``_now_s`` / ``_now_ns``), and the interposer adds it to the stamps of the
+    pose and the odometry (the localisation and the bridge's odometry are stamped by the same
+    computer), so every node sees one stepped clock.  The rclpy timers keep their period (a
+    steady timer).  It is undone (stepped back) after the measurement.
+    """
+
+    def __init__(self, offset_s: float) -> None:
+        self.offset_s = offset_s
+        self._patched: list[tuple[Any, str]] = []
+
+    def start(self, chain: FaultChain) -> None:
+        offset_s, offset_ns = self.offset_s, int(self.offset_s * 1e9)
+        for node, name in ((chain.bridge, '_now_s'), (chain.controller, '_now_s'),
+                           (chain.trajectory, '_now_ns')):
+            real = getattr(type(node), name).__get__(node)
+            if name == '_now_ns':
+                setattr(node, name, lambda real=real: real() + offset_ns)
+            else:
+                setattr(node, name, lambda real=real: real() + offset_s)
+            self._patched.append((node, name))
+        chain.in_executor(lambda: (chain.harness.set_filter('pose', Restamp(offset_s)),
+                                   chain.harness.set_filter('odom', Restamp(offset_s))))
+
+    def stop(self, chain: FaultChain) -> None:
+        for node, name in self._patched:
+            if name in vars(node):
+                delattr(node, name)
+        self._patched = []
+        chain.in_executor(lambda: (chain.harness.set_filter('pose', None),
+                                   chain.harness.set_filter('odom', None)))
+
+    def repair(self, chain: FaultChain) -> None:
+        chain.restart_controller()  # its last stamps are from the other side of the step
+
+
 def _left_drive(chain: FaultChain) -> Any:
     return chain.chair.drives.drives[chain.bridge_values['drives.left.node_id']]
 
@@ -914,6 +961,7 @@ class FaultClass:
     active_s: float = 0.0
     tracking_bound_m: float = 0.3
     notes: str = ''
+    release_after_watch: bool = False
 
 
 def _stream(stream: str, make: Callable[[], Filter]) -> Callable[[int], Injector]:
@@ -943,6 +991,12 @@ CLASSES: dict[str, FaultClass] = {c.name: c for c in [
                                         restart_controller=True), active_s=1.5,
                notes='a supervisor restarts the controller after each injection (a poisoned '
                'controller would fail every later injection)'),
+    FaultClass('clock_step_forward', "the computer's clock steps 5 s forward", Expect.EITHER,
+               'input', lambda seed: ClockStep(5.0), active_s=1.5, release_after_watch=True,
+               notes='injectable clock; the controller is restarted after each injection'),
+    FaultClass('clock_step_back', "the computer's clock steps 5 s back", Expect.EITHER,
+               'input', lambda seed: ClockStep(-5.0), active_s=1.5, release_after_watch=True,
+               notes='injectable clock; the controller is restarted after each injection'),
     FaultClass('controller_crash', 'the controller node dies', Expect.STOP, 'cmd',
                lambda seed: ControllerCrash()),
     FaultClass('controller_hang', 'the controller publishes nothing (hung)', Expect.STOP,
@@ -1116,7 +1170,8 @@ def _inject_once(chain: FaultChain, cls: FaultClass, index: int, v: float, delay
                                   chain.last_state()[1:] == ('enabled', True,
                                                              Mode.TRACKING.value)):
             break
-    injector.stop(chain)
+    if not cls.release_after_watch:
+        injector.stop(chain)
     if still or chain.still_for(0.2):
         time.sleep(RESUME_WATCH_S)
     else:
@@ -1130,6 +1185,8 @@ def _inject_once(chain: FaultChain, cls: FaultClass, index: int, v: float, delay
         result.notes.append('the chain could not be brought to tracking for this injection')
     try:
         chain.stop_chair()
+        if cls.release_after_watch:
+            injector.stop(chain)
     finally:
         injector.repair(chain)
     return result, t_request
