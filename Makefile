@@ -42,11 +42,12 @@ test-fast: $(STAMP)
 bench: $(STAMP)
 	$(PY) bench/run_all.py
 
-# The fault campaign over the whole simulated chain (issue 9): every class, 10 injections each;
+# The fault campaign over the whole simulated chain (issue 9): every class, 10 injections each,
+# two classes at once (each in its own process and ROS domain);
 # the table goes into RELIABILITY.md, the plot beside it, the JSON and the bags into out/.
 faults: $(STAMP)
 	mkdir -p out
-	$(PY) -m wheelchair_control.cli.faults --injections 10 --seed 0 --json out/faults.json \
+	$(PY) -m wheelchair_control.cli.faults --injections 10 --seed 0 --jobs 2 --json out/faults.json \
 	  --report RELIABILITY.md --out out/faults
 
 lint: $(STAMP)
