@@ -77,6 +77,10 @@ MIN_SPEED_MPS = 0.2
 RAMP_ACCEL_MPS2 = 1.5
 #: Random time at cruise speed before the injection [s] (uniform in this range).
 CRUISE_DELAY_S = (0.1, 0.6)
+#: The chair is at cruise when its speed is this close to the drawn speed [m/s] ...
+CRUISE_TOLERANCE_MPS = 0.03
+#: ... which it must reach within this time after the ramp [s].
+CRUISE_WAIT_S = 3.0
 #: Longest observation after the detection bound of the class [s].
 OBSERVE_EXTRA_S = 2.5
 #: Time to wait for the bridge and drives to be enabled after a request [s].
@@ -1148,7 +1152,14 @@ def _inject_once(chain: FaultChain, cls: FaultClass, index: int, v: float, delay
         except ChainError as err:
             notes.append(f'attempt {attempt}: {err}')
             continue
-        time.sleep(ramp_s + delay_s)
+        time.sleep(ramp_s)
+        # at cruise: the chair lags its reference's ramp, and a fault that comes while it is
+        # still accelerating would count the acceleration under control as "faster after"
+        cruising = chain.wait_until(lambda: abs(chain.speed_now() - v) < CRUISE_TOLERANCE_MPS,
+                                    CRUISE_WAIT_S)
+        if not cruising:
+            notes.append(f'attempt {attempt}: not at {v:.2f} m/s within {CRUISE_WAIT_S:g} s')
+        time.sleep(delay_s)
         _, state, drives_on, mode = chain.last_state()
         armed = state == 'enabled' and drives_on and mode == Mode.TRACKING.value
         if armed:

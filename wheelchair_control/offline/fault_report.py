@@ -8,6 +8,7 @@ dicts and arrays.
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -112,7 +113,7 @@ def failure_notes(classes: Mapping[str, Mapping[str, Any]]) -> str:
         for r in c.get('per_injection', []):
             if not r['passed'] or not r.get('bag_intact', True):
                 for note in r['notes'] or ['failed']:
-                    key = note.split(':')[0] if 'than' not in note else note.split(' (')[0]
+                    key = re.sub(r'\d+(\.\d+)?', '#', note.split(' (')[0])
                     notes[key] = notes.get(key, 0) + 1
         summary = '; '.join(f'{k} ({n}x)' for k, n in notes.items())
         lines.append(f'- `{name}`: {summary}')
