@@ -540,3 +540,22 @@ def test_replay_switch_needs_no_bridge_state():
     loop = _loop()
     assert loop.bridge_state == 'enabled'
     assert _prime(loop, 1.0) is not None
+
+
+def test_after_a_stale_pose_stop_a_returning_pose_does_not_restart_the_chair():
+    """Issue 9: after any stop the chair moves again only on an explicit request."""
+    loop = _loop()
+    stamp = _track_for(loop, 5.0, 20)
+    now = stamp + 0.6
+    loop.check_timeouts(*clock(now))
+    for i in range(1, 50):
+        loop.check_timeouts(*clock(now + 0.1 * i))
+    assert loop.mode is Mode.IDLE
+    # the pose comes back, on the reference: no tracking without a request
+    t = now + 5.0
+    for k in range(5):
+        assert _prime(loop, t + 0.1 * k) is None
+    assert loop.mode is Mode.IDLE and 'stopped: pose stale' in loop.reason
+    loop.set_enabled(True)  # ~/enable: the explicit request
+    out = _prime(loop, t + 0.6)
+    assert out is not None and loop.mode is Mode.TRACKING

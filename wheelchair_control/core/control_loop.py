@@ -94,6 +94,9 @@ Step semantics
   then ``IDLE``.  Braking commands come one per pose, or one per ``control_period_s`` from
   :meth:`~ControlLoop.check_timeouts` while the pose is stale (or, with a latched fault, while
   no braking command went out for two periods).
+- **Stops latch too.**  After tracking stopped on a stale input, tracking resumes only after
+  an explicit request (``set_enabled(True)``, :meth:`~ControlLoop.reset`), then through the
+  resume check: a pose that comes back never restarts the chair by itself (ISO 7176-14).
 - **Faults latch.**  :meth:`~ControlLoop.fault` (an exception in a node callback) brakes at
   once and latches: later poses only brake (``braking_command``, never the tracking code) to a
   standstill, then ``IDLE``; the status stays ERROR.  Only ``set_enabled(True)`` or
@@ -336,6 +339,8 @@ class ControlLoop:
         self._v_est = 0.0
         self._w_est = 0.0
         self.latched_fault: str | None = None
+        #: Why tracking stopped on a stale input, until an explicit request (enable, reset).
+        self.latched_stop: str | None = None
         self.last_fault: str | None = None
         self.faults = 0
 
@@ -421,6 +426,7 @@ class ControlLoop:
 
     def _clear_fault(self) -> None:
         self.latched_fault = None
+        self.latched_stop = None
         if self.mode is not Mode.TRACKING:
             self._rearm()
 
@@ -532,6 +538,7 @@ class ControlLoop:
         pose_stale = not self._fresh('pose', now_s, now_mono_s)
         if pose_stale and self.mode is Mode.TRACKING:
             self._start_braking('pose stale')
+            self.latched_stop = 'pose stale'
         if self.mode is not Mode.BRAKING:
             return None
         since = self._since_output(now_s, now_mono_s)
@@ -615,6 +622,7 @@ class ControlLoop:
         # tracking
         if odom is None or found is None:
             self._start_braking(self._missing(odom, found))
+            self.latched_stop = self.reason
             return self._brake(stamp, self._values['control_period_s'], odom, now_s,
                                now_mono_s)
         restart = self._fresh_start or not (0.0 < dt <= self._values['max_step_s'])
@@ -634,6 +642,11 @@ class ControlLoop:
         if not self.enabled:
             if self.mode is Mode.IDLE:
                 self.reason = 'disabled'
+            return False
+        if self.latched_stop is not None:
+            if self.mode is Mode.IDLE:
+                self.reason = (f'stopped: {self.latched_stop} (~/enable or ~/reset to '
+                               'resume)')
             return False
         if odom is None or found is None:
             if self.mode is Mode.IDLE:

@@ -57,7 +57,7 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import SetBool, Trigger
 
 from wheelchair_control.can.cia402 import State
-from wheelchair_control.can.sim_drive import FaultKind, SimDriveParams
+from wheelchair_control.can.sim_drive import DisableKind, FaultKind, SimDriveParams
 from wheelchair_control.core.control_loop import Mode
 from wheelchair_control.core.fault_metrics import (Expect, InjectionResult, measure_injection,
                                                    StopBound, summarise_class, Trace)
@@ -710,60 +710,54 @@ class ControllerHang(Injector):
             del ctrl._publish
 
 
-class _SyncEvent:
-    """Stands in for the bridge's SYNC stop event: can hang the SYNC loop or kill its thread."""
-
-    def __init__(self, real: threading.Event, mode: str) -> None:
-        self.real, self.mode = real, mode
-        self.released = threading.Event()
-
-    def is_set(self) -> bool:
-        return self.real.is_set()
-
-    def set(self) -> None:
-        self.real.set()
-        self.released.set()
-
-    def clear(self) -> None:
-        self.real.clear()
-
-    def wait(self, timeout: float | None = None) -> bool:
-        if self.mode == 'die' and not self.released.is_set():
-            raise RuntimeError('injected: the SYNC thread dies')
-        while self.mode == 'hang' and not self.released.is_set() and not self.real.is_set():
-            self.released.wait(0.05)
-        return self.real.wait(timeout)
+class SyncThreadDeath(BaseException):
+    """Raised inside the bridge's SYNC step to end its thread (not an ``Exception``: no guard
+    catches it, as a thread killed by the interpreter or a native crash)."""
 
 
 class SyncLoopFault(Injector):
-    """The bridge's SYNC loop hangs (``hang``) or its thread dies (``die``)."""
+    """
+    The bridge's SYNC loop hangs (``hang``) or its thread dies (``die``).
+
+    ``hang``: the core's step blocks, holding the bridge's lock as a deadlock would, so every
+    other callback of the bridge blocks too.  ``die``: the step raises :class:`SyncThreadDeath`
+    and the thread ends.  Either way the bridge heartbeat and the RPDOs stop; the drives must
+    stop by themselves.
+    """
 
     def __init__(self, mode: str) -> None:
         self.mode = mode
-        self._event: _SyncEvent | None = None
+        self._release = threading.Event()
 
     def start(self, chain: FaultChain) -> None:
-        bridge = chain.bridge
-        self._event = _SyncEvent(bridge._sync_stop, self.mode)
-        bridge._sync_stop = self._event
+        core, release, mode = chain.bridge.core, self._release, self.mode
+        release.clear()
+
+        def broken_step(now_s: float, now_mono_s: float) -> None:
+            if mode == 'die':
+                raise SyncThreadDeath('injected: the SYNC thread dies')
+            release.wait()
+
+        core.step = broken_step
 
     def stop(self, chain: FaultChain) -> None:
-        if self.mode == 'hang' and self._event is not None:
-            chain.bridge._sync_stop = self._event.real
-            self._event.released.set()
+        if self.mode == 'hang':
+            self._release_step(chain)
+
+    def _release_step(self, chain: FaultChain) -> None:
+        core = chain.bridge.core
+        if core is not None and 'step' in vars(core):
+            del core.step
+        self._release.set()
 
     def repair(self, chain: FaultChain) -> None:
         bridge = chain.bridge
-        if self._event is not None:
-            bridge._sync_stop = self._event.real
-            self._event.released.set()
-        thread = bridge._sync_thread
-        if self.mode == 'die' and bridge._active and (thread is None or not thread.is_alive()):
+        self._release_step(chain)
+        thread, _ = bridge._threads.get('sync', (None, None))
+        if self.mode == 'die' and (thread is None or not thread.is_alive()):
             # a supervisor restarting the dead thread (as a process restart would)
-            bridge._sync_thread = threading.Thread(target=bridge._sync_loop,
-                                                   name='can_bridge-sync', daemon=True)
-            bridge._sync_thread.start()
-        self._event = None
+            bridge._threads.pop('sync', None)
+            bridge._start_thread('sync', bridge._sync_loop)
 
 
 class ClockStep(Injector):
@@ -842,17 +836,17 @@ class DriveDisable(Injector):
     """One drive leaves Operation Enabled without a fault (its STO / quick-stop input)."""
 
     def start(self, chain: FaultChain) -> None:
-        drive = _left_drive(chain)
-        with drive._lock:
-            drive.state = State.SWITCH_ON_DISABLED
+        _left_drive(chain).inject_disable(DisableKind.STO)
+
+    def stop(self, chain: FaultChain) -> None:
+        _left_drive(chain).release_disable()
 
 
 class DriveReboot(Injector):
     """One drive reboots (power dip): NMT reset of itself, boot-up frame, pre-operational."""
 
     def start(self, chain: FaultChain) -> None:
-        drive = _left_drive(chain)
-        drive._on_nmt(0, bytearray([0x81, drive.node_id]), 0.0)
+        _left_drive(chain).reboot()
 
 
 class BusWrap(Injector):
