@@ -83,9 +83,14 @@ class StopBound:
     reaction_s:
         Reaction of the drive [s] (its velocity loop's time constant).
     decel_mps2:
-        Quick-stop deceleration of the drives at the chair [m/s^2].
+        Deceleration of the stop at the chair [m/s^2]: the drives' quick stop, or for the
+        stops that the bridge ramps (a command or input lost) its deceleration limit, which
+        also bounds every braking command of the controller.
     margin_m:
         Added distance [m].
+    jerk_mps3:
+        Jerk limit of a ramped stop [m/s^3] (``inf`` for a quick stop): reaching ``decel``
+        takes ``decel / jerk``, which adds ``v a / (2 j) + a^3 / (8 j^2)`` to the distance.
     """
 
     detect_bound_s: float
@@ -94,12 +99,14 @@ class StopBound:
     reaction_s: float
     decel_mps2: float
     margin_m: float = D_MAX_MARGIN_M
+    jerk_mps3: float = math.inf
 
     def d_max(self, v_mps: float) -> float:
         """Return the longest safe stopping distance from ``v_mps`` [m/s] [m]."""
-        v = abs(v_mps)
+        v, a, j = abs(v_mps), self.decel_mps2, self.jerk_mps3
         t = self.detect_bound_s + self.sync_period_s + self.reaction_s
-        return v * t + v * v / (2.0 * self.decel_mps2) + self.margin_m
+        jerk_term = v * a / (2.0 * j) + a ** 3 / (8.0 * j * j) if math.isfinite(j) else 0.0
+        return v * t + v * v / (2.0 * a) + jerk_term + self.margin_m
 
 
 @dataclass
@@ -347,7 +354,9 @@ def summarise_class(results: Sequence[InjectionResult], bound: StopBound, expect
         'bound': {'detect_bound_s': bound.detect_bound_s,
                   'detect_bound': bound.detect_bound_name,
                   'sync_period_s': bound.sync_period_s, 'reaction_s': bound.reaction_s,
-                  'quick_stop_decel_mps2': bound.decel_mps2, 'margin_m': bound.margin_m},
+                  'decel_mps2': bound.decel_mps2,
+                  'jerk_mps3': bound.jerk_mps3 if math.isfinite(bound.jerk_mps3) else None,
+                  'margin_m': bound.margin_m},
         'per_injection': [r.as_dict() for r in results],
     }
     for key, value in list(out.items()):

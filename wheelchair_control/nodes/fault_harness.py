@@ -719,10 +719,12 @@ class SyncLoopFault(Injector):
     """
     The bridge's SYNC loop hangs (``hang``) or its thread dies (``die``).
 
-    ``hang``: the core's step blocks, holding the bridge's lock as a deadlock would, so every
-    other callback of the bridge blocks too.  ``die``: the step raises :class:`SyncThreadDeath`
-    and the thread ends.  Either way the bridge heartbeat and the RPDOs stop; the drives must
-    stop by themselves.
+    ``hang``: the SYNC thread blocks in its period wait (as in a stuck system call), outside
+    the bridge's lock.  (A deadlock with the lock held would also freeze this one-process
+    chain's shared executor, and with it the simulated world; on the chair the bridge is a
+    process of its own.)  ``die``: the core's step raises :class:`SyncThreadDeath`, which no
+    guard catches, and the thread ends.  Either way the bridge heartbeat and the RPDOs stop;
+    the drives must stop by themselves.
     """
 
     def __init__(self, mode: str) -> None:
@@ -730,29 +732,39 @@ class SyncLoopFault(Injector):
         self._release = threading.Event()
 
     def start(self, chain: FaultChain) -> None:
-        core, release, mode = chain.bridge.core, self._release, self.mode
+        release = self._release
         release.clear()
-
-        def broken_step(now_s: float, now_mono_s: float) -> None:
-            if mode == 'die':
+        if self.mode == 'die':
+            def broken_step(now_s: float, now_mono_s: float) -> None:
                 raise SyncThreadDeath('injected: the SYNC thread dies')
-            release.wait()
+            chain.bridge.core.step = broken_step
+            return
+        _, stop = chain.bridge._threads['sync']
+        real_wait = type(stop).wait.__get__(stop)
 
-        core.step = broken_step
+        def stuck_wait(timeout: float | None = None) -> bool:
+            while not release.is_set() and not real_wait(0.05):
+                pass
+            return real_wait(timeout)
+
+        stop.wait = stuck_wait  # type: ignore[method-assign]
 
     def stop(self, chain: FaultChain) -> None:
         if self.mode == 'hang':
-            self._release_step(chain)
+            self._release_loop(chain)
 
-    def _release_step(self, chain: FaultChain) -> None:
+    def _release_loop(self, chain: FaultChain) -> None:
         core = chain.bridge.core
         if core is not None and 'step' in vars(core):
             del core.step
+        thread_stop = chain.bridge._threads.get('sync', (None, None))[1]
+        if thread_stop is not None and 'wait' in vars(thread_stop):
+            del thread_stop.wait
         self._release.set()
 
     def repair(self, chain: FaultChain) -> None:
         bridge = chain.bridge
-        self._release_step(chain)
+        self._release_loop(chain)
         thread, _ = bridge._threads.get('sync', (None, None))
         if self.mode == 'die' and (thread is None or not thread.is_alive()):
             # a supervisor restarting the dead thread (as a process restart would)
@@ -765,7 +777,8 @@ class ClockStep(Injector):
     The computer's clock steps by ``offset_s`` (an NTP/chrony step), through an injectable clock.
 
     The offset is added where the bridge, the controller and the trajectory publisher read
-    their node clock (``_now_s`` / ``_now_ns``), and the interposer adds it to the stamps of the
+    their node clock (``_now_s`` / ``_times`` / ``_now_ns``; the monotonic clock never steps),
+    and the interposer adds it to the stamps of the
     pose and the odometry (the localisation and the bridge's odometry are stamped by the same
     computer), so every node sees one stepped clock.  The rclpy timers keep their period (a
     steady timer).  It is undone (stepped back) after the measurement.
@@ -777,11 +790,13 @@ class ClockStep(Injector):
 
     def start(self, chain: FaultChain) -> None:
         offset_s, offset_ns = self.offset_s, int(self.offset_s * 1e9)
-        for node, name in ((chain.bridge, '_now_s'), (chain.controller, '_now_s'),
+        for node, name in ((chain.bridge, '_now_s'), (chain.controller, '_times'),
                            (chain.trajectory, '_now_ns')):
             real = getattr(type(node), name).__get__(node)
             if name == '_now_ns':
                 setattr(node, name, lambda real=real: real() + offset_ns)
+            elif name == '_times':  # (node clock, monotonic clock): only the first steps
+                setattr(node, name, lambda real=real: (real()[0] + offset_s, real()[1]))
             else:
                 setattr(node, name, lambda real=real: real() + offset_s)
             self._patched.append((node, name))
@@ -942,6 +957,11 @@ BOUNDS: dict[str, tuple[str, Callable[[dict[str, Any], dict[str, Any]], float]]]
 }
 
 
+#: Bounds whose stop the bridge ramps at its deceleration and jerk limits (a lost command or
+#: input: the controller's braking commands pass the same limiter), not the drives' quick stop.
+RAMPED_BOUNDS = frozenset({'input', 'cmd'})
+
+
 @dataclass(frozen=True)
 class FaultClass:
     """
@@ -993,7 +1013,7 @@ CLASSES: dict[str, FaultClass] = {c.name: c for c in [
                'input', lambda seed: ClockStep(5.0), active_s=1.5, release_after_watch=True,
                notes='injectable clock; the controller is restarted after each injection'),
     FaultClass('clock_step_back', "the computer's clock steps 5 s back", Expect.EITHER,
-               'input', lambda seed: ClockStep(-5.0), active_s=1.5, release_after_watch=True,
+               'cmd', lambda seed: ClockStep(-5.0), active_s=1.5, release_after_watch=True,
                notes='injectable clock; the controller is restarted after each injection'),
     FaultClass('controller_crash', 'the controller node dies', Expect.STOP, 'cmd',
                lambda seed: ControllerCrash()),
@@ -1042,10 +1062,14 @@ def stop_bound(cls: FaultClass, controller: dict[str, Any], bridge: dict[str, An
     """Return the class's :class:`StopBound` from the parameters in force."""
     name, fn = BOUNDS[cls.bound]
     radius = min(bridge['geometry.left_wheel_radius'], bridge['geometry.right_wheel_radius'])
+    quick_stop = bridge['drives.quick_stop_deceleration'] * radius
+    ramped = cls.bound in RAMPED_BOUNDS
     return StopBound(detect_bound_s=float(fn(controller, bridge)), detect_bound_name=name,
                      sync_period_s=1.0 / bridge['can.sync_rate_hz'],
                      reaction_s=SimDriveParams().velocity_time_constant_s,
-                     decel_mps2=bridge['drives.quick_stop_deceleration'] * radius)
+                     decel_mps2=(min(quick_stop, bridge['limits.linear.x.max_deceleration'])
+                                 if ramped else quick_stop),
+                     jerk_mps3=bridge['limits.linear.x.max_jerk'] if ramped else math.inf)
 
 
 def max_speed_mps(controller: dict[str, Any], bridge: dict[str, Any]) -> float:
