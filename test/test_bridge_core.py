@@ -84,6 +84,7 @@ class FakeMaster:
         self.heartbeats = 0
         self.bus_off = False
         self.heartbeat_running = True
+        self.frames_received = 0
 
     def send_sync(self):
         self.syncs += 1
@@ -448,3 +449,19 @@ def test_a_late_command_does_not_stretch_the_previous_acceleration():
     assert rig.v <= v_at_period_end + jerk_tail + 1e-9
     assert rig.core.setpoint.accel_m_s2 < 0.8 - 0.05 * JERK + 1e-9
     assert rig.core.run_state is RunState.ENABLED
+
+
+def test_a_flooded_bus_latches_a_fault_and_normal_traffic_does_not():
+    """A babbling node: the received load over 0.25 s above 80 % of the bit rate."""
+    rig = Rig()
+    rig.tick(3)
+    per_sync = 4  # two TPDOs per drive
+    for _ in range(100):
+        rig.master.frames_received += per_sync
+        rig.tick()
+    assert rig.core.run_state is RunState.ENABLED  # ~11 % of 500 kbit/s
+    flood_per_sync = round(0.9 * 500000 / 135 / 100)
+    for _ in range(30):
+        rig.master.frames_received += per_sync + flood_per_sync
+        rig.tick()
+    assert rig.core.run_state is RunState.FAULT and 'flooded' in rig.core.fault_reason

@@ -97,6 +97,12 @@ SYNCS_KEPT = 16
 NMT_GRACE_PERIODS = 3
 #: Wheel speed under which a wheel counts as stopped [rad/s].
 STOPPED_WHEEL_RAD_S = 0.01
+#: Bits on the wire of one CAN 2.0A frame with 8 data bytes, with stuffing, for bus load [bit].
+BITS_PER_FRAME = 135
+#: Received bus load above which the bus counts as flooded (a babbling node) [fraction].
+MAX_RECEIVED_BUS_LOAD = 0.8
+#: Window over which the received bus load is judged [s].
+BUS_LOAD_WINDOW_S = 0.25
 #: Longest controlled ramp to zero when stopping the bridge [s] (1.2 m/s at 1.5 m/s^2: 0.8 s).
 RAMP_TIMEOUT_S = 3.0
 #: Longest time to bring the wheels to rest by quick stop when stopping the bridge [s].
@@ -144,6 +150,9 @@ class MasterPort(Protocol):
 
     @property
     def heartbeat_running(self) -> bool: ...
+
+    @property
+    def frames_received(self) -> int: ...
 
     def send_sync(self) -> None: ...
 
@@ -258,6 +267,7 @@ class BridgeCore:
         self._odom_base: dict[int, Feedback] | None = None
         self._odom_base_sync_mono_s = 0.0
         self._wheel_angle_rad = [0.0, 0.0]
+        self._received: deque[tuple[float, int]] = deque()
         self.active = False
 
     # ------------------------------------------------------------------ configuration
@@ -468,6 +478,10 @@ class BridgeCore:
                 self.latch_fault(self._in_fault_reason(drive))
         if self.master.bus_off:
             self.latch_fault('CAN bus-off')
+        load = self._received_load(now_mono_s)
+        if load > MAX_RECEIVED_BUS_LOAD:
+            self.latch_fault(f'CAN bus flooded: {100.0 * load:.0f} % of the bit rate received '
+                             f'over {BUS_LOAD_WINDOW_S:g} s (a babbling node?)')
         enabled = self._drives_enabled()
         if self.run_state is RunState.ENABLED and self._were_enabled and not enabled:
             left = [f'{d.config.name}: {d.state.value}' for d in self.drives
@@ -475,6 +489,19 @@ class BridgeCore:
             self.latch_fault('a drive left Operation Enabled without being asked '
                              f'({", ".join(left)}): its quick-stop input, STO or supply?')
         self._were_enabled = enabled and self.run_state is RunState.ENABLED
+
+    def _received_load(self, now_mono_s: float) -> float:
+        """Return the received bus load over the last :data:`BUS_LOAD_WINDOW_S` [fraction]."""
+        frames = self.master.frames_received
+        window = self._received
+        window.append((now_mono_s, frames))
+        while len(window) > 1 and now_mono_s - window[1][0] >= BUS_LOAD_WINDOW_S:
+            window.popleft()
+        then_s, then_frames = window[0]
+        span_s = now_mono_s - then_s
+        if span_s < 0.8 * BUS_LOAD_WINDOW_S:
+            return 0.0
+        return (frames - then_frames) * BITS_PER_FRAME / (span_s * self.config.bitrate)
 
     # ------------------------------------------------------------------ the control step
 

@@ -16,6 +16,7 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from wheelchair_control.can.bridge_core import BITS_PER_FRAME
 from wheelchair_control.can.odometry import OdometryState
 from wheelchair_control.core.params import NodeSpec
 from wheelchair_control.nodes.conversions import yaw_to_quaternion
@@ -95,10 +96,6 @@ def diagnostic_status(name: str, hardware_id: str, level: str, message: str,
     return DiagnosticStatus(level=LEVELS[level], name=name, hardware_id=hardware_id,
                             message=message,
                             values=[KeyValue(key=str(k), value=str(v)) for k, v in items])
-
-
-#: Bits on the wire of one CAN 2.0A frame with 8 data bytes, with stuffing, for bus load [bit].
-BITS_PER_FRAME = 135
 
 
 class BusLoad:
