@@ -47,6 +47,26 @@ def test_d_max_is_the_issue_formula():
     assert_allclose(BOUND.d_max(0.0), 0.05)
 
 
+def test_d_max_of_a_jerk_limited_ramp_covers_the_ramps_own_distance():
+    """A ramped stop reaches its deceleration at the jerk limit: the bound adds that."""
+    a, j, v0 = 1.5, 5.0, 1.2
+    ramped = StopBound(detect_bound_s=0.5, detect_bound_name='test', sync_period_s=0.01,
+                       reaction_s=0.02, decel_mps2=a, jerk_mps3=j)
+    # the distance of that stop, integrated: acceleration falls to -a at j, then stays
+    dt, v, acc, x = 1e-4, v0, 0.0, v0 * (0.5 + 0.01 + 0.02)
+    while v > 0.0:
+        acc = max(-a, acc - j * dt)
+        v += acc * dt
+        x += max(v, 0.0) * dt
+    exact_plus_margin = x + 0.05
+    overshoot = a ** 3 / (24 * j * j)  # what the bound gives away to stay simple
+    assert exact_plus_margin <= ramped.d_max(v0) <= exact_plus_margin + overshoot + 1e-3
+    for v_small in (0.05, 0.1, 0.2):  # the ramp never reaches a: the bound still holds
+        t_stop = math.sqrt(2.0 * v_small / j)
+        x_small = v_small * (0.5 + 0.01 + 0.02) + v_small * t_stop - j * t_stop ** 3 / 6.0
+        assert x_small + 0.05 <= ramped.d_max(v_small)
+
+
 def test_detection_standstill_and_distance_of_a_clean_stop():
     t_inj, t_det = 1.0, 1.3
     trace = trace_of(braking(1.0, t_inj, t_det, 2.5), detected_fn=lambda t: t >= t_det)

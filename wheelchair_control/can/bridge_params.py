@@ -22,7 +22,7 @@ from wheelchair_control.core.params import NodeSpec, ParamSpec
 
 NODE_NAME = 'can_bridge'
 
-INTERFACES = ('socketcan', 'virtual', 'pcan', 'kvaser', 'slcan', 'ixxat', 'vector')
+INTERFACES = ('socketcan', 'virtual', 'pcan', 'kvaser', 'slcan', 'ixxat', 'vector', 'remote')
 #: Shortest RPDO deadline, in SYNC periods: a setpoint late by a period or one lost frame is
 #: ridden through.
 RPDO_TIMEOUT_MIN_PERIODS = 3

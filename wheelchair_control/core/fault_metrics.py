@@ -90,7 +90,9 @@ class StopBound:
         Added distance [m].
     jerk_mps3:
         Jerk limit of a ramped stop [m/s^3] (``inf`` for a quick stop): reaching ``decel``
-        takes ``decel / jerk``, which adds ``v a / (2 j) + a^3 / (8 j^2)`` to the distance.
+        takes ``decel / jerk``, which adds at most ``v a / (2 j)`` to the distance (``a^3 / (24
+        j^2)`` more than the exact figure when the ramp reaches ``decel``; an upper bound
+        also when it does not).
     """
 
     detect_bound_s: float
@@ -105,7 +107,7 @@ class StopBound:
         """Return the longest safe stopping distance from ``v_mps`` [m/s] [m]."""
         v, a, j = abs(v_mps), self.decel_mps2, self.jerk_mps3
         t = self.detect_bound_s + self.sync_period_s + self.reaction_s
-        jerk_term = v * a / (2.0 * j) + a ** 3 / (8.0 * j * j) if math.isfinite(j) else 0.0
+        jerk_term = v * a / (2.0 * j) if math.isfinite(j) else 0.0
         return v * t + v * v / (2.0 * a) + jerk_term + self.margin_m
 
 

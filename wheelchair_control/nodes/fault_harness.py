@@ -980,6 +980,8 @@ class FaultClass:
     tracking_bound_m: float = 0.3
     notes: str = ''
     release_after_watch: bool = False
+    #: Run by :mod:`~wheelchair_control.nodes.fault_process` (processes), not in one chain.
+    processes: bool = False
 
 
 def _stream(stream: str, make: Callable[[], Filter]) -> Callable[[int], Injector]:
@@ -1023,6 +1025,11 @@ CLASSES: dict[str, FaultClass] = {c.name: c for c in [
                'master_heartbeat', lambda seed: SyncLoopFault('hang')),
     FaultClass('bridge_sync_thread_death', "the bridge's SYNC thread dies", Expect.STOP,
                'master_heartbeat', lambda seed: SyncLoopFault('die')),
+    FaultClass('bridge_process_crash', "the bridge's process is killed (SIGKILL), the drives "
+               'in another process on a localhost bus server', Expect.STOP, 'master_heartbeat',
+               lambda seed: Injector(), processes=True,
+               notes='python-can-remote serves the virtual bus on 127.0.0.1; the chair '
+               "parameters (can_bridge.yaml: heartbeat consumer 300 ms, RPDO deadline 100 ms)"),
     FaultClass('drive_heartbeat_lost', 'the left drive stops its heartbeat (keeps driving)',
                Expect.STOP, 'drive_heartbeat', lambda seed: DriveHeartbeatLost()),
     FaultClass('emcy', 'the left drive sends an EMCY (0x3210) and keeps driving',
@@ -1095,6 +1102,12 @@ class ClassRun:
 def run_class(cls: FaultClass, injections: int, seed: int, out_dir: Path | None,
               context: Context | None = None, log: Callable[[str], None] = print) -> ClassRun:
     """Run one chain and inject ``cls`` ``injections`` times (module docstring)."""
+    if cls.processes:
+        from wheelchair_control.nodes import fault_process
+        bound = stop_bound(cls, {}, fault_process.bridge_values())
+        summary, results, windows, wall_s = fault_process.run_bridge_crash(
+            cls, injections, seed, out_dir, bound, log)
+        return ClassRun(cls.name, summary, results, windows, wall_s)
     start_wall = time.monotonic()
     rng = random.Random(f'{seed}:{cls.name}')
     bag = None
