@@ -8,12 +8,15 @@ import pytest
 
 pytestmark = [pytest.mark.realtime, pytest.mark.slow, pytest.mark.ros]
 
-#: Classes that pass on the current chain: a stop by the drives (EMCY), by the bridge
-#: (a drive fault) and a lost drive heartbeat.
-QUICK_CLASSES = ('emcy', 'drive_fault', 'drive_heartbeat_lost')
+#: One class of each way a stop comes about: the bridge latching a fault (EMCY), a drive that
+#: leaves Operation Enabled by itself, the controller's input lost, the controller hung (the
+#: bridge watchdog, then a latched stop), the bridge's SYNC loop hung (the drives' own
+#: supervision) and the bridge's process killed (drives in another process).
+QUICK_CLASSES = ('emcy', 'drive_leaves_op_enabled', 'pose_lost', 'controller_hang',
+                 'bridge_sync_hang', 'bridge_process_crash')
 
 
-@pytest.mark.timeout(300)
+@pytest.mark.timeout(600)
 def test_quick_fault_subset_stops_within_d_max(tmp_path):
     from wheelchair_control.cli.faults import main
 
@@ -30,6 +33,7 @@ def test_quick_fault_subset_stops_within_d_max(tmp_path):
         assert c['max_stop_distance_m'] is not None, (name, why)
         for r in c['per_injection']:
             assert r['distance_m'] <= r['d_max_m'], (name, r)
-        assert c['bags_intact'], (name, why)
+        # (the process class records no bag: None, not "intact")
+        assert c['bags_intact'] is (None if name == 'bridge_process_crash' else True), name
         assert c['passed'], (name, why)
     assert status == 0

@@ -227,6 +227,7 @@ def run_bridge_crash(cls: Any, injections: int, seed: int, out_dir: Path | None,
         rclpy.try_shutdown(context=context)
     summary = summarise_class(results, bound, Expect.STOP, cls.tracking_bound_m)
     summary['description'] = cls.description
+    summary['bags_intact'] = None  # nothing recorded: say so rather than "intact"
     return summary, results, windows, time.monotonic() - start_wall
 
 

@@ -94,7 +94,8 @@ def markdown_table(classes: Mapping[str, Mapping[str, Any]],
             _fmt(c['unrequested_resumes']), _fmt(c['max_stop_distance_m']), _fmt(c['d_max_m']),
             f"{bound.get('detect_bound', '-')} {_fmt(bound.get('detect_bound_s'), 2)} s",
             _fmt(c.get('max_detection_s')), _fmt(c['max_time_to_standstill_s']),
-            _fmt(c.get('ride_throughs')), 'intact' if c.get('bags_intact', True) else 'BROKEN',
+            _fmt(c.get('ride_throughs')),
+            {True: 'intact', None: 'none'}.get(c.get('bags_intact', True), 'BROKEN'),
             '**pass**' if c['passed'] else '**FAIL**']) + ' |')
     out = '\n'.join(lines) + '\n'
     if descriptions:
