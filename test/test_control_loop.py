@@ -448,7 +448,7 @@ def test_a_persistent_exception_in_the_pose_path_still_brakes_to_a_standstill():
                 assert out.mode is Mode.BRAKING
                 commands.append(out)
                 v = max(0.0, v + out.command.v_dot * out.dt_s)
-    assert len(commands) >= 3 and v == 0.0
+    assert len(commands) >= 3 and 0.0 <= v <= loop.values['standstill_velocity']
     assert loop.mode is Mode.IDLE
     assert loop.status(*clock(stamp + 1.2)).level is Level.ERROR
 
@@ -559,3 +559,39 @@ def test_after_a_stale_pose_stop_a_returning_pose_does_not_restart_the_chair():
     loop.set_enabled(True)  # ~/enable: the explicit request
     out = _prime(loop, t + 0.6)
     assert out is not None and loop.mode is Mode.TRACKING
+
+
+@pytest.mark.parametrize('delay_periods', [1, 2, 3])
+def test_braking_on_late_odometry_does_not_reverse_the_chair(delay_periods):
+    """The fault campaign saw the chair swing +-0.4 m/s while braking on late odometry."""
+    loop = _loop(**{'limits.linear.max_deceleration': 10.0})
+    stamp = _track_for(loop, 1.0, 10, v=1.3)
+    history = [(stamp - 0.1 * (delay_periods + 1 - i), 1.3) for i in range(delay_periods + 1)]
+    v, lowest = 1.3, 1.3
+    for k in range(40):
+        t = stamp + 0.6 + 0.1 * k  # the pose is stale from here: braking
+        sampled_s, sampled_v = history[-1 - delay_periods]  # sampled then, arrives now
+        loop.on_odom(sampled_s, sampled_v, 0.0, **at(t))
+        out = loop.check_timeouts(*clock(t))
+        if out is not None:
+            v += out.command.v_dot * 0.1
+        history.append((t, v))
+        lowest = min(lowest, v)
+    assert lowest > -0.05 and abs(v) <= loop.values['standstill_velocity']
+    assert loop.mode is Mode.IDLE
+
+
+def test_braking_finishes_on_the_encoders_when_the_chair_lagged_the_commands():
+    """The wheels follow the braking commands at half the rate: the encoders finish the stop."""
+    loop = _loop(**{'limits.linear.max_deceleration': 2.0})
+    stamp = _track_for(loop, 1.0, 10, v=1.0)
+    v = 1.0
+    for k in range(80):
+        t = stamp + 0.6 + 0.1 * k
+        loop.on_odom(t, v, 0.0, **at(t))
+        out = loop.check_timeouts(*clock(t))
+        if out is not None:
+            v = max(0.0, v + 0.5 * out.command.v_dot * 0.1)
+        if loop.mode is Mode.IDLE:
+            break
+    assert loop.mode is Mode.IDLE and v <= loop.values['standstill_velocity']

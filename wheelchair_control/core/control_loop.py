@@ -149,6 +149,9 @@ MAX_POSITION_M = 1.0e5
 MAX_SPEED_MPS = 10.0
 #: Angular velocities beyond this are absurd and dropped [rad/s].
 MAX_RATE_RADPS = 20.0
+#: Time constant of the braking that follows the open-loop stop on the encoder velocity, in
+#: control periods: that velocity lags, and a dead-beat stop on it oscillates.
+BRAKING_TIME_CONSTANT_PERIODS = 5.0
 #: Inputs kept per topic for the stamp lookup.
 BUFFER_LENGTH = 64
 
@@ -337,6 +340,9 @@ class ControlLoop:
         self._prev_step_stamp = -math.inf
         self._braking_since: tuple[float, float, float] | None = None
         self._v_est = 0.0
+        self._braking_open_loop = True
+        self._braking_commands = 0
+        self._open_loop_end_s = -math.inf
         self._w_est = 0.0
         self.latched_fault: str | None = None
         #: Why tracking stopped on a stale input, until an explicit request (enable, reset).
@@ -701,6 +707,8 @@ class ControlLoop:
         self.reason = reason
         self._braking_since = None
         self._fresh_start = True
+        self._braking_open_loop = True
+        self._braking_commands = 0
         if self._odom:
             self._v_est, self._w_est = self._odom[-1][1], self._odom[-1][2]
 
@@ -709,25 +717,52 @@ class ControlLoop:
         """
         Return the next braking command, or ``None`` (and go idle) once stopped.
 
-        ``odom`` is the fresh encoder velocity, or ``None``: then the velocity the previous
-        braking commands imply is used.
+        Two phases.  From the encoder velocity at its start, the stop runs open loop: the
+        velocity is what the braking commands themselves imply, so that encoder velocities that
+        lag (by a period or more: DDS, a lossy bus) cannot make a dead-beat stop over-brake,
+        reverse and oscillate.  When that estimate reaches standstill, ``odom`` (the fresh
+        encoder velocity, if any) decides: at a standstill the loop goes idle; else the rest
+        is braked on the encoder velocity with a time constant of
+        :data:`BRAKING_TIME_CONSTANT_PERIODS` periods (a chair that followed the commands more
+        slowly than they asked).
         """
         if self._braking_since is None:
             self._braking_since = (stamp, now_s, now_mono_s)
-        if odom is not None:
-            self._v_est, self._w_est = odom
         still = self._values['standstill_velocity']
         a_m = self._values['geometry.a_m']
+
+        def stopped(v: float, w: float) -> bool:
+            return abs(v) <= still and a_m * abs(w) <= still
+
+        if self._braking_open_loop and stopped(self._v_est, self._w_est):
+            self._braking_open_loop = False
+            # at a standstill from the start, the encoder velocity it came from says so
+            self._open_loop_end_s = stamp if self._braking_commands else -math.inf
+        # after the open-loop stop only an encoder velocity sampled after it tells anything;
+        # without a fresh one at all, the stop is what the braking commands imply (as before)
+        measured = odom is None or (bool(self._odom) and self._odom[-1][0]
+                                    >= self._open_loop_end_s - STAMP_TOLERANCE_S)
+        if not self._braking_open_loop and odom is not None and measured:
+            self._v_est, self._w_est = odom
         braking_s = _since(*self._braking_since, now_s, now_mono_s)
         timed_out = braking_s > self._values['braking_timeout_s']
-        if (abs(self._v_est) <= still and a_m * abs(self._w_est) <= still) or timed_out:
+        if (not self._braking_open_loop and measured
+                and stopped(self._v_est, self._w_est)) or timed_out:
             self.mode = Mode.IDLE
             if timed_out:
                 self.reason += '; braking timed out before standstill'
             return None
-        cmd = braking_command(dt, self._v_est, self._w_est, self.controller.config.limits)
+        if self._braking_open_loop:
+            cmd = braking_command(dt, self._v_est, self._w_est, self.controller.config.limits)
+        elif measured:
+            tau = BRAKING_TIME_CONSTANT_PERIODS * self._values['control_period_s']
+            cmd = braking_command(dt, self._v_est, self._w_est, self.controller.config.limits,
+                                  time_constant_s=tau)
+        else:  # hold what the open-loop stop reached until the encoders say more
+            cmd = Command(0.0, 0.0)
         self._v_est += cmd.v_dot * dt
         self._w_est += cmd.omega_dot * dt
+        self._braking_commands += 1
         self._prev_step_stamp = stamp
         return self._output(StepOutput(stamp, cmd, dt, Mode.BRAKING), now_s, now_mono_s)
 

@@ -174,16 +174,21 @@ class TrackingController:
         return Command(u_v, u_w), diag
 
 
-def braking_command(dt_s: float, v_mps: float, omega_radps: float, limits: Limits
-                    ) -> Command:
+def braking_command(dt_s: float, v_mps: float, omega_radps: float, limits: Limits,
+                    time_constant_s: float | None = None) -> Command:
     """
     Return the controlled deceleration to standstill from the measured velocities.
 
-    Decelerates at the deceleration limits, never past zero in one period; the command that
-    nodes send when inputs go stale or the controller is disabled.
+    ``-v / tau`` within the deceleration limits, ``tau`` = ``time_constant_s`` (at least
+    ``dt_s``; ``dt_s`` by default: never past zero in one period, for a plant measured without
+    delay).  On measurements that lag, ``tau`` must be a few delays long: a dead-beat stop on
+    velocities 0.1-0.2 s old over-brakes, reverses and oscillates (seen in the fault campaign:
+    +-0.4 m/s for seconds).  The command that nodes send when inputs go stale or the controller
+    is disabled.
     """
-    u_v = -v_mps / dt_s
+    tau = dt_s if time_constant_s is None else max(dt_s, time_constant_s)
+    u_v = -v_mps / tau
     u_v = min(max(u_v, -limits.max_decel_mps2), limits.max_decel_mps2)
-    u_w = -omega_radps / dt_s
+    u_w = -omega_radps / tau
     u_w = min(max(u_w, -limits.max_alpha_radps2), limits.max_alpha_radps2)
     return Command(u_v, u_w)
