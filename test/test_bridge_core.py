@@ -452,7 +452,7 @@ def test_a_late_command_does_not_stretch_the_previous_acceleration():
 
 
 def test_a_flooded_bus_latches_a_fault_and_normal_traffic_does_not():
-    """A babbling node: the received load over 0.25 s above 80 % of the bit rate."""
+    """A babbling node: the received load over 0.25 s above 60 % of the bit rate."""
     rig = Rig()
     rig.tick(3)
     per_sync = 4  # two TPDOs per drive
@@ -460,7 +460,7 @@ def test_a_flooded_bus_latches_a_fault_and_normal_traffic_does_not():
         rig.master.frames_received += per_sync
         rig.tick()
     assert rig.core.run_state is RunState.ENABLED  # ~11 % of 500 kbit/s
-    flood_per_sync = round(0.9 * 500000 / 135 / 100)
+    flood_per_sync = round(0.6 * 500000 / 135 / 100)  # with the drives' own: over 60 %
     for _ in range(30):
         rig.master.frames_received += per_sync + flood_per_sync
         rig.tick()

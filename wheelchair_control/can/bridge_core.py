@@ -99,8 +99,11 @@ NMT_GRACE_PERIODS = 3
 STOPPED_WHEEL_RAD_S = 0.01
 #: Bits on the wire of one CAN 2.0A frame with 8 data bytes, with stuffing, for bus load [bit].
 BITS_PER_FRAME = 135
-#: Received bus load above which the bus counts as flooded (a babbling node) [fraction].
-MAX_RECEIVED_BUS_LOAD = 0.8
+#: Received bus load above which the bus counts as flooded (a babbling node) [fraction].  The
+#: drives' own TPDOs and heartbeats are about 11 % of 500 kbit/s; above about 60-70 % a CAN bus
+#: delays its lower-priority frames, and a flooded virtual bus is counted late by a starved
+#: receive thread (the fault campaign saw 80 % reached only after 1.3 s of a 92 % flood).
+MAX_RECEIVED_BUS_LOAD = 0.6
 #: Window over which the received bus load is judged [s].
 BUS_LOAD_WINDOW_S = 0.25
 #: Longest controlled ramp to zero when stopping the bridge [s] (1.2 m/s at 1.5 m/s^2: 0.8 s).
