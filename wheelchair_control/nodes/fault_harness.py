@@ -778,9 +778,9 @@ class ClockStep(Injector):
 
     The offset is added where the bridge, the controller and the trajectory publisher read
     their node clock (``_now_s`` / ``_times`` / ``_now_ns``; the monotonic clock never steps),
-    and the interposer adds it to the stamps of the
-    pose and the odometry (the localisation and the bridge's odometry are stamped by the same
-    computer), so every node sees one stepped clock.  The rclpy timers keep their period (a
+    and the interposer adds it to the stamps of the pose (the localisation runs on the same
+    computer; the bridge stamps the odometry with its own patched clock), so every node sees
+    one stepped clock.  The rclpy timers keep their period (a
     steady timer).  It is undone (stepped back) after the measurement.
     """
 
@@ -800,16 +800,16 @@ class ClockStep(Injector):
             else:
                 setattr(node, name, lambda real=real: real() + offset_s)
             self._patched.append((node, name))
-        chain.in_executor(lambda: (chain.harness.set_filter('pose', Restamp(offset_s)),
-                                   chain.harness.set_filter('odom', Restamp(offset_s))))
+        # the localisation is stamped by the same computer (the bridge stamps the odometry
+        # with its own, patched, clock)
+        chain.in_executor(lambda: chain.harness.set_filter('pose', Restamp(offset_s)))
 
     def stop(self, chain: FaultChain) -> None:
         for node, name in self._patched:
             if name in vars(node):
                 delattr(node, name)
         self._patched = []
-        chain.in_executor(lambda: (chain.harness.set_filter('pose', None),
-                                   chain.harness.set_filter('odom', None)))
+        chain.in_executor(lambda: chain.harness.set_filter('pose', None))
 
     def repair(self, chain: FaultChain) -> None:
         chain.restart_controller()  # its last stamps are from the other side of the step

@@ -47,6 +47,8 @@ from wheelchair_control.nodes.backend import config_dir
 BRIDGE_FILE = 'can_bridge.yaml'
 #: Time for the bus server to listen, and for the bridge to enable the drives [s].
 START_TIMEOUT_S = 15.0
+#: Tries to start a bridge that enables the drives before an injection is given up.
+START_ATTEMPTS = 3
 #: Sample and command period [s].
 PERIOD_S = 0.01
 #: Commands: a proportional speed loop clipped to this acceleration [m/s^2].
@@ -114,16 +116,30 @@ class BridgeProcessRig:
     def track_m(self) -> float:
         return float(self.values['geometry.wheel_separation'])
 
-    def start_bridge(self) -> bool:
-        """Start the bridge process (autostart: configure, activate, enable); wait for it."""
+    def start_bridge(self, log_path: Path | None = None) -> bool:
+        """
+        Start the bridge process (autostart: configure, activate, enable); wait for it.
+
+        Up to :data:`START_ATTEMPTS` tries (a try that does not enable the drives is killed);
+        the bridge's own log goes to ``log_path`` when given.
+        """
         params = config_dir() / BRIDGE_FILE
-        self.bridge = subprocess.Popen(
-            [sys.executable, '-m', 'wheelchair_control.nodes.can_bridge', '--ros-args',
-             '--params-file', str(params), '-p', 'autostart:=true', '-p',
-             'can.interface:=remote', '-p', f'can.channel:={self.url}',
-             '-p', 'drives.heartbeat_timeout_s:=1.0'],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        return _wait(self.drives_enabled, START_TIMEOUT_S)
+        for _ in range(START_ATTEMPTS):
+            out = open(log_path, 'ab') if log_path is not None else subprocess.DEVNULL
+            try:
+                self.bridge = subprocess.Popen(
+                    [sys.executable, '-m', 'wheelchair_control.nodes.can_bridge', '--ros-args',
+                     '--params-file', str(params), '-p', 'autostart:=true', '-p',
+                     'can.interface:=remote', '-p', f'can.channel:={self.url}',
+                     '-p', 'drives.heartbeat_timeout_s:=1.0'],
+                    stdout=out, stderr=subprocess.STDOUT)
+            finally:
+                if log_path is not None:
+                    out.close()  # type: ignore[union-attr]
+            if _wait(self.drives_enabled, START_TIMEOUT_S):
+                return True
+            self.kill_bridge()
+        return False
 
     def drives_enabled(self) -> bool:
         return all(d.state is State.OPERATION_ENABLED for d in self.drives.drives.values())
@@ -198,8 +214,9 @@ def run_bridge_crash(cls: Any, injections: int, seed: int, out_dir: Path | None,
             v = rng.uniform(*SPEED_RANGE_MPS)
             cruise_s = rng.uniform(*CRUISE_S)
             notes = []
-            if not rig.start_bridge():
-                notes.append('the bridge did not enable the drives')
+            log_path = None if out_dir is None else out_dir / f'{cls.name}_bridge.log'
+            if not rig.start_bridge(log_path):
+                notes.append(f'the bridge did not enable the drives in {START_ATTEMPTS} tries')
             rig.run_for(v / ACCEL_MPS2 + 3.0, v,
                         until=lambda: abs(rig.body_velocity()[0] - v) < 0.03)
             rig.run_for(cruise_s, v)

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import enum
 import math
+import time
 from typing import Any
 
 from nav_msgs.msg import Odometry, Path
@@ -103,6 +104,16 @@ class TrajectoryPublisher(Node):
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
+    def _trajectory_ns(self) -> int:
+        """
+        Return the time base of the trajectory [ns]: ``/clock`` under ``use_sim_time``, else
+        the monotonic clock, so that a step of the computer's clock (NTP, chrony) changes the
+        stamps but does not make the reference jump along the trajectory.
+        """
+        if self.get_parameter('use_sim_time').value:
+            return self._now_ns()
+        return time.monotonic_ns()
+
     def _start_srv(self, request: Trigger.Request, response: Trigger.Response
                    ) -> Trigger.Response:
         response.success, response.message = self.start()
@@ -113,7 +124,7 @@ class TrajectoryPublisher(Node):
         if self.state is not State.RUNNING:
             response.success, response.message = False, f'not running ({self.state.value})'
             return response
-        self._held_t = self._elapsed_s(self._now_ns())
+        self._held_t = self._elapsed_s(self._trajectory_ns())
         self.state = State.STOPPED
         response.success, response.message = True, f'stopped at t = {self._held_t:.3f} s'
         return response
@@ -136,7 +147,7 @@ class TrajectoryPublisher(Node):
             return False, 'no clock yet'
         if self.state in (State.RUNNING, State.FINISHED):
             return False, f'already {self.state.value}'
-        self._start_ns = now - round(self._held_t * 1e9)
+        self._start_ns = self._trajectory_ns() - round(self._held_t * 1e9)
         self.state = State.RUNNING
         self.get_logger().info(f'trajectory started ({self.trajectory.duration_s:.2f} s)')
         if not self.get_parameter('use_sim_time').value:
@@ -148,6 +159,7 @@ class TrajectoryPublisher(Node):
     # -- publishing ----------------------------------------------------------------------------
 
     def _elapsed_s(self, now_ns: int) -> float:
+        """Return the trajectory time at ``now_ns`` of :meth:`_trajectory_ns` [s]."""
         assert self._start_ns is not None
         return (now_ns - self._start_ns) / 1e9
 
@@ -158,7 +170,7 @@ class TrajectoryPublisher(Node):
         if self.state is State.WAITING and not self.params.values['wait_for_start']:
             self.start()
         if self.state is State.RUNNING:
-            t = self._elapsed_s(now)
+            t = self._elapsed_s(self._trajectory_ns())
             ref = self.trajectory.sample(t)
             if t >= self.trajectory.duration_s:
                 self.state = State.FINISHED
