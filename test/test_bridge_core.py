@@ -14,8 +14,8 @@ import math
 
 import pytest
 
-from wheelchair_control.can.bridge_core import (BoundedEventQueue, BridgeCore, RunState,
-                                                stop_drives)
+from wheelchair_control.can.bridge_core import BridgeCore, RunState
+from wheelchair_control.can.bridge_loop import BoundedEventQueue, stop_drives
 from wheelchair_control.can.bridge_params import bridge_config, CAN_BRIDGE
 from wheelchair_control.can.cia402 import State
 from wheelchair_control.can.drive import Feedback, HeartbeatEvent, HeartbeatEventKind

@@ -252,7 +252,8 @@ def test_wheel_speed_limit_holds_under_a_command_storm(bench):
         targets = bench.recorder.targets[node_id]
         assert len(targets) > 100
         assert max(abs(t) for t in targets) <= limit_inc_s
-    assert node.run_state is RunState.ENABLED  # absurd values are limited, not faults
+    # absurd values are limited, not faults (the watchdog may have stopped it since)
+    assert node.run_state in (RunState.ENABLED, RunState.STOPPED), node.fault_reason
 
 
 def test_watchdog_ramps_to_zero_then_quick_stops_until_enable(bench):
@@ -333,12 +334,18 @@ def test_a_command_delayed_past_the_timeout_or_out_of_order_is_dropped(bench):
 
 
 def test_cmd_vel_for_teleoperation_with_accel_cmd_priority(bench):
-    node = bench.start()
+    # (a command timeout above this machine's DDS delivery tail, 0.3 s seen under load: this
+    # test is about priority; a late cmd_vel at the hand-over would latch a watchdog stop)
+    node = bench.start(**{'cmd_timeout_s': 0.6})
     assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
     # Both fresh: accel_cmd (zero acceleration) wins, nothing moves.  The two topics are not
     # ordered with each other, so accel_cmd is on the bridge before the first cmd_vel is sent.
     assert wait_until(lambda: node.core.gates['accel_cmd'].last is not None,
                       tick=lambda: bench.accel(0.0), period_s=0.02)
+    # and cmd_vel's subscription is matched too (discovery is per topic): without it the
+    # accel_cmd stream ends with nothing fresh, and the watchdog stop latches
+    assert wait_until(lambda: node.core.gates['cmd_vel'].last is not None,
+                      tick=lambda: (bench.accel(0.0), bench.twist(0.5)), period_s=0.02)
     for _ in range(40):
         bench.accel(0.0)
         bench.twist(0.5)
@@ -347,7 +354,8 @@ def test_cmd_vel_for_teleoperation_with_accel_cmd_priority(bench):
     # accel_cmd goes quiet: cmd_vel takes over and v reaches 0.5 m/s.
     assert wait_until(lambda: abs(bench.wheel_speeds()[0] * 0.17 - 0.5) < 0.01,
                       tick=lambda: bench.twist(0.5), period_s=0.02), (
-        node.run_state, node.counters, bench.wheel_speeds())
+        node.run_state, {k: v for k, v in node.counters.items() if v}, bench.wheel_speeds(),
+        node.core.gates['cmd_vel'].admitted, node.core.gates['accel_cmd'].admitted)
 
 
 def _expect_fault(bench: Bench, node: CanBridge, words: str) -> None:
@@ -360,8 +368,10 @@ def _expect_fault(bench: Bench, node: CanBridge, words: str) -> None:
 
 def _get_moving(bench: Bench) -> None:
     assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
+    node = bench.node
+    assert node is not None
     assert wait_until(lambda: bench.wheel_speeds()[0] > 0.3, tick=lambda: bench.accel(0.8),
-                      period_s=0.02)
+                      period_s=0.02), (node.run_state, node.fault_reason, node.counters)
 
 
 def _no_motion_until_recovered(bench: Bench) -> None:

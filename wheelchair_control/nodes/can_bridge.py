@@ -32,8 +32,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from wheelchair_control.can.bridge_core import (BoundedEventQueue, BridgeCore, OdomSample,
-                                                run_every, RunState, STOP_TIMEOUT_S,
+from wheelchair_control.can.bridge_core import BridgeCore, OdomSample, RunState
+from wheelchair_control.can.bridge_loop import (BoundedEventQueue, run_every, STOP_TIMEOUT_S,
                                                 stop_drives)
 from wheelchair_control.can.bridge_params import BridgeConfig, bridge_config, CAN_BRIDGE
 from wheelchair_control.can.drive import Cia402Drive, DriveEvent

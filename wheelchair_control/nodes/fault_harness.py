@@ -79,8 +79,10 @@ RAMP_ACCEL_MPS2 = 1.5
 CRUISE_DELAY_S = (0.1, 0.6)
 #: The chair is at cruise when its speed is this close to the drawn speed [m/s] ...
 CRUISE_TOLERANCE_MPS = 0.03
+#: ... with a tracking error (of G to its reference) under this [m] ...
+CRUISE_ERROR_M = 0.05
 #: ... which it must reach within this time after the ramp [s].
-CRUISE_WAIT_S = 3.0
+CRUISE_WAIT_S = 4.0
 #: Longest observation after the detection bound of the class [s].
 OBSERVE_EXTRA_S = 2.5
 #: Time to wait for the bridge and drives to be enabled after a request [s].
@@ -1186,8 +1188,11 @@ def _inject_once(chain: FaultChain, cls: FaultClass, index: int, v: float, delay
         time.sleep(ramp_s)
         # at cruise: the chair lags its reference's ramp, and a fault that comes while it is
         # still accelerating would count the acceleration under control as "faster after"
-        cruising = chain.wait_until(lambda: abs(chain.speed_now() - v) < CRUISE_TOLERANCE_MPS,
-                                    CRUISE_WAIT_S)
+        # and has closed the position gap of the ramp, or it goes faster than the drawn speed
+        # to close it (under control, but "faster after" all the same)
+        cruising = chain.wait_until(
+            lambda: (abs(chain.speed_now() - v) < CRUISE_TOLERANCE_MPS
+                     and chain.harness.tracking_error[0] < CRUISE_ERROR_M), CRUISE_WAIT_S)
         if not cruising:
             notes.append(f'attempt {attempt}: not at {v:.2f} m/s within {CRUISE_WAIT_S:g} s')
         time.sleep(delay_s)
