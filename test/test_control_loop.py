@@ -595,3 +595,19 @@ def test_braking_finishes_on_the_encoders_when_the_chair_lagged_the_commands():
         if loop.mode is Mode.IDLE:
             break
     assert loop.mode is Mode.IDLE and v <= loop.values['standstill_velocity']
+
+
+def test_a_clock_step_forward_while_tracking_steps_on_without_a_restart():
+    """A stamp gap the monotonic clock did not see: no restart (it jolted the chair)."""
+    loop = _loop()
+    stamp = _track_for(loop, 5.0, 20)
+    restarts = loop.restarts
+    # the node clock and every stamp jump 5 s; the monotonic clock goes on by a period
+    t = stamp + 5.0
+    out = _prime(loop, t, v=0.3, now_s=t, mono_s=stamp - 0.1 + MONO0 + 0.1)
+    assert out is not None and out.mode is Mode.TRACKING
+    assert loop.restarts == restarts and loop.clock_steps == 1
+    assert out.dt_s == pytest.approx(0.1)
+    # a real gap (the poses were lost for 5 s, on both clocks) still restarts
+    out = _prime(loop, t + 5.0, v=0.3, now_s=t + 5.0, mono_s=stamp + 5.1 + MONO0)
+    assert out is not None and loop.restarts == restarts + 1 and loop.clock_steps == 1

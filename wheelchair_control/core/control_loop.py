@@ -338,6 +338,8 @@ class ControlLoop:
         self._last_output_at = (-math.inf, -math.inf)
         self._fresh_start = True
         self._prev_step_stamp = -math.inf
+        self._prev_step_mono_s = -math.inf
+        self.clock_steps = 0
         self._braking_since: tuple[float, float, float] | None = None
         self._v_est = 0.0
         self._braking_open_loop = True
@@ -631,10 +633,21 @@ class ControlLoop:
             self.latched_stop = self.reason
             return self._brake(stamp, self._values['control_period_s'], odom, now_s,
                                now_mono_s)
-        restart = self._fresh_start or not (0.0 < dt <= self._values['max_step_s'])
+        max_step = self._values['max_step_s']
+        step_dt: float | None = None
+        if not self._fresh_start and not (0.0 < dt <= max_step):
+            # a stamp gap the monotonic clock did not see: the clock stepped (NTP, chrony).
+            # Step on with the time that passed instead of restarting (a restart at cruise
+            # jolted the chair: -5.7 m/s^2 for a period in the fault campaign)
+            mono_dt = now_mono_s - self._prev_step_mono_s
+            if 0.0 < mono_dt <= max_step:
+                step_dt = mono_dt
+                self.clock_steps += 1
+        restart = self._fresh_start or (step_dt is None and not (0.0 < dt <= max_step))
         if restart and not self._fresh_start:
             self.restarts += 1
-        return self._track(stamp, x, y, theta, odom, found, restart, now_s, now_mono_s)
+        return self._track(stamp, x, y, theta, odom, found, restart, now_s, now_mono_s,
+                           dt_s=step_dt)
 
     def _can_start(self, pose: Admitted, odom: tuple[float, float] | None,
                    found: tuple[Reference, float] | None, x: float, y: float, now_s: float,
@@ -680,20 +693,21 @@ class ControlLoop:
 
     def _track(self, stamp: float, x: float, y: float, theta: float,
                odom: tuple[float, float], found: tuple[Reference, float], restart: bool,
-               now_s: float, now_mono_s: float) -> StepOutput:
+               now_s: float, now_mono_s: float, dt_s: float | None = None) -> StepOutput:
         v, w = odom
         if restart:
             self.controller.reset(v, w)
             dt = self._values['control_period_s']
             self._fresh_start = False
         else:
-            dt = stamp - self._prev_step_stamp
+            dt = stamp - self._prev_step_stamp if dt_s is None else dt_s
         ref, ref_stamp = found
         cmd, diag = self.controller.step(dt, Measurement(x, y, theta, v, w), ref)
         self.mode = Mode.TRACKING
         self.reason = 'tracking'
         self.steps += 1
         self._prev_step_stamp = stamp
+        self._prev_step_mono_s = now_mono_s
         return self._output(StepOutput(stamp, cmd, dt, Mode.TRACKING, diag, ref, ref_stamp),
                             now_s, now_mono_s)
 
@@ -805,7 +819,8 @@ class ControlLoop:
         level, message, stale = self._health(now_s, now_mono_s)
         values = {'mode': self.mode.value, 'controller_type': self._values['controller_type'],
                   'enabled': str(self.enabled), 'steps': str(self.steps),
-                  'restarts': str(self.restarts), 'stale_inputs': ','.join(stale),
+                  'restarts': str(self.restarts), 'clock_steps': str(self.clock_steps),
+                  'stale_inputs': ','.join(stale),
                   'bridge_state': (self.bridge_state or 'none received')
                   if self.bridge_state_input else 'not used'}
         values.update({f'dropped.{k}': str(v) for k, v in self.counters().items()})
