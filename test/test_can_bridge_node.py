@@ -91,7 +91,11 @@ class Bench:
         # stopping it.
         overrides = {'autostart': True, 'can.interface': 'virtual', 'can.channel': self.channel,
                      'drives.right.inverted': True, 'drives.heartbeat_timeout_s': 1.0,
-                     'drives.master_heartbeat_timeout_ms': 1000, 'drives.rpdo_timeout_ms': 1000}
+                     'drives.master_heartbeat_timeout_ms': 1000, 'drives.rpdo_timeout_ms': 1000,
+                     # a command timeout above this machine's DDS delivery tail (0.3-0.5 s
+                     # under load): one late command would latch a watchdog stop in tests that
+                     # are not about the watchdog (its own test sets 0.3 s)
+                     'cmd_timeout_s': 0.6}
         overrides.update(params)
         self.node = CanBridge(context=self.context, parameter_overrides=[
             Parameter(k, value=v) for k, v in overrides.items()])
@@ -334,9 +338,7 @@ def test_a_command_delayed_past_the_timeout_or_out_of_order_is_dropped(bench):
 
 
 def test_cmd_vel_for_teleoperation_with_accel_cmd_priority(bench):
-    # (a command timeout above this machine's DDS delivery tail, 0.3 s seen under load: this
-    # test is about priority; a late cmd_vel at the hand-over would latch a watchdog stop)
-    node = bench.start(**{'cmd_timeout_s': 0.6})
+    node = bench.start()
     assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
     # Both fresh: accel_cmd (zero acceleration) wins, nothing moves.  The two topics are not
     # ordered with each other, so accel_cmd is on the bridge before the first cmd_vel is sent.
@@ -576,7 +578,7 @@ def test_limits_are_tuned_at_run_time(bench):
     assert node.run_state is RunState.ENABLED
     result = node.set_parameters([Parameter('cmd_timeout_s', value=0.015)])[0]
     assert not result.successful and 'cmd_timeout_s' in result.reason
-    assert node.config.cmd_timeout_s == 0.25
+    assert node.config.cmd_timeout_s == 0.6  # the bench's, unchanged
 
 
 def test_profile_torque_mode_maps_acceleration_to_torque(bench):

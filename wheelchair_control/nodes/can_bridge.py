@@ -184,8 +184,8 @@ class CanBridge(Node):
         stop = threading.Event()
         thread = threading.Thread(target=target, args=(stop,), name=f'can_bridge-{name}',
                                   daemon=True)
+        thread.start()  # before it is listed: the diagnostics take a listed, dead one for a fault
         self._threads[name] = (thread, stop)
-        thread.start()
 
     def _join_thread(self, name: str) -> None:
         thread, stop = self._threads.pop(name, (None, None))
