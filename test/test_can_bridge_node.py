@@ -419,12 +419,15 @@ def test_emcy_and_fault_stop_both_drives_and_recover(bench):
 
 
 def test_recovery_is_retried_by_policy_and_reports_failure(bench):
-    node = bench.start(**{'recover.max_attempts': 2, 'drives.enable_timeout_s': 0.3})
-    assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
+    # (an enable timeout above this machine's stalls: 0.3 s timed the first enable out once)
+    node = bench.start(**{'recover.max_attempts': 2, 'drives.enable_timeout_s': 1.0})
+    assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED)), (
+        node.fault_reason, bench.states)
     bench.sim.drives[2].inject_fault(FaultKind.ENCODER, persistent=True)
     _expect_fault(bench, node, 'encoder')
     assert bench.call('recover').success
-    assert wait_until(lambda: 'recovery failed after 2 attempts' in node.fault_reason)
+    assert wait_until(lambda: 'recovery failed after 2 attempts' in node.fault_reason), (
+        node.fault_reason, bench.states, bench.drive_states())
     origin = node.fault_reason.split('; fault: ', 1)[1]  # the fault that started it, once
     assert '0x7305 incremental sensor 1 fault (encoder)' in origin and 'recovery' not in origin
     assert node.run_state is RunState.FAULT and node.counters['recover_attempts'] == 2
