@@ -105,3 +105,34 @@ def test_bad_start_params_file(capsys, tmp_path):
     code, _, err = run(capsys, '--scenario', 'paper-table1', '--params', bad, '--out',
                        tmp_path / 'x.yaml', '--quiet')
     assert code == 2 and "unknown parameter 'itc.gain'" in err
+
+
+def test_comfort_bound_of_readme_holds_and_is_printed(capsys, tmp_path):
+    """README: with --max-accel-rms-ratio 3, MSE_x under a quarter of Table 1, MSE_y not."""
+    out = tmp_path / 'comfort.yaml'
+    code, stdout, _ = run(capsys, '--scenario', 'paper-table1', '--max-accel-rms-ratio', '3',
+                          '--pareto', '4', '--out', out, '--json', tmp_path / 'c.json',
+                          '--quiet')
+    assert code == 0
+    assert 'tuned comfort' in stdout and 'accel RMS <= 3x start' in stdout
+    assert 'Pareto front' in stdout
+    doc = json.loads((tmp_path / 'c.json').read_text())
+    ratios = doc['comfort_ratios']['tuned']
+    assert ratios['accel_rms_ratio'] <= 3.0
+    paper = get_scenario('paper-table1').paper['itc']
+    held = doc['metrics']['tuned']['held_out']
+    assert held['mse_x'] <= paper['mse_x'] / 4.0
+    # the quarter of the paper's MSE_y lies under the white-bias floor (test_offline_noise_floor)
+    assert held['mse_y'] > paper['mse_y'] / 4.0
+    assert 1 <= len(doc['pareto_front']) <= 4
+    assert 'accel RMS' in out.read_text()
+
+
+def test_a_bound_the_tuned_values_cannot_meet_writes_nothing(capsys, tmp_path):
+    out = tmp_path / 'never.yaml'
+    code, _, err = run(capsys, '--scenario', 'paper-table1', '--max-accel-rms-ratio', '0.5',
+                       '--tune', 'itc.k_x,itc.k_y', '--generations', '3', '--out', out,
+                       '--quiet')
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1, err
+    assert not out.exists()

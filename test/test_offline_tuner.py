@@ -104,3 +104,55 @@ def test_round_significant():
     assert tuner.round_significant(8.78612) == 8.786
     assert tuner.round_significant(0.0328812) == 0.03288
     assert tuner.round_significant(0.0) == 0.0
+
+
+def _explored(accuracy, accel):
+    return tuner.Explored({'itc.k_x': accel}, accuracy, accel, accel)
+
+
+def test_pareto_front_keeps_only_non_dominated_points():
+    points = [_explored(a, r) for a, r in
+              [(1.0, 1.0), (0.5, 2.0), (0.6, 2.5), (0.4, 3.0), (0.45, 3.5), (float('nan'), 0.1)]]
+    front = tuner.pareto_front(points, 10)
+    assert [(p.accuracy, p.accel_rms_ratio) for p in front] == [(1.0, 1.0), (0.5, 2.0),
+                                                                (0.4, 3.0)]
+    assert len(tuner.pareto_front(points, 2)) == 2
+
+
+def test_a_candidate_over_a_comfort_bound_ranks_below_every_one_within():
+    base = {k: 1.0 for k in tuner.MSE_KEYS + tuner.COMFORT_KEYS}
+    means = {k: np.array([0.5, 3.0]) for k in tuner.MSE_KEYS}        # b is 6x less accurate
+    means.update({k: np.array([2.9, 1.0]) for k in tuner.COMFORT_KEYS})  # a accelerates 2.9x
+    free = tuner.objective_values(means, base, 'mse', 1.0)
+    assert free[0] < free[1]
+    bounded = tuner.objective_values(means, base, 'mse', 1.0,
+                                     tuner.ComfortBounds(max_accel_rms_ratio=2.0))
+    assert bounded[1] < bounded[0] and bounded[0] >= tuner.INFEASIBLE
+    assert tuner.bound_violation(means, base, tuner.ComfortBounds(max_jerk_mps3=1.45))[0] \
+        == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize('bad', [0.0, -1.0, float('nan'), float('inf')])
+def test_comfort_bounds_must_be_positive(bad):
+    with pytest.raises(TuningError, match='--max-accel-rms-ratio must be a positive number'):
+        tuner.ComfortBounds(max_accel_rms_ratio=bad)
+    with pytest.raises(TuningError, match='--max-jerk must be a positive number'):
+        tuner.ComfortBounds(max_jerk_mps3=bad)
+
+
+def test_the_search_meets_its_accel_bound_on_held_out_seeds():
+    _, problem = _problem(names=('itc.k_x', 'itc.k_y'))
+    free = tuner.tune(problem, max_generations=8)
+    assert free.comfort()['accel_rms_ratio'] > 2.0   # unbounded, the gains raise it
+    bounded = tuner.tune(tuner.TuneProblem(**{
+        **problem.__dict__, 'bounds': tuner.ComfortBounds(max_accel_rms_ratio=2.0)}),
+        max_generations=8)
+    assert bounded.comfort()['accel_rms_ratio'] <= 2.0
+    assert bounded.violation() == 0.0
+    assert bounded.metrics['tuned']['held_out']['mse_x'] \
+        > free.metrics['tuned']['held_out']['mse_x']
+    front = tuner.held_out_front(bounded, 5)
+    assert 1 <= len(front) <= 5
+    for point, figures in front:
+        assert set(point.values) == {'itc.k_x', 'itc.k_y'}
+        assert np.isfinite(figures['mse_x']) and np.isfinite(figures['accel_rms_ratio'])

@@ -44,6 +44,17 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument('--objective', choices=tuner.OBJECTIVES, default='mse')
     parser.add_argument('--comfort-weight', type=float, default=1.0,
                         help='comfort objective: weight of RMS acceleration and jerk')
+    parser.add_argument('--max-accel-rms-ratio', type=float, default=None, metavar='R',
+                        help='comfort bound: RMS v_dot and omega_dot each at most R times the '
+                        "start values' (a constraint of the search)")
+    parser.add_argument('--max-jerk-ratio', type=float, default=None, metavar='R',
+                        help="comfort bound: RMS jerk of each axis at most R times the start "
+                        "values'")
+    parser.add_argument('--max-jerk', type=float, default=None, metavar='M',
+                        help='comfort bound: RMS linear jerk at most M [m/s^3]')
+    parser.add_argument('--pareto', type=int, default=0, metavar='N',
+                        help='print up to N points of the accuracy/comfort Pareto front the '
+                        'search saw, evaluated on the held-out seeds')
     parser.add_argument('--seeds', type=int, default=20, help='training seeds (default 20)')
     parser.add_argument('--test-seeds', type=int, default=20,
                         help='held-out seeds 0..N-1 (default 20)')
@@ -68,6 +79,8 @@ def _check_counts(args: argparse.Namespace) -> None:
             raise TuningError(f'--{name.replace("_", "-")} must be >= 1')
     if not args.comfort_weight >= 0.0:
         raise TuningError('--comfort-weight must be >= 0')
+    if args.pareto < 0:
+        raise TuningError('--pareto must be >= 0')
 
 
 def scenario_problem(args: argparse.Namespace) -> tuple[dict[str, Any], str]:
@@ -119,9 +132,11 @@ def run(args: argparse.Namespace) -> int:
     values = parts['controller_values']
     names = tuple(n.strip() for n in args.tune.split(',')) if args.tune else \
         tuner.default_names(args.controller, values)
+    bounds = tuner.ComfortBounds(args.max_accel_rms_ratio, args.max_jerk_ratio,
+                                 args.max_jerk)
     problem = tuner.TuneProblem(
         controller_type=args.controller, names=names, objective=args.objective,
-        comfort_weight=args.comfort_weight,
+        comfort_weight=args.comfort_weight, bounds=bounds,
         train_seeds=tuple(range(tuner.TRAIN_SEED_BASE, tuner.TRAIN_SEED_BASE + args.seeds)),
         test_seeds=tuple(range(args.test_seeds)), **parts)
     for name in names:
@@ -136,6 +151,17 @@ def run(args: argparse.Namespace) -> int:
     if bar is not None:
         bar.close()
     print(tuner.format_table(result))
+    front = tuner.held_out_front(result, args.pareto) if args.pareto else []
+    if args.pareto:
+        print(tuner.format_front(front))
+    excess = result.violation('held_out')
+    if excess > 0.0:
+        comfort = result.comfort()
+        raise TuningError(f'the tuned values break the comfort bounds ({bounds.describe()}) '
+                          f'on the held-out seeds: accel RMS {comfort["accel_rms_ratio"]:.2f}x, '
+                          f'jerk RMS {comfort["jerk_rms_ratio"]:.2f}x, linear jerk RMS '
+                          f'{result.metrics["tuned"]["held_out"]["rms_jerk_v"]:.3g} m/s^3; '
+                          f'not writing {args.out}')
     obj = result.objective['tuned']['held_out'], result.objective['start']['held_out']
     if not obj[0] < obj[1]:
         raise TuningError(f'the tuned values do not beat the start values on the held-out '
@@ -149,6 +175,12 @@ def run(args: argparse.Namespace) -> int:
             'source': problem.source, 'controller_type': args.controller,
             'objective': args.objective, 'start': result.start, 'tuned': result.tuned,
             'metrics': result.metrics, 'objective_values': result.objective,
+            'comfort_ratios': {'start': result.comfort('start'), 'tuned': result.comfort()},
+            'comfort_bounds': {'max_accel_rms_ratio': bounds.max_accel_rms_ratio,
+                               'max_jerk_ratio': bounds.max_jerk_ratio,
+                               'max_jerk_mps3': bounds.max_jerk_mps3},
+            'pareto_front': [{'values': point.values, 'held_out': figures}
+                             for point, figures in front],
             'train_seeds': list(problem.train_seeds), 'test_seeds': list(problem.test_seeds),
             'evaluations': result.evaluations, 'generations': result.generations,
             'out': str(Path(args.out))})

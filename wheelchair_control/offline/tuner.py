@@ -16,6 +16,14 @@ seeds, so that 1.0 per term means "as good as before"):
 - ``mse``: MSE_x + MSE_y + MSE_theta.
 - ``comfort``: the ``mse`` objective / 3 + ``comfort_weight`` x the mean of RMS v_dot,
   RMS omega_dot, RMS jerk (both axes), each normalised.
+
+**Comfort bounds** (:class:`ComfortBounds`) are constraints, not weights: a candidate whose RMS
+acceleration or RMS jerk (either axis) exceeds its bound on the training seeds ranks below
+every candidate that meets them, by how far it exceeds them.  Ratios are against the start
+values on the same seeds (for ``paper-table1`` the start values are the paper's gains), so
+"3x" means three times the start values' RMS.  Every candidate evaluated is kept, so the
+accuracy/comfort trade-off the search saw can be printed as a Pareto front
+(:func:`pareto_front`).
 """
 
 from __future__ import annotations
@@ -37,6 +45,11 @@ MSE_KEYS = ('mse_x', 'mse_y', 'mse_theta')
 COMFORT_KEYS = ('rms_accel_v', 'rms_accel_omega', 'rms_jerk_v', 'rms_jerk_omega')
 #: Objective of a candidate whose run diverged.
 DIVERGED = 1e6
+#: Objective floor of a candidate that breaks a comfort bound (above any feasible one).
+INFEASIBLE = 1e3
+#: The search holds comfort bounds this much tighter on the training seeds, so that the
+#: rounded result still meets them on held-out seeds (which the CLI checks at the full bound).
+BOUND_MARGIN = 0.98
 #: First training seed: far from the held-out seeds 0, 1, ... that wheelchair-sim runs.
 TRAIN_SEED_BASE = 10_000
 #: Significant digits of the tuned values.
@@ -88,6 +101,117 @@ def round_significant(value: float, digits: int = DIGITS) -> float:
 
 
 @dataclass(frozen=True)
+class ComfortBounds:
+    """
+    Bounds on what the occupant feels, as constraints of the search (``None``: no bound).
+
+    ``max_accel_rms_ratio``: RMS v_dot and RMS omega_dot each at most this times the start
+    values' [-]; ``max_jerk_ratio``: the same for RMS jerk [-]; ``max_jerk_mps3``: RMS linear
+    jerk at most this [m/s^3].
+    """
+
+    max_accel_rms_ratio: float | None = None
+    max_jerk_ratio: float | None = None
+    max_jerk_mps3: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ('max_accel_rms_ratio', 'max_jerk_ratio', 'max_jerk_mps3'):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value > 0.0):
+                raise TuningError(f'--{name.replace("_", "-").replace("-mps3", "")} must be '
+                                  f'a positive number, got {value!r}')
+
+    def scaled(self, factor: float) -> ComfortBounds:
+        """Return the bounds times ``factor`` (``None`` stays ``None``)."""
+        def scale(value: float | None) -> float | None:
+            return None if value is None else value * factor
+        return ComfortBounds(scale(self.max_accel_rms_ratio), scale(self.max_jerk_ratio),
+                             scale(self.max_jerk_mps3))
+
+    def active(self) -> bool:
+        """Return whether any bound is set."""
+        return any(v is not None for v in (self.max_accel_rms_ratio, self.max_jerk_ratio,
+                                           self.max_jerk_mps3))
+
+    def describe(self) -> str:
+        """Return the bounds as text, e.g. ``accel RMS <= 3x start``."""
+        parts = []
+        if self.max_accel_rms_ratio is not None:
+            parts.append(f'accel RMS <= {self.max_accel_rms_ratio:g}x start')
+        if self.max_jerk_ratio is not None:
+            parts.append(f'jerk RMS <= {self.max_jerk_ratio:g}x start')
+        if self.max_jerk_mps3 is not None:
+            parts.append(f'linear jerk RMS <= {self.max_jerk_mps3:g} m/s^3')
+        return ', '.join(parts) if parts else 'none'
+
+
+def comfort_ratios(means: Mapping[str, Any], baseline: Mapping[str, float]
+                   ) -> dict[str, Any]:
+    """
+    Return the comfort figures against ``baseline`` (the start values' seed means).
+
+    ``accel_rms_ratio`` and ``jerk_rms_ratio`` are the larger of the two axes' ratios; the
+    per-axis ratios are ``<metric>_ratio``.  Arrays in, arrays out.
+    """
+    out: dict[str, Any] = {}
+    for key in COMFORT_KEYS:
+        out[key + '_ratio'] = np.asarray(means[key]) / max(baseline[key], 1e-12)
+    out['accel_rms_ratio'] = np.maximum(out['rms_accel_v_ratio'], out['rms_accel_omega_ratio'])
+    out['jerk_rms_ratio'] = np.maximum(out['rms_jerk_v_ratio'], out['rms_jerk_omega_ratio'])
+    return out
+
+
+def bound_violation(means: Mapping[str, Any], baseline: Mapping[str, float],
+                    bounds: ComfortBounds) -> np.ndarray:
+    """Return how far each candidate exceeds the bounds (sum of relative excesses; 0: met)."""
+    ratios = comfort_ratios(means, baseline)
+    excess = np.zeros_like(np.asarray(means['mse_x'], dtype=float))
+    pairs = ((bounds.max_accel_rms_ratio, ratios['accel_rms_ratio']),
+             (bounds.max_jerk_ratio, ratios['jerk_rms_ratio']),
+             (bounds.max_jerk_mps3, np.asarray(means['rms_jerk_v'])))
+    for bound, value in pairs:
+        if bound is not None:
+            excess = excess + np.maximum(np.nan_to_num(value, nan=np.inf) / bound - 1.0, 0.0)
+    return excess
+
+
+@dataclass(frozen=True)
+class Explored:
+    """One candidate the search evaluated: its values and training-seed figures."""
+
+    values: dict[str, float]
+    accuracy: float
+    accel_rms_ratio: float
+    jerk_rms_ratio: float
+
+
+def accuracy_values(means: Mapping[str, Any], baseline: Mapping[str, float]) -> np.ndarray:
+    """Return the mean of MSE_x, MSE_y, MSE_theta, each over the baseline's (1.0: as good)."""
+    total: Any = sum(np.asarray(means[k]) / baseline[k] for k in MSE_KEYS)
+    return np.asarray(total, dtype=float) / len(MSE_KEYS)
+
+
+def pareto_front(explored: Sequence[Explored], size: int) -> list[Explored]:
+    """
+    Return up to ``size`` non-dominated candidates of accuracy against RMS acceleration.
+
+    Lower is better in both; ties in acceleration keep the more accurate.  Sorted by
+    acceleration ratio; when the front is longer than ``size`` an even spread is kept.
+    """
+    finite = [e for e in explored if math.isfinite(e.accuracy)
+              and math.isfinite(e.accel_rms_ratio)]
+    finite.sort(key=lambda e: (e.accel_rms_ratio, e.accuracy))
+    front: list[Explored] = []
+    for e in finite:
+        if not front or e.accuracy < front[-1].accuracy:
+            front.append(e)
+    if len(front) <= size:
+        return front
+    picks = np.unique(np.round(np.linspace(0, len(front) - 1, size)).astype(int))
+    return [front[i] for i in picks]
+
+
+@dataclass(frozen=True)
 class TuneProblem:
     """What the tuner searches and what it holds fixed (see the module docstring)."""
 
@@ -103,6 +227,7 @@ class TuneProblem:
     comfort_weight: float = 1.0
     source: str = ''
     paper: Mapping[str, float] = field(default_factory=dict)
+    bounds: ComfortBounds = field(default_factory=ComfortBounds)
 
     def __post_init__(self) -> None:
         if self.objective not in OBJECTIVES:
@@ -137,6 +262,18 @@ class TuneResult:
     evaluations: int
     generations: int
     problem: TuneProblem
+    explored: list[Explored] = field(default_factory=list)
+
+    def comfort(self, which: str = 'tuned', seeds: str = 'held_out') -> dict[str, float]:
+        """Return the comfort ratios of ``which`` (start/tuned) against the start values."""
+        base = self.metrics['start'][seeds]
+        return {k: float(v) for k, v in
+                comfort_ratios(self.metrics[which][seeds], base).items()}
+
+    def violation(self, seeds: str = 'held_out') -> float:
+        """Return how far the tuned values exceed the comfort bounds on ``seeds`` (0: met)."""
+        return float(bound_violation(self.metrics['tuned'][seeds], self.metrics['start'][seeds],
+                                     self.problem.bounds))
 
     def tuned_controller_values(self) -> dict[str, Any]:
         """Return the full resolved ``controller`` map with the tuned values."""
@@ -151,7 +288,8 @@ def _seed_means(metrics: Any) -> dict[str, np.ndarray]:
 
 
 def objective_values(means: Mapping[str, np.ndarray], baseline: Mapping[str, float],
-                     objective: str, comfort_weight: float) -> np.ndarray:
+                     objective: str, comfort_weight: float,
+                     bounds: ComfortBounds | None = None) -> np.ndarray:
     """Return the objective of each candidate from its seed-mean metrics (module docstring)."""
     mse: Any = sum(means[k] / baseline[k] for k in MSE_KEYS)
     if objective == 'mse':
@@ -161,6 +299,9 @@ def objective_values(means: Mapping[str, np.ndarray], baseline: Mapping[str, flo
             len(COMFORT_KEYS)
         total = mse / len(MSE_KEYS) + comfort_weight * comfort
     total = np.asarray(total, dtype=float)
+    if bounds is not None and bounds.active():
+        excess = bound_violation(means, baseline, bounds)
+        total = np.where(excess > 0.0, INFEASIBLE * (1.0 + excess), total)
     return np.where(np.isfinite(total), total, DIVERGED)
 
 
@@ -208,13 +349,22 @@ def tune(problem: TuneProblem, *, max_generations: int = 40, population: int = 8
     bounds = [search_bounds(n, problem.controller_values) for n in problem.names]
     log_bounds = [(math.log10(lo), math.log10(hi)) for lo, hi in bounds]
     counter = {'evaluations': 0, 'generations': 0}
+    explored: list[Explored] = []
+    search_bounds_tight = problem.bounds.scaled(BOUND_MARGIN)
 
     def cost(x: np.ndarray) -> np.ndarray:
         x = np.atleast_2d(np.asarray(x, dtype=float).T).T  # shape (params, candidates)
         candidates = {n: 10.0 ** x[i] for i, n in enumerate(problem.names)}
         means = evaluate(problem, candidates, problem.train_seeds, train_plant)
         counter['evaluations'] += x.shape[1]
-        return objective_values(means, base_train, problem.objective, problem.comfort_weight)
+        accuracy = accuracy_values(means, base_train)
+        ratios = comfort_ratios(means, base_train)
+        for j in range(x.shape[1]):
+            explored.append(Explored({n: float(c[j]) for n, c in candidates.items()},
+                                     float(accuracy[j]), float(ratios['accel_rms_ratio'][j]),
+                                     float(ratios['jerk_rms_ratio'][j])))
+        return objective_values(means, base_train, problem.objective, problem.comfort_weight,
+                                search_bounds_tight)
 
     def on_generation(*_: Any, **__: Any) -> bool:
         counter['generations'] += 1
@@ -243,12 +393,54 @@ def tune(problem: TuneProblem, *, max_generations: int = 40, population: int = 8
         'tuned': {'train': {k: float(v[1]) for k, v in train.items()},
                   'held_out': {k: float(v[1]) for k, v in test.items()}},
     }
-    j_train = objective_values(train, base_train, problem.objective, problem.comfort_weight)
-    j_test = objective_values(test, base_train, problem.objective, problem.comfort_weight)
+    j_train = objective_values(train, base_train, problem.objective, problem.comfort_weight,
+                               problem.bounds)
+    j_test = objective_values(test, base_train, problem.objective, problem.comfort_weight,
+                              problem.bounds)
     objective = {'start': {'train': float(j_train[0]), 'held_out': float(j_test[0])},
                  'tuned': {'train': float(j_train[1]), 'held_out': float(j_test[1])}}
     return TuneResult(start, tuned, metrics, objective, counter['evaluations'],
-                      counter['generations'], problem)
+                      counter['generations'], problem, explored)
+
+
+def held_out_front(result: TuneResult, size: int) -> list[tuple[Explored, dict[str, float]]]:
+    """
+    Return the Pareto front of the search (:func:`pareto_front`), each point rounded as a
+    params file would hold it and evaluated on the held-out seeds: (point, seed means with
+    ``accel_rms_ratio`` / ``jerk_rms_ratio`` against the start values there).
+    """
+    p = result.problem
+    front = pareto_front(result.explored, size)
+    if not front:
+        return []
+    names = p.names
+    rounded = [{n: round_significant(e.values[n]) for n in names} for e in front]
+    candidates = {n: np.array([r[n] for r in rounded]) for n in names}
+    means = evaluate(p, candidates, p.test_seeds)
+    ratios = comfort_ratios(means, result.metrics['start']['held_out'])
+    out = []
+    for j, e in enumerate(front):
+        figures = {k: float(v[j]) for k, v in means.items()}
+        figures.update({k: float(ratios[k][j]) for k in ('accel_rms_ratio', 'jerk_rms_ratio')})
+        out.append((Explored(rounded[j], e.accuracy, e.accel_rms_ratio, e.jerk_rms_ratio),
+                    figures))
+    return out
+
+
+def format_front(points: Sequence[tuple[Explored, Mapping[str, float]]]) -> str:
+    """Return the Pareto front as a table: comfort ratios, held-out MSEs, the values."""
+    if not points:
+        return 'Pareto front: no finite candidate'
+    names = list(points[0][0].values)
+    head = (f'{"accel RMS x":>12}{"jerk RMS x":>12}{"mse_x":>11}{"mse_y":>11}{"mse_theta":>11}'
+            + ''.join(f'{n:>22}' for n in names))
+    lines = ['Pareto front of the search (accuracy against RMS acceleration; ratios against '
+             'the start values, figures on the held-out seeds):', head, '-' * len(head)]
+    for point, fig in points:
+        lines.append(f'{fig["accel_rms_ratio"]:>12.2f}{fig["jerk_rms_ratio"]:>12.2f}'
+                     f'{fig["mse_x"]:>11.3e}{fig["mse_y"]:>11.3e}{fig["mse_theta"]:>11.3e}'
+                     + ''.join(f'{point.values[n]:>22.4g}' for n in names))
+    return '\n'.join(lines)
 
 
 def seed_spread(problem: TuneProblem, values: Mapping[str, float], seeds: Sequence[int]
@@ -279,6 +471,13 @@ def format_table(result: TuneResult) -> str:
         lines.append(f'{key:<18}{paper_text}{m["start"]["train"][key]:>13.3e}'
                      f'{m["start"]["held_out"][key]:>12.3e}{m["tuned"]["train"][key]:>13.3e}'
                      f'{m["tuned"]["held_out"][key]:>12.3e}')
+    for which in ('start', 'tuned'):
+        c = result.comfort(which)
+        lines.append(f'{which + " comfort":<18}{"":>11}accel RMS x{c["rms_accel_v_ratio"]:.2f} '
+                     f'(v) x{c["rms_accel_omega_ratio"]:.2f} (omega), jerk RMS '
+                     f'x{c["rms_jerk_v_ratio"]:.2f} (v) x{c["rms_jerk_omega_ratio"]:.2f} '
+                     '(omega) of the start values, held out')
+    lines.append(f'{"comfort bounds":<18}{"":>11}{p.bounds.describe()}')
     o = result.objective
     lines.append(f'{"objective (" + p.objective + ")":<18}{"":>11}{o["start"]["train"]:>13.4f}'
                  f'{o["start"]["held_out"]:>12.4f}{o["tuned"]["train"]:>13.4f}'
@@ -301,6 +500,10 @@ def params_header(result: TuneResult, reproduce: str) -> str:
         lines.append(f'  {key} = {held[key]:.12e}  +/- {spread[key]:.2e}')
     for key in ('max_lateral_error',) + COMFORT_KEYS:
         lines.append(f'  {key} = {held[key]:.6e}')
+    comfort = result.comfort()
+    lines.append(f'  accel RMS {comfort["accel_rms_ratio"]:.2f}x and jerk RMS '
+                 f'{comfort["jerk_rms_ratio"]:.2f}x the start values\' (larger axis); comfort '
+                 f'bounds: {p.bounds.describe()}')
     if p.paper:
         lines.append('Paper: ' + ', '.join(f'{k} {v:.3g}' for k, v in p.paper.items()))
     lines.append(f'Reproduce: {reproduce}')
