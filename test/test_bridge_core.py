@@ -465,3 +465,44 @@ def test_a_flooded_bus_latches_a_fault_and_normal_traffic_does_not():
         rig.master.frames_received += per_sync + flood_per_sync
         rig.tick()
     assert rig.core.run_state is RunState.FAULT and 'flooded' in rig.core.fault_reason
+
+
+class FeedbackView:
+    """A fake drive seen as the bridge sees a real one: its state is its latest TPDO's."""
+
+    def __init__(self, drive):
+        self._drive = drive
+
+    def __getattr__(self, name):
+        return getattr(self._drive, name)
+
+    @property
+    def state(self):
+        feedback = self._drive.feedback
+        return feedback.state if feedback else State.UNKNOWN
+
+
+def test_recovery_is_not_judged_on_feedback_from_before_the_fault_reset():
+    # An EMCY arrives before the TPDO that shows the drive in fault, and ~/recover comes at
+    # once: the drives' latest feedback still says Operation Enabled (the node-test flake).
+    rig = Rig(**{'recover.max_attempts': 1, 'drives.enable_timeout_s': 0.2})
+    rig.core.drives = [FeedbackView(d) for d in rig.core.drives]
+    rig.tick(3)
+    assert rig.core.run_state is RunState.ENABLED
+    rig.core.on_emcy(rig.right.config.node_id, 0x7305, 'encoder', is_reset=False)
+    assert rig.core.run_state is RunState.FAULT
+    assert rig.right.feedback.state is State.OPERATION_ENABLED   # stale, from before
+    rig.right.state = rig.right.held = State.FAULT               # a persistent fault
+    assert rig.core.request_recover(rig.mono_s)[0]
+    rig.core.step(rig.now_s, rig.mono_s)                          # before any new TPDO
+    assert rig.core.run_state is RunState.RECOVERING
+    rig.tick(30)
+    assert rig.core.run_state is RunState.FAULT
+    assert 'recovery failed after 1 attempts' in rig.core.fault_reason
+    rig.right.held = None                                          # the fault clears
+    assert rig.core.request_recover(rig.mono_s)[0]
+    states = []
+    for _ in range(6):
+        rig.tick()
+        states.append(rig.core.run_state)
+    assert RunState.RECOVERING in states[:2] and states[-1] is RunState.ENABLED

@@ -93,6 +93,10 @@ FEEDBACK_MAX_AGE_S = 0.1
 SYNCS_KEPT = 16
 #: Heartbeat periods after activation during which a drive may still report its old NMT state.
 NMT_GRACE_PERIODS = 3
+#: Consecutive SYNC periods in which every drive must report Operation Enabled, on feedback
+#: received a period or more after the recovery attempt began, before a recovery counts
+#: (feedback from before the fault reset still says Operation Enabled).
+RECOVERY_CONFIRM_PERIODS = 3
 #: Wheel speed under which a wheel counts as stopped [rad/s].
 STOPPED_WHEEL_RAD_S = 0.01
 #: Bits on the wire of one CAN 2.0A frame with 8 data bytes, with stuffing, for bus load [bit].
@@ -223,6 +227,8 @@ class BridgeCore:
         self._enable_deadline_mono_s: float | None = None
         self._activated_mono_s = 0.0
         self._recover_attempt = 0
+        self._attempt_started_mono_s = 0.0
+        self._recovery_confirmations = 0
         self._were_enabled = False
         self._syncs: deque[tuple[int, float, float]] = deque(maxlen=SYNCS_KEPT)
         self._sync_index = 0
@@ -485,7 +491,7 @@ class BridgeCore:
         moving = False
         state = self.run_state
         if state is RunState.RECOVERING:
-            self._step_recovery(now_mono_s, enabled)
+            self._step_recovery(now_mono_s, self._recovered())
         elif state is RunState.ENABLED:
             if enabled:
                 self._enable_deadline_mono_s = None
@@ -576,6 +582,19 @@ class BridgeCore:
             states = ', '.join(f'{d.config.name}: {d.state.value}' for d in self.drives)
             self.latch_fault(f'drives did not reach operation enabled ({states})')
 
+    def _recovered(self) -> bool:
+        """Count the periods every drive reports OE on feedback newer than the attempt."""
+        since = self._attempt_started_mono_s + self.config.sync_period_s
+        fresh_and_enabled = True
+        for drive in self.drives:
+            feedback = drive.feedback
+            if (feedback is None or feedback.state is not State.OPERATION_ENABLED
+                    or feedback.received_monotonic_s < since):
+                fresh_and_enabled = False
+        self._recovery_confirmations = self._recovery_confirmations + 1 \
+            if fresh_and_enabled else 0
+        return self._recovery_confirmations >= RECOVERY_CONFIRM_PERIODS
+
     def _step_recovery(self, now_mono_s: float, enabled: bool) -> None:
         if enabled:
             logger.info('recovered after %d attempt(s)', self._recover_attempt)
@@ -604,6 +623,8 @@ class BridgeCore:
 
     def _start_recovery_attempt(self, now_mono_s: float) -> None:
         self._recover_attempt += 1
+        self._attempt_started_mono_s = now_mono_s
+        self._recovery_confirmations = 0
         self.counters['recover_attempts'] += 1
         self._enable_deadline_mono_s = now_mono_s + self.config.enable_timeout_s
         for drive in self.drives:
