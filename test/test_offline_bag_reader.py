@@ -209,3 +209,21 @@ def test_progress_reaches_the_total():
     total = sum(len(s) for s in bag.series.values())
     assert seen[-1] == (total, total)
     assert [d for d, _ in seen] == sorted(d for d, _ in seen)
+
+
+def test_an_orientation_that_is_no_rotation_is_refused_unless_allowed(tmp_path):
+    f = bag_writer.MessageFactory()
+    messages = []
+    for i, stamp in enumerate([0, 100, 200]):
+        msg = f.odometry(stamp, 0.1 * i, 0.0, 0.0, 0.1, 0.0)
+        if i == 1:  # an orientation never set: all zero, not heading 0
+            q = msg.pose.pose.orientation
+            q.x = q.y = q.z = q.w = 0.0
+        messages.append(('/odom', bag_reader.ODOMETRY, 1000 + i, msg))
+    path = bag_writer.write_messages(tmp_path / 'bag', messages)
+    with pytest.raises(BagError, match="orientation of message 1 on '/odom' is no rotation "
+                                       r"\(quaternion norm 0\)"):
+        bag_reader.read_bag(path, ('odom',))
+    bag = bag_reader.read_bag(path, ('odom',), allow_nonfinite=True)
+    theta = bag['odom']['theta']
+    assert math.isnan(theta[1]) and theta[0] == 0.0 and theta[2] == 0.0

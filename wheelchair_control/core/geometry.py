@@ -12,6 +12,9 @@ import math
 from typing import NamedTuple
 
 TWO_PI = 2.0 * math.pi
+#: Largest accepted distance of a quaternion's norm from 1 (float32 rounding, sloppy sources);
+#: further, it is no rotation (an all-zero quaternion, never set, is not heading 0).
+QUATERNION_NORM_TOLERANCE = 0.01
 
 
 class Pose(NamedTuple):

@@ -22,7 +22,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from wheelchair_control.core.control_loop import Status
 from wheelchair_control.core.controller import Command, Diagnostics
-from wheelchair_control.core.geometry import g_from_c, Pose
+from wheelchair_control.core.geometry import g_from_c, Pose, QUATERNION_NORM_TOLERANCE
 from wheelchair_control.core.paper_platform import WheelState
 from wheelchair_control.core.trajectories import Reference
 
@@ -30,8 +30,6 @@ from wheelchair_control.core.trajectories import Reference
 ADAPTATION_LABELS = ('theta_v1', 'theta_v2', 'theta_w1', 'theta_w2', 'v_model', 'omega_model',
                      'v_b_hat', 'omega_b_hat')
 
-#: Largest accepted distance of a quaternion's norm from 1 (float32 rounding, sloppy sources).
-QUATERNION_NORM_TOLERANCE = 0.01
 
 _LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
 

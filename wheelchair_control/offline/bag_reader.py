@@ -24,6 +24,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from wheelchair_control.core.geometry import QUATERNION_NORM_TOLERANCE
 from wheelchair_control.offline import cdr_fields
 from wheelchair_control.offline.errors import BagError
 
@@ -142,8 +143,16 @@ class BagData:
 
 
 def yaw_from_quaternion(qx: Any, qy: Any, qz: Any, qw: Any) -> Any:
-    """Return the heading [rad] in [-pi, pi] of a quaternion (REP 103 yaw), numpy-friendly."""
-    return np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    """
+    Return the heading [rad] in [-pi, pi] of a quaternion (REP 103 yaw), numpy-friendly.
+
+    NaN where the quaternion is no rotation (norm further than
+    :data:`~wheelchair_control.core.geometry.QUATERNION_NORM_TOLERANCE` from 1, e.g. all
+    zero), as the nodes read it.
+    """
+    norm = np.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    yaw = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    return np.where(np.abs(norm - 1.0) <= QUATERNION_NORM_TOLERANCE, yaw, np.nan)
 
 
 def parse_topic_overrides(text: str | None) -> dict[str, str]:
@@ -427,6 +436,12 @@ def _check_finite(series: TopicSeries) -> None:
         if name == 'data':
             continue
         bad = np.nonzero(~np.isfinite(values))[0]
+        if len(bad) and name == 'theta' and 'qw' in series.fields:
+            i = int(bad[0])
+            f = series.fields
+            norm = math.sqrt(sum(float(f[k][i]) ** 2 for k in ('qx', 'qy', 'qz', 'qw')))
+            raise BagError(f'the orientation of message {i} on {series.topic!r} is no rotation '
+                           f'(quaternion norm {norm:.3g})')
         if len(bad):
             raise BagError(f'field {name!r} of message {int(bad[0])} on {series.topic!r} is '
                            f'{float(values[bad[0]])!r}')
