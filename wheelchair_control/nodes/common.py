@@ -10,6 +10,7 @@ with status 2; ``finally`` destroys the node and calls ``rclpy.try_shutdown()``.
 from __future__ import annotations
 
 import sys
+import time
 from typing import Callable, Sequence
 
 import rclpy
@@ -22,6 +23,16 @@ from wheelchair_control.core.params import NodeSpec
 
 #: Exit status of a node stopped by bad configuration.
 EXIT_CONFIG_ERROR = 2
+
+
+def poll_until(predicate: Callable[[], bool], timeout_s: float, period_s: float = 0.01) -> bool:
+    """Poll ``predicate`` every ``period_s`` [s] until it holds or ``timeout_s`` [s] passes."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(period_s)
+    return predicate()
 
 
 def reliable(depth: int) -> QoSProfile:

@@ -62,7 +62,7 @@ from wheelchair_control.core.control_loop import Mode
 from wheelchair_control.core.fault_metrics import (Expect, InjectionResult, measure_injection,
                                                    StopBound, summarise_class, Trace)
 from wheelchair_control.nodes import bringup as bu
-from wheelchair_control.nodes.common import reliable
+from wheelchair_control.nodes.common import poll_until, reliable
 from wheelchair_control.nodes.controller import Controller
 from wheelchair_control.nodes.trajectory_publisher import TrajectoryPublisher
 from wheelchair_control.offline.fault_report import check_bag
@@ -549,12 +549,7 @@ class FaultChain:
     def wait_until(self, predicate: Callable[[], bool], timeout_s: float,
                    period_s: float = 0.01) -> bool:
         """Poll ``predicate`` until it holds or ``timeout_s`` passes."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if predicate():
-                return True
-            time.sleep(period_s)
-        return predicate()
+        return poll_until(predicate, timeout_s, period_s)
 
     def bridge_ready(self) -> bool:
         """Return True with the bridge enabled and both drives Operation Enabled."""

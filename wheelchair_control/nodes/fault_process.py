@@ -42,6 +42,7 @@ from wheelchair_control.core.fault_metrics import (Expect, InjectionResult, meas
                                                    StopBound, summarise_class, Trace)
 from wheelchair_control.core.params import params_for_node
 from wheelchair_control.nodes.backend import config_dir
+from wheelchair_control.nodes.common import poll_until
 
 #: The chair's bridge parameters, with the bus on the localhost server.
 BRIDGE_FILE = 'can_bridge.yaml'
@@ -67,15 +68,6 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _wait(predicate: Callable[[], bool], timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(PERIOD_S)
-    return predicate()
-
-
 class BridgeProcessRig:
     """The bus server, the drives here, the bridge in its own process, a command source."""
 
@@ -88,7 +80,7 @@ class BridgeProcessRig:
             [sys.executable, '-m', 'can_remote', '--interface', 'virtual', '--channel',
              f'faults-{os.getpid()}', '--host', '127.0.0.1', '--port', str(self.port)],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        if not _wait(self._listening, START_TIMEOUT_S):
+        if not poll_until(self._listening, START_TIMEOUT_S, PERIOD_S):
             self.server.kill()
             raise RuntimeError('the localhost CAN bus server did not start')
         v = self.values
@@ -136,7 +128,7 @@ class BridgeProcessRig:
             finally:
                 if log_path is not None:
                     out.close()  # type: ignore[union-attr]
-            if _wait(self.drives_enabled, START_TIMEOUT_S):
+            if poll_until(self.drives_enabled, START_TIMEOUT_S, PERIOD_S):
                 return True
             self.kill_bridge()
         return False
