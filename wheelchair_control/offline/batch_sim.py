@@ -18,7 +18,7 @@ Metrics are accumulated step by step (no (steps, C, S) history unless ``record=T
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping, Protocol, Sequence
 
 import numpy as np
 
@@ -100,6 +100,84 @@ class PlantBatch:
         pose = tuple(float(p) for p in platform_values['initial_pose'])
         return cls(platform_values['paper.k_v'], platform_values['paper.k_w'],
                    pose, bias, tuple(int(s) for s in seeds))  # type: ignore[arg-type]
+
+    @property
+    def steps(self) -> int:
+        """Return the number of control steps the bias was drawn for."""
+        return int(self.bias.shape[1])
+
+    def start(self, shape: tuple[int, int]) -> PaperState:
+        """Return the platform at rest at the initial pose for ``shape`` (C, S)."""
+        x0, y0, th0 = self.initial_pose
+        return PaperState(np.full(shape, x0), np.full(shape, y0), np.full(shape, th0),
+                          np.zeros(shape), np.zeros(shape))
+
+    def measure(self, state: PaperState) -> tuple[np.ndarray, ...]:
+        """Return the controller's view (x, y, theta, v, omega): the platform's own state."""
+        return state.x, state.y, state.theta, state.v, state.w
+
+    def step(self, state: PaperState, k: int, u_v: np.ndarray, u_w: np.ndarray,
+             dt_s: float) -> None:
+        """Move the platform over control step ``k`` (core.paper_platform.PaperPlatform.step)."""
+        k_v = np.asarray(self.k_v, dtype=float)
+        k_w = np.asarray(self.k_w, dtype=float)
+        v_b = self.bias[:, k, 0]
+        w_b = self.bias[:, k, 1]
+        v_m, w_m = state.v, state.w
+        v_new = v_m + k_v * u_v * dt_s
+        w_new = w_m + k_w * u_w * dt_s
+        v_true = 0.5 * (v_m + v_new) + v_b
+        w_true = 0.5 * (w_m + w_new) + w_b
+        state.x, state.y, state.theta = _integrate_arc(state.x, state.y, state.theta,
+                                                       v_true, w_true, dt_s)
+        state.v, state.w = v_new, w_new
+
+
+@dataclass
+class PaperState:
+    """The paper platform's state, arrays of shape (C, S): C pose and velocities."""
+
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    v: np.ndarray
+    w: np.ndarray
+
+
+class BatchPlant(Protocol):
+    """A vectorised platform: :class:`PlantBatch` (paper) or ``PhysicalPlantBatch``."""
+
+    @property
+    def seeds(self) -> tuple[int, ...]:
+        """One seed per column of the batch."""
+        ...
+
+    @property
+    def steps(self) -> int:
+        """Control steps the plant has draws for."""
+        ...
+
+    def start(self, shape: tuple[int, int]) -> Any:
+        """Return the state at rest."""
+        ...
+
+    def measure(self, state: Any) -> tuple[np.ndarray, ...]:
+        """Return (x, y, theta, v, omega) as the controller sees them."""
+        ...
+
+    def step(self, state: Any, k: int, u_v: np.ndarray, u_w: np.ndarray,
+             dt_s: float) -> None:
+        """Apply the command of step ``k`` for dt."""
+        ...
+
+
+def plant_from_params(platform_values: Mapping[str, Any], seeds: Sequence[int], steps: int,
+                      dt_s: float) -> BatchPlant:
+    """Return the batch plant of a resolved ``sim_platform`` map: paper or physical model."""
+    if platform_values['model'] == 'physical':
+        from wheelchair_control.offline.physical_batch import PhysicalPlantBatch
+        return PhysicalPlantBatch.from_params(platform_values, seeds, steps, dt_s)
+    return PlantBatch.from_params(platform_values, seeds, steps, dt_s)
 
 
 @dataclass
@@ -235,7 +313,7 @@ def _integrate_arc(x: np.ndarray, y: np.ndarray, theta: np.ndarray, v: np.ndarra
 
 
 def simulate_batch(controller_values: Mapping[str, Any], controller_type: str,
-                   reference: ReferenceSeries, plant: PlantBatch, dt_s: float,
+                   reference: ReferenceSeries, plant: BatchPlant, dt_s: float,
                    candidates: Mapping[str, Any] | None = None, *,
                    record: bool = False) -> BatchResult:
     """
@@ -250,7 +328,8 @@ def simulate_batch(controller_values: Mapping[str, Any], controller_type: str,
     reference:
         The reference per step (its length sets the number of steps).
     plant:
-        Platform gains, initial pose and the bias draws of each seed, shape (S, >= steps, 2).
+        The platform of each seed (:class:`PlantBatch`: gains, initial pose and bias draws;
+        or the physical model's ``PhysicalPlantBatch``), with draws for >= steps.
     dt_s:
         Control period [s].
     candidates:
@@ -260,10 +339,10 @@ def simulate_batch(controller_values: Mapping[str, Any], controller_type: str,
     """
     cv = controller_values
     p, count = candidate_values(cv, candidates)
-    seeds = plant.bias.shape[0]
+    seeds = len(plant.seeds)
     steps = len(reference)
-    if plant.bias.shape[1] < steps:
-        raise ValueError(f'plant has bias draws for {plant.bias.shape[1]} steps, need {steps}')
+    if plant.steps < steps:
+        raise ValueError(f'plant has bias draws for {plant.steps} steps, need {steps}')
     shape = (count, seeds)
     itc = controller_type == 'itc'
     a = float(cv['geometry.a_m'])
@@ -285,13 +364,7 @@ def simulate_batch(controller_values: Mapping[str, Any], controller_type: str,
     reversing = reversing_flags(reference.v, cv['reverse.hysteresis_mps']) if itc \
         else np.zeros(steps, dtype=bool)
 
-    x = np.full(shape, plant.initial_pose[0])
-    y = np.full(shape, plant.initial_pose[1])
-    th = np.full(shape, plant.initial_pose[2])
-    v_m = np.zeros(shape)
-    w_m = np.zeros(shape)
-    k_v = np.asarray(plant.k_v, dtype=float)
-    k_w = np.asarray(plant.k_w, dtype=float)
+    state = plant.start(shape)
 
     sum_names = ('dx2', 'dy2', 'dth2', 'uv2', 'uw2', 'jv2', 'jw2')
     sums = {name: np.zeros(shape) for name in sum_names}
@@ -302,6 +375,7 @@ def simulate_batch(controller_values: Mapping[str, Any], controller_type: str,
     t = reference.t_s
 
     for k in range(steps):
+        x, y, th, v_m, w_m = plant.measure(state)
         rx, ry, rth = reference.x[k], reference.y[k], reference.theta[k]
         rv, rw = reference.v[k], reference.omega[k]
         cos_t = np.cos(th)
@@ -383,15 +457,7 @@ def simulate_batch(controller_values: Mapping[str, Any], controller_type: str,
                                 ('theta_w2', mrac_w.theta2)):
                 history.setdefault(name, []).append(np.array(value))
 
-        # the paper platform over one step (core.paper_platform.PaperPlatform.step)
-        v_b = plant.bias[:, k, 0]
-        w_b = plant.bias[:, k, 1]
-        v_new = v_m + k_v * u_v * dt_s
-        w_new = w_m + k_w * u_w * dt_s
-        v_true = 0.5 * (v_m + v_new) + v_b
-        w_true = 0.5 * (w_m + w_new) + w_b
-        x, y, th = _integrate_arc(x, y, th, v_true, w_true, dt_s)
-        v_m, w_m = v_new, w_new
+        plant.step(state, k, u_v, u_w, dt_s)
 
     n = float(steps)
     jerk_n = max(steps - 1, 1)
