@@ -10,6 +10,8 @@ from __future__ import annotations
 from typing import Any, Mapping
 
 from wheelchair_control.core.bias import BiasConfig, BiasKind
+from wheelchair_control.core.calibration_trajectory import (CalibrationTrajectory,
+                                                            VARIANTS as CALIBRATION_VARIANTS)
 from wheelchair_control.core.controller import (ControllerConfig, ControllerType, Limits,
                                                 TrackingController)
 from wheelchair_control.core.kinematic import BiasEstimatorConfig, ItcGains, KtcGains
@@ -85,6 +87,9 @@ def make_trajectory(values: Values) -> tr.Trajectory:
     if kind == 'reversing':
         return tr.reversing(a, v, values['trajectory.forward_m'], values['trajectory.reverse_m'],
                             max(ramp, 0.5), values['trajectory.pause_s'], start)
+    if kind in CALIBRATION_VARIANTS:
+        return CalibrationTrajectory(kind, a, v, w, ramp, values['trajectory.chirp_max_hz'],
+                                     start)
     if kind == 'waypoints':
         points = list(zip(values['trajectory.waypoints_x'], values['trajectory.waypoints_y']))
         return tr.SplineTrajectory(points, a, v, max(ramp, 0.5), start_heading_rad=start[2])

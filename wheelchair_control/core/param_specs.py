@@ -152,7 +152,7 @@ def _check_controller(values: Mapping[str, Any]) -> None:
 CONTROLLER = NodeSpec(CONTROLLER.node_name, CONTROLLER.params, (_check_controller,))
 
 TRAJECTORY_TYPES = ('line', 'arc', 'line_then_circle', 'figure_eight', 'waypoints',
-                    'reversing')
+                    'reversing', 'calibration_floor', 'calibration_lifted')
 
 TRAJECTORY_PUBLISHER = NodeSpec('trajectory_publisher', _GEOMETRY + (
     P('trajectory.type', 'string', 'line_then_circle', 'Reference trajectory',
@@ -172,6 +172,8 @@ TRAJECTORY_PUBLISHER = NodeSpec('trajectory_publisher', _GEOMETRY + (
       '(0: the paper\'s start step)', 's', 0.0, 60.0),
     P('trajectory.blend_s', 'double', 1.0, 'Time over which the figure-eight reverses its '
       'turn', 's', 0.1, 60.0),
+    P('trajectory.chirp_max_hz', 'double', 0.8, 'Calibration manoeuvre: highest frequency of '
+      'its chirps of v and omega (peak accelerations: amplitude x 2 pi f)', 'Hz', 0.2, 3.0),
     P('trajectory.forward_m', 'double', 2.0, 'Reversing: forward leg', 'm', 0.1, 100.0),
     P('trajectory.reverse_m', 'double', 1.5, 'Reversing: backward leg', 'm', 0.1, 100.0),
     P('trajectory.pause_s', 'double', 1.0, 'Reversing: stop between the legs', 's', 0.0,
