@@ -87,7 +87,7 @@ def test_bag_source_and_no_overwrite(capsys, tmp_path):
 
 
 @pytest.mark.parametrize('argv,fragment', [
-    (['--scenario', 'line'], "paper platform model; this problem uses model 'physical'"),
+    (['--scenario', 'line', '--bag-until-s', '10'], '--bag-until-s goes with --bag'),
     (['--scenario', 'paper-table1', '--tune', 'geometry.a_m'], 'cannot be tuned'),
     (['--scenario', 'paper-table1', '--seeds', '0'], '--seeds must be >= 1'),
     (['--bag', 'no/such/bag'], 'no bag at'),

@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 
 from wheelchair_control.core.config import make_trajectory
-from wheelchair_control.core.param_specs import MAX_A_KY_DT, MAX_KX_DT
+from wheelchair_control.core.param_specs import MAX_A_KY_DT, MAX_KX_DT, SIM_PLATFORM
 from wheelchair_control.core.runner import run_once
 from wheelchair_control.core.scenarios import get_scenario, resolve_scenario
 from wheelchair_control.offline import tuner
 from wheelchair_control.offline.batch_sim import ReferenceSeries
 from wheelchair_control.offline.errors import TuningError
+from wheelchair_control.offline.physical_batch import PhysicalPlantBatch
 
 
 def _problem(controller_type='itc', objective='mse', dt=0.1, names=None, extra=None,
@@ -57,9 +58,10 @@ def test_problem_is_checked():
         tuner.TuneProblem(**{**problem.__dict__, 'test_seeds': problem.train_seeds[:1]})
     with pytest.raises(TuningError, match='unknown objective'):
         tuner.TuneProblem(**{**problem.__dict__, 'objective': 'speed'})
-    physical = dict(problem.platform_values, model='physical')
-    with pytest.raises(TuningError, match='paper platform model'):
-        tuner.TuneProblem(**{**problem.__dict__, 'platform_values': physical})
+    # the physical model runs on its own vectorised plant
+    physical = SIM_PLATFORM.resolve(dict(problem.platform_values, model='physical'))
+    plant = tuner.TuneProblem(**{**problem.__dict__, 'platform_values': physical}).plant((1, 2))
+    assert isinstance(plant, PhysicalPlantBatch) and plant.seeds == (1, 2)
 
 
 def test_tuned_itc_beats_the_start_on_held_out_seeds_and_the_core_loop_agrees():

@@ -24,6 +24,7 @@ from wheelchair_control.cli.common import ProgressBar, run_tool
 from wheelchair_control.core.param_specs import CONTROLLER, SIM_PLATFORM
 from wheelchair_control.core.params import params_for_node
 from wheelchair_control.offline import bag_reader, identify, replay, report
+from wheelchair_control.offline.errors import BagError
 
 #: Bags with more messages than this get a progress bar.
 PROGRESS_MIN_MESSAGES = 20000
@@ -46,6 +47,15 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         help='closed loop: sim_platform params file (default: identified '
                              'from the bag)')
     parser.add_argument('--seed', type=int, default=0, help='closed loop: seed of the bias')
+    parser.add_argument('--seeds', type=int, default=1, metavar='N',
+                        help='closed loop: seeds --seed .. --seed + N - 1, metrics averaged')
+    parser.add_argument('--from-s', type=float, default=0.0, metavar='S',
+                        help='closed loop: replay the reference from S seconds after its start '
+                        '(the held-out part of a recording; the platform starts at rest on '
+                        'the reference then)')
+    parser.add_argument('--before', action='append', default=[], metavar='FILE.yaml',
+                        help='closed loop: controller params files to compare against '
+                        '(repeatable): prints a before/after table')
     parser.add_argument('--sync-wait-s', type=float, default=None, metavar='S',
                         help='controller sync_wait_s (default: the params\'; raised to '
                              f'{replay.LOCKSTEP_SYNC_WAIT_S:g} s for a lockstep bag with /clock, '
@@ -103,6 +113,42 @@ def platform_values(files: Sequence[str], bag: bag_reader.BagData, dt_s: float
     return SIM_PLATFORM.resolve(found.platform_params()), 'identified from the bag'
 
 
+#: Metrics of the before/after table.
+COMPARED = ('mse_x', 'mse_y', 'mse_theta', 'max_lateral_error', 'rms_accel_v',
+            'rms_accel_omega')
+
+
+def _flat_metrics(run: replay.Replay) -> dict[str, float]:
+    from wheelchair_control.core.simulate import metrics_of_series
+    m = metrics_of_series(run.series)
+    return {'mse_x': m.mse_x, 'mse_y': m.mse_y, 'mse_theta': m.mse_theta,
+            'max_lateral_error': m.max_lateral_error, 'rms_accel_v': m.rms_accel[0],
+            'rms_accel_omega': m.rms_accel[1]}
+
+
+def before_after(before: Sequence[replay.Replay], after: Sequence[replay.Replay]
+                 ) -> dict[str, dict[str, float]]:
+    """Return the seed-mean metrics of both parameter sets and their ratio (after / before)."""
+    def mean(runs: Sequence[replay.Replay]) -> dict[str, float]:
+        rows = [_flat_metrics(r) for r in runs]
+        return {k: float(sum(r[k] for r in rows) / len(rows)) for k in COMPARED}
+    b, a = mean(before), mean(after)
+    return {'before': b, 'after': a,
+            'ratio': {k: (a[k] / b[k] if b[k] > 0 else float('nan')) for k in COMPARED}}
+
+
+def format_before_after(table: dict[str, dict[str, float]], before: Sequence[str],
+                        after: Sequence[str], from_s: float, seeds: Sequence[int]) -> str:
+    """Return the before/after table as text."""
+    lines = [f'before: {", ".join(before)}', f'after:  {", ".join(after)}',
+             f'closed loop from {from_s:g} s, mean of seeds {seeds[0]}..{seeds[-1]}',
+             f'{"metric":<20}{"before":>12}{"after":>12}{"after/before":>14}']
+    for k in COMPARED:
+        lines.append(f'{k:<20}{table["before"][k]:>12.3e}{table["after"][k]:>12.3e}'
+                     f'{table["ratio"][k]:>14.3f}')
+    return '\n'.join(lines)
+
+
 def run(args: argparse.Namespace) -> int:
     outputs = [p for p in (args.json,) if p]
     report.check_outputs(outputs, args.force)
@@ -133,7 +179,21 @@ def run(args: argparse.Namespace) -> int:
         dt = values['control_period_s']
         platform, source = platform_values(args.platform, bag, dt)
         document['platform'] = source
-        result = replay.replay_closed_loop(bag, values, platform, args.seed)
+        if args.seeds < 1:
+            raise BagError('--seeds must be >= 1')
+        seeds = range(args.seed, args.seed + args.seeds)
+        runs = [replay.replay_closed_loop(bag, values, platform, s, from_s=args.from_s)
+                for s in seeds]
+        result = runs[0]
+        if args.before:
+            before = controller_values(args.before, args.controller, args.sync_wait_s)
+            base = [replay.replay_closed_loop(bag, before, platform, s, from_s=args.from_s)
+                    for s in seeds]
+            table = before_after(base, runs)
+            document['before_after'] = table
+            document['before_params'] = list(args.before)
+            print(format_before_after(table, args.before, args.params, args.from_s,
+                                      list(seeds)))
     document['replay'] = result.summary
     if 'accel_cmd_max_abs_diff' in result.summary:
         document['accel_cmd_max_abs_diff'] = result.summary['accel_cmd_max_abs_diff']

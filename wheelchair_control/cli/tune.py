@@ -6,10 +6,13 @@ Examples::
     wheelchair-tune --scenario paper-table1 --out tuned.yaml
     wheelchair-sim --scenario paper-table1 --controllers itc --params tuned.yaml --seeds 20
     wheelchair-tune --bag bags/paper_itc_line_circle --objective comfort --out tuned.yaml
+    wheelchair-tune --bag calibration_bag --platform chair.yaml --params chair.yaml \
+        --bag-until-s 31.3 --out tuned.yaml     # on an identified physical model
 
 Searches K_x, K_y (KTC: K_x, K_y, K_theta), the MRAC's lambda and gamma (and the bias
 estimator's gains when it is enabled) with differential evolution over the vectorised batch
-simulator, inside the sampled-loop stability limits, and validates on held-out seeds.  Writes
+simulator (the paper's model, or the physical model of an identified ``--platform`` file),
+inside the sampled-loop stability limits, and validates on held-out seeds.  Writes
 a ``controller`` params file (usable with ``--ros-args --params-file``) with the expected
 metrics in its comments, and prints the table before and after.  ROS-free.
 """
@@ -51,6 +54,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         help='params files of the start point (repeatable)')
     parser.add_argument('--platform', action='append', default=[], metavar='FILE.yaml',
                         help='--bag: sim_platform params file instead of identification')
+    parser.add_argument('--bag-until-s', type=float, default=None, metavar='S',
+                        help='--bag: tune on the recorded reference up to S seconds after its '
+                        'start (hold the rest out for wheelchair-replay --from-s S)')
     parser.add_argument('--tune', default=None, metavar='NAME,...',
                         help='parameters to search (default: gains, lambda, gamma)')
     parser.add_argument('--generations', type=int, default=40,
@@ -68,6 +74,10 @@ def _check_counts(args: argparse.Namespace) -> None:
             raise TuningError(f'--{name.replace("_", "-")} must be >= 1')
     if not args.comfort_weight >= 0.0:
         raise TuningError('--comfort-weight must be >= 0')
+    if args.bag_until_s is not None and not args.bag:
+        raise TuningError('--bag-until-s goes with --bag')
+    if args.bag_until_s is not None and not args.bag_until_s > 0.0:
+        raise TuningError('--bag-until-s must be > 0')
 
 
 def scenario_problem(args: argparse.Namespace) -> tuple[dict[str, Any], str]:
@@ -104,9 +114,17 @@ def bag_problem(args: argparse.Namespace) -> tuple[dict[str, Any], str]:
                                 float(pose['theta'][0])]
     a_m: float = controller['geometry.a_m']  # type: ignore[assignment]
     trajectory = RecordedTrajectory(bag['reference'], a_m)
-    reference = ReferenceSeries.from_trajectory(trajectory, dt, trajectory.duration_s + dt)
+    duration = trajectory.duration_s + dt
+    if args.bag_until_s is not None:
+        if args.bag_until_s >= trajectory.duration_s:
+            raise TuningError(f'--bag-until-s {args.bag_until_s:g} is not inside the recorded '
+                              f'reference ({trajectory.duration_s:g} s)')
+        duration = args.bag_until_s
+    reference = ReferenceSeries.from_trajectory(trajectory, dt, duration)
+    start = ''.join(f' --params {p}' for p in args.params)
     reproduce = (f'wheelchair-replay {args.bag} --mode closed-loop --controller '
-                 f'{args.controller} --params {args.out}{how} --seed S (one held-out seed S)')
+                 f'{args.controller}{start} --params {args.out}{how} --seed S (one held-out '
+                 'seed S)')
     return {'controller_values': controller, 'reference': reference,
             'platform_values': platform, 'dt_s': dt, 'source': f'bag {args.bag}',
             'paper': {}}, reproduce

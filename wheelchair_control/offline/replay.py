@@ -301,30 +301,57 @@ def recorded_period_s(series: TopicSeries) -> float:
     return float(np.median(steps))
 
 
+class _Shifted:
+    """A trajectory from ``start_s`` on, as a trajectory that starts at 0."""
+
+    def __init__(self, trajectory: RecordedTrajectory, start_s: float) -> None:
+        self.trajectory = trajectory
+        self.start_s = float(start_s)
+        self.a_m = trajectory.a_m
+        self.duration_s = trajectory.duration_s - self.start_s
+
+    def sample(self, t: float) -> Reference:
+        ref = self.trajectory.sample(t + self.start_s)
+        return Reference(t, ref.x, ref.y, ref.theta, ref.v, ref.omega, ref.v_dot,
+                         ref.omega_dot, ref.x_c, ref.y_c)
+
+
 def replay_closed_loop(bag: BagData, controller_values: Mapping[str, Any],
                        platform_values: Mapping[str, Any], seed: int = 0,
                        dt_s: float | None = None,
-                       progress: ProgressFn | None = None) -> Replay:
+                       progress: ProgressFn | None = None, from_s: float = 0.0) -> Replay:
     """
     Re-simulate the bag's reference with ``platform_values`` (a resolved ``sim_platform`` map).
 
-    The platform starts at the first recorded pose; ``dt_s`` defaults to the controller's
-    ``control_period_s``.
+    The platform starts at rest at the first recorded pose, or with ``from_s`` > 0 at rest on
+    the reference's C point ``from_s`` seconds after the first reference, and follows the
+    reference from there (a held-out part of a recording: start it where the reference is at
+    rest, as between the calibration manoeuvre's halves); ``dt_s`` defaults to the
+    controller's ``control_period_s``.
     """
     dt = float(dt_s or controller_values['control_period_s'])
-    trajectory = RecordedTrajectory(bag['reference'], controller_values['geometry.a_m'])
-    pose = bag['pose']
+    recorded = RecordedTrajectory(bag['reference'], controller_values['geometry.a_m'])
+    if not 0.0 <= from_s < recorded.duration_s:
+        raise BagError(f'--from-s {from_s:g} is not inside the recorded reference '
+                       f'(0..{recorded.duration_s:g} s)')
+    trajectory: RecordedTrajectory | _Shifted = recorded if from_s == 0.0 \
+        else _Shifted(recorded, from_s)
     values = dict(platform_values)
-    values['initial_pose'] = [float(pose['x'][0]), float(pose['y'][0]),
-                              float(pose['theta'][0])]
+    if from_s:
+        ref = recorded.sample(from_s)
+        values['initial_pose'] = [float(ref.x_c), float(ref.y_c), float(ref.theta)]
+    else:
+        pose = bag['pose']
+        values['initial_pose'] = [float(pose['x'][0]), float(pose['y'][0]),
+                                  float(pose['theta'][0])]
     values['rate_hz'] = 1.0 / dt
     platform = make_platform(values, seed)
     controller = make_controller(controller_values)
     result = run_closed_loop(trajectory, controller, platform, dt,
                              duration_s=trajectory.duration_s + dt, progress=progress)
     summary = {'steps': len(result.series), 'seed': seed, 'dt_s': dt,
-               'platform_model': values['model']}
-    stamp = result.series[:, COLUMN['t']] + trajectory.t0_s
+               'platform_model': values['model'], 'from_s': from_s}
+    stamp = result.series[:, COLUMN['t']] + recorded.t0_s + from_s
     return Replay('closed-loop', result.series, stamp, summary)
 
 

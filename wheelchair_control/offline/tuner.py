@@ -28,8 +28,8 @@ import numpy as np
 
 from wheelchair_control.core.errors import ConfigError
 from wheelchair_control.core.param_specs import CONTROLLER, MAX_A_KY_DT, MAX_KX_DT
-from wheelchair_control.offline.batch_sim import (PlantBatch, ReferenceSeries,
-                                                  simulate_batch)
+from wheelchair_control.offline.batch_sim import (BatchPlant, plant_from_params,
+                                                  ReferenceSeries, simulate_batch)
 from wheelchair_control.offline.errors import TuningError
 
 OBJECTIVES = ('mse', 'comfort')
@@ -112,14 +112,10 @@ class TuneProblem:
             raise TuningError('the tuner needs at least one training and one held-out seed')
         if set(self.train_seeds) & set(self.test_seeds):
             raise TuningError('training and held-out seeds overlap')
-        if self.platform_values['model'] != 'paper':
-            raise TuningError('the batch simulator runs the paper platform model; this '
-                              f'problem uses model {self.platform_values["model"]!r}')
 
-    def plant(self, seeds: Sequence[int]) -> PlantBatch:
-        """Return the paper platform with the bias draws of ``seeds``."""
-        return PlantBatch.from_params(self.platform_values, seeds, len(self.reference),
-                                      self.dt_s)
+    def plant(self, seeds: Sequence[int]) -> BatchPlant:
+        """Return the platform (paper or physical model) with the draws of ``seeds``."""
+        return plant_from_params(self.platform_values, seeds, len(self.reference), self.dt_s)
 
     def start_values(self) -> dict[str, float]:
         """Return the start values of the searched parameters."""
@@ -165,7 +161,7 @@ def objective_values(means: Mapping[str, np.ndarray], baseline: Mapping[str, flo
 
 
 def evaluate(problem: TuneProblem, candidates: Mapping[str, np.ndarray],
-             seeds: Sequence[int], plant: PlantBatch | None = None) -> dict[str, np.ndarray]:
+             seeds: Sequence[int], plant: BatchPlant | None = None) -> dict[str, np.ndarray]:
     """Return the seed-mean metrics of each candidate over ``seeds``."""
     plant = plant or problem.plant(seeds)
     with np.errstate(all='ignore'):
@@ -308,8 +304,18 @@ def params_header(result: TuneResult, reproduce: str) -> str:
     return '\n'.join(lines)
 
 
+#: Start values a tuned file carries beside the tuned ones: what the tuning assumed of the chair.
+CARRIED = ('bias.v_b_mps', 'bias.omega_b_radps')
+
+
 def tuned_params(result: TuneResult) -> dict[str, dict[str, Any]]:
-    """Return ``{'controller': {...}}``: the controller type and the tuned values."""
+    """
+    Return ``{'controller': {...}}``: the controller type, the tuned values and :data:`CARRIED`.
+
+    The bias values are those of the start params (e.g. an identified file), so that the
+    tuned file runs as it was tuned without the files it was tuned from.
+    """
     values: dict[str, Any] = {'controller_type': result.problem.controller_type}
+    values.update({k: result.problem.controller_values[k] for k in CARRIED})
     values.update(result.tuned)
     return {CONTROLLER.node_name: values}
