@@ -98,8 +98,9 @@ def test_ktc_tuning_runs_and_improves():
     _, problem = _problem('ktc', names=('ktc.k_x', 'ktc.k_y', 'ktc.k_theta'))
     result = tuner.tune(problem, max_generations=6, population=5)
     assert result.objective['tuned']['held_out'] < result.objective['start']['held_out']
-    assert set(tuner.tuned_params(result)['controller']) == {'controller_type', 'ktc.k_x',
-                                                             'ktc.k_y', 'ktc.k_theta'}
+    # the tuned values, and the start's bias values the tuning assumed
+    assert set(tuner.tuned_params(result)['controller']) == {
+        'controller_type', 'ktc.k_x', 'ktc.k_y', 'ktc.k_theta', *tuner.CARRIED}
 
 
 def test_round_significant():
