@@ -1,0 +1,240 @@
+"""Path -> reference (core.path_reference): continuity, limits, end stop, reversing, replan."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wheelchair_control.core.errors import TrajectoryError
+from wheelchair_control.core.path_reference import (load_waypoints, PathLimits, PathReference,
+                                                    polyline_distance, poses_from_points)
+from wheelchair_control.core.trajectories import Reference
+
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
+A_M = 0.25
+LIMITS = PathLimits()
+#: Sampling step of the checks [s]; the control period of the bring-up [s].
+STEP_S = 0.01
+CONTROL_PERIOD_S = 0.1
+#: Slack of the finite-difference checks (the profile's cells are 1 cm long).
+SLACK = 1.02
+
+
+def sine_path(step_m: float = 0.1) -> list[list[float]]:
+    """A smooth S-shaped path of C as a planner gives it: a point every ``step_m``."""
+    return [[float(x), 0.5 * math.sin(0.8 * x)] for x in np.arange(0.0, 6.0 + 1e-9, step_m)]
+
+
+def sampled(trajectory: PathReference, step_s: float = STEP_S) -> list[Reference]:
+    times = np.arange(0.0, trajectory.duration_s + 1.0, step_s)
+    return [trajectory.sample(float(t)) for t in times]
+
+
+def arrays(refs: list[Reference]) -> dict[str, np.ndarray]:
+    return {name: np.array([getattr(r, name) for r in refs])
+            for name in ('t', 'x', 'y', 'theta', 'v', 'omega', 'x_c', 'y_c')}
+
+
+def check_limits(refs: list[Reference], limits: PathLimits = LIMITS) -> None:
+    """Assert every limit of ``limits`` on the sampled reference (finite differences)."""
+    a = arrays(refs)
+    v, w = a['v'], a['omega']
+    assert np.max(v) <= limits.speed_mps * (1 + 1e-9)
+    assert np.min(v) >= -limits.reverse_speed_mps * (1 + 1e-9)
+    assert np.max(np.abs(w)) <= limits.omega_radps * SLACK
+    assert np.max(np.abs(v * w)) <= limits.centripetal_mps2 * SLACK
+    # speeding up within accel_mps2, slowing down within decel_mps2, either direction
+    d_speed = np.diff(np.abs(v)) / STEP_S
+    assert np.max(d_speed) <= limits.accel_mps2 * SLACK
+    assert np.min(d_speed) >= -limits.decel_mps2 * SLACK
+    assert np.max(np.abs(np.diff(w))) / STEP_S <= limits.alpha_radps2 * SLACK
+
+
+def check_continuous(refs: list[Reference]) -> None:
+    """Assert position, heading and velocities move by at most what the limits allow a step."""
+    a = arrays(refs)
+    speed = LIMITS.speed_mps + A_M * LIMITS.omega_radps
+    assert np.max(np.hypot(np.diff(a['x']), np.diff(a['y']))) <= speed * STEP_S * SLACK
+    heading = np.abs(np.diff(np.unwrap(a['theta'])))
+    assert np.max(heading) <= LIMITS.omega_radps * STEP_S * SLACK
+    # the C point moves as a unicycle driven by (v, omega): x_dot = v cos theta
+    theta = np.unwrap(a['theta'])
+    mid_v = 0.5 * (a['v'][1:] + a['v'][:-1])
+    mid_theta = 0.5 * (theta[1:] + theta[:-1])
+    dx = np.diff(a['x_c']) / STEP_S - mid_v * np.cos(mid_theta)
+    dy = np.diff(a['y_c']) / STEP_S - mid_v * np.sin(mid_theta)
+    assert np.max(np.hypot(dx, dy)) < 2e-3
+
+
+def test_a_smooth_path_gives_a_continuous_reference_within_the_limits():
+    points = sine_path()
+    ref = PathReference(poses_from_points(points), A_M, LIMITS)
+    refs = sampled(ref)
+    check_limits(refs)
+    check_continuous(refs)
+    a = arrays(refs)
+    # the C point follows the path: within 5 mm of the planner's polyline
+    assert polyline_distance(np.array(points), np.column_stack([a['x_c'], a['y_c']])).max() \
+        < 0.005
+    # and it drives at the speed limit where the path allows
+    assert np.max(a['v']) == pytest.approx(LIMITS.speed_mps)
+    # G is a_m ahead of C
+    assert np.allclose(np.hypot(a['x'] - a['x_c'], a['y'] - a['y_c']), A_M)
+
+
+def test_curvature_is_continuous_so_omega_is():
+    ref = PathReference(poses_from_points(sine_path()), A_M, LIMITS)
+    a = arrays(sampled(ref, 0.001))
+    moving = np.abs(a['v']) > 0.05
+    kappa = a['omega'][moving] / a['v'][moving]
+    # curvature per millimetre of travel changes by far less than its range
+    assert np.max(np.abs(np.diff(kappa))) < 1e-3
+    assert np.ptp(kappa) > 0.3
+
+
+def test_tight_curvature_slows_for_omega_and_centripetal_limits():
+    # a quarter circle of radius 0.5 m: omega at 0.5 m/s would be 1 rad/s > 0.8
+    points = [[0.5 * math.sin(a), 0.5 - 0.5 * math.cos(a)]
+              for a in np.linspace(0.0, math.pi / 2, 30)]
+    points = [[-1.0, 0.0], [-0.5, 0.0]] + points + [[0.5, 1.0], [0.5, 1.5]]
+    limits = PathLimits(centripetal_mps2=0.3)
+    ref = PathReference(poses_from_points(points), A_M, limits)
+    refs = sampled(ref)
+    check_limits(refs, limits)
+    a = arrays(refs)
+    on_arc = np.abs(a['omega']) > 0.3
+    assert np.max(a['v'][on_arc]) < limits.speed_mps   # slowed down on the arc
+
+
+def test_the_reference_stops_at_the_end_and_holds():
+    points = sine_path()
+    ref = PathReference(poses_from_points(points), A_M, LIMITS)
+    end = ref.sample(ref.duration_s)
+    later = ref.sample(ref.duration_s + 5.0)
+    assert (end.v, end.omega) == (0.0, 0.0)
+    assert (later.x_c, later.y_c) == (end.x_c, end.y_c)
+    assert math.hypot(end.x_c - points[-1][0], end.y_c - points[-1][1]) < 1e-9
+    # it arrives slowing down within the deceleration limit, not by a step
+    before = ref.sample(ref.duration_s - CONTROL_PERIOD_S)
+    assert 0.0 < before.v <= LIMITS.decel_mps2 * CONTROL_PERIOD_S * SLACK
+
+
+def test_poses_facing_backwards_are_driven_in_reverse_through_a_cusp():
+    forward = [[x, 0.0, 0.0] for x in np.arange(0.0, 2.0 + 1e-9, 0.1)]
+    # then back up along an arc of radius 2 m curving to the left, the chair facing away
+    # from the direction of travel (yaw = the arc's travel direction + pi)
+    back = []
+    for k in range(1, 16):
+        angle = 0.05 * k   # travel direction pi - angle
+        back.append([2.0 - 2.0 * math.sin(angle), 2.0 - 2.0 * math.cos(angle), -angle])
+    ref = PathReference(poses_from_points(forward + back), A_M, LIMITS)
+    refs = sampled(ref)
+    check_limits(refs)
+    check_continuous(refs)
+    a = arrays(refs)
+    assert np.max(a['v']) > 0.4 and np.min(a['v']) < -0.25
+    # at the cusp the reference is at rest at the cusp point
+    cusp = np.argmin(np.hypot(a['x_c'] - 2.0, a['y_c']))
+    assert abs(a['v'][cusp]) < 0.02
+    # while reversing the chair faces as the poses say (away from its direction of travel)
+    reversing = a['v'] < -0.1
+    table = ([forward[-1]] + back)[::-1]
+    yaw_on_path = np.interp(a['x_c'][reversing], [p[0] for p in table], [p[2] for p in table])
+    assert np.max(np.abs(a['theta'][reversing] - yaw_on_path)) < 0.02
+    end = ref.sample(ref.duration_s)
+    assert math.hypot(end.x_c - back[-1][0], end.y_c - back[-1][1]) < 1e-9
+
+
+def test_reversing_can_be_refused():
+    points = [[0.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [-2.0, 0.0, 0.0]]
+    with pytest.raises(TrajectoryError, match='backwards'):
+        PathReference(poses_from_points(points), A_M, LIMITS, allow_reverse=False)
+    ref = PathReference(poses_from_points(points), A_M, LIMITS)
+    assert min(r.v for r in sampled(ref)) == pytest.approx(-LIMITS.reverse_speed_mps)
+
+
+def test_a_start_off_the_path_heading_turns_in_place_first():
+    start = Reference(0.0, A_M, 0.0, 0.0, 0.0, 0.0, x_c=0.0, y_c=0.0)
+    ref = PathReference(poses_from_points([[0.0, 0.0], [0.0, 1.0], [0.0, 2.0]]), A_M, LIMITS,
+                        start=start)
+    refs = sampled(ref)
+    check_limits(refs)
+    check_continuous(refs)
+    first = ref.sample(0.0)
+    assert (first.x, first.y, first.theta) == pytest.approx((start.x, start.y, 0.0))
+    assert ref.sample(ref.duration_s).theta == pytest.approx(math.pi / 2, abs=1e-6)
+
+
+@pytest.mark.parametrize('switch_s', [2.0, 5.0, 8.0])
+def test_a_replan_while_running_joins_without_a_jump(switch_s):
+    old = PathReference(poses_from_points(sine_path()), A_M, LIMITS)
+    current = old.sample(switch_s)
+    assert current.v > 0.3
+    # the planner's new path from near the chair: shifted left downstream
+    new_points = [[x, y + 0.3 * (1.0 - math.cos(min(max(x - current.x_c - 1.0, 0.0), 2.0)))]
+                  for x, y in sine_path()]
+    new = PathReference(poses_from_points(new_points), A_M, LIMITS, start=current)
+    first = new.sample(0.0)
+    for name in ('x', 'y', 'theta', 'v', 'omega', 'x_c', 'y_c'):
+        assert getattr(first, name) == pytest.approx(getattr(current, name), abs=1e-9), name
+    # the reference around the switch: the old one before it, the new one after it
+    before = [old.sample(switch_s - k * STEP_S) for k in range(50, 0, -1)]
+    joined = before + sampled(new)
+    v = np.array([r.v for r in joined])
+    # no velocity step larger than one control period's acceleration limit
+    steps = np.array([r.v for r in joined[::10]])
+    assert np.max(np.abs(np.diff(steps))) <= LIMITS.decel_mps2 * CONTROL_PERIOD_S * SLACK
+    assert np.max(np.abs(np.diff(v))) / STEP_S <= LIMITS.decel_mps2 * SLACK
+    check_continuous(joined)
+    end = new.sample(new.duration_s)
+    assert math.hypot(end.x_c - new_points[-1][0], end.y_c - new_points[-1][1]) < 1e-9
+
+
+def test_a_replan_the_other_way_brakes_first_then_turns():
+    old = PathReference(poses_from_points(sine_path()), A_M, LIMITS)
+    current = old.sample(5.0)
+    back = [[x, 0.0, math.pi] for x in np.arange(3.0, -1.0, -0.1)]
+    new = PathReference(poses_from_points(back), A_M, LIMITS, start=current)
+    refs = [old.sample(5.0 - k * STEP_S) for k in range(50, 0, -1)] + sampled(new)
+    check_limits(refs)
+    check_continuous(refs)
+    a = arrays(refs)
+    assert np.min(a['v']) >= 0.0   # never backwards: it brakes, turns, drives forward
+    assert new.sample(new.duration_s).theta == pytest.approx(math.pi, abs=1e-6) or \
+        new.sample(new.duration_s).theta == pytest.approx(-math.pi, abs=1e-6)
+
+
+def test_sample_waypoints_file_loads_and_is_followed(tmp_path):
+    poses = load_waypoints(CONFIG / 'waypoints_sample.yaml')
+    ref = PathReference(poses, A_M, LIMITS)
+    refs = sampled(ref)
+    check_limits(refs)
+    check_continuous(refs)
+    a = arrays(refs)
+    polyline = np.array([(p.x, p.y) for p in poses])
+    assert polyline_distance(polyline, np.column_stack([a['x_c'], a['y_c']])).max() < 0.01
+
+
+@pytest.mark.parametrize('text, match', [
+    ('[[0, 0]]', 'at least 2'),
+    ('[[0, 0], [1]]', 'point 1'),
+    ('[[0, 0], [1, a]]', 'point 1'),
+    ('{a: 1}', 'list'),
+    (': :', 'cannot read'),
+])
+def test_bad_waypoint_files_name_the_problem(tmp_path, text, match):
+    path = tmp_path / 'w.yaml'
+    path.write_text(text)
+    with pytest.raises(TrajectoryError, match=match):
+        load_waypoints(path)
+    with pytest.raises(TrajectoryError, match='cannot read'):
+        load_waypoints(tmp_path / 'missing.yaml')
+
+
+def test_polyline_distance():
+    line = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    q = np.array([[0.5, 0.2], [2.0, 0.5], [-1.0, 0.0], [1.0, 0.5]])
+    assert polyline_distance(line, q) == pytest.approx([0.2, 1.0, 1.0, 0.0])
