@@ -15,6 +15,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.eds')),
+        ('share/' + PACKAGE + '/config/paths', glob('config/paths/*.yaml')),
     ],
     package_data={PACKAGE: ['data/*.yaml', 'data/*.eds']},
     install_requires=['setuptools'],

@@ -24,5 +24,16 @@ trajectory_publisher:
     publish_rate_hz: 10.0
     wait_for_start: false
     frame_id: odom
+    path:
+      waypoints_file: ''
+      speed_mps: 0.5
+      reverse_speed_mps: 0.3
+      max_acceleration: 0.3
+      max_deceleration: 0.5
+      max_angular_velocity: 0.8
+      max_angular_acceleration: 1.0
+      max_centripetal_acceleration: 0.5
+      min_spacing_m: 0.25
+      allow_reverse: true
     path_resolution_s: 0.1
     qos_depth: 10

@@ -330,6 +330,33 @@ def test_gate_bounds_follow_runtime_parameter_changes():
     assert loop.counters()['pose.future'] == 1
 
 
+def test_a_repeated_first_pose_steps_once_a_late_reference_arrives():
+    # a lockstep platform repeats its first state until the first command, /clock paused
+    # (the forward clock too: every message arrives at node time 1.0, monotonic 0.0); the
+    # first pose found no reference (the trajectory publisher's first one lost in discovery)
+    paused = at(1.0, 0.0)
+    loop = _loop(sync_wait_s=0.0)
+    loop.on_odom(1.0, 0.0, 0.0, **paused)
+    assert loop.on_pose(1.0, 0.0, 0.0, 0.0, **paused) is None
+    assert loop.mode is Mode.IDLE and 'reference missing' in loop.reason
+    assert loop.on_pose(1.0, 0.0, 0.0, 0.0, **paused) is None   # repeated, still none
+    assert loop.on_reference(1.0, 0.25, 0.0, 0.0, 0.4, 0.0, **paused) is None
+    out = loop.on_pose(1.0, 0.0, 0.0, 0.0, **paused)   # the next repetition steps
+    assert out is not None and out.stamp_s == 1.0 and loop.mode is Mode.TRACKING
+    assert loop.steps == 1
+    assert loop.counters()['pose.duplicate'] == 2   # still counted
+    # while tracking a duplicate is only dropped
+    assert loop.on_pose(1.0, 0.0, 0.0, 0.0, **paused) is None
+    assert loop.steps == 1
+    # a repetition with other values is not the same pose: dropped
+    other = _loop(sync_wait_s=0.0)
+    other.on_odom(1.0, 0.0, 0.0, **paused)
+    other.on_pose(1.0, 0.0, 0.0, 0.0, **paused)
+    other.on_reference(1.0, 0.25, 0.0, 0.0, 0.4, 0.0, **paused)
+    assert other.on_pose(1.0, 0.1, 0.0, 0.0, **paused) is None
+    assert other.check_timeouts(1.0, 0.0) is None and other.steps == 0
+
+
 def test_pending_pose_gives_up_waiting_after_sync_wait():
     loop = _loop(sync_wait_s=0.05)
     loop.on_reference(1.0, 0.25, 0.0, 0.0, 0.4, 0.0, **at(1.0))

@@ -208,7 +208,7 @@ def test_a_replan_the_other_way_brakes_first_then_turns():
 
 
 def test_sample_waypoints_file_loads_and_is_followed(tmp_path):
-    poses = load_waypoints(CONFIG / 'waypoints_sample.yaml')
+    poses = load_waypoints(CONFIG / 'paths' / 'waypoints_sample.yaml')
     ref = PathReference(poses, A_M, LIMITS)
     refs = sampled(ref)
     check_limits(refs)

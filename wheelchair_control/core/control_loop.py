@@ -62,9 +62,13 @@ Step semantics
   (``duplicate``) or older (``out_of_order``), or older than ``input_timeout_s`` on arrival
   (``stale_on_arrival``) is dropped, never used, and counted in :meth:`~ControlLoop.counters`
   as ``'<input>.<reason>'``; a pose replaced while it waited for inputs as
-  ``'pose.superseded'``.  After a clock step back every new stamp is out of order until an
-  explicit request (``set_enabled(True)``, ``reset()``) while not tracking forgets the last
-  stamps (and the buffered inputs of the old time base).
+  ``'pose.superseded'``.  A duplicate pose that repeats the last one (same stamp and
+  values) while ``IDLE`` with no pose waiting is counted and offered again as that pose: a
+  lockstep platform repeats its first state until the first command, and a first pose that
+  found no reference yet must be able to step once the reference arrives.  After a clock
+  step back every new stamp is out of order until an explicit request
+  (``set_enabled(True)``, ``reset()``) while not tracking forgets the last stamps (and the
+  buffered inputs of the old time base).
 - **Reference for a pose stamp t.**  The buffered reference stamped t (within
   :data:`STAMP_TOLERANCE_S`) if there is one; otherwise the latest one stamped before t,
   moved forward to t along its own (v, omega) on the exact unicycle arc of its C point (exact
@@ -327,6 +331,7 @@ class ControlLoop:
         self._refs: deque[_Ref] = deque(maxlen=BUFFER_LENGTH)
         self._odom: deque[tuple[float, float, float]] = deque(maxlen=BUFFER_LENGTH)
         self._pending: tuple[Admitted, float, float, float] | None = None
+        self._last_pose: tuple[Admitted, float, float, float] | None = None
         self.bridge_state_input = bridge_state_input
         self.bridge_state: str | None = None if bridge_state_input else BRIDGE_ENABLED
         self.enabled = bool(self._values['enabled'])
@@ -445,6 +450,7 @@ class ControlLoop:
         self._refs.clear()
         self._odom.clear()
         self._pending = None
+        self._last_pose = None
         self._prev_step_stamp = -math.inf
 
     # -- inputs ------------------------------------------------------------------------------
@@ -492,10 +498,27 @@ class ControlLoop:
         """Take the pose of C ([m, m, rad]) and run one control step if the inputs allow."""
         admitted = self._admit('pose', stamp_s, (x, y, theta), now_s, now_mono_s)
         if admitted is None:
-            return None
+            return self._reoffer(stamp_s, (x, y, theta), now_s, now_mono_s)
         if self._pending is not None and self._bridge_follows():
             self._superseded += 1
         self._pending = (admitted, x, y, theta)
+        self._last_pose = self._pending
+        return self._try_pending(now_s, now_mono_s)
+
+    def _reoffer(self, stamp_s: float, pose: tuple[float, float, float], now_s: float,
+                 now_mono_s: float) -> StepOutput | None:
+        """
+        Offer the last pose again when it comes again while idle (module docstring).
+
+        A lockstep platform repeats its first state until the first command; when that
+        pose found no reference yet, its repetition (a duplicate, still counted) lets the
+        step happen once the reference arrives, instead of stalling the start.
+        """
+        last = self._last_pose
+        if (self.mode is not Mode.IDLE or self._pending is not None or last is None
+                or abs(last[0].stamp_s - stamp_s) > STAMP_TOLERANCE_S or last[1:] != pose):
+            return None
+        self._pending = last
         return self._try_pending(now_s, now_mono_s)
 
     def on_bridge_state(self, state: str, *, now_s: float, now_mono_s: float

@@ -185,6 +185,27 @@ TRAJECTORY_PUBLISHER = NodeSpec('trajectory_publisher', _GEOMETRY + (
     P('publish_rate_hz', 'double', 10.0, 'Rate of the reference topic', 'Hz', 1.0, 1000.0),
     P('wait_for_start', 'bool', False, 'Wait for ~/start before moving the reference'),
     P('frame_id', 'string', 'odom', 'Frame of the reference'),
+    # a planned path (nav_msgs/Path on plan, or path.waypoints_file): core.path_reference
+    P('path.waypoints_file', 'string', '', 'Waypoints YAML ([x, y] or [x, y, yaw] points of '
+      'C) followed instead of trajectory.type (empty: none; a path on plan replaces either)'),
+    P('path.speed_mps', 'double', 0.5, 'Largest forward speed along a path', 'm/s', 0.01,
+      2.0),
+    P('path.reverse_speed_mps', 'double', 0.3, 'Largest reverse speed along a path', 'm/s',
+      0.01, 1.0),
+    P('path.max_acceleration', 'double', 0.3, 'Largest speed-up along a path', 'm/s^2', 0.01,
+      5.0),
+    P('path.max_deceleration', 'double', 0.5, 'Largest slow-down along a path (also ~/pause)',
+      'm/s^2', 0.01, 5.0),
+    P('path.max_angular_velocity', 'double', 0.8, 'Largest |omega| along a path', 'rad/s',
+      0.01, 3.0),
+    P('path.max_angular_acceleration', 'double', 1.0, 'Largest |omega_dot| along a path',
+      'rad/s^2', 0.01, 10.0),
+    P('path.max_centripetal_acceleration', 'double', 0.5, 'Largest kappa v^2 along a path',
+      'm/s^2', 0.01, 5.0),
+    P('path.min_spacing_m', 'double', 0.25, 'Path points closer than this to the previous '
+      'kept one are dropped before the spline', 'm', 0.01, 5.0),
+    P('path.allow_reverse', 'bool', True, 'Drive backwards where the path\'s poses face away '
+      'from the direction of travel (off: such paths are refused)'),
     # node-only parameters
     P('path_resolution_s', 'double', 0.1, 'Time between two poses of reference_path', 's',
       0.001, 10.0),

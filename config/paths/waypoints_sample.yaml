@@ -1,7 +1,7 @@
 # A path of the chair's C point (base_link) as a planner gives it: a point every 0.1 m,
 # 1.5 m straight, a 90 degree left turn of radius 1.5 m, 2 m straight (odom frame).
 # Each point is [x, y] [m] or [x, y, yaw] [m, m, rad]; yaw facing away from the direction
-# of travel drives that part backwards.  Use: wheelchair-bringup sim --plan config/waypoints_sample.yaml
+# of travel drives that part backwards.  Use: wheelchair-bringup sim --plan config/paths/waypoints_sample.yaml
 - [0.000, 0.000]
 - [0.100, 0.000]
 - [0.200, 0.000]
