@@ -16,7 +16,7 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import (AccelStamped, PoseStamped, Quaternion, TwistStamped,
                                Vector3Stamped)
-from nav_msgs.msg import Odometry
+from nav_msgs.msg import Odometry, Path
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
@@ -24,6 +24,7 @@ from wheelchair_control.core.control_loop import Status
 from wheelchair_control.core.controller import Command, Diagnostics
 from wheelchair_control.core.geometry import g_from_c, Pose
 from wheelchair_control.core.paper_platform import WheelState
+from wheelchair_control.core.path_reference import PathPose
 from wheelchair_control.core.trajectories import Reference
 
 #: Labels of ``~/adaptation`` (``Float64MultiArray``), in order.
@@ -234,3 +235,38 @@ def g_pose(pose: Pose, a_m: float) -> tuple[float, float, float]:
     """Return the pose of G (x [m], y [m], theta [rad]) from the pose of C."""
     x, y = g_from_c(pose.x, pose.y, pose.theta, a_m)
     return x, y, pose.theta
+
+
+def path_to_poses(msg: Path) -> list[PathPose]:
+    """
+    Return the poses of C of a ``nav_msgs/Path`` (Nav2's ``plan``, RViz).
+
+    A pose whose quaternion is all zeros (not a rotation) has no yaw.
+    """
+    poses = []
+    for stamped in msg.poses:
+        q = stamped.pose.orientation
+        no_yaw = q.x == 0.0 and q.y == 0.0 and q.z == 0.0 and q.w == 0.0
+        poses.append(PathPose(stamped.pose.position.x, stamped.pose.position.y,
+                              None if no_yaw else quaternion_to_yaw(q)))
+    return poses
+
+
+def poses_to_path(poses: Sequence[PathPose], stamp: TimeMsg, frame_id: str) -> Path:
+    """Return a ``nav_msgs/Path`` of poses of C (a missing yaw: the direction of the chord)."""
+    msg = Path()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    for i, pose in enumerate(poses):
+        yaw = pose.yaw
+        if yaw is None:
+            a, b = (poses[i], poses[i + 1]) if i + 1 < len(poses) else (poses[i - 1], poses[i])
+            yaw = math.atan2(b.y - a.y, b.x - a.x)
+        stamped = PoseStamped()
+        stamped.header.stamp = stamp
+        stamped.header.frame_id = frame_id
+        stamped.pose.position.x = float(pose.x)
+        stamped.pose.position.y = float(pose.y)
+        stamped.pose.orientation = yaw_to_quaternion(yaw)
+        msg.poses.append(stamped)
+    return msg

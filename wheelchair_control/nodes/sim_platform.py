@@ -40,6 +40,16 @@ subscribers and ``accel_cmd`` a publisher, and again every :data:`HANDSHAKE_PERI
 that late subscribers get it; the time-out only counts once the loop runs.  The result is
 deterministic and equals ``core.simulate.run_closed_loop`` step for step (the trajectory
 publisher's rate must be a multiple of ``rate_hz``).
+
+A lockstep start that gets no first command is reported: after
+:data:`~wheelchair_control.core.lockstep.STARTUP_WARN_AFTER_S` of wall time a warning names
+what is missing (subscribers, the command publisher, or the command itself), repeated while
+it lasts, and ``/diagnostics`` is WARN.  A lockstep run ends quietly: once
+``trajectory_publisher/finished`` (``std_msgs/Bool``, transient local) says ``true``, the
+platform steps on until the chair stands still (at most
+:data:`~wheelchair_control.core.lockstep.FINISH_SETTLE_S` of simulated time), then stops
+advancing ``/clock`` (logged), so the nodes have nothing to do; ``false`` again (a new plan)
+resumes it with one braking step.
 """
 
 from __future__ import annotations
@@ -54,12 +64,13 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
+from std_msgs.msg import Bool, String
 
 from wheelchair_control.core.config import make_platform
 from wheelchair_control.core.control_loop import BRIDGE_ENABLED, Level, Status
 from wheelchair_control.core.controller import braking_command, Command, Limits
 from wheelchair_control.core.errors import ConfigError
+from wheelchair_control.core.lockstep import FinishWatch, Peers, StartupWatch
 from wheelchair_control.core.param_specs import SIM_PLATFORM
 from wheelchair_control.nodes import conversions as conv
 from wheelchair_control.nodes.common import latched, reliable, run_node
@@ -124,8 +135,12 @@ class SimPlatform(Node):
         command_sub = self.create_subscription(AccelStamped, 'accel_cmd', self._on_command, qos)
         self._command_topic = command_sub.topic_name
         self._published_wall = -float('inf')
+        self.startup_watch = StartupWatch(time.monotonic())
+        self.finish_watch = FinishWatch()
         if values['lockstep']:
             self.create_timer(LOCKSTEP_POLL_S, self._lockstep_poll)
+            self.create_subscription(Bool, 'trajectory_publisher/finished',
+                                     self._on_trajectory_finished, latched())
         else:
             self._tick_timer = self.create_timer(self.period_ns / 1e9, self._realtime_tick)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
@@ -147,13 +162,25 @@ class SimPlatform(Node):
             self._command_wall = time.monotonic()
             self._started = True
             return
-        if abs(stamp_ns - self._sim_ns) > STAMP_TOLERANCE_NS:
+        if abs(stamp_ns - self._sim_ns) > STAMP_TOLERANCE_NS or self.finish_watch.stopped:
             self.counts['ignored_commands'] += 1
             return
         self._started = True
         self._advance(command)
 
     # -- lockstep ----------------------------------------------------------------------------
+
+    def _on_trajectory_finished(self, msg: Bool) -> None:
+        if self.finish_watch.on_finished(bool(msg.data), self.platform.t) and not self.finished:
+            self.get_logger().info(f'trajectory running again: /clock resumes at '
+                                   f't = {self._sim_ns / 1e9:.3f} s')
+            v, w = self.platform.encoder_velocity()
+            self._advance(braking_command(self.period_ns / 1e9, v, w, BRAKING_LIMITS))
+
+    @property
+    def clock_stopped(self) -> bool:
+        """True while a finished lockstep run holds /clock (module docstring)."""
+        return self.finish_watch.stopped
 
     def _advance(self, command: Command) -> None:
         """Step the model by one period with ``command`` and publish the state at t_{k+1}."""
@@ -166,11 +193,23 @@ class SimPlatform(Node):
             self.get_logger().info(f'simulated {self.platform.t:.3f} s: done')
             return
         self._publish_state()
+        if self.finish_watch.should_stop(self.platform.t, *self.platform.true_velocity()):
+            self.get_logger().info(f'trajectory finished: /clock stopped at '
+                                   f't = {self._sim_ns / 1e9:.3f} s')
 
     def _lockstep_poll(self) -> None:
-        if self.finished:
+        if self.finished or self.finish_watch.stopped:
             return
         waited = time.monotonic() - self._published_wall
+        warning = self.startup_watch.check(
+            time.monotonic(), self._started,
+            Peers(self._truth_pub.get_subscription_count(),
+                  self._odom_pub.get_subscription_count(),
+                  self.count_publishers(self._command_topic)),
+            self.params.values['lockstep_min_subscribers'], self._sim_ns / 1e9,
+            self._command_topic)
+        if warning is not None:
+            self.get_logger().warn(warning)
         if not self._started:
             if waited >= HANDSHAKE_PERIOD_S and self._peers_matched():
                 self._publish_state()
@@ -259,10 +298,12 @@ class SimPlatform(Node):
         self._published_wall = time.monotonic()
 
     def _publish_diagnostics(self) -> None:
-        trouble = self.counts['lockstep_timeouts'] or self.counts['late_ticks']
+        trouble = (self.counts['lockstep_timeouts'] or self.counts['late_ticks']
+                   or self.startup_watch.warnings and not self._started)
         mode = 'lockstep' if self.params.values['lockstep'] else 'real time'
         message = f'{mode}, t = {self.platform.t:.2f} s' + (
-            '' if self._started else ', waiting for the first command')
+            '' if self._started else ', waiting for the first command') + (
+            ', trajectory finished: /clock stopped' if self.finish_watch.stopped else '')
         keys = ('steps', 'lockstep_timeouts', 'ignored_commands', 'timed_out_commands',
                 'late_ticks')
         status = Status(Level.WARN if trouble else Level.OK, message,

@@ -10,6 +10,15 @@ Topics (relative names)
     start (not a clock time).  Published at start-up and after ``~/reset``.
 ``~/finished`` (``std_msgs/Bool``, transient local)
     ``true`` once the trajectory has ended (it is also logged), ``false`` before.
+in ``plan`` (``nav_msgs/Path``, as Nav2's planner publishes it; RViz): a path of C in
+    ``frame_id`` (an empty frame is taken as ``frame_id``; another frame is refused with a
+    warning).  It becomes the trajectory (``core.path_reference``, limits ``path.*``): while
+    running, joined from the current reference (position, heading, v and omega continuous),
+    at once; while waiting or stopped it replaces the trajectory there; after the end it
+    starts from where the reference stands.  ``reference_path`` is published again.
+
+``path.waypoints_file`` (a YAML list of ``[x, y]`` or ``[x, y, yaw]``) is followed instead
+of ``trajectory.type`` from start-up.
 
 Services (``std_srvs/Trigger``): ``~/start`` (in real time it publishes the first reference at
 once and the next ones in phase with it), ``~/stop`` (hold where the reference is, at
@@ -22,6 +31,13 @@ holds, with zero velocity, so that the controller holds the chair there instead 
 for a stale input.  Trajectory time is ``(now - start) / 1 s`` from integer nanoseconds of the node
 clock; with ``use_sim_time`` the first tick with a valid clock (time > 0) starts the trajectory
 (unless ``wait_for_start``), so in lockstep it starts at the platform's first state.
+
+Lockstep start-up: ``/clock`` stands still until the controller's first command, and the
+controller needs a reference for that; so ``~/start`` publishes the first reference at once
+under ``use_sim_time`` too, and while ``/clock`` has not moved since the last reference was
+published, that reference is published again every :data:`REPUBLISH_PERIOD_S` of wall time
+(a subscriber matched late gets it; the controller drops the copies it already has as
+duplicates).  A start therefore does not depend on the order in which DDS matches the nodes.
 """
 
 from __future__ import annotations
@@ -32,19 +48,26 @@ import time
 from typing import Any
 
 from nav_msgs.msg import Odometry, Path
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from wheelchair_control.core.config import make_trajectory
+from wheelchair_control.core.errors import ConfigError, TrajectoryError
 from wheelchair_control.core.param_specs import TRAJECTORY_PUBLISHER
+from wheelchair_control.core.path_reference import (limits_from_values, load_waypoints,
+                                                    PathPose, PathReference)
 from wheelchair_control.core.trajectories import Reference, Trajectory
 from wheelchair_control.nodes.common import latched, reliable, run_node
-from wheelchair_control.nodes.conversions import (ns_to_stamp, reference_to_odometry,
-                                                  reference_to_pose, s_to_stamp)
+from wheelchair_control.nodes.conversions import (ns_to_stamp, path_to_poses,
+                                                  reference_to_odometry, reference_to_pose,
+                                                  s_to_stamp)
 from wheelchair_control.nodes.ros_params import SpecParameters
 
 NODE_NAME = TRAJECTORY_PUBLISHER.node_name
+#: Wall time between copies of the last reference while /clock stands still [s].
+REPUBLISH_PERIOD_S = 0.5
 
 
 class State(enum.Enum):
@@ -69,7 +92,9 @@ class TrajectoryPublisher(Node):
         self.params = SpecParameters(self, TRAJECTORY_PUBLISHER, on_change=self._on_change)
         values = self.params.values
         depth = values['qos_depth']
-        self.trajectory: Trajectory = make_trajectory(values)
+        self.trajectory: Trajectory = self._initial_trajectory(values)
+        self.plans = 0
+        self.republished = 0
         self.state = State.WAITING
         self._start_ns: int | None = None
         self._held_t = 0.0
@@ -79,9 +104,32 @@ class TrajectoryPublisher(Node):
         self.create_service(Trigger, '~/start', self._start_srv)
         self.create_service(Trigger, '~/stop', self._stop_srv)
         self.create_service(Trigger, '~/reset', self._reset_srv)
+        self.create_subscription(Path, 'plan', self._on_plan, reliable(depth))
+        self._last_reference: Odometry | None = None
+        self._last_reference_ns = 0
+        self._last_sent_wall = -float('inf')
+        self.create_timer(REPUBLISH_PERIOD_S, self._republish,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._timer = self.create_timer(1.0 / values['publish_rate_hz'], self._tick)
         self._publish_path()
         self._finished_pub.publish(Bool(data=False))
+
+    def _initial_trajectory(self, values: dict[str, Any]) -> Trajectory:
+        """Return the path of ``path.waypoints_file`` if given, else ``trajectory.type``'s."""
+        name = values['path.waypoints_file']
+        if not name:
+            return make_trajectory(values)
+        try:
+            return self._path_trajectory(load_waypoints(name), None, values)
+        except TrajectoryError as err:
+            raise ConfigError(f'parameter \'path.waypoints_file\': {err}') from err
+
+    @staticmethod
+    def _path_trajectory(poses: list[PathPose], start: Reference | None,
+                         values: dict[str, Any]) -> PathReference:
+        return PathReference(poses, values['geometry.a_m'], limits_from_values(values),
+                             start=start, min_spacing_m=values['path.min_spacing_m'],
+                             allow_reverse=values['path.allow_reverse'])
 
     @property
     def finished(self) -> bool:
@@ -131,7 +179,7 @@ class TrajectoryPublisher(Node):
 
     def _reset_srv(self, request: Trigger.Request, response: Trigger.Response
                    ) -> Trigger.Response:
-        self.trajectory = make_trajectory(self.params.values)
+        self.trajectory = self._initial_trajectory(self.params.values)
         self.state = State.WAITING
         self._start_ns = None
         self._held_t = 0.0
@@ -153,8 +201,47 @@ class TrajectoryPublisher(Node):
         if not self.get_parameter('use_sim_time').value:
             # real time: the first reference now, and the next ones in phase with it
             self._restart_timer()
-            self._publish_reference(self.trajectory.sample(self._held_t), now)
+        # under use_sim_time too: a lockstep /clock waits for the command this one allows
+        self._publish_reference(self.trajectory.sample(self._held_t), now)
         return True, f'started at t = {self._held_t:.3f} s'
+
+    # -- plans -----------------------------------------------------------------------------
+
+    def _on_plan(self, msg: Path) -> None:
+        values = self.params.values
+        frame = msg.header.frame_id
+        if frame and frame.lstrip('/') != values['frame_id'].lstrip('/'):
+            self.get_logger().warn(f'plan in frame {frame!r} refused: the reference is in '
+                                   f'{values["frame_id"]!r} (no transform here)')
+            return
+        if len(msg.poses) < 2:
+            self.get_logger().warn(f'plan with {len(msg.poses)} pose(s) refused: need 2')
+            return
+        now_ns = self._trajectory_ns()
+        start: Reference | None = None
+        if self.state is State.RUNNING:
+            start = self.trajectory.sample(self._elapsed_s(now_ns))
+        elif self.state is State.STOPPED:
+            start = at_rest(self.trajectory.sample(self._held_t))
+        elif self.state is State.FINISHED:
+            start = self.trajectory.sample(self.trajectory.duration_s)
+        try:
+            trajectory = self._path_trajectory(path_to_poses(msg), start, values)
+        except TrajectoryError as err:
+            self.get_logger().warn(f'plan refused: {err}')
+            return
+        self.trajectory = trajectory
+        self.plans += 1
+        self._held_t = 0.0
+        if self.state is State.RUNNING:
+            self._start_ns = now_ns
+        elif self.state is State.FINISHED:
+            self.state = State.RUNNING
+            self._start_ns = now_ns
+            self._finished_pub.publish(Bool(data=False))
+        self.get_logger().info(f'plan {self.plans}: {len(msg.poses)} poses, '
+                               f'{trajectory.duration_s:.2f} s ({self.state.value})')
+        self._publish_path()
 
     # -- publishing ----------------------------------------------------------------------------
 
@@ -185,8 +272,24 @@ class TrajectoryPublisher(Node):
         self._publish_reference(ref, now)
 
     def _publish_reference(self, ref: Reference, stamp_ns: int) -> None:
-        self._reference_pub.publish(reference_to_odometry(
-            ref, ns_to_stamp(stamp_ns), self.params.values['frame_id']))
+        msg = reference_to_odometry(ref, ns_to_stamp(stamp_ns), self.params.values['frame_id'])
+        self._reference_pub.publish(msg)
+        self._last_reference = msg
+        self._last_reference_ns = stamp_ns
+        self._last_sent_wall = time.monotonic()
+
+    def _republish(self) -> None:
+        """Publish the last reference again while /clock stands still (module docstring)."""
+        if (self._last_reference is None or not self.get_parameter('use_sim_time').value
+                or self.state is State.WAITING):
+            return
+        if self._now_ns() != self._last_reference_ns:
+            return
+        if time.monotonic() - self._last_sent_wall < REPUBLISH_PERIOD_S * 0.9:
+            return
+        self._reference_pub.publish(self._last_reference)
+        self._last_sent_wall = time.monotonic()
+        self.republished += 1
 
     def _publish_path(self) -> None:
         values = self.params.values
