@@ -5,6 +5,7 @@
 
     wheelchair-bringup sim [--params FILE.yaml ...] [--record OUT] [--json OUT]
                            [--controller itc|ktc] [--seed N] [--realtime] [--force]
+                           [--plan FILE.yaml]
 
 runs ``trajectory_publisher``, ``controller`` and a platform back-end (``sim``:
 ``sim_platform``) with the params files (default: the simulation files in ``config/``: the
@@ -12,6 +13,14 @@ paper's line-then-circle scenario with ITC); the trajectory starts at once (``wa
 is overridden).  By default the platform runs in lockstep and publishes ``/clock`` (the others
 use ``use_sim_time``), so the run is deterministic and faster than real time; ``--realtime``
 runs on the wall clock.  The controller's ``pose`` is the platform's ``ground_truth``.
+
+``--plan FILE.yaml`` (a list of ``[x, y]`` or ``[x, y, yaw]`` points of C, like
+``config/paths/waypoints_sample.yaml``) publishes that path once on ``plan`` (``nav_msgs/Path``
+in the reference's frame, as Nav2's planner would), the chair starting at rest at its first
+point, then starts the trajectory publisher on it and runs it to the end.  The metrics then
+add ``max_lateral_error`` against the path: the largest distance from the chair's C point
+(``base_link``, the point the path is planned for) to the polyline of the points, over the
+same steps as the other metrics (``tracking_max_lateral_error`` keeps the G-point figure).
 
 ``--record OUT`` writes every topic seen to a rosbag2 directory (MCAP storage, Jazzy) and
 ``OUT/params.yaml``, the parameters the nodes ran with (for replay through ``ControlLoop``).
@@ -47,6 +56,7 @@ import numpy as np
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
+from nav_msgs.msg import Path as PathMsg
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -55,9 +65,11 @@ from rclpy.serialization import serialize_message
 from wheelchair_control.core.config import make_trajectory
 from wheelchair_control.core.control_loop import reference_at
 from wheelchair_control.core.errors import ConfigError
+from wheelchair_control.core.errors import TrajectoryError
 from wheelchair_control.core.metrics import tracking_metrics, TrackingMetrics
 from wheelchair_control.core.param_specs import NODE_SPECS
 from wheelchair_control.core.params import params_for_node, write_params_file
+from wheelchair_control.core.path_reference import load_waypoints, PathPose, polyline_distance
 from wheelchair_control.core.runner import control_period
 from wheelchair_control.core.scenarios import get_scenario
 from wheelchair_control.core.simulate import step_count
@@ -66,7 +78,7 @@ from wheelchair_control.nodes.controller import Controller
 from wheelchair_control.nodes import conversions as conv
 from wheelchair_control.nodes.sim_can import build_sim_can_backend
 from wheelchair_control.nodes.sim_platform import SimPlatform
-from wheelchair_control.nodes.trajectory_publisher import TrajectoryPublisher
+from wheelchair_control.nodes.trajectory_publisher import State, TrajectoryPublisher
 
 #: Added to the defaults by back-ends that run through a real bus (see the file's comment).
 BUS_PARAMS_FILES = {'sim-can': ('controller_sim_can.yaml',)}
@@ -280,6 +292,7 @@ class Bringup:
     params_files: list[Path]
     realtime: bool
     default_files: bool
+    plan: list[PathPose] | None = None
 
     def parameters(self, node: str) -> list[Parameter]:
         """Return the parameter overrides of ``node``: resolved values and the extras."""
@@ -289,12 +302,20 @@ class Bringup:
 
 
 def resolve(backend: str, params_files: Sequence[str | Path] = (), controller_type: str | None
-            = None, seed: int | None = None, realtime: bool = False) -> Bringup:
+            = None, seed: int | None = None, realtime: bool = False,
+            plan: str | Path | None = None) -> Bringup:
     """
     Return the :class:`Bringup` of the params files (default: :func:`default_params_files`).
 
-    Raises :class:`ConfigError` naming the parameter for a bad value.
+    ``plan``: a waypoints file to publish on ``plan`` (module docstring).  Raises
+    :class:`ConfigError` naming the parameter (or the plan file) for a bad value.
     """
+    poses = None
+    if plan is not None:
+        try:
+            poses = load_waypoints(plan)
+        except TrajectoryError as err:
+            raise ConfigError(f'--plan: {err}') from err
     default = not params_files
     files = [Path(p) for p in params_files] if params_files else default_params_files()
     if default:
@@ -306,13 +327,19 @@ def resolve(backend: str, params_files: Sequence[str | Path] = (), controller_ty
         if node == 'controller' and controller_type is not None:
             values['controller_type'] = controller_type
         if node == 'trajectory_publisher':
-            values['wait_for_start'] = False  # the bring-up run starts at once
+            # the bring-up run starts at once (with a plan: once the plan has arrived)
+            values['wait_for_start'] = poses is not None
         if node == 'sim_platform':
             if seed is not None:
                 values['seed'] = seed
             values['lockstep'] = not realtime
             values['publish_clock'] = not realtime
             values['duration_s'] = 0.0
+            if poses is not None:
+                first, second = poses[0], poses[1]
+                yaw = first.yaw if first.yaw is not None else math.atan2(
+                    second.y - first.y, second.x - first.x)
+                values['initial_pose'] = [first.x, first.y, yaw]
         params[node] = spec.resolve(values)
     control_period(params)
     sim_time = not realtime
@@ -322,7 +349,7 @@ def resolve(backend: str, params_files: Sequence[str | Path] = (), controller_ty
     if sim_time:
         overrides['controller']['sync_wait_s'] = max(params['controller']['sync_wait_s'],
                                                      LOCKSTEP_SYNC_WAIT_S)
-    return Bringup(backend, params, overrides, files, realtime, default)
+    return Bringup(backend, params, overrides, files, realtime, default, poses)
 
 
 def build_sim_backend(bringup: BackendSetup, context: Context | None = None) -> list[Node]:
@@ -346,6 +373,49 @@ class RunResult:
     messages: int
     wall_s: float
     sim_s: float
+    #: With a plan: the largest distance of C from the path's polyline [m] (module docstring).
+    path_lateral_error_m: float | None = None
+
+
+class PlanPublisher(Node):
+    """Publishes a path once on ``plan`` when a subscriber has matched, as a planner would."""
+
+    def __init__(self, poses: Sequence[PathPose], frame_id: str, **kwargs: Any) -> None:
+        super().__init__('bringup_planner', **kwargs)
+        self.poses = list(poses)
+        self.frame_id = frame_id
+        self.sent = 0
+        self._pub = self.create_publisher(PathMsg, 'plan', 10)
+
+    def publish_when_matched(self) -> bool:
+        """Publish the path if it has not been and someone listens; return True once sent."""
+        if self.sent == 0 and self._pub.get_subscription_count() > 0:
+            self.publish(self.poses)
+        return self.sent > 0
+
+    def publish(self, poses: Sequence[PathPose]) -> None:
+        """Publish ``poses`` on ``plan`` now."""
+        stamp = self.get_clock().now().to_msg()
+        self._pub.publish(conv.poses_to_path(poses, stamp, self.frame_id))
+        self.sent += 1
+
+
+def path_lateral_error(samples: TopicSamples, poses: Sequence[PathPose],
+                       window_s: float | None = None) -> float:
+    """
+    Return the largest distance [m] of the chair's C point from the polyline of ``poses``.
+
+    Over the true poses stamped with a command, from the first command on (``window_s``: as
+    :meth:`TopicSamples.rows`).
+    """
+    stamps = sorted(samples.accel)
+    if not stamps:
+        raise RuntimeError('no command was published')
+    first = stamps[0]
+    points = [samples.truth[s][:2] for s in stamps if s in samples.truth
+              and (window_s is None or (s - first) / 1e9 < window_s)]
+    polyline = np.array([(p.x, p.y) for p in poses])
+    return float(np.max(polyline_distance(polyline, np.array(points))))
 
 
 def build_nodes(bringup: Bringup, context: Context | None = None
@@ -371,7 +441,9 @@ def build_nodes(bringup: Bringup, context: Context | None = None
 
 
 def run(bringup: Bringup, record: Path | None = None, timeout_s: float = 600.0,
-        executor: Executor | None = None, context: Context | None = None) -> RunResult:
+        executor: Executor | None = None, context: Context | None = None,
+        during: Callable[[TrajectoryPublisher, PlanPublisher | None], None] | None = None
+        ) -> RunResult:
     """
     Run the nodes on one executor until the trajectory ends; return the metrics.
 
@@ -380,7 +452,8 @@ def run(bringup: Bringup, record: Path | None = None, timeout_s: float = 600.0,
     end).  Not rclpy's experimental ``EventsExecutor``: in rclpy 7.1.6 a publish from another
     thread of the process (the simulated chair's physics, the bridge's feedback) can deadlock
     with it (GIL against its listener mutex, seen here in ``bench/bench_can.py``).
-    ``record``: the bag directory to write (must not exist).
+    ``record``: the bag directory to write (must not exist).  ``during``: called after every
+    spin with the trajectory publisher and the plan publisher (tests: a replan mid-run).
     """
     own_executor = executor is None
     executor = executor or SingleThreadedExecutor(context=context)
@@ -405,6 +478,11 @@ def run(bringup: Bringup, record: Path | None = None, timeout_s: float = 600.0,
         nodes.append(recorder)
         trajectory, controller, backend = build_nodes(bringup, context)
         nodes += [trajectory, controller, *backend]
+        planner = None
+        if bringup.plan is not None:
+            planner = PlanPublisher(bringup.plan, bringup.params['trajectory_publisher'][
+                'frame_id'], context=context)
+            nodes.append(planner)
         for node in nodes:
             executor.add_node(node)
         start = time.monotonic()
@@ -412,6 +490,13 @@ def run(bringup: Bringup, record: Path | None = None, timeout_s: float = 600.0,
             if time.monotonic() - start > timeout_s:
                 raise TimeoutError(f'the trajectory did not end within {timeout_s:g} s')
             executor.spin_once(timeout_sec=0.05)
+            if (planner is not None and planner.publish_when_matched() and trajectory.plans
+                    and trajectory.state is State.WAITING):
+                ok, message = trajectory.start()
+                if not ok and message != 'no clock yet':
+                    raise RuntimeError(f'the trajectory publisher did not start: {message}')
+            if during is not None:
+                during(trajectory, planner)
         for _ in range(DRAIN_SPINS):
             executor.spin_once(timeout_sec=0.01)
         wall = time.monotonic() - start
@@ -432,21 +517,37 @@ def run(bringup: Bringup, record: Path | None = None, timeout_s: float = 600.0,
                 for node, values in bringup.params.items()},
                 'The parameters the nodes of this recording ran with (wheelchair-bringup).')
     a_m = bringup.params['controller']['geometry.a_m']
-    metrics = samples.metrics(a_m, metrics_window_s(trajectory_duration, dt))
-    return RunResult(metrics, samples, messages, wall, sim)
+    if bringup.plan is not None:
+        # the path's own duration (and any replan's): the window runs to the last command
+        window = None
+    else:
+        window = metrics_window_s(trajectory_duration, dt)
+    metrics = samples.metrics(a_m, window)
+    path_error = (path_lateral_error(samples, bringup.plan, window)
+                  if bringup.plan is not None else None)
+    return RunResult(metrics, samples, messages, wall, sim, path_error)
 
 
 def result_json(bringup: Bringup, controller_type: str, seed: int,
-                metrics: TrackingMetrics) -> dict[str, Any]:
+                metrics: TrackingMetrics, path_lateral_error_m: float | None = None
+                ) -> dict[str, Any]:
     """Return the ``wheelchair-sim`` JSON schema for one run (one seed)."""
     entry = metrics.as_dict()
+    if path_lateral_error_m is not None:
+        entry['tracking_max_lateral_error'] = entry['max_lateral_error']
+        entry['max_lateral_error'] = path_lateral_error_m
     per_seed = dict(entry, seed=seed)
     keys = ('mse_x', 'mse_y', 'mse_theta', 'max_lateral_error', 'rms_accel', 'final_pose_error')
     result = {k: entry[k] for k in keys}
+    if path_lateral_error_m is not None:
+        result['tracking_max_lateral_error'] = entry['tracking_max_lateral_error']
     result['per_seed'] = [per_seed]
     scenario = get_scenario('paper-table1')
     paper = dict(scenario.paper) if bringup.default_files else {}
-    return {'scenario': scenario.name if bringup.default_files else 'custom',
+    if bringup.plan is not None:
+        paper = {}
+    return {'scenario': ('plan' if bringup.plan is not None else
+                         scenario.name if bringup.default_files else 'custom'),
             'dt': bringup.params['controller']['control_period_s'], 'seeds': [seed],
             'results': {controller_type: result}, 'paper': paper}
 
@@ -475,6 +576,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument('--seed', type=int, help='seed of the simulated platform')
     parser.add_argument('--realtime', action='store_true', help='run on the wall clock')
     parser.add_argument('--force', action='store_true', help='replace existing outputs')
+    parser.add_argument('--plan', type=Path, metavar='FILE.yaml',
+                        help='waypoints ([x, y] or [x, y, yaw]) to publish on plan and follow')
     parser.add_argument('--timeout', type=float, default=600.0, metavar='S',
                         help='give up after this wall time [s]')
     own, _ = _split_ros_args(sys.argv[1:] if argv is None else list(argv))
@@ -492,7 +595,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``wheelchair-bringup``; return the exit status."""
     args = parse_args(argv)
     try:
-        bringup = resolve(args.backend, args.params, args.controller, args.seed, args.realtime)
+        bringup = resolve(args.backend, args.params, args.controller, args.seed, args.realtime,
+                          args.plan)
         _refuse_existing(args.record, args.force, 'bag')
         _refuse_existing(args.json, args.force, 'file')
     except (ConfigError, FileExistsError) as err:
@@ -516,11 +620,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f'  MSE x {m.mse_x:.3e} m^2  y {m.mse_y:.3e} m^2  theta {m.mse_theta:.3e} rad^2')
     print(f'  max lateral error {m.max_lateral_error:.3f} m, RMS accel '
           f'{m.rms_accel[0]:.3f} m/s^2, {m.rms_accel[1]:.3f} rad/s^2')
+    if result.path_lateral_error_m is not None:
+        print(f'  max lateral error of C from the path {result.path_lateral_error_m:.3f} m')
     if args.record is not None:
         print(f'  recorded {result.messages} messages to {args.record}')
     if args.json is not None:
-        args.json.write_text(json.dumps(result_json(bringup, controller_type, seed, m),
-                                        indent=2) + '\n', encoding='utf-8')
+        args.json.write_text(json.dumps(result_json(
+            bringup, controller_type, seed, m, result.path_lateral_error_m), indent=2) + '\n',
+            encoding='utf-8')
     return 0
 
 
