@@ -18,11 +18,13 @@ trajectory_publisher:
       forward_m: 2.0
       reverse_m: 1.5
       pause_s: 1.0
+      chirp_max_hz: 0.8
       waypoints_x: [0.0, 2.0, 4.0, 6.0]
       waypoints_y: [0.0, 0.5, -0.5, 0.0]
       start_pose: [0.0, 0.0, 0.0]
     publish_rate_hz: 10.0
     wait_for_start: false
+    pause: {ramp_s: 2.0}
     frame_id: odom
     path:
       waypoints_file: ''

@@ -19,4 +19,5 @@ trajectory_publisher:
       start_pose: [0.0, 0.0, 0.0]
     publish_rate_hz: 10.0
     wait_for_start: true
+    pause: {ramp_s: 2.0}
     frame_id: odom

@@ -69,7 +69,7 @@ def test_a_replan_mid_run_has_no_velocity_step_and_reaches_the_new_end():
     sent: list[float] = []
 
     def replan(trajectory, planner):
-        if sent or trajectory.plans < 1 or trajectory._start_ns is None:
+        if sent or trajectory.plans < 1 or not trajectory.running:
             return
         t = trajectory._elapsed_s(trajectory._trajectory_ns())
         if t >= 6.0:

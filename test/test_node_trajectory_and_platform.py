@@ -135,6 +135,44 @@ def test_trajectory_publisher_waits_starts_stops_and_finishes(context):
 
 
 @pytest.mark.realtime
+def test_pause_slows_the_reference_to_a_stop_along_the_path_and_start_resumes(context):
+    node = TrajectoryPublisher(context=context, parameter_overrides=[
+        Parameter('trajectory.type', value='line'), Parameter('trajectory.speed_mps', value=0.5),
+        Parameter('trajectory.length_m', value=5.0), Parameter('publish_rate_hz', value=50.0),
+        Parameter('pause.ramp_s', value=0.4), Parameter('wait_for_start', value=True)])
+    listener = Listener(context=context)
+    executor = executor_for(context)
+    executor.add_node(node)
+    executor.add_node(listener)
+    try:
+        spin_for(executor, 0.2)
+        assert not listener.call(executor, 'trajectory_publisher/pause').success  # waiting
+        assert listener.call(executor, 'trajectory_publisher/start').success
+        spin_until(executor, lambda: len(listener.refs) > 10, DISCOVERY_TIMEOUT_S, 'references')
+        assert listener.refs[-1].twist.twist.linear.x == pytest.approx(0.5)
+        first = len(listener.refs)
+        assert listener.call(executor, 'trajectory_publisher/pause').success
+        assert node.state is State.PAUSED
+        spin_until(executor, lambda: listener.refs[-1].twist.twist.linear.x == 0.0,
+                   DISCOVERY_TIMEOUT_S, 'the paused reference at rest')
+        slowing = listener.refs[first - 1:]
+        speeds = [r.twist.twist.linear.x for r in slowing]
+        xs = [r.pose.pose.position.x for r in slowing]
+        assert speeds == sorted(speeds, reverse=True) and xs == sorted(xs)
+        assert 0.0 < speeds[len(speeds) // 2] < 0.5   # it slowed, it did not step to rest
+        spin_for(executor, 0.2)
+        assert listener.refs[-1].pose.pose.position.x == pytest.approx(xs[-1])
+        assert listener.call(executor, 'trajectory_publisher/start').success
+        assert node.state is State.RUNNING
+        spin_until(executor, lambda: listener.refs[-1].twist.twist.linear.x == 0.5,
+                   DISCOVERY_TIMEOUT_S, 'full speed again')
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        listener.destroy_node()
+
+
+@pytest.mark.realtime
 def test_lockstep_platform_waits_for_commands_and_times_out_reporting(context):
     platform = SimPlatform(context=context, parameter_overrides=[
         Parameter('lockstep', value=True), Parameter('publish_clock', value=True),

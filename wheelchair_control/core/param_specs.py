@@ -186,6 +186,8 @@ TRAJECTORY_PUBLISHER = NodeSpec('trajectory_publisher', _GEOMETRY + (
       'C point: x, y, theta', 'm, m, rad', -1e4, 1e4, length=3),
     P('publish_rate_hz', 'double', 10.0, 'Rate of the reference topic', 'Hz', 1.0, 1000.0),
     P('wait_for_start', 'bool', False, 'Wait for ~/start before moving the reference'),
+    P('pause.ramp_s', 'double', 2.0, '~/pause: time over which the reference slows to a stop '
+      'along the path (and ~/start speeds it up again)', 's', 0.1, 30.0),
     P('frame_id', 'string', 'odom', 'Frame of the reference'),
     # a planned path (nav_msgs/Path on plan, or path.waypoints_file): core.path_reference
     P('path.waypoints_file', 'string', '', 'Waypoints YAML ([x, y] or [x, y, yaw] points of '

@@ -22,7 +22,10 @@ of ``trajectory.type`` from start-up.
 
 Services (``std_srvs/Trigger``): ``~/start`` (in real time it publishes the first reference at
 once and the next ones in phase with it), ``~/stop`` (hold where the reference is, at
-rest; ``~/start`` resumes from there), ``~/reset`` (back to the start, trajectory rebuilt from
+rest; ``~/start`` resumes from there), ``~/pause`` (slow to a stop along the path over
+``pause.ramp_s``, :mod:`wheelchair_control.core.trajectory_clock`; ``~/start`` speeds up
+again; a plan received while paused waits for that ``~/start`` and starts from where the
+reference stands), ``~/reset`` (back to the start, trajectory rebuilt from
 the current parameters; waits for ``~/start`` again if ``wait_for_start``).
 
 Before the start nothing is published on ``reference`` (the controller stays idle and the
@@ -59,6 +62,7 @@ from wheelchair_control.core.param_specs import TRAJECTORY_PUBLISHER
 from wheelchair_control.core.path_reference import (limits_from_values, load_waypoints,
                                                     PathPose, PathReference)
 from wheelchair_control.core.trajectories import Reference, Trajectory
+from wheelchair_control.core.trajectory_clock import TrajectoryClock
 from wheelchair_control.nodes.common import latched, reliable, run_node
 from wheelchair_control.nodes.conversions import (ns_to_stamp, path_to_poses,
                                                   reference_to_odometry, reference_to_pose,
@@ -75,6 +79,7 @@ class State(enum.Enum):
 
     WAITING = 'waiting'
     RUNNING = 'running'
+    PAUSED = 'paused'
     STOPPED = 'stopped'
     FINISHED = 'finished'
 
@@ -96,13 +101,15 @@ class TrajectoryPublisher(Node):
         self.plans = 0
         self.republished = 0
         self.state = State.WAITING
-        self._start_ns: int | None = None
+        self._traj_clock = TrajectoryClock(values['pause.ramp_s'])
+        self._pending_plan: list[PathPose] | None = None
         self._held_t = 0.0
         self._reference_pub = self.create_publisher(Odometry, 'reference', reliable(depth))
         self._path_pub = self.create_publisher(Path, 'reference_path', latched())
         self._finished_pub = self.create_publisher(Bool, '~/finished', latched())
         self.create_service(Trigger, '~/start', self._start_srv)
         self.create_service(Trigger, '~/stop', self._stop_srv)
+        self.create_service(Trigger, '~/pause', self._pause_srv)
         self.create_service(Trigger, '~/reset', self._reset_srv)
         self.create_subscription(Path, 'plan', self._on_plan, reliable(depth))
         self._last_reference: Odometry | None = None
@@ -130,6 +137,11 @@ class TrajectoryPublisher(Node):
         return PathReference(poses, values['geometry.a_m'], limits_from_values(values),
                              start=start, min_spacing_m=values['path.min_spacing_m'],
                              allow_reverse=values['path.allow_reverse'])
+
+    @property
+    def running(self) -> bool:
+        """True while the reference moves along the trajectory (running or pausing)."""
+        return self.state in (State.RUNNING, State.PAUSED)
 
     @property
     def finished(self) -> bool:
@@ -169,19 +181,33 @@ class TrajectoryPublisher(Node):
 
     def _stop_srv(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
-        if self.state is not State.RUNNING:
+        if self.state not in (State.RUNNING, State.PAUSED):
             response.success, response.message = False, f'not running ({self.state.value})'
             return response
         self._held_t = self._elapsed_s(self._trajectory_ns())
+        self._pending_plan = None
         self.state = State.STOPPED
         response.success, response.message = True, f'stopped at t = {self._held_t:.3f} s'
+        return response
+
+    def _pause_srv(self, request: Trigger.Request, response: Trigger.Response
+                   ) -> Trigger.Response:
+        if self.state is not State.RUNNING:
+            response.success, response.message = False, f'not running ({self.state.value})'
+            return response
+        self._traj_clock.pause(self._trajectory_ns())
+        self.state = State.PAUSED
+        response.success = True
+        response.message = (f'pausing: slowing to a stop along the path over '
+                            f'{self._traj_clock.ramp_s:g} s; ~/start resumes')
         return response
 
     def _reset_srv(self, request: Trigger.Request, response: Trigger.Response
                    ) -> Trigger.Response:
         self.trajectory = self._initial_trajectory(self.params.values)
         self.state = State.WAITING
-        self._start_ns = None
+        self._traj_clock = TrajectoryClock(self.params.values['pause.ramp_s'])
+        self._pending_plan = None
         self._held_t = 0.0
         self._publish_path()
         self._finished_pub.publish(Bool(data=False))
@@ -189,13 +215,18 @@ class TrajectoryPublisher(Node):
         return response
 
     def start(self) -> tuple[bool, str]:
-        """Start (or resume after ``~/stop``) the trajectory now; return (success, message)."""
+        """
+        Start (or resume after ``~/stop`` or ``~/pause``) the trajectory now; return (success,
+        message).
+        """
         now = self._now_ns()
         if now <= 0:
             return False, 'no clock yet'
         if self.state in (State.RUNNING, State.FINISHED):
             return False, f'already {self.state.value}'
-        self._start_ns = self._trajectory_ns() - round(self._held_t * 1e9)
+        if self.state is State.PAUSED:
+            return self._resume()
+        self._traj_clock.start(self._trajectory_ns(), self._held_t)
         self.state = State.RUNNING
         self.get_logger().info(f'trajectory started ({self.trajectory.duration_s:.2f} s)')
         if not self.get_parameter('use_sim_time').value:
@@ -204,6 +235,27 @@ class TrajectoryPublisher(Node):
         # under use_sim_time too: a lockstep /clock waits for the command this one allows
         self._publish_reference(self.trajectory.sample(self._held_t), now)
         return True, f'started at t = {self._held_t:.3f} s'
+
+    def _resume(self) -> tuple[bool, str]:
+        """Leave PAUSED: ramp back up, or start a plan received while paused from here."""
+        now_ns = self._trajectory_ns()
+        self.state = State.RUNNING
+        poses, self._pending_plan = self._pending_plan, None
+        if poses is not None:
+            tau = self._traj_clock.tau_s(now_ns)
+            here = self._traj_clock.scale(self.trajectory.sample(tau), now_ns)
+            try:
+                self.trajectory = self._path_trajectory(poses, here, self.params.values)
+            except TrajectoryError as err:
+                self.get_logger().warn(f'plan kept while paused refused: {err}')
+                self._traj_clock.resume(now_ns)
+                return True, 'resuming (the plan kept while paused was refused)'
+            self.plans += 1
+            self._traj_clock.start(now_ns, 0.0)
+            self._publish_path()
+            return True, f'resuming on plan {self.plans}'
+        self._traj_clock.resume(now_ns)
+        return True, f'resuming over {self._traj_clock.ramp_s:g} s'
 
     # -- plans -----------------------------------------------------------------------------
 
@@ -217,10 +269,16 @@ class TrajectoryPublisher(Node):
         if len(msg.poses) < 2:
             self.get_logger().warn(f'plan with {len(msg.poses)} pose(s) refused: need 2')
             return
+        if self.state is State.PAUSED:
+            # the occupant or an operator paused: a plan does not start the chair again
+            self._pending_plan = path_to_poses(msg)
+            self.get_logger().info(f'plan with {len(msg.poses)} poses kept until ~/start '
+                                   '(paused)')
+            return
         now_ns = self._trajectory_ns()
         start: Reference | None = None
         if self.state is State.RUNNING:
-            start = self.trajectory.sample(self._elapsed_s(now_ns))
+            start = self._traj_clock.scale(self.trajectory.sample(self._elapsed_s(now_ns)), now_ns)
         elif self.state is State.STOPPED:
             start = at_rest(self.trajectory.sample(self._held_t))
         elif self.state is State.FINISHED:
@@ -234,10 +292,10 @@ class TrajectoryPublisher(Node):
         self.plans += 1
         self._held_t = 0.0
         if self.state is State.RUNNING:
-            self._start_ns = now_ns
+            self._traj_clock.start(now_ns, 0.0)
         elif self.state is State.FINISHED:
             self.state = State.RUNNING
-            self._start_ns = now_ns
+            self._traj_clock.start(now_ns, 0.0)
             self._finished_pub.publish(Bool(data=False))
         self.get_logger().info(f'plan {self.plans}: {len(msg.poses)} poses, '
                                f'{trajectory.duration_s:.2f} s ({self.state.value})')
@@ -247,8 +305,7 @@ class TrajectoryPublisher(Node):
 
     def _elapsed_s(self, now_ns: int) -> float:
         """Return the trajectory time at ``now_ns`` of :meth:`_trajectory_ns` [s]."""
-        assert self._start_ns is not None
-        return (now_ns - self._start_ns) / 1e9
+        return self._traj_clock.tau_s(now_ns)
 
     def _tick(self) -> None:
         now = self._now_ns()
@@ -256,9 +313,10 @@ class TrajectoryPublisher(Node):
             return  # use_sim_time and no /clock yet
         if self.state is State.WAITING and not self.params.values['wait_for_start']:
             self.start()
-        if self.state is State.RUNNING:
-            t = self._elapsed_s(self._trajectory_ns())
-            ref = self.trajectory.sample(t)
+        if self.state in (State.RUNNING, State.PAUSED):
+            traj_ns = self._trajectory_ns()
+            t = self._elapsed_s(traj_ns)
+            ref = self._traj_clock.scale(self.trajectory.sample(t), traj_ns)
             if t >= self.trajectory.duration_s:
                 self.state = State.FINISHED
                 self._finished_pub.publish(Bool(data=True))
