@@ -46,7 +46,21 @@ can_bridge:
     cmd_max_future_s: 0.05
     accel_cmd: {period_s: 0.1}
     cmd_vel: {enabled: true}
+    # The occupant's joystick (sensor_msgs/Joy on joy, TwistStamped on joystick) always wins:
+    # a deflection takes over from autonomy (bridge_state 'manual') until ~/enable, neutral.
+    # Its driver must republish faster than cmd_timeout_s (joy_node: autorepeat_rate 20 Hz).
+    joystick:
+      enabled: true
+      axis_linear: 1
+      axis_angular: 0
+      scale_linear: 1.0
+      scale_angular: 1.0
+      deadband: 0.1
+      max_linear_velocity: 0.6
+      max_angular_velocity: 0.8
     frames: {odom: odom, base: base_link}
+    # odom -> base_link on /tf (REP 105); false where an EKF owns that transform
+    tf: {publish: true}
     joints: {left: left_wheel_joint, right: right_wheel_joint}
     odom: {wheel_variance_per_m: 0.0001}
     diagnostics_rate_hz: 2.0

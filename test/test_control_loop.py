@@ -489,7 +489,8 @@ def test_nothing_is_commanded_before_the_bridge_state_says_enabled():
     assert out is not None and out.mode is Mode.TRACKING and out.stamp_s == 1.0
 
 
-@pytest.mark.parametrize('state', ['disabled', 'halted', 'fault', 'recovering', 'stopped'])
+@pytest.mark.parametrize('state', ['disabled', 'halted', 'fault', 'recovering', 'stopped',
+                                   'manual'])
 def test_a_bridge_stop_ends_tracking_at_once_and_resumes_only_through_the_check(state):
     """Defect 5: the controller tracked on while the bridge held the wheels, then lurched."""
     loop = _bridge_loop()

@@ -28,6 +28,13 @@ Calls
     controller's period), then the wheels hold their velocity: a late command does not stretch
     the previous acceleration.  It also moves the wheels at once (at most one RPDO between two
     SYNCs, so a command storm cannot flood the bus).
+``on_joystick(stamp_s, command, now_s, now_mono_s)``
+    The occupant's joystick (a :class:`~wheelchair_control.can.joystick.JoystickCommand`),
+    through its own gate with the same rules.  A deflected joystick always wins: in ``ENABLED``
+    an admitted deflection switches to ``MANUAL`` at once (the controller, told through
+    ``bridge_state``, goes idle), and from the next SYNC step on the wheels follow the joystick
+    through the same limiter; accel_cmd and cmd_vel are ignored until ``~/enable``.  A neutral
+    joystick is no command: it neither moves the chair nor feeds the watchdog in ``ENABLED``.
 ``on_feedback(feedback, now_s, now_mono_s) -> OdomSample | None``
     One drive's TPDO.  TPDOs are paired by the SYNC they answer (the last SYNC sent before
     their reception), never by arrival order: a lost frame drops that period's pair, it does
@@ -44,7 +51,13 @@ Run states (:class:`RunState`, published as ``bridge_state``)
 - ``DISABLED`` (after activation until ``~/enable``, unless ``autostart`` enables; after
   ``~/disable``): ramp to zero at the deceleration limits, then Switch On Disabled.
 - ``ENABLED``: the wheels follow the fresh command (accel_cmd wins over cmd_vel).  Only in
-  this state do the wheels follow commands.
+  this state do the wheels follow the controller's or cmd_vel's commands.
+- ``MANUAL``: the occupant's joystick took over (a deflection beyond the deadband while
+  ``ENABLED``).  The wheels follow the fresh joystick command through the limiter (neutral:
+  ramp to rest and hold).  No fresh joystick message for ``cmd_timeout_s`` (deflected or not):
+  ramp to zero at the deceleration limits, then ``STOPPED``.  Only ``~/enable`` with the
+  stick neutral (or silent) gives the chair back to autonomy (``ENABLED``); an enable with the
+  stick deflected is refused.
 - ``STOPPED``: the command watchdog stopped the chair (after motion was commanded, no fresh
   command for ``cmd_timeout_s``: ramp to zero, then Quick Stop Active).  Level ERROR.  Only
   ``~/enable`` leaves it; a fresh command alone does not (no unexpected motion).
@@ -74,6 +87,7 @@ from wheelchair_control.can.drive import (DriveConfig, DriveEvent, Feedback, Hea
                                           HeartbeatEventKind, NMT_OPERATIONAL, nmt_state_name)
 from wheelchair_control.can.emcy import EmcyEvent
 from wheelchair_control.can.errors import CanLayerError
+from wheelchair_control.can.joystick import JoystickCommand, JoystickMapping
 from wheelchair_control.can.limiter import BodyLimiter, WheelSetpoint
 from wheelchair_control.can.odometry import EncoderOdometry, OdometryState
 from wheelchair_control.can.units import position_delta_inc
@@ -111,6 +125,7 @@ class RunState(enum.Enum):
 
     DISABLED = 'disabled'
     ENABLED = 'enabled'
+    MANUAL = 'manual'
     STOPPED = 'stopped'
     HALTED = 'halted'
     FAULT = 'fault'
@@ -217,7 +232,9 @@ class BridgeCore:
         self.setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._accel: tuple[float, float] = (0.0, 0.0)
         self._vel: tuple[float, float] = (0.0, 0.0)
+        self._joystick = JoystickCommand(0.0, 0.0, deflected=False)
         self._last_step_mono_s: float | None = None
+        self._last_step_s = 0.0
         self._rpdo_sent_between_syncs = False
         self._commanded_since_enable = False
         self._enable_deadline_mono_s: float | None = None
@@ -240,9 +257,11 @@ class BridgeCore:
         gate = GateConfig(max_age_s=min(config.cmd_max_age_s, config.cmd_timeout_s),
                           max_future_s=config.cmd_max_future_s,
                           bounds=(MAX_LINEAR_COMMAND, MAX_ANGULAR_COMMAND))
+        self.joystick_mapping = JoystickMapping(config.joystick)
         old = getattr(self, 'gates', None)
         self.gates = {'accel_cmd': InputGate('accel_cmd', gate),
-                      'cmd_vel': InputGate('cmd_vel', gate)}
+                      'cmd_vel': InputGate('cmd_vel', gate),
+                      'joystick': InputGate('joystick', gate)}
         if old is not None:  # keep the counts and the order of the commands
             for name, g in old.items():
                 self.gates[name].dropped, self.gates[name].last = g.dropped, g.last
@@ -300,6 +319,41 @@ class BridgeCore:
         self._note_command()
         return True
 
+    def on_joystick(self, stamp_s: float, command: JoystickCommand, now_s: float,
+                    now_mono_s: float) -> bool:
+        """Take a joystick reading; a deflection takes over from autonomy; True if admitted."""
+        if self.gates['joystick'].admit(stamp_s, (command.v_m_s, command.omega_rad_s), now_s,
+                                        now_mono_s) is None:
+            return False
+        self._joystick = command
+        if command.deflected and self.run_state is RunState.ENABLED:
+            self.run_state = RunState.MANUAL
+            self.counters['joystick_takeovers'] += 1
+            logger.warning('joystick deflected: autonomy cancelled, the wheels follow the '
+                           'joystick; ~/enable with the stick neutral gives them back')
+        if self.run_state is RunState.MANUAL:
+            self._commanded_since_enable = True
+        return True
+
+    def on_joy_axes(self, stamp_s: float, axes: Sequence[float], now_s: float,
+                    now_mono_s: float) -> bool:
+        """Take ``sensor_msgs/Joy`` axes (mapped by ``joystick.*``); True if admitted."""
+        command = self.joystick_mapping.from_axes(axes)
+        if command is None:
+            self.counters['joystick_axes_missing'] += 1
+            return False
+        return self.on_joystick(stamp_s, command, now_s, now_mono_s)
+
+    def on_joystick_twist(self, stamp_s: float, v_m_s: float, omega_rad_s: float,
+                          now_s: float, now_mono_s: float) -> bool:
+        """Take a joystick velocity (``TwistStamped`` on ``joystick``); True if admitted."""
+        return self.on_joystick(stamp_s, self.joystick_mapping.from_twist(v_m_s, omega_rad_s),
+                                now_s, now_mono_s)
+
+    def joystick_deflected(self, now_s: float, now_mono_s: float) -> bool:
+        """Return True while the latest joystick message is fresh and deflected."""
+        return self._joystick.deflected and self._fresh('joystick', now_s, now_mono_s)
+
     def _note_command(self) -> None:
         if self.run_state is RunState.ENABLED:
             self._commanded_since_enable = True
@@ -309,12 +363,25 @@ class BridgeCore:
 
     # ------------------------------------------------------------------ services
 
-    def request_enable(self, now_mono_s: float) -> tuple[bool, str]:
-        """``~/enable``: leave DISABLED, HALTED or STOPPED (refused in FAULT)."""
+    def request_enable(self, now_mono_s: float, now_s: float | None = None
+                       ) -> tuple[bool, str]:
+        """
+        ``~/enable``: leave DISABLED, HALTED, STOPPED or MANUAL (refused in FAULT).
+
+        Refused while the joystick is fresh and deflected (``now_s``, the node time [s], judges
+        its freshness; without it, the time of the last step).
+        """
         if not self.active:
             return False, 'not active (lifecycle)'
         if self.run_state in (RunState.FAULT, RunState.RECOVERING):
             return False, f'in fault ({self.fault_reason}); call ~/recover'
+        if now_s is None:
+            now_s = self._last_step_s
+        if self.joystick_deflected(now_s, now_mono_s):
+            cmd = self._joystick
+            return False, ('refused: the joystick is deflected (v '
+                           f'{cmd.v_m_s:.2f} m/s, omega {cmd.omega_rad_s:.2f} rad/s); release '
+                           'it to neutral, then call ~/enable')
         if self.run_state is RunState.ENABLED:
             return True, 'already enabled'
         self._reset_motion(from_measured=True)
@@ -360,10 +427,11 @@ class BridgeCore:
         return True, (f'recovery started (up to {self.config.recover_max_attempts} attempts); '
                       'see /diagnostics')
 
-    def request(self, name: str, now_mono_s: float) -> tuple[bool, str]:
+    def request(self, name: str, now_mono_s: float, now_s: float | None = None
+                ) -> tuple[bool, str]:
         """Run the service ``name`` (``enable``, ``disable``, ``halt``, ``recover``)."""
         if name == 'enable':
-            return self.request_enable(now_mono_s)
+            return self.request_enable(now_mono_s, now_s)
         if name == 'recover':
             return self.request_recover(now_mono_s)
         return {'disable': self.request_disable, 'halt': self.request_halt}[name]()
@@ -446,12 +514,13 @@ class BridgeCore:
             self.latch_fault(f'CAN bus flooded: {100.0 * load:.0f} % of the bit rate received '
                              f'over {BUS_LOAD_WINDOW_S:g} s (a babbling node?)')
         enabled = self._drives_enabled()
-        if self.run_state is RunState.ENABLED and self._were_enabled and not enabled:
+        following = self.run_state in (RunState.ENABLED, RunState.MANUAL)
+        if following and self._were_enabled and not enabled:
             left = [f'{d.config.name}: {d.state.value}' for d in self.drives
                     if d.state is not State.OPERATION_ENABLED]
             self.latch_fault('a drive left Operation Enabled without being asked '
                              f'({", ".join(left)}): its quick-stop input, STO or supply?')
-        self._were_enabled = enabled and self.run_state is RunState.ENABLED
+        self._were_enabled = enabled and following
 
     def _received_load(self, now_mono_s: float) -> float:
         """Return the received bus load over the last :data:`BUS_LOAD_WINDOW_S` [fraction]."""
@@ -481,6 +550,7 @@ class BridgeCore:
         last = self._last_step_mono_s
         dt = 0.0 if last is None else min(max(0.0, now_mono_s - last), MAX_STEP_PERIODS * period)
         self._last_step_mono_s = now_mono_s
+        self._last_step_s = now_s
         enabled = self._drives_enabled()
         moving = False
         state = self.run_state
@@ -493,6 +563,9 @@ class BridgeCore:
                 moving = True
             else:
                 self._check_enable_deadline(now_mono_s)
+        elif state is RunState.MANUAL and enabled:
+            self._step_joystick(dt, now_s, now_mono_s)
+            moving = True
         elif state in (RunState.HALTED, RunState.DISABLED, RunState.STOPPED) and enabled:
             self.setpoint = self.limiter.step_towards(dt, 0.0, 0.0, stop=True)
             moving = True
@@ -520,6 +593,23 @@ class BridgeCore:
             self.master.stop_heartbeat()  # the drives stop by themselves if frames still flow
             self.latch_fault(f'CAN send error: {err}')
 
+    def _step_joystick(self, dt: float, now_s: float, now_mono_s: float) -> None:
+        """MANUAL: the limiter towards the fresh joystick, or the watchdog ramp then STOPPED."""
+        if self._fresh('joystick', now_s, now_mono_s):
+            cmd = self._joystick
+            self.setpoint = self.limiter.step_towards(dt, cmd.v_m_s, cmd.omega_rad_s)
+            return
+        self.setpoint = self.limiter.step_towards(dt, 0.0, 0.0, stop=True)
+        if self.limiter.at_rest:
+            self._watchdog_stop('no fresh joystick message for cmd_timeout_s')
+
+    def _watchdog_stop(self, why: str) -> None:
+        self.run_state = RunState.STOPPED
+        self.counters['watchdog_stops'] += 1
+        logger.warning('%s: wheels ramped to zero, quick stop; ~/enable to move again', why)
+        for drive in self.drives:
+            drive.request_state(State.QUICK_STOP_ACTIVE)
+
     def _step_commands(self, dt: float, now_s: float, now_mono_s: float) -> None:
         """Limiter step from the fresh command, or the watchdog ramp to zero then STOPPED."""
         if self._fresh('accel_cmd', now_s, now_mono_s):
@@ -532,12 +622,7 @@ class BridgeCore:
         else:
             self.setpoint = self.limiter.step_towards(dt, 0.0, 0.0, stop=True)
             if self.limiter.at_rest and self._commanded_since_enable:
-                self.run_state = RunState.STOPPED
-                self.counters['watchdog_stops'] += 1
-                logger.warning('no fresh command for cmd_timeout_s: wheels ramped to zero, '
-                               'quick stop; ~/enable to move again')
-                for drive in self.drives:
-                    drive.request_state(State.QUICK_STOP_ACTIVE)
+                self._watchdog_stop('no fresh command for cmd_timeout_s')
 
     def drive_targets(self) -> tuple[int, int]:
         """Return the RPDO targets (inc/s, or per mille in torque mode) of the setpoint."""
@@ -619,6 +704,7 @@ class BridgeCore:
         self.setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._accel = (0.0, 0.0)
         self._vel = (0.0, 0.0)
+        self._joystick = JoystickCommand(0.0, 0.0, deflected=False)
         self._last_step_mono_s = None
 
     def measured_body_velocity(self) -> tuple[float, float]:
@@ -733,7 +819,8 @@ class BridgeCore:
         for gate in self.gates.values():
             out.update(gate.counters())
         for name in ('send_errors', 'watchdog_stops', 'recover_attempts', 'callback_exceptions',
-                     'feedback_unpaired', 'feedback_stale', 'rpdos_sent'):
+                     'feedback_unpaired', 'feedback_stale', 'rpdos_sent', 'joystick_takeovers',
+                     'joystick_axes_missing'):
             out[name] = self.counters[name]
         return out
 
@@ -749,6 +836,9 @@ class BridgeCore:
                           f'{self.config.cmd_timeout_s:g} s); ~/enable to move again', values)
         if self.run_state is RunState.RECOVERING:
             return Status('WARN', 'recovering', values)
+        if self.run_state is RunState.MANUAL:
+            return Status('OK', "manual: the occupant's joystick drives; ~/enable with the "
+                          'stick neutral gives the chair back to autonomy', values)
         return Status('OK', self.run_state.value, values)
 
 

@@ -14,6 +14,7 @@ from typing import Any, Mapping
 
 from wheelchair_control.can.cia402 import Mode
 from wheelchair_control.can.drive import DriveConfig
+from wheelchair_control.can.joystick import JoystickConfig
 from wheelchair_control.can.limiter import AxisLimits, BodyLimits
 from wheelchair_control.can.odometry import OdometryNoise
 from wheelchair_control.can.units import DriveGeometry, TorqueModel
@@ -149,9 +150,39 @@ PARAMS: tuple[ParamSpec, ...] = (
               'a command that is late leaves the wheels at their velocity, not accelerating',
               's', min_value=0.001, max_value=1.0),
     ParamSpec('cmd_vel.enabled', 'bool', True,
-              'accept velocity commands on cmd_vel (accel_cmd wins while fresh)', read_only=True),
-    ParamSpec('frames.odom', 'string', 'odom', 'frame id of the odometry'),
-    ParamSpec('frames.base', 'string', 'base_link', 'child frame id of the odometry'),
+              'accept velocity commands on cmd_vel (accel_cmd wins while fresh; a deflected '
+              'joystick wins over both)', read_only=True),
+    ParamSpec('joystick.enabled', 'bool', True,
+              "take the occupant's joystick (sensor_msgs/Joy on joy, TwistStamped on "
+              'joystick): a deflection beyond the deadband takes over from autonomy (run state '
+              'manual) until ~/enable with the stick neutral', read_only=True),
+    ParamSpec('joystick.axis_linear', 'int', 1, 'index in Joy.axes of the forward axis',
+              min_value=0, max_value=63),
+    ParamSpec('joystick.axis_angular', 'int', 0, 'index in Joy.axes of the turn (left) axis',
+              min_value=0, max_value=63),
+    ParamSpec('joystick.scale_linear', 'double', 1.0,
+              'factor of the forward axis; -1.0 flips an axis that counts backwards',
+              min_value=-1.0, max_value=1.0),
+    ParamSpec('joystick.scale_angular', 'double', 1.0,
+              'factor of the turn axis; -1.0 flips an axis that counts to the right',
+              min_value=-1.0, max_value=1.0),
+    ParamSpec('joystick.deadband', 'double', 0.1,
+              'deflection (fraction of full) under which the stick is neutral; a twist on '
+              'joystick within this fraction of the maximum speeds is neutral too',
+              min_value=0.0, max_value=0.9),
+    ParamSpec('joystick.max_linear_velocity', 'double', 0.6,
+              "the user's maximum speed at full deflection (then the limits.* apply)", 'm/s',
+              min_value=0.01, max_value=10.0),
+    ParamSpec('joystick.max_angular_velocity', 'double', 0.8,
+              "the user's maximum turn rate at full deflection (then the limits.* apply)",
+              'rad/s', min_value=0.01, max_value=10.0),
+    ParamSpec('frames.odom', 'string', 'odom',
+              'frame id of the odometry, the parent of the odom -> base TF (REP 105)'),
+    ParamSpec('frames.base', 'string', 'base_link',
+              'child frame id of the odometry and of the TF (REP 105)'),
+    ParamSpec('tf.publish', 'bool', True,
+              'publish odom -> base on /tf from the odometry (where tf2_msgs is importable); '
+              'false when an EKF (robot_localization) owns that transform', read_only=True),
     ParamSpec('joints.left', 'string', 'left_wheel_joint', 'joint name of the left wheel'),
     ParamSpec('joints.right', 'string', 'right_wheel_joint', 'joint name of the right wheel'),
     ParamSpec('odom.wheel_variance_per_m', 'double', 1e-4,
@@ -172,6 +203,13 @@ def _check_cross(values: Mapping[str, Any]) -> None:
     if len(set(ids.values())) != 3:
         raise ConfigError('parameters drives.left.node_id, drives.right.node_id and '
                           f'can.master_node_id must differ, got {ids}')
+    if values['joystick.axis_linear'] == values['joystick.axis_angular']:
+        raise ConfigError('parameters joystick.axis_linear and joystick.axis_angular must differ, '
+                          f'both are {values["joystick.axis_linear"]}')
+    for name in ('joystick.scale_linear', 'joystick.scale_angular'):
+        if values[name] == 0.0:
+            raise ConfigError(f'parameter {name} must not be 0 (the axis would never move the '
+                              'chair)')
     period_s = 1.0 / values['can.sync_rate_hz']
     if values['cmd_timeout_s'] < 2.0 * period_s:
         raise ConfigError(f'parameter cmd_timeout_s ({values["cmd_timeout_s"]:g} s) must be at '
@@ -218,8 +256,11 @@ class BridgeConfig:
     cmd_vel_enabled: bool
     accel_cmd_period_s: float
     odom_noise: OdometryNoise
+    joystick_enabled: bool
+    joystick: JoystickConfig
     odom_frame: str
     base_frame: str
+    tf_publish: bool
     left_joint: str
     right_joint: str
     diagnostics_period_s: float
@@ -295,6 +336,13 @@ def bridge_config(values: Mapping[str, Any]) -> BridgeConfig:
         cmd_max_future_s=v['cmd_max_future_s'], cmd_vel_enabled=v['cmd_vel.enabled'],
         accel_cmd_period_s=v['accel_cmd.period_s'],
         odom_noise=OdometryNoise(k_wheel_m=v['odom.wheel_variance_per_m']),
-        odom_frame=v['frames.odom'], base_frame=v['frames.base'], left_joint=v['joints.left'],
+        joystick_enabled=v['joystick.enabled'], joystick=JoystickConfig(
+            axis_linear=v['joystick.axis_linear'], axis_angular=v['joystick.axis_angular'],
+            scale_linear=v['joystick.scale_linear'], scale_angular=v['joystick.scale_angular'],
+            deadband=v['joystick.deadband'],
+            max_linear_velocity_m_s=v['joystick.max_linear_velocity'],
+            max_angular_velocity_rad_s=v['joystick.max_angular_velocity']),
+        odom_frame=v['frames.odom'], base_frame=v['frames.base'], tf_publish=v['tf.publish'],
+        left_joint=v['joints.left'],
         right_joint=v['joints.right'], diagnostics_period_s=1.0 / v['diagnostics_rate_hz'],
         recover_max_attempts=v['recover.max_attempts'])

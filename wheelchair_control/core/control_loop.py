@@ -101,14 +101,14 @@ Step semantics
   once and latches: later poses only brake (``braking_command``, never the tracking code) to a
   standstill, then ``IDLE``; the status stays ERROR.  Only ``set_enabled(True)`` or
   :meth:`~ControlLoop.reset` clear it, and tracking then resumes through the resume check.
-- **The bridge.**  With ``bridge_state_input`` (the node), any bridge state other than
-  ``'enabled'`` (``'disabled'``, ``'halted'``, ``'fault'``, ``'recovering'``, ``'stopped'``, or
-  none received yet) ends tracking or braking at once: ``IDLE`` with a reason naming the
-  state, no output at all (the wheels do not follow ``accel_cmd``), the controller started
-  afresh at the next start.  A pose that arrives meanwhile is held (the latest only, not
-  counted); when ``'enabled'`` comes back tracking resumes only through the resume check,
-  from a controller reset at the measured velocity: never with an error that grew while the
-  wheels stood.
+- **The bridge.** With ``bridge_state_input`` (the node), any bridge state other than
+  ``'enabled'`` (``'disabled'``, ``'halted'``, ``'fault'``, ``'recovering'``, ``'stopped'``,
+  ``'manual'``: the occupant's joystick took over, or none received yet) ends tracking or
+  braking at once: ``IDLE`` with a reason naming the state, no output at all (the wheels do not
+  follow ``accel_cmd``), the controller started afresh at the next start. A pose that arrives
+  meanwhile is held (the latest only, not counted); when ``'enabled'`` comes back tracking
+  resumes only through the resume check, from a controller reset at the measured velocity:
+  never with an error that grew while the wheels stood.
 - **Runtime parameter changes** (:meth:`~ControlLoop.update_values`) take effect at the next
   step.  Gains, rates, limits and bias means: the controller is rebuilt from the new values
   and its state (theta, reference models, previous targets, bias estimates, driving
@@ -167,7 +167,9 @@ INPUT_BOUNDS: dict[str, tuple[float, ...]] = {
 #: The bridge state in which the wheels follow ``accel_cmd``.
 BRIDGE_ENABLED = 'enabled'
 #: The bridge states it publishes on ``bridge_state``.
-BRIDGE_STATES = ('disabled', 'enabled', 'halted', 'fault', 'recovering', 'stopped')
+BRIDGE_STATES = ('disabled', 'enabled', 'manual', 'halted', 'fault', 'recovering', 'stopped')
+#: The bridge state while the occupant's joystick drives (autonomy back only on ~/enable).
+BRIDGE_MANUAL = 'manual'
 #: Braking commands per control period the timer keeps up with a latched fault: it adds one
 #: when no braking command went out for this many periods (the pose path may be what fails).
 FAULT_BRAKING_PERIODS = 2.0
@@ -523,6 +525,9 @@ class ControlLoop:
     def _bridge_reason(self) -> str:
         if self.bridge_state is None:
             return 'waiting for bridge_state: the wheels are not known to follow accel_cmd'
+        if self.bridge_state == BRIDGE_MANUAL:
+            return ("bridge manual: the occupant's joystick drives; autonomy again after the "
+                    "bridge's ~/enable with the stick neutral")
         return f'bridge {self.bridge_state}: the wheels do not follow accel_cmd'
 
     # -- time ------------------------------------------------------------------------------
@@ -849,5 +854,5 @@ def _carry_state(old: TrackingController, new: TrackingController) -> None:
         dst.error = src.error
 
 
-__all__ = ['BRIDGE_ENABLED', 'BRIDGE_STATES', 'ControlLoop', 'ForwardClock', 'Level', 'Mode',
-           'Status', 'StepOutput', 'reference_at']
+__all__ = ['BRIDGE_ENABLED', 'BRIDGE_MANUAL', 'BRIDGE_STATES', 'ControlLoop', 'ForwardClock',
+           'Level', 'Mode', 'Status', 'StepOutput', 'reference_at']

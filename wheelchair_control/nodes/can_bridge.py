@@ -8,7 +8,10 @@ configure: boot and configure both drives by NMT and SDO (bad configuration fail
 parameter).  activate: the SYNC thread steps the core every SYNC period; the step sends the
 RPDOs, SYNC and the bridge heartbeat, so the drives stop by themselves when it stops.  Drive
 events go from canopen's notifier thread through a bounded queue to the feedback thread, which
-publishes ``odom`` and ``joint_states``.  ``bridge_state`` (latched) tells the controller
+publishes ``odom``, ``joint_states`` and (``tf.publish``, where ``tf2_msgs`` is importable) the
+``odom -> base_link`` transform on ``/tf``.  The occupant's joystick comes in on ``joy``
+(``sensor_msgs/Joy``) and ``joystick`` (``TwistStamped``); a deflection takes over from
+autonomy (``bridge_state`` ``'manual'``).  ``bridge_state`` (latched) tells the controller
 whether the wheels follow its commands.  One lock around every call into the core.
 """
 
@@ -28,7 +31,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.lifecycle import Node, State as LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import JointState, Joy
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
@@ -38,16 +41,20 @@ from wheelchair_control.can.bridge_loop import (BoundedEventQueue, run_every, ST
 from wheelchair_control.can.bridge_params import BridgeConfig, bridge_config, CAN_BRIDGE
 from wheelchair_control.can.drive import Cia402Drive, DriveEvent
 from wheelchair_control.can.errors import CanLayerError
+from wheelchair_control.can.frames import odom_to_base
 from wheelchair_control.can.master import CanMaster
 from wheelchair_control.core.errors import ConfigError
 from wheelchair_control.nodes.can_msgs_util import (bridge_diagnostics, BusLoad,
                                                     declare_from_spec, joint_state_msg,
-                                                    odometry_msg, parameter_values)
+                                                    odometry_msg, parameter_values,
+                                                    tf_message_type, transform_msg)
 from wheelchair_control.nodes.common import latched
 from wheelchair_control.nodes.conversions import s_to_stamp, stamp_to_s
 
 #: Longest wait of the feedback thread for an event, which bounds its stop time [s].
 FEEDBACK_POLL_S = 0.1
+#: Depth of the /tf publisher (tf2_ros' TransformBroadcaster's).
+TF_QOS_DEPTH = 100
 #: Drive events queued at most (1 s of TPDOs, heartbeats and EMCYs of two drives at 100 Hz).
 EVENT_QUEUE_LENGTH = 400
 
@@ -74,6 +81,15 @@ class CanBridge(Node):
         self.joint_pub = self.create_publisher(JointState, 'joint_states', 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.state_pub = self.create_publisher(String, 'bridge_state', latched())
+        self.tf_pub: Any = None
+        self._tf_type: Any = None
+        if self.get_parameter('tf.publish').value:
+            self._tf_type, why = tf_message_type()
+            if self._tf_type is None:
+                self.get_logger().warning(f'TF off: {why}; odom -> base is not published on '
+                                          '/tf (odom and joint_states are)')
+            else:
+                self.tf_pub = self.create_publisher(self._tf_type, '/tf', TF_QOS_DEPTH)
         self._publish_state(force=True)
         for name in ('enable', 'disable', 'halt', 'recover'):
             self.create_service(Trigger, f'~/{name}', self._service(name))
@@ -141,6 +157,11 @@ class CanBridge(Node):
         if config.cmd_vel_enabled:
             self._subscriptions_made.append(self.create_subscription(
                 TwistStamped, 'cmd_vel', self._guarded(self._on_cmd_vel), 10))
+        if config.joystick_enabled:
+            self._subscriptions_made += [
+                self.create_subscription(Joy, 'joy', self._guarded(self._on_joy), 10),
+                self.create_subscription(TwistStamped, 'joystick',
+                                         self._guarded(self._on_joystick_twist), 10)]
         self._start_thread('feedback', self._feedback_loop)
         self.get_logger().info(f'configured on {config.interface}/{config.channel}, mode '
                                f'{config.mode.name}, SYNC every {config.sync_period_s:g} s')
@@ -264,6 +285,17 @@ class CanBridge(Node):
         self.core.on_cmd_vel(stamp_to_s(msg.header.stamp), msg.twist.linear.x,  # type: ignore
                              msg.twist.angular.z, self._now_s(), time.monotonic())
 
+    def _on_joy(self, msg: Joy) -> None:
+        self.core.on_joy_axes(stamp_to_s(msg.header.stamp), msg.axes,  # type: ignore
+                              self._now_s(), time.monotonic())
+        self._publish_state()
+
+    def _on_joystick_twist(self, msg: TwistStamped) -> None:
+        self.core.on_joystick_twist(stamp_to_s(msg.header.stamp),  # type: ignore
+                                    msg.twist.linear.x, msg.twist.angular.z, self._now_s(),
+                                    time.monotonic())
+        self._publish_state()
+
     def _publish_odometry(self, sample: OdomSample) -> None:
         assert self.config is not None
         stamp = s_to_stamp(sample.stamp_s)
@@ -272,6 +304,11 @@ class CanBridge(Node):
         self._publish(self.joint_pub, joint_state_msg(
             stamp, (self.config.left_joint, self.config.right_joint), sample.wheel_angles_rad,
             sample.wheel_rates_rad_s, sample.wheel_efforts_nm))
+        if self.tf_pub is not None:
+            transform = odom_to_base(sample.state, sample.stamp_s, self.config.odom_frame,
+                                     self.config.base_frame)
+            tf_msg = self._tf_type(transforms=[transform_msg(transform, stamp)])
+            self._publish(self.tf_pub, tf_msg)
         self.odom_published += 1
 
     def _publish_state(self, force: bool = False) -> None:
@@ -298,7 +335,8 @@ class CanBridge(Node):
                 if self.core is None:
                     response.success, response.message = False, 'not active (lifecycle)'
                     return response
-                response.success, response.message = self.core.request(name, time.monotonic())
+                response.success, response.message = self.core.request(name, time.monotonic(),
+                                                                       self._now_s())
             self._publish_state()
             return response
         return handler

@@ -7,16 +7,19 @@ Stamps, quaternions and parameter descriptors come from the node layer's shared
 
 from __future__ import annotations
 
+import importlib
 import time
 from typing import Any, Iterable, Mapping, Sequence
 
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Quaternion, TransformStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from wheelchair_control.can.bridge_core import BITS_PER_FRAME
+from wheelchair_control.can.frames import PlanarTransform
 from wheelchair_control.can.odometry import OdometryState
 from wheelchair_control.core.params import NodeSpec
 from wheelchair_control.nodes.conversions import yaw_to_quaternion
@@ -69,6 +72,31 @@ def odometry_msg(state: OdometryState, stamp: TimeMsg, odom_frame: str,
         twist[7 * k] = UNOBSERVED_VARIANCE
     msg.pose.covariance = pose
     msg.twist.covariance = twist
+    return msg
+
+
+def tf_message_type() -> tuple[Any, str]:
+    """
+    Return ``(tf2_msgs.msg.TFMessage, '')``, or ``(None, why)`` where ``tf2_msgs`` is not
+    importable (it is not on PyPI: a pip-only install has no /tf; a ROS install has).
+    """
+    try:
+        module = importlib.import_module('tf2_msgs.msg')
+    except ImportError as err:
+        return None, f'tf2_msgs is not importable ({err})'
+    return module.TFMessage, ''
+
+
+def transform_msg(transform: PlanarTransform, stamp: TimeMsg) -> TransformStamped:
+    """Return the ``TransformStamped`` of a planar transform (z, roll, pitch 0)."""
+    msg = TransformStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = transform.parent_frame
+    msg.child_frame_id = transform.child_frame
+    msg.transform.translation.x = float(transform.x_m)
+    msg.transform.translation.y = float(transform.y_m)
+    qx, qy, qz, qw = transform.quaternion_xyzw
+    msg.transform.rotation = Quaternion(x=qx, y=qy, z=qz, w=qw)
     return msg
 
 
