@@ -29,7 +29,7 @@ import pytest
 import rclpy
 from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import JointState, Joy
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
@@ -121,6 +121,13 @@ class Bench:
         msg.twist.angular.z = omega
         self.twist_pub.publish(msg)
 
+    def joy(self, forward: float = 0.0, turn: float = 0.0) -> None:
+        """Publish a ``sensor_msgs/Joy`` with the default axes (1 forward, 0 turn left)."""
+        msg = Joy()
+        msg.header.stamp = self.probe.get_clock().now().to_msg()
+        msg.axes = [float(turn), float(forward), 0.0, 0.0]
+        self.joy_pub.publish(msg)
+
     def call(self, name: str) -> Trigger.Response:
         client = self.clients[name]
         assert client.wait_for_service(timeout_sec=WAIT_S)
@@ -160,6 +167,7 @@ def bench():
     made = Bench(channel, sim, context, executor, probe, recorder, spy_bus, notifier)
     made.accel_pub = probe.create_publisher(AccelStamped, 'accel_cmd', 10)
     made.twist_pub = probe.create_publisher(TwistStamped, 'cmd_vel', 10)
+    made.joy_pub = probe.create_publisher(Joy, 'joy', 10)
     probe.create_subscription(Odometry, 'odom', made.odom.append, 10)
     probe.create_subscription(JointState, 'joint_states', made.joints.append, 10)
     probe.create_subscription(DiagnosticArray, '/diagnostics', made.diagnostics.append, 10)
@@ -620,3 +628,52 @@ def test_main_stops_and_disables_the_drives_on_sigint():
         assert all(not d.nmt_operational for d in sim.drives.values())
     finally:
         sim.stop()
+
+
+def test_a_joy_deflection_takes_over_from_autonomy_until_enable_with_the_stick_neutral(bench):
+    """Issue 11: the occupant's joystick always wins (the rules: test_bridge_joystick.py)."""
+    node = bench.start()
+    _get_moving(bench)
+    assert node.run_state is RunState.ENABLED
+
+    def autonomy_and_stick(forward: float, turn: float) -> None:
+        bench.accel(0.5)  # the controller would go on commanding until it sees 'manual'
+        bench.joy(forward, turn)
+
+    # Stick to the left, no forward: the chair turns on the spot, autonomy or not.
+    assert wait_until(lambda: bench.states[-1] == 'manual',
+                      tick=lambda: autonomy_and_stick(0.0, 1.0), period_s=0.02)
+    assert node.run_state is RunState.MANUAL
+    assert wait_until(lambda: bench.wheel_speeds()[0] < -0.5 < 0.5 < bench.wheel_speeds()[1],
+                      tick=lambda: autonomy_and_stick(0.0, 1.0), period_s=0.02), (
+        bench.wheel_speeds())
+    # The user's maximum turn rate (0.8 rad/s) through the limiter: wheel speeds
+    # -/+ 0.8 * 0.275 / 0.17 rad/s.
+    assert wait_until(lambda: bench.wheel_speeds() == pytest.approx([-1.294, 1.294], abs=0.02),
+                      tick=lambda: autonomy_and_stick(0.0, 1.0), period_s=0.02), (
+        bench.wheel_speeds())
+    response = bench.call('enable')
+    assert not response.success and 'deflected' in response.message
+    assert node.run_state is RunState.MANUAL
+    # Released: the chair comes to rest and autonomy's commands do not move it.
+    assert wait_until(lambda: all(abs(s) < 1e-3 for s in bench.wheel_speeds()),
+                      tick=lambda: autonomy_and_stick(0.0, 0.0), period_s=0.02)
+    assert node.run_state is RunState.MANUAL
+    response = bench.call('enable')
+    assert response.success, response.message
+    assert wait_until(lambda: bench.states[-1] == 'enabled')
+    assert wait_until(lambda: bench.wheel_speeds()[0] > 0.3, tick=lambda: bench.accel(0.5),
+                      period_s=0.02)
+    assert node.counters['joystick_takeovers'] == 1
+
+
+def test_where_tf2_msgs_is_missing_the_bridge_says_tf_is_off(bench):
+    try:
+        import tf2_msgs.msg  # noqa: F401
+    except ImportError:
+        pass
+    else:
+        pytest.skip('tf2_msgs is importable here: /tf is tested in test_bridge_tf.py')
+    node = bench.start()
+    assert node.tf_pub is None
+    assert wait_until(lambda: len(bench.odom) > 3)
