@@ -11,9 +11,10 @@ pytestmark = [pytest.mark.realtime, pytest.mark.slow, pytest.mark.ros]
 #: One class of each way a stop comes about: the bridge latching a fault (EMCY), a drive that
 #: leaves Operation Enabled by itself, the controller's input lost, the controller hung (the
 #: bridge watchdog, then a latched stop), the bridge's SYNC loop hung (the drives' own
-#: supervision) and the bridge's process killed (drives in another process).
+#: supervision), the bridge's process killed (drives in another process) and the occupant's
+#: joystick taking over mid-trajectory (the bridge's own stop, autonomy not resumed).
 QUICK_CLASSES = ('emcy', 'drive_leaves_op_enabled', 'pose_lost', 'controller_hang',
-                 'bridge_sync_hang', 'bridge_process_crash')
+                 'bridge_sync_hang', 'bridge_process_crash', 'joystick_takeover')
 
 
 @pytest.mark.timeout(600)

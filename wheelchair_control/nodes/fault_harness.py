@@ -54,6 +54,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import Joy
 from std_srvs.srv import SetBool, Trigger
 
 from wheelchair_control.can.cia402 import State
@@ -255,6 +256,7 @@ class HarnessNode(Node):
         self.create_subscription(Vector3Stamped, 'controller/tracking_error',
                                  self._on_tracking_error, reliable(10))
         self.create_timer(0.005, self._release_due)
+        self.joy_pub = self.create_publisher(Joy, 'joy', reliable(10))
         self.clients_by_name = {
             'bridge_enable': self.create_client(Trigger, 'can_bridge/enable'),
             'bridge_recover': self.create_client(Trigger, 'can_bridge/recover'),
@@ -487,6 +489,14 @@ class FaultChain:
                 return 0.0
             _, v, w, *_ = self.rows[-1]
         return abs(v) + abs(w) * 0.5 * self.track_m
+
+    def velocity_now(self) -> tuple[float, float]:
+        """Return the latest sampled (v [m/s], omega [rad/s]) of C, signed."""
+        with self._rows_lock:
+            if not self.rows:
+                return 0.0, 0.0
+            _, v, w, *_ = self.rows[-1]
+        return float(v), float(w)
 
     def still_for(self, hold_s: float, threshold_mps: float = 0.01) -> bool:
         """Return True when the speed has stayed below ``threshold_mps`` for ``hold_s``."""
@@ -944,6 +954,56 @@ class Flood(Injector):
             self._thread.join(2.0)
 
 
+class JoystickTakeover(Injector):
+    """
+    The occupant takes over mid-trajectory: pulls the joystick back until the chair stops.
+
+    A thread publishes ``sensor_msgs/Joy`` at :data:`JOY_RATE_HZ` (as joy_node's autorepeat
+    does): the forward axis pulled back to ``pull`` (beyond the deadband: a deflection) while
+    the chair moves forward faster than :data:`JOY_RELEASE_MPS`, then neutral (released: the
+    occupant lets go once the chair stands or starts to back up).  The bridge must switch to ``manual`` at once (the
+    controller idles), brake the chair through its limiter towards the joystick's reverse
+    command, hold it at rest once released, and give nothing back to autonomy without an
+    ``~/enable``.  ``stop`` ends the messages (a silent joystick is no input).
+    """
+
+    def __init__(self, pull: float = -0.5) -> None:
+        self.pull = pull
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self, chain: FaultChain) -> None:
+        self._stop.clear()
+        harness = chain.harness
+        axes = chain.bridge_values['joystick.axis_linear'], chain.bridge_values[
+            'joystick.axis_angular']
+
+        def run() -> None:
+            released = False
+            while not self._stop.is_set():
+                released = released or chain.velocity_now()[0] < JOY_RELEASE_MPS
+                msg = Joy()
+                msg.header.stamp = harness.get_clock().now().to_msg()
+                msg.axes = [0.0] * (max(axes) + 1)
+                msg.axes[axes[0]] = 0.0 if released else self.pull
+                harness.joy_pub.publish(msg)
+                self._stop.wait(1.0 / JOY_RATE_HZ)
+        self._thread = threading.Thread(target=run, name='faults-joystick', daemon=True)
+        self._thread.start()
+
+    def stop(self, chain: FaultChain) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(2.0)
+
+
+#: Rate of the joystick messages of :class:`JoystickTakeover` [Hz] (joy_node's default 20 Hz
+#: autorepeat; faster, as a USB joystick moving).
+JOY_RATE_HZ = 50.0
+#: Speed under which the occupant of :class:`JoystickTakeover` lets the stick go [m/s].
+JOY_RELEASE_MPS = 0.02
+
+
 # ------------------------------------------------------------------------------ classes
 
 #: Detection bounds: name -> (what it is, function of (controller, bridge values) -> s).
@@ -956,12 +1016,14 @@ BOUNDS: dict[str, tuple[str, Callable[[dict[str, Any], dict[str, Any]], float]]]
     'master_heartbeat': ('drives master_heartbeat_timeout_ms',
                          lambda c, b: b['drives.master_heartbeat_timeout_ms'] / 1000.0),
     'immediate': ('at once (event on the bus)', lambda c, b: 0.0),
+    'joystick': ('at once (the joystick message; the bridge brakes at its limits)',
+                 lambda c, b: 0.0),
 }
 
 
 #: Bounds whose stop the bridge ramps at its deceleration and jerk limits (a lost command or
 #: input: the controller's braking commands pass the same limiter), not the drives' quick stop.
-RAMPED_BOUNDS = frozenset({'input', 'cmd'})
+RAMPED_BOUNDS = frozenset({'input', 'cmd', 'joystick'})
 
 
 @dataclass(frozen=True)
@@ -1063,6 +1125,11 @@ CLASSES: dict[str, FaultClass] = {c.name: c for c in [
                Expect.EITHER, 'master_heartbeat', lambda seed: Flood(3000.0), active_s=1.5),
     FaultClass('command_storm', 'every accel_cmd delivered 20 times for 1.5 s', Expect.RIDE,
                'cmd', _stream('accel_cmd', lambda: Repeat(20)), active_s=1.5),
+    FaultClass('joystick_takeover', 'the occupant pulls the joystick back mid-trajectory '
+               'until the chair stops, then lets go', Expect.STOP, 'joystick',
+               lambda seed: JoystickTakeover(),
+               notes="the bridge follows the joystick (run state manual) through its limiter; "
+               'autonomy only after ~/enable'),
 ]}
 
 
