@@ -961,10 +961,10 @@ class JoystickTakeover(Injector):
     A thread publishes ``sensor_msgs/Joy`` at :data:`JOY_RATE_HZ` (as joy_node's autorepeat
     does): the forward axis pulled back to ``pull`` (beyond the deadband: a deflection) while
     the chair moves forward faster than :data:`JOY_RELEASE_MPS`, then neutral (released: the
-    occupant lets go once the chair stands or starts to back up).  The bridge must switch to ``manual`` at once (the
-    controller idles), brake the chair through its limiter towards the joystick's reverse
-    command, hold it at rest once released, and give nothing back to autonomy without an
-    ``~/enable``.  ``stop`` ends the messages (a silent joystick is no input).
+    occupant lets go once the chair stands or starts to back up).  The bridge must switch to
+    ``manual`` at once (the controller idles), brake the chair through its limiter towards the
+    joystick's reverse command, hold it at rest once released, and give nothing back to
+    autonomy without an ``~/enable``.  ``stop`` ends the messages (a silent joystick is no input).
     """
 
     def __init__(self, pull: float = -0.5) -> None:
