@@ -11,8 +11,9 @@ in  ``odom`` (``nav_msgs/Odometry``): its twist is the wheel-encoder velocity at
 in  ``reference`` (``nav_msgs/Odometry``): reference G pose and (v_R, omega_R).
 in  ``bridge_state`` (``std_msgs/String``, reliable, transient local, depth 1): the CAN
     bridge's run state (``sim_platform`` publishes ``'enabled'`` in simulation).  Nothing is
-    commanded before it says ``'enabled'``; any other state stops tracking at once, and
-    tracking comes back only through the resume check (``ControlLoop``).
+    commanded before it says ``'enabled'``; any other state (``'manual'``: the occupant's
+    joystick drives) stops tracking at once, and tracking comes back only through the resume
+    check (``ControlLoop``).
 out ``accel_cmd`` (``geometry_msgs/AccelStamped``): ``accel.linear.x`` = v_dot [m/s^2],
     ``accel.angular.z`` = omega_dot [rad/s^2], stamped with the header stamp of the pose.
 out ``~/velocity_target`` (``TwistStamped``: v_T, omega_T), ``~/tracking_error``
