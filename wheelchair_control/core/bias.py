@@ -36,10 +36,18 @@ class BiasConfig:
     std_omega_radps: float = 0.1
     hold_s: float = 1.0
     ou_tau_s: float = 2.0
+    #: Linear drift of both means over time [m/s per s], [rad/s per s] (0: a steady mean).
+    drift_v_mps_per_s: float = 0.0
+    drift_omega_radps_per_s: float = 0.0
 
 
 class BiasProcess:
-    """A seeded bias process; :meth:`sample` once per plant step."""
+    """
+    A seeded bias process; :meth:`sample` once per plant step.
+
+    With a drift the means move linearly with the time sampled so far (a battery sagging, a
+    motor warming up): every kind is then drawn about ``mean + drift t``.
+    """
 
     _CHUNK = 4096
 
@@ -54,6 +62,7 @@ class BiasProcess:
         self._buffer = np.empty((0, 2))
         self._index = 0
         self._held_for = math.inf
+        self._t_s = 0.0
         cfg = self.config
         self.v_b = cfg.mean_v_mps
         self.omega_b = cfg.mean_omega_radps
@@ -72,6 +81,22 @@ class BiasProcess:
 
     def sample(self, dt_s: float) -> tuple[float, float]:
         """Return (v_b, omega_b) for the next step of ``dt_s`` seconds."""
+        cfg = self.config
+        drifting = cfg.drift_v_mps_per_s != 0.0 or cfg.drift_omega_radps_per_s != 0.0
+        if drifting:
+            # the same draws about a moving mean: shift out, sample, shift back in
+            shift_v = cfg.drift_v_mps_per_s * self._t_s
+            shift_w = cfg.drift_omega_radps_per_s * self._t_s
+            self.v_b -= shift_v
+            self.omega_b -= shift_w
+            self._t_s += dt_s
+            v_b, w_b = self._sample_steady(dt_s)
+            self.v_b = v_b + cfg.drift_v_mps_per_s * self._t_s
+            self.omega_b = w_b + cfg.drift_omega_radps_per_s * self._t_s
+            return self.v_b, self.omega_b
+        return self._sample_steady(dt_s)
+
+    def _sample_steady(self, dt_s: float) -> tuple[float, float]:
         cfg = self.config
         kind = cfg.kind
         if kind is BiasKind.WHITE:

@@ -13,6 +13,7 @@ from wheelchair_control.core.bias import BiasConfig, BiasKind
 from wheelchair_control.core.controller import (ControllerConfig, ControllerType, Limits,
                                                 TrackingController)
 from wheelchair_control.core.kinematic import BiasEstimatorConfig, ItcGains, KtcGains
+from wheelchair_control.core.latency import LatencyConfig, LatentPlatform
 from wheelchair_control.core.mrac import AdaptationMode, MracAxisConfig
 from wheelchair_control.core.paper_platform import PaperPlatform, PaperPlatformConfig, Platform
 from wheelchair_control.core.physical_platform import PhysicalConfig, PhysicalPlatform
@@ -98,7 +99,9 @@ def bias_config(values: Values) -> BiasConfig:
                       mean_omega_radps=values['bias.mean_omega_radps'],
                       std_v_mps=values['bias.std_v_mps'],
                       std_omega_radps=values['bias.std_omega_radps'],
-                      hold_s=values['bias.hold_s'], ou_tau_s=values['bias.ou_tau_s'])
+                      hold_s=values['bias.hold_s'], ou_tau_s=values['bias.ou_tau_s'],
+                      drift_v_mps_per_s=values['bias.drift_v_mps_per_s'],
+                      drift_omega_radps_per_s=values['bias.drift_omega_radps_per_s'])
 
 
 def physical_config(values: Values) -> PhysicalConfig:
@@ -125,6 +128,12 @@ def physical_config(values: Values) -> PhysicalConfig:
         encoder_noise_counts=values['physical.encoder_noise_counts'],
         course=values['physical.course'],
         substep_s=values['physical.substep_s'],
+        slip_left=values['physical.slip_left'],
+        slip_right=values['physical.slip_right'],
+        slip_from_m=values['physical.slip_from_m'],
+        slip_to_m=values['physical.slip_to_m'],
+        caster_flutter_nm=values['physical.caster_flutter_nm'],
+        caster_flutter_tau_s=values['physical.caster_flutter_tau_s'],
         bias=bias_config(values),
     )
 
@@ -137,8 +146,12 @@ def make_platform(values: Values, seed: int | None = None) -> Platform:
         platform = PaperPlatform(PaperPlatformConfig(
             a_m=values['geometry.a_m'], k_v=values['paper.k_v'], k_w=values['paper.k_w'],
             bias=bias_config(values), wheel_radius_m=values['wheel_radius_m'],
-            wheel_separation_m=values['wheel_separation_m']), seed)
+            wheel_separation_m=values['wheel_separation_m'], tau_v_s=values['paper.tau_v_s'],
+            tau_omega_s=values['paper.tau_omega_s']), seed)
     else:
         platform = PhysicalPlatform(physical_config(values), seed)
     platform.reset(tuple(values['initial_pose']))
+    latency = LatencyConfig(values['latency.pose_s'], values['latency.odom_s'])
+    if latency.active:
+        return LatentPlatform(platform, latency)
     return platform

@@ -11,11 +11,19 @@ Input: the acceleration command [v_dot, omega_dot].  Over one step of ``dt``::
 The bias is drawn from a :class:`BiasProcess` once per step and acts on the motion only, so
 the encoders (and the encoder odometry) do not see it.  ``k_v = k_w = 1`` is the paper's ideal
 plant; other gains are the "unknown actuator gains" the MRAC adapts to.
+
+A velocity-controlled drive (``tau_v_s``, ``tau_omega_s`` > 0; 0, the default, is the paper's
+plant): the command is integrated into a velocity set-point, as the CAN bridge does, and the
+actuator velocity follows it with a first-order lag, solved exactly over the step::
+
+    v_set(k+1) = v_set(k) + k_v u_v dt
+    v_m'       = (v_set - v_m) / tau_v          motion: the exact mean of v_m over the step
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import math
 from typing import NamedTuple, Protocol
 
 from wheelchair_control.core.bias import BiasConfig, BiasProcess
@@ -80,6 +88,29 @@ class PaperPlatformConfig:
     bias: BiasConfig = field(default_factory=BiasConfig)
     wheel_radius_m: float = 0.17
     wheel_separation_m: float = 0.56
+    #: First-order lag of the velocity-controlled drives [s] (0: none, the paper's plant).
+    tau_v_s: float = 0.0
+    tau_omega_s: float = 0.0
+
+
+def lag_step(v_set: float, v: float, rate: float, tau_s: float, dt_s: float
+             ) -> tuple[float, float, float]:
+    """
+    Advance a first-order lag behind a ramping set-point over ``dt_s`` exactly.
+
+    ``v_set`` ramps at ``rate`` (per s) from its value at the step's start; ``v`` follows with
+    ``v' = (v_set - v) / tau_s``.  Returns (set-point, velocity at the end, mean velocity over
+    the step).  ``tau_s = 0``: no lag, the velocity is the set-point.
+    """
+    set_end = v_set + rate * dt_s
+    if tau_s <= 0.0:
+        return set_end, set_end, 0.5 * (v_set + set_end)
+    # e = v - v_set obeys e' = -e / tau - rate
+    e0 = v - v_set
+    decay = math.exp(-dt_s / tau_s)
+    e_end = -rate * tau_s + (e0 + rate * tau_s) * decay
+    e_mean = -rate * tau_s + (e0 + rate * tau_s) * tau_s / dt_s * (1.0 - decay)
+    return set_end, set_end + e_end, 0.5 * (v_set + set_end) + e_mean
 
 
 class PaperPlatform:
@@ -97,6 +128,8 @@ class PaperPlatform:
         self._ex, self._ey, self._etheta = self._x, self._y, self._theta
         self._v_m = 0.0
         self._w_m = 0.0
+        self._v_set = 0.0
+        self._w_set = 0.0
         self._v_true = 0.0
         self._w_true = 0.0
         self._wheel_left_rad = 0.0
@@ -107,10 +140,17 @@ class PaperPlatform:
         """Apply the acceleration command for ``dt_s`` seconds."""
         cfg = self.config
         v_b, w_b = self.bias.sample(dt_s)
-        v_new = self._v_m + cfg.k_v * command.v_dot * dt_s
-        w_new = self._w_m + cfg.k_w * command.omega_dot * dt_s
-        v_mean = 0.5 * (self._v_m + v_new)
-        w_mean = 0.5 * (self._w_m + w_new)
+        if cfg.tau_v_s > 0.0 or cfg.tau_omega_s > 0.0:
+            self._v_set, v_new, v_mean = lag_step(self._v_set, self._v_m, cfg.k_v * command.v_dot,
+                                                  cfg.tau_v_s, dt_s)
+            self._w_set, w_new, w_mean = lag_step(self._w_set, self._w_m,
+                                                  cfg.k_w * command.omega_dot, cfg.tau_omega_s,
+                                                  dt_s)
+        else:
+            v_new = self._v_m + cfg.k_v * command.v_dot * dt_s
+            w_new = self._w_m + cfg.k_w * command.omega_dot * dt_s
+            v_mean = 0.5 * (self._v_m + v_new)
+            w_mean = 0.5 * (self._w_m + w_new)
         self._v_true = v_mean + v_b
         self._w_true = w_mean + w_b
         self._x, self._y, self._theta = integrate_arc(

@@ -226,6 +226,11 @@ SIM_PLATFORM = NodeSpec('sim_platform', _GEOMETRY + (
       1.5, read_only=True),
     P('paper.k_v', 'double', 1.0, 'Linear actuator gain k_v (paper model)', '', 0.1, 10.0),
     P('paper.k_w', 'double', 1.0, 'Angular actuator gain k_w (paper model)', '', 0.1, 10.0),
+    P('paper.tau_v_s', 'double', 0.0, 'Paper model: first-order lag of a velocity-controlled '
+      'linear drive behind its integrated set-point (0: none, the paper\'s plant)', 's', 0.0,
+      2.0),
+    P('paper.tau_omega_s', 'double', 0.0, 'Paper model: first-order lag of the angular '
+      'velocity behind its set-point (0: none)', 's', 0.0, 2.0),
     P('bias.kind', 'string', 'white', 'Bias velocity process',
       choices=('none', 'white', 'held', 'ou', 'constant')),
     P('bias.mean_v_mps', 'double', 0.0, 'Mean linear bias v_b', 'm/s', -0.5, 0.5),
@@ -237,6 +242,10 @@ SIM_PLATFORM = NodeSpec('sim_platform', _GEOMETRY + (
     P('bias.hold_s', 'double', 1.0, 'Held bias: time between draws', 's', 0.001, 100.0),
     P('bias.ou_tau_s', 'double', 2.0, 'Ornstein-Uhlenbeck bias: correlation time', 's',
       0.001, 1000.0),
+    P('bias.drift_v_mps_per_s', 'double', 0.0, 'Drift of the mean linear bias over time (0: '
+      'steady)', 'm/s^2', -0.05, 0.05),
+    P('bias.drift_omega_radps_per_s', 'double', 0.0, 'Drift of the mean angular bias over '
+      'time (0: steady)', 'rad/s^2', -0.1, 0.1),
     P('physical.user_mass_kg', 'double', 77.0, 'Mass of the user', 'kg', 0.0, 200.0),
     P('physical.chair_mass_kg', 'double', 60.0, 'Mass of the chair', 'kg', 10.0, 300.0),
     P('physical.inertia_kgm2', 'double', 12.0, 'Yaw inertia about G', 'kg m^2', 0.1, 100.0),
@@ -269,6 +278,22 @@ SIM_PLATFORM = NodeSpec('sim_platform', _GEOMETRY + (
       '(section 4.2.4)', choices=('flat', 'incline')),
     P('physical.substep_s', 'double', 0.002, 'Integration step of the physical model', 's',
       1e-4, 0.01),
+    P('physical.slip_left', 'double', 0.0, 'Slip ratio of the left wheel on the slip stretch '
+      '(the wheel turns 1/(1 - s) times faster than the ground under it)', '', 0.0, 0.5),
+    P('physical.slip_right', 'double', 0.0, 'Slip ratio of the right wheel on the slip '
+      'stretch', '', 0.0, 0.5),
+    P('physical.slip_from_m', 'double', 0.0, 'Distance travelled where the slip stretch '
+      'starts', 'm', 0.0, 1e6),
+    P('physical.slip_to_m', 'double', 1e6, 'Distance travelled where the slip stretch ends',
+      'm', 0.0, 1e6),
+    P('physical.caster_flutter_nm', 'double', 0.0, 'Standard deviation of a random caster yaw '
+      'torque (shimmy on an uneven floor; 0: none)', 'N m', 0.0, 200.0),
+    P('physical.caster_flutter_tau_s', 'double', 0.5, 'Correlation time of the caster flutter',
+      's', 0.01, 100.0),
+    P('latency.pose_s', 'double', 0.0, 'Age of the pose the controller is given (ground_truth '
+      'in the node; 0: the present)', 's', 0.0, 0.5),
+    P('latency.odom_s', 'double', 0.0, 'Age of the odometry: encoder velocity, encoder pose, '
+      'wheels (0: the present)', 's', 0.0, 0.5),
     # node-only parameters
     P('odom_frame_id', 'string', 'odom', 'Frame of odom and ground_truth'),
     P('base_frame_id', 'string', 'base_link', 'Child frame of odom and ground_truth (C)'),
@@ -281,5 +306,14 @@ SIM_PLATFORM = NodeSpec('sim_platform', _GEOMETRY + (
     P('qos_depth', 'int', 10, 'Queue depth of every publisher and subscription', '', 1, 1000,
       read_only=True),
 ))
+
+
+def _check_sim_platform(values: Mapping[str, Any]) -> None:
+    if values['physical.slip_from_m'] > values['physical.slip_to_m']:
+        raise ConfigError('parameter \'physical.slip_from_m\' must not be past '
+                          '\'physical.slip_to_m\'')
+
+
+SIM_PLATFORM = NodeSpec(SIM_PLATFORM.node_name, SIM_PLATFORM.params, (_check_sim_platform,))
 
 NODE_SPECS = {spec.node_name: spec for spec in (CONTROLLER, TRAJECTORY_PUBLISHER, SIM_PLATFORM)}

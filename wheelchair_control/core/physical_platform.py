@@ -17,7 +17,13 @@ What it adds to the paper's unicycle (``paper_platform``):
   start (fading as they swivel), and the paper's inclined course (section 4.2.4: a 2.5 cm step
   at 2.5 m, +10 % for 1.25 m, 1.2 m flat, -10 % for 1.25 m, then flat), as a height profile
   along the distance travelled;
-- optionally the paper's bias velocities on the motion, as in the paper's model.
+- optionally the paper's bias velocities on the motion, as in the paper's model;
+- optionally (off by default) wheel slip on a stretch of the path: a wheel slipping by ``s``
+  turns ``1 / (1 - s)`` times as fast as its ground speed needs, so its encoder and its drive's
+  velocity loop see a faster wheel than the chair moves (a wet patch under one wheel turns
+  the chair); and caster flutter: a random yaw torque (Ornstein-Uhlenbeck, standard deviation
+  ``caster_flutter_nm``, correlation time ``caster_flutter_tau_s``) held over each step, the
+  casters' shimmy on an uneven floor.
 
 Integrated with semi-implicit Euler at ``substep_s``, exact arcs for the pose.
 """
@@ -70,6 +76,13 @@ class PhysicalConfig:
     encoder_noise_counts: float = 0.5
     course: str = 'flat'
     substep_s: float = 0.002
+    #: Slip ratio of each wheel on the stretch [slip_from_m, slip_to_m) of travel [-].
+    slip_left: float = 0.0
+    slip_right: float = 0.0
+    slip_from_m: float = 0.0
+    slip_to_m: float = 1e6
+    caster_flutter_nm: float = 0.0
+    caster_flutter_tau_s: float = 0.5
     bias: BiasConfig = field(default_factory=lambda: BiasConfig(kind=BiasKind.NONE))
 
     @property
@@ -120,7 +133,19 @@ class PhysicalPlatform:
         self._distance_m = 0.0
         self._v_true = 0.0
         self._w_true = 0.0
+        self._flutter_rng = np.random.default_rng(self.seed + 2)
+        self._flutter_nm = 0.0
         self.bias.reset()
+
+    def _flutter_torque(self, dt_s: float) -> float:
+        """Return the caster flutter torque [N m] held over the next step of ``dt_s``."""
+        cfg = self.config
+        if cfg.caster_flutter_nm <= 0.0:
+            return 0.0
+        decay = math.exp(-dt_s / cfg.caster_flutter_tau_s)
+        self._flutter_nm = decay * self._flutter_nm + math.sqrt(1.0 - decay * decay) \
+            * cfg.caster_flutter_nm * float(self._flutter_rng.standard_normal())
+        return self._flutter_nm
 
     def _read_counts(self, angle_rad: float) -> int:
         cfg = self.config
@@ -146,6 +171,8 @@ class PhysicalPlatform:
         ki_r = kp_r / (4.0 * cfg.motor_tau_right_s)
         f_max = cfg.max_wheel_force_n
         v_b, w_b = self.bias.sample(dt_s)
+        flutter = self._flutter_torque(dt_s)
+        slipping = cfg.slip_left > 0.0 or cfg.slip_right > 0.0
         n_sub = max(1, int(round(dt_s / cfg.substep_s)))
         h = dt_s / n_sub
         v, w = self._v, self._w
@@ -156,6 +183,11 @@ class PhysicalPlatform:
             self._w_set += command.omega_dot * h
             set_left = cfg.motor_gain_left * (self._v_set - half_b * self._w_set) / r_nom
             set_right = cfg.motor_gain_right * (self._v_set + half_b * self._w_set) / r_nom
+            if slipping and cfg.slip_from_m <= dist < cfg.slip_to_m:
+                r_l = cfg.wheel_radius_left_m * (1.0 - cfg.slip_left)
+                r_r = cfg.wheel_radius_right_m * (1.0 - cfg.slip_right)
+            else:
+                r_l, r_r = cfg.wheel_radius_left_m, cfg.wheel_radius_right_m
             rate_left = (v - half_b * w) / r_l
             rate_right = (v + half_b * w) / r_r
             err_left = set_left - rate_left
@@ -177,7 +209,8 @@ class PhysicalPlatform:
             resist_torque = (cfg.viscous_n_per_mps * half_b * half_b * w
                              + cfg.coulomb_n * half_b * math.tanh(w / _COULOMB_SMOOTH_RADPS)
                              + cfg.caster_torque_nm * math.exp(-dist / cfg.caster_decay_m)
-                             * math.tanh(abs(v) / _COULOMB_SMOOTH_MPS))
+                             * math.tanh(abs(v) / _COULOMB_SMOOTH_MPS)
+                             + flutter * math.tanh(abs(v) / _COULOMB_SMOOTH_MPS))
             v_dot = (force_left + force_right - resist) / m + a * w * w
             w_dot = ((force_right - force_left) * half_b - resist_torque - m * a * v * w) \
                 / inertia_c

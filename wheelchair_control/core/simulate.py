@@ -4,9 +4,9 @@ Closed-loop simulation: a trajectory, a controller and a platform, stepped at a 
 One step at ``t_k = k dt`` (the same order as the nodes in lockstep)::
 
     reference  = trajectory.sample(t_k)
-    measured   = platform.measurement()          true pose of C, encoder velocity
+    measured   = platform.measurement()          pose of C, encoder velocity
     command    = controller.step(dt, measured, reference)
-    record (t_k, reference, platform G, command, diagnostics)
+    record (t_k, reference, true pose and G, command, diagnostics)
     platform.step(dt, command)                   -> t_{k+1}
 """
 
@@ -65,11 +65,12 @@ def run_closed_loop(trajectory: Trajectory, controller: TrackingController,
         t = k * dt_s
         ref = trajectory.sample(t)
         meas = platform.measurement()
+        true = platform.true_pose()     # the measured pose, unless it is latent
         cmd, diag = controller.step(dt_s, meas, ref)
         err = diag.error
         rows[k] = (t, ref.x, ref.y, ref.theta, ref.v, ref.omega,
-                   meas.x, meas.y, meas.theta,
-                   meas.x + a_m * math.cos(meas.theta), meas.y + a_m * math.sin(meas.theta),
+                   true.x, true.y, true.theta,
+                   true.x + a_m * math.cos(true.theta), true.y + a_m * math.sin(true.theta),
                    meas.v, meas.omega, cmd.v_dot, cmd.omega_dot,
                    err.x_e, err.y_e, err.theta_e, diag.v_target, diag.omega_target,
                    diag.theta_v[0], diag.theta_v[1], diag.theta_omega[0], diag.theta_omega[1],

@@ -60,6 +60,7 @@ from wheelchair_control.core.config import make_platform
 from wheelchair_control.core.control_loop import BRIDGE_ENABLED, Level, Status
 from wheelchair_control.core.controller import braking_command, Command, Limits
 from wheelchair_control.core.errors import ConfigError
+from wheelchair_control.core.geometry import Pose
 from wheelchair_control.core.param_specs import SIM_PLATFORM
 from wheelchair_control.nodes import conversions as conv
 from wheelchair_control.nodes.common import latched, reliable, run_node
@@ -252,8 +253,10 @@ class SimPlatform(Node):
             self.platform.encoder_pose(), v_enc, w_enc, stamp, frame, child,
             ODOM_POSE_VARIANCE, ODOM_TWIST_VARIANCE))
         v_true, w_true = self.platform.true_velocity()
+        # the pose source's view: the true pose, latency.pose_s old if that is set
+        seen = self.platform.measurement()
         self._truth_pub.publish(conv.platform_odometry(
-            self.platform.true_pose(), v_true, w_true, stamp, frame, child))
+            Pose(seen.x, seen.y, seen.theta), v_true, w_true, stamp, frame, child))
         self._joint_pub.publish(conv.joint_state(self.platform.wheels(), stamp,
                                                  values['wheel_joint_names']))
         self._published_wall = time.monotonic()
