@@ -1,4 +1,13 @@
-# Parameters of the controller node on the chair: the paper's experiments (Table 2).
+# Parameters of the controller node on the chair: the paper's experiments (Table 2: a, Kanayama
+# gains, lambda = gamma = 1, the biases measured by lifting the chair) with the values that meet
+# issue 10's aim across the robustness matrix (wheelchair-sim --matrix; README "On the chair"):
+#   ITC K_x = 1, K_y = 2 (Table 2: 0.5, 0.5): 0.5 misses on a 0.4 s drive lag (x) and a slip
+#     patch (y);
+#   theta(0) = (1, lambda) on both axes: velocity feedback from the first step (the paper's
+#     theta2(0) = 0 feeds a start lag back only as fast as theta2 adapts);
+#   the online bias estimator on: a per-chair constant or drifting bias is not the lifted mean;
+#   mrac.mode robust: normalised, projected adaptation (bounded by construction; the paper's
+#     law let theta grow to 3.3 with 50 ms latency on the figure-eight).
 # Use: ros2 run wheelchair_control controller --ros-args --params-file config/controller_chair.yaml
 controller:
   ros__parameters:
@@ -6,19 +15,19 @@ controller:
     controller_type: itc
     control_period_s: 0.1
     itc:
-      k_x: 0.5
-      k_y: 0.5
-      theta_init: [1.0, 0.0, 1.0, 0.0]
+      k_x: 1.0
+      k_y: 2.0
+      theta_init: [1.0, 1.0, 1.0, 1.0]
     ktc:
       k_x: 1.0
       k_y: 1.0
       k_theta: 1.0
       theta_init: [1.0, 1.0, 1.0, 1.0]
     bias: {v_b_mps: 0.01, omega_b_radps: 0.11}
-    bias_estimator: {enabled: false, gamma_v: 0.5, gamma_omega: 0.5, max_v_mps: 0.2,
+    bias_estimator: {enabled: true, gamma_v: 0.5, gamma_omega: 0.5, max_v_mps: 0.2,
       max_omega_radps: 0.5}
     mrac:
-      mode: paper
+      mode: robust
       linear: {lambda: 1.0, gamma: 1.0}
       angular: {lambda: 1.0, gamma: 1.0}
       theta_min: [0.05, 0.0]

@@ -1,12 +1,18 @@
 """
 ``wheelchair-sim``: run a scenario closed loop and compare controllers side by side.
 
-Example::
+Examples::
 
     wheelchair-sim --scenario paper-table1 --seeds 20 --json out.json --plot out.png
+    wheelchair-sim --scenario line --plant lag-0.4          # a chair scenario on another plant
+    wheelchair-sim --list-plants                            # the plants and their parameters
+    wheelchair-sim --matrix --matrix-set tuned=out/tuned.yaml --json m.json --plot m.png
 
 Prints, per controller, the mean and standard deviation over seeds of MSE_x, MSE_y, MSE_theta
-with the paper's figures beside them where the paper has them.
+with the paper's figures beside them where the paper has them.  ``--matrix`` runs the
+robustness matrix (:mod:`wheelchair_control.offline.matrix`): ITC with the shipped chair file,
+the paper's values (``config/controller.yaml``) and any ``--matrix-set`` across plants x chair
+trajectories x seeds; it prints one line per cell and writes a JSON and a heat map.
 """
 
 from __future__ import annotations
@@ -21,11 +27,14 @@ from typing import Any, Sequence
 import numpy as np
 
 from wheelchair_control.cli.common import ProgressBar, refuse_overwrite, run_tool
+from wheelchair_control.core.config_files import config_path
 from wheelchair_control.core.errors import WheelchairControlError
+from wheelchair_control.core.plants import PLANTS
 from wheelchair_control.core.runner import control_period, run_once
 from wheelchair_control.core.scenarios import (get_scenario, resolve_scenario, Scenario,
                                                SCENARIOS)
 from wheelchair_control.core.simulate import SimResult
+from wheelchair_control.offline import matrix
 
 MSE_KEYS = ('mse_x', 'mse_y', 'mse_theta')
 
@@ -37,7 +46,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         help='scenario to run (default: paper-table1)')
     parser.add_argument('--controllers', default='itc,ktc',
                         help='comma-separated controller types (default: itc,ktc)')
-    parser.add_argument('--seeds', type=int, default=1, help='number of seeds (default: 1)')
+    parser.add_argument('--plant', default=None, choices=sorted(PLANTS),
+                        help='plant variant instead of the scenario\'s (see --list-plants)')
+    parser.add_argument('--list-plants', action='store_true',
+                        help='print the plant variants and their sim_platform values, and exit')
+    parser.add_argument('--seeds', type=int, default=None,
+                        help='number of seeds (default: 1; --matrix: 3)')
     parser.add_argument('--first-seed', type=int, default=0, help='first seed (default: 0)')
     parser.add_argument('--dt', type=float, default=None, help='control period [s]')
     parser.add_argument('--params', action='append', default=[], metavar='FILE.yaml',
@@ -48,6 +62,21 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument('--plot', default=None, metavar='OUT.png',
                         help='plot paths and errors of the first seed')
     parser.add_argument('--force', action='store_true', help='overwrite existing outputs')
+    group = parser.add_argument_group('robustness matrix')
+    group.add_argument('--matrix', action='store_true',
+                       help='run ITC across plants x chair trajectories x seeds for the shipped '
+                            'chair file, the paper\'s values and every --matrix-set; --plot '
+                            'draws a heat map')
+    group.add_argument('--matrix-set', action='append', default=[], metavar='LABEL=FILE[,FILE]',
+                       help='another set of params files, read over the chair files '
+                            '(repeatable)')
+    group.add_argument('--plants', default=None, metavar='NAME,...',
+                       help='plants of the matrix (default: all)')
+    group.add_argument('--trajectories', default=None, metavar='NAME,...',
+                       help='chair scenarios of the matrix (default: '
+                            f'{",".join(matrix.DEFAULT_TRAJECTORIES)})')
+    group.add_argument('--jobs', type=int, default=2,
+                       help='processes of the matrix (default: 2)')
     parser.add_argument('--quiet', action='store_true', help='no progress bar')
     return parser.parse_args(argv)
 
@@ -138,7 +167,89 @@ def plot(path: str, scenario: Scenario, runs: dict[str, SimResult]) -> None:
     plt.close(fig)
 
 
+def list_plants() -> str:
+    """Return the plant variants, one per line, with their ``sim_platform`` values."""
+    lines = []
+    for plant in PLANTS.values():
+        values = ', '.join(f'{k}: {v}' for k, v in plant.overrides.items()) or \
+            '(config/sim_platform_chair.yaml as it is)'
+        lines.append(f'{plant.name:13s} {plant.family:16s} {plant.description}\n'
+                     f'{"":13s} {values}')
+    return '\n'.join(lines)
+
+
+def _names(text: str | None, default: Sequence[str]) -> list[str]:
+    if text is None:
+        return list(default)
+    names = [n.strip() for n in text.split(',') if n.strip()]
+    if not names:
+        raise WheelchairControlError(f'empty list {text!r}')
+    return names
+
+
+def matrix_sets(specs: Sequence[str]) -> list[matrix.ParamsSet]:
+    """Return the shipped chair file, the paper's values and ``LABEL=FILE[,FILE]`` sets."""
+    sets = [matrix.ParamsSet('chair', ()),
+            matrix.ParamsSet('paper', (str(config_path('controller.yaml')),))]
+    for spec in specs:
+        label, sep, files = spec.partition('=')
+        label = label.strip()
+        paths = tuple(f.strip() for f in files.split(',') if f.strip())
+        if not sep or not label or not paths:
+            raise WheelchairControlError(f'--matrix-set needs LABEL=FILE[,FILE], got {spec!r}')
+        if label in {s.label for s in sets}:
+            raise WheelchairControlError(f'--matrix-set: label {label!r} used twice')
+        for path in paths:
+            if not Path(path).is_file():
+                raise WheelchairControlError(f'--matrix-set: {path}: no such file')
+        sets.append(matrix.ParamsSet(label, paths))
+    return sets
+
+
+def run_matrix(args: argparse.Namespace) -> int:
+    """Run the robustness matrix (``--matrix``)."""
+    if args.params:
+        raise WheelchairControlError('--params does not apply to --matrix; give the files as '
+                                     'a --matrix-set')
+    if args.plant is not None:
+        raise WheelchairControlError('--plant does not apply to --matrix; use --plants')
+    if not 1 <= args.jobs <= 2:
+        raise WheelchairControlError('--jobs must be 1 or 2 (the machine is shared)')
+    seeds = 3 if args.seeds is None else args.seeds
+    if seeds < 1:
+        raise WheelchairControlError('--seeds must be >= 1')
+    sets = matrix_sets(args.matrix_set)
+    plants = _names(args.plants, tuple(PLANTS))
+    trajectories = _names(args.trajectories, matrix.DEFAULT_TRAJECTORIES)
+    seed_list = range(args.first_seed, args.first_seed + seeds)
+    todo = matrix.tasks(sets, plants, trajectories, seed_list)     # checks every name
+    for out in (args.json, args.plot):
+        if out:
+            refuse_overwrite(out, args.force)
+    bar = None if args.quiet else ProgressBar(len(todo), 'matrix')
+    cells = matrix.run_matrix(sets, plants, trajectories, seed_list, args.jobs,
+                              bar.advance if bar else None)
+    if bar:
+        bar.close()
+    print(matrix.format_table(cells))
+    if args.json:
+        command = 'wheelchair-sim --matrix ' + ' '.join(
+            f'--matrix-set {s}' for s in args.matrix_set)
+        doc = matrix.to_json(cells, sets, command.strip())
+        Path(args.json).write_text(json.dumps(doc, indent=2) + '\n', encoding='utf-8')
+    if args.plot:
+        matrix.plot_heatmap(args.plot, cells)
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.list_plants:
+        print(list_plants())
+        return 0
+    if args.matrix:
+        return run_matrix(args)
+    if args.seeds is None:
+        args.seeds = 1
     scenario = get_scenario(args.scenario)
     controllers = [c.strip().lower() for c in args.controllers.split(',') if c.strip()]
     for ctrl in controllers:
@@ -151,7 +262,8 @@ def run(args: argparse.Namespace) -> int:
     for out in (args.json, args.plot):
         if out:
             refuse_overwrite(out, args.force)
-    params = resolve_scenario(scenario, args.params, args.dt, parse_pose(args.initial_pose))
+    params = resolve_scenario(scenario, args.params, args.dt, parse_pose(args.initial_pose),
+                              plant=args.plant)
     dt = control_period(params)
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     bar = None if args.quiet or len(controllers) * args.seeds < 4 else ProgressBar(
@@ -170,7 +282,8 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
     print(format_table(scenario, summary))
     if args.json:
-        doc = {'scenario': scenario.name, 'dt': dt, 'seeds': args.seeds,
+        doc = {'scenario': scenario.name, 'plant': args.plant or scenario.plant,
+               'dt': dt, 'seeds': args.seeds,
                'first_seed': args.first_seed, 'params': [str(p) for p in args.params],
                'results': summary, 'paper': dict(scenario.paper)}
         Path(args.json).write_text(json.dumps(doc, indent=2) + '\n', encoding='utf-8')
