@@ -64,8 +64,9 @@ def test_reset_restores_the_initial_state():
     assert ctrl.step(0.1, Measurement(0, 0, 0, 0, 0), ref) == first
 
 
-def reversing_run(hysteresis):
-    extra = {'controller': {'reverse.hysteresis_mps': hysteresis}}
+def reversing_run(hysteresis, reverse_m=1.5):
+    extra = {'controller': {'reverse.hysteresis_mps': hysteresis},
+             'trajectory_publisher': {'trajectory.reverse_m': reverse_m}}
     params = resolve_scenario(get_scenario('reversing'), extra=extra)
     return run_once(params, 'itc', 0)
 
@@ -81,6 +82,9 @@ def test_reversing_reference_is_tracked_without_turning_round():
 
 
 def test_the_papers_law_turns_round_when_reversing():
-    # a hysteresis larger than any speed keeps the paper's forward law on the reverse leg
-    result = reversing_run(0.5)
-    assert np.max(np.abs(result.column('theta'))) > 1.0
+    # a hysteresis larger than any speed keeps the paper's forward law on the reverse leg; its
+    # heading runs away at +|v_R|/a whatever the gains (control-notes), on the chair file's
+    # gains 0.93 rad after 1.5 m back and still turning: a 2 m leg shows it turned round
+    result = reversing_run(0.5, reverse_m=2.0)
+    assert np.max(np.abs(result.column('theta'))) > 1.5
+    assert np.max(np.abs(reversing_run(0.02, reverse_m=2.0).column('theta'))) < 0.15

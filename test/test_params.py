@@ -168,9 +168,12 @@ def test_simulation_config_files_hold_the_papers_section_4_1_values():
 
 
 def test_chair_config_files_hold_table_2():
+    # Table 2 where the robustness matrix kept it; ITC's gains, theta(0), the bias estimator
+    # and the MRAC mode are the matrix's (README "On the chair", test_chair_files.py)
     controller = CONTROLLER.resolve(params_for_node([CONFIG / 'controller_chair.yaml'],
                                                     'controller'))
     assert controller['geometry.a_m'] == 0.25
-    assert (controller['itc.k_x'], controller['itc.k_y']) == (0.5, 0.5)
+    for axis in ('linear', 'angular'):
+        assert controller[f'mrac.{axis}.lambda'] == controller[f'mrac.{axis}.gamma'] == 1.0
     assert (controller['ktc.k_x'], controller['ktc.k_y'], controller['ktc.k_theta']) == (1, 1, 1)
     assert (controller['bias.v_b_mps'], controller['bias.omega_b_radps']) == (0.01, 0.11)
