@@ -80,9 +80,9 @@ def test_params_file_is_loaded_at_start_up():
     try:
         node = Controller(context=context)
         expected = params_for_node([path], 'controller')
-        assert node.get_parameter('itc.k_x').value == 0.5
+        assert node.get_parameter('itc.k_y').value == 2.0      # not the default 1.0
         assert node.get_parameter('bias.omega_b_radps').value == 0.11
-        assert node.loop.controller.config.itc_gains.k_x == 0.5
+        assert node.loop.controller.config.itc_gains.k_y == 2.0
         assert node.params.values == CONTROLLER.resolve(expected)
         node.destroy_node()
     finally:
