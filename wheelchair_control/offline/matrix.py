@@ -48,8 +48,10 @@ AIM_MSE_M2 = 2e-3
 THETA_BOUND = 50.0
 #: G farther than this from the reference at the end counts as divergence [m].
 DIVERGED_POSITION_M = 1.0
-#: Allowance on the measured peak accelerations for encoder quantisation and noise: two counts
-#: of a 4096-count encoder on 0.17 m wheels over 0.1 s, per 0.1 s [m/s^2], [rad/s^2].
+#: Allowance on the measured peak accelerations for the encoders' quantisation and noise: a
+#: velocity difference over one period is off by up to about 4 counts of a 4096-count encoder
+#: on 0.17 m wheels (2 per reading, 0.56 m track), 0.052 m/s^2 and 0.19 rad/s^2 at 0.1 s
+#: [m/s^2], [rad/s^2].
 ENCODER_ALLOWANCE = (0.06, 0.2)
 #: The chair trajectories of the matrix (chair scenarios).
 DEFAULT_TRAJECTORIES = ('line', 'arc', 'figure-eight', 'reversing', 'waypoints')
