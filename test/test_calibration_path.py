@@ -64,7 +64,7 @@ def path(tmp_path_factory):
     tuned = out / 'tuned.yaml'
     assert tune_cli.main(['--bag', str(bag), '--platform', str(identified), '--params',
                           str(CHAIR), '--params', str(identified), '--bag-until-s',
-                          f'{split:.1f}', '--seeds', '2', '--test-seeds', '2',
+                          f'{split:.1f}', '--seeds', '4', '--test-seeds', '4',
                           '--generations', '15', '--out', str(tuned), '--quiet']) == 0
     return bag, identified, tuned, split, out
 
