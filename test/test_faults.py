@@ -35,6 +35,6 @@ def test_quick_fault_subset_stops_within_d_max(tmp_path):
         for r in c['per_injection']:
             assert r['distance_m'] <= r['d_max_m'], (name, r)
         # (the process class records no bag: None, not "intact")
-        assert c['bags_intact'] is (None if name == 'bridge_process_crash' else True), name
+        assert c['bags_intact'] is (None if name == 'bridge_process_crash' else True), (name, why)
         assert c['passed'], (name, why)
     assert status == 0
