@@ -9,7 +9,9 @@ All angles in radians, lengths in metres, ENU world frame (REP 103).
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
+
+import numpy as np
 
 TWO_PI = 2.0 * math.pi
 #: Largest accepted distance of a quaternion's norm from 1 (float32 rounding, sloppy sources);
@@ -73,3 +75,19 @@ def integrate_arc(x: float, y: float, theta: float, v_mps: float, omega_radps: f
     return (x + radius * (math.sin(new_theta) - math.sin(theta)),
             y - radius * (math.cos(new_theta) - math.cos(theta)),
             new_theta)
+
+
+def integrate_arcs(x: Any, y: Any, theta: Any, v: Any, w: Any, dt: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vectorised :func:`integrate_arc` (same branches, same formulas), numpy arrays."""
+    dtheta = w * dt
+    small = np.abs(dtheta) < 1e-6
+    mid = theta + 0.5 * dtheta
+    ds = v * dt * (1.0 - dtheta * dtheta / 24.0)
+    new_theta = theta + dtheta
+    with np.errstate(divide='ignore', invalid='ignore'):
+        radius = v / w
+        x_arc = x + radius * (np.sin(new_theta) - np.sin(theta))
+        y_arc = y - radius * (np.cos(new_theta) - np.cos(theta))
+    return (np.where(small, x + ds * np.cos(mid), x_arc),
+            np.where(small, y + ds * np.sin(mid), y_arc), new_theta)

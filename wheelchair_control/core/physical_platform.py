@@ -46,7 +46,7 @@ _COULOMB_SMOOTH_MPS = 0.02
 _COULOMB_SMOOTH_RADPS = 0.05
 
 # The paper's inclined course, as (distance along the path [m], height [m]) knots.
-_INCLINE_KNOTS = np.array([
+INCLINE_KNOTS = np.array([
     (0.0, 0.0), (2.5, 0.0), (2.6, 0.025), (3.85, 0.025 + 0.125), (5.05, 0.025 + 0.125),
     (6.30, 0.025), (1e6, 0.025)])
 
@@ -95,7 +95,7 @@ def course_slope(course: str, distance_m: float) -> float:
     """Return the slope dh/ds [-] of the ground after ``distance_m`` of travel."""
     if course != 'incline':
         return 0.0
-    knots = _INCLINE_KNOTS
+    knots = INCLINE_KNOTS
     i = int(np.searchsorted(knots[:, 0], distance_m, side='right')) - 1
     i = min(max(i, 0), len(knots) - 2)
     (s0, h0), (s1, h1) = knots[i], knots[i + 1]

@@ -24,6 +24,7 @@ import numpy as np
 
 from wheelchair_control.core.bias import BiasProcess
 from wheelchair_control.core.config import bias_config
+from wheelchair_control.core.geometry import integrate_arcs
 from wheelchair_control.core.metrics import CONVERGED_HEADING_RAD, CONVERGED_POSITION_M
 from wheelchair_control.core.simulate import step_count
 from wheelchair_control.core.trajectories import Trajectory
@@ -128,7 +129,7 @@ class PlantBatch:
         w_new = w_m + k_w * u_w * dt_s
         v_true = 0.5 * (v_m + v_new) + v_b
         w_true = 0.5 * (w_m + w_new) + w_b
-        state.x, state.y, state.theta = _integrate_arc(state.x, state.y, state.theta,
+        state.x, state.y, state.theta = integrate_arcs(state.x, state.y, state.theta,
                                                        v_true, w_true, dt_s)
         state.v, state.w = v_new, w_new
 
@@ -294,22 +295,6 @@ class _Mrac:
         self.model = self.model + (target_dot + self.lam * (target - self.model)) * dt
         self.prev = target
         return u
-
-
-def _integrate_arc(x: np.ndarray, y: np.ndarray, theta: np.ndarray, v: np.ndarray,
-                   w: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Vectorised ``core.geometry.integrate_arc`` (same branches, same formulas)."""
-    dtheta = w * dt
-    small = np.abs(dtheta) < 1e-6
-    mid = theta + 0.5 * dtheta
-    ds = v * dt * (1.0 - dtheta * dtheta / 24.0)
-    new_theta = theta + dtheta
-    with np.errstate(divide='ignore', invalid='ignore'):
-        radius = v / w
-        x_arc = x + radius * (np.sin(new_theta) - np.sin(theta))
-        y_arc = y - radius * (np.cos(new_theta) - np.cos(theta))
-    return (np.where(small, x + ds * np.cos(mid), x_arc),
-            np.where(small, y + ds * np.sin(mid), y_arc), new_theta)
 
 
 def simulate_batch(controller_values: Mapping[str, Any], controller_type: str,

@@ -28,7 +28,8 @@ import numpy as np
 
 from wheelchair_control.core.bias import BiasProcess
 from wheelchair_control.core.config import physical_config
-from wheelchair_control.core.physical_platform import (_INCLINE_KNOTS, GRAVITY_MPS2,
+from wheelchair_control.core.geometry import integrate_arcs
+from wheelchair_control.core.physical_platform import (INCLINE_KNOTS, GRAVITY_MPS2,
                                                        PhysicalConfig)
 
 #: Smoothing speeds of Coulomb friction, as the core model's [m/s], [rad/s].
@@ -45,28 +46,12 @@ def course_slopes(course: str, distance_m: np.ndarray) -> np.ndarray | float:
     """Vectorised :func:`wheelchair_control.core.physical_platform.course_slope`."""
     if course != 'incline':
         return 0.0
-    knots = _INCLINE_KNOTS
+    knots = INCLINE_KNOTS
     i = np.searchsorted(knots[:, 0], distance_m, side='right') - 1
     i = np.minimum(np.maximum(i, 0), len(knots) - 2)
     s0, h0 = knots[i, 0], knots[i, 1]
     s1, h1 = knots[i + 1, 0], knots[i + 1, 1]
     return (h1 - h0) / (s1 - s0)
-
-
-def integrate_arcs(x: Any, y: Any, theta: Any, v: Any, w: Any, dt: float
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Vectorised :func:`wheelchair_control.core.geometry.integrate_arc` (same formulas)."""
-    dtheta = w * dt
-    small = np.abs(dtheta) < 1e-6
-    mid = theta + 0.5 * dtheta
-    ds = v * dt * (1.0 - dtheta * dtheta / 24.0)
-    new_theta = theta + dtheta
-    with np.errstate(divide='ignore', invalid='ignore'):
-        radius = v / w
-        x_arc = x + radius * (np.sin(new_theta) - np.sin(theta))
-        y_arc = y - radius * (np.cos(new_theta) - np.cos(theta))
-    return (np.where(small, x + ds * np.cos(mid), x_arc),
-            np.where(small, y + ds * np.sin(mid), y_arc), new_theta)
 
 
 @dataclass
