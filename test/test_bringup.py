@@ -10,7 +10,7 @@ from numpy.testing import assert_allclose
 import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
-from test_node_support import BIN, fresh_domain, ros_context, ros_env
+from test_node_support import find_executable, fresh_domain, ros_context, ros_env
 
 from wheelchair_control.core.control_loop import ControlLoop
 from wheelchair_control.core.param_specs import CONTROLLER
@@ -41,8 +41,8 @@ def recorded(tmp_path_factory):
     """Run the installed ``wheelchair-bringup sim --record --json`` once for the module."""
     out = tmp_path_factory.mktemp('bringup')
     bag, report = out / 'bag', out / 'metrics.json'
-    cmd = [str(BIN / 'wheelchair-bringup'), 'sim', '--record', str(bag), '--json', str(report),
-           '--seed', '2']
+    cmd = [str(find_executable('wheelchair-bringup')), 'sim', '--record', str(bag), '--json',
+           str(report), '--seed', '2']
     proc = subprocess.run(cmd, env=ros_env(fresh_domain()), capture_output=True, text=True,
                           timeout=RUN_TIMEOUT_S)
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -132,7 +132,8 @@ def test_clock_driven_lockstep_runs_faster_than_real_time_and_matches_the_core()
 def test_bad_params_file_is_refused_naming_the_parameter(tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text('controller:\n  ros__parameters:\n    itc:\n      k_x: 900.0\n')
-    proc = subprocess.run([str(BIN / 'wheelchair-bringup'), 'sim', '--params', str(bad)],
+    proc = subprocess.run([str(find_executable('wheelchair-bringup')), 'sim', '--params',
+                           str(bad)],
                           env=ros_env(fresh_domain()), capture_output=True, text=True,
                           timeout=RUN_TIMEOUT_S)
     assert proc.returncode == 2

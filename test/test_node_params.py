@@ -10,8 +10,9 @@ import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
-from test_node_support import (BIN, CONFIG, DISCOVERY_TIMEOUT_S, executor_for, fresh_domain,
-                               node_processes, NodeProcess, ros_context, ros_env, spin_until)
+from test_node_support import (CONFIG, DISCOVERY_TIMEOUT_S, executor_for, find_executable,
+                               fresh_domain, node_processes, NodeProcess, ros_context, ros_env,
+                               spin_until)
 
 from wheelchair_control.core.control_loop import Mode
 from wheelchair_control.core.param_specs import CONTROLLER, SIM_PLATFORM, TRAJECTORY_PUBLISHER
@@ -169,7 +170,7 @@ def test_runtime_changes_through_the_parameter_service(context):
                                             ('controller_type:=pid', 'controller_type')])
 def test_bad_configuration_stops_the_executable_naming_the_parameter(override, name):
     domain = fresh_domain()
-    proc = subprocess.run([str(BIN / 'controller'), '--ros-args', '-p', override],
+    proc = subprocess.run([str(find_executable('controller')), '--ros-args', '-p', override],
                           env=ros_env(domain), capture_output=True, text=True,
                           timeout=DISCOVERY_TIMEOUT_S)
     assert proc.returncode == 2, proc.stdout + proc.stderr
@@ -178,8 +179,8 @@ def test_bad_configuration_stops_the_executable_naming_the_parameter(override, n
 
 
 def test_help_lists_the_parameters():
-    proc = subprocess.run([str(BIN / 'sim_platform'), '--help'], capture_output=True, text=True,
-                          timeout=DISCOVERY_TIMEOUT_S)
+    proc = subprocess.run([str(find_executable('sim_platform')), '--help'], capture_output=True,
+                          text=True, timeout=DISCOVERY_TIMEOUT_S)
     assert proc.returncode == 0
     for p in SIM_PLATFORM.params:
         assert p.name in proc.stdout

@@ -23,12 +23,44 @@ from rclpy.executors import Executor, SingleThreadedExecutor
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / 'config'
-BIN = Path(sys.executable).parent
+PACKAGE = 'wheelchair_control'
 #: Wall-time limits of the waits in the tests [s] (generous: CI runners are slow).
 DISCOVERY_TIMEOUT_S = 30.0
 STOP_TIMEOUT_S = 10.0
 
 _used_domains: set[int] = set()
+
+
+def executable_dirs() -> list[Path]:
+    """
+    Return the directories to look for the package's executables in, in the order searched.
+
+    1. ``<prefix>/lib/wheelchair_control`` of the package's install prefix in the ament index
+       (``AMENT_PREFIX_PATH``): where ``colcon build`` installs them and ``ros2 run`` finds them;
+    2. the directory of ``sys.executable``: a venv's console scripts (``make``, ``pip -e``);
+    3. each directory on ``PATH``.
+    """
+    dirs: list[Path] = []
+    try:
+        from ament_index_python.packages import get_package_prefix
+        dirs.append(Path(get_package_prefix(PACKAGE)) / 'lib' / PACKAGE)
+    except (ImportError, LookupError, OSError):
+        pass  # no ament index here, or the package is not in it
+    dirs.append(Path(sys.executable).parent)
+    dirs.extend(Path(entry) for entry in os.environ.get('PATH', '').split(os.pathsep) if entry)
+    return dirs
+
+
+def find_executable(name: str) -> Path:
+    """Return the path of the package's executable ``name`` (see :func:`executable_dirs`)."""
+    for directory in executable_dirs():
+        candidate = directory / name
+        if candidate.is_file() and os.access(candidate, os.X_OK):
+            return candidate
+    searched = ', '.join(str(d) for d in executable_dirs()[:2])
+    raise FileNotFoundError(f'executable {name!r} of {PACKAGE} not found ({searched} or PATH); '
+                            'install the package (make venv, or colcon build and source '
+                            'install/setup.bash)')
 
 
 def fresh_domain() -> int:
@@ -96,8 +128,9 @@ class NodeProcess:
         self.name = name or executable
         self.log_path = log_dir / f'{self.name}.log'
         self._log = open(self.log_path, 'wb')
-        self.process = subprocess.Popen([str(BIN / executable), *args], env=ros_env(domain),
-                                        stdout=self._log, stderr=subprocess.STDOUT)
+        self.process = subprocess.Popen([str(find_executable(executable)), *args],
+                                        env=ros_env(domain), stdout=self._log,
+                                        stderr=subprocess.STDOUT)
 
     def output(self) -> str:
         """Return what the process printed so far."""
