@@ -49,8 +49,11 @@ faults: $(STAMP)
 	$(PY) -m wheelchair_control.cli.faults --injections 10 --seed 0 --jobs 2 --json out/faults.json \
 	  --report RELIABILITY.md --out out/faults
 
+# the linters colcon test runs, with ament's own settings (test/test_flake8.py, test_pep257.py)
+LINT_PATHS := wheelchair_control test bench launch setup.py .ci
 lint: $(STAMP)
-	$(PY) -m flake8 wheelchair_control test bench launch setup.py .ci
+	$(PY) -m ament_flake8.main $(LINT_PATHS) > /dev/null || $(PY) -m ament_flake8.main $(LINT_PATHS)
+	$(PY) -m ament_pep257.main $(LINT_PATHS) > /dev/null || $(PY) -m ament_pep257.main $(LINT_PATHS)
 	$(PY) -m mypy wheelchair_control/core
 
 clean:

@@ -30,14 +30,22 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-can</exec_depend>
-  <exec_depend>python3-canopen-pip</exec_depend>
+  <exec_depend>canopen-pip</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
-  <exec_depend>python3-mcap-pip</exec_depend>
+  <!-- rosdep has no key of its own for mcap; mcap-ros2-support is mcap's ROS 2 reader (pip) and
+       depends on it -->
+  <exec_depend>mcap-ros2-support</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <!-- setup.cfg's [tool:pytest] timeout needs the plugin; without it pytest only warns -->
+  <test_depend>python3-pytest-timeout</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <test_depend>python3-mypy</test_depend>
+  <test_depend>ament_lint</test_depend>
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
+  <!-- test/test_colcon_build.py builds and tests the package in a scratch workspace -->
+  <test_depend>python3-colcon-common-extensions</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

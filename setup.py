@@ -18,7 +18,7 @@ setup(
     ],
     package_data={PACKAGE: ['data/*.yaml', 'data/*.eds']},
     install_requires=['setuptools'],
-    extras_require={'test': ['pytest', 'hypothesis']},
+    extras_require={'test': ['pytest', 'pytest-timeout', 'hypothesis', 'mypy']},
     zip_safe=True,
     maintainer='wheelchair_control developers',
     maintainer_email='wheelchair-control@example.org',

@@ -1,4 +1,4 @@
-"""Lint like ament does (flake8 with ament's settings from setup.cfg) and type-check the core."""
+"""Type-check the algorithm layer (the lint itself: test_flake8.py and test_pep257.py)."""
 
 from __future__ import annotations
 
@@ -12,11 +12,6 @@ ROOT = Path(__file__).resolve().parent.parent
 def run(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, '-m', *args], cwd=ROOT, capture_output=True,
                           text=True, timeout=300)
-
-
-def test_flake8():
-    result = run('flake8', 'wheelchair_control', 'test', 'bench', 'launch', 'setup.py', '.ci')
-    assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-2000:]
 
 
 def test_mypy_on_the_algorithm_layer():
