@@ -1,12 +1,14 @@
-"""``colcon build`` of the package in a fresh workspace, and its installed executables."""
+"""``colcon build`` and ``colcon test`` of the package in a fresh workspace, from its install."""
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
+import re
 import shutil
 import subprocess
 import sys
+import xml.etree.ElementTree as ElementTree
 
 import pytest
 from test_node_support import fresh_domain, REPO, ros_env
@@ -15,9 +17,17 @@ pytestmark = pytest.mark.slow
 
 PACKAGE = 'wheelchair_control'
 #: What of the repository makes the package (the rest, .venv, .git, outputs, stays out).
-PACKAGE_FILES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', PACKAGE, 'launch', 'config')
+PACKAGE_FILES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', PACKAGE, 'launch', 'config',
+                 'test')
 EXECUTABLES = ('trajectory_publisher', 'controller', 'sim_platform', 'wheelchair-bringup')
 BUILD_TIMEOUT_S = 600
+#: What ``colcon test`` runs in the workspace: the executable lookup and the tests that run the
+#: installed executables, the lint as ament runs it, the package's own configuration checks.
+#: (The whole suite is ``make test``; here it would take as long again.)
+COLCON_TEST_SELECTION = ('test_executable_lookup or test_help_lists_the_parameters or '
+                         'test_bad_configuration_stops_the_executable or test_flake8 or '
+                         'test_pep257 or setup_cfg_repeats')
+COLCON_TEST_TIMEOUT_S = 600
 
 
 @pytest.fixture(scope='module')
@@ -32,14 +42,22 @@ def workspace(tmp_path_factory) -> Path:
             shutil.copytree(source, src / name, ignore=shutil.ignore_patterns('__pycache__'))
         else:
             shutil.copy2(source, src / name)
-    env = dict(os.environ)
-    env['PATH'] = f'{Path(sys.executable).parent}{os.pathsep}{env.get("PATH", "")}'
     proc = subprocess.run([str(Path(sys.executable).parent / 'colcon'), 'build',
                            '--base-paths', 'src', '--event-handlers', 'console_direct-'],
-                          cwd=ws, env=env, capture_output=True, text=True,
+                          cwd=ws, env=_colcon_env(), capture_output=True, text=True,
                           timeout=BUILD_TIMEOUT_S)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return ws
+
+
+def _colcon_env() -> dict[str, str]:
+    """Return the environment of a colcon run: this interpreter's scripts first on PATH."""
+    env = ros_env(fresh_domain())
+    env['PATH'] = f'{Path(sys.executable).parent}{os.pathsep}{env.get("PATH", "")}'
+    # the workspace's own install must be what its tests find, not this checkout's
+    env.pop('PYTHONPATH', None)
+    env.pop('AMENT_PREFIX_PATH', None)
+    return env
 
 
 def test_colcon_installs_executables_launch_files_and_config(workspace):
@@ -89,3 +107,57 @@ def test_installed_bringup_runs_the_scenario_from_the_install_tree(workspace, tm
                           timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert out.exists() and 'MSE x' in proc.stdout
+
+
+@pytest.fixture(scope='module')
+def colcon_tested(workspace) -> tuple[subprocess.CompletedProcess, Path]:
+    """Run ``colcon test`` on the workspace (a selection); return the run and its junit XML."""
+    proc = subprocess.run([str(Path(sys.executable).parent / 'colcon'), 'test',
+                           '--base-paths', 'src', '--packages-select', PACKAGE,
+                           '--event-handlers', 'console_direct+',
+                           '--pytest-args', '-k', COLCON_TEST_SELECTION,
+                           '-o', 'junit_logging=system-out'],
+                          cwd=workspace, env=_colcon_env(), capture_output=True, text=True,
+                          timeout=COLCON_TEST_TIMEOUT_S)
+    return proc, workspace / 'build' / PACKAGE / 'pytest.xml'
+
+
+def test_colcon_test_passes_in_the_workspace(colcon_tested):
+    proc, junit = colcon_tested
+    output = proc.stdout + proc.stderr
+    assert proc.returncode == 0, output[-8000:]
+    suite = ElementTree.parse(junit).getroot()
+    if suite.tag == 'testsuites':
+        (suite,) = suite
+    cases = suite.findall('testcase')
+    assert len(cases) >= 10, output[-4000:]
+    assert suite.get('failures') == '0' and suite.get('errors') == '0', output[-8000:]
+    assert not suite.findall('testcase/skipped'), 'a selected test was skipped under colcon'
+
+
+def test_colcon_test_reads_setup_cfg_and_applies_the_timeout(colcon_tested):
+    proc, _ = colcon_tested
+    # pytest's header: the [tool:pytest] section of setup.cfg, and pytest-timeout reading it
+    assert 'configfile: setup.cfg' in proc.stdout, proc.stdout[-4000:]
+    assert 'timeout: 600.0s' in proc.stdout, proc.stdout[-4000:]
+
+
+def test_colcon_test_collects_every_test_module(colcon_tested):
+    proc, _ = colcon_tested
+    # a test module that fails to import from the installed layout is a collection error
+    assert 'errors during collection' not in proc.stdout, proc.stdout[-8000:]
+    here = subprocess.run([sys.executable, '-m', 'pytest', '--collect-only', '-q',
+                           '-p', 'no:cacheprovider', 'test'], cwd=REPO, capture_output=True,
+                          text=True, timeout=300)
+    in_checkout = re.search(r'^(\d+) tests? collected', here.stdout, re.MULTILINE)
+    in_workspace = re.search(r'collected (\d+) items', proc.stdout)
+    assert in_checkout and in_workspace, here.stdout[-2000:] + proc.stdout[-2000:]
+    assert in_workspace.group(1) == in_checkout.group(1)
+
+
+def test_colcon_test_runs_the_installed_executables(colcon_tested, workspace):
+    _, junit = colcon_tested
+    lib = workspace / 'install' / PACKAGE / 'lib' / PACKAGE
+    found = [case.findtext('system-out') or '' for case in ElementTree.parse(junit).iter(
+        'testcase') if case.get('name') == 'test_the_installed_controller_is_found_and_runs']
+    assert found and f'controller executable: {lib / "controller"}' in found[0], found

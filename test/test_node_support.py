@@ -57,10 +57,9 @@ def find_executable(name: str) -> Path:
         candidate = directory / name
         if candidate.is_file() and os.access(candidate, os.X_OK):
             return candidate
-    searched = ', '.join(str(d) for d in executable_dirs()[:2])
-    raise FileNotFoundError(f'executable {name!r} of {PACKAGE} not found ({searched} or PATH); '
-                            'install the package (make venv, or colcon build and source '
-                            'install/setup.bash)')
+    raise FileNotFoundError(f'executable {name!r} of {PACKAGE} not found in the ament index, '
+                            f'{Path(sys.executable).parent} or PATH: install the package (make '
+                            'venv, or colcon build and source install/setup.bash)')
 
 
 def fresh_domain() -> int:
