@@ -1,13 +1,17 @@
 """
 The chair: trajectory_publisher, controller and the CAN bridge to the motor drives (Table 2).
 
-``ros2 launch wheelchair_control chair.launch.py [controller_params_file:=...]
-[trajectory_params_file:=...] [can_bridge_params_file:=...] [pose_topic:=...]``
+``ros2 launch wheelchair_control chair.launch.py [namespace:=...] [use_sim_time:=false]
+[controller_params_file:=...] [trajectory_params_file:=...] [can_bridge_params_file:=...]
+[can_interface:=socketcan] [can_channel:=can0] [pose_topic:=...]``
 
-The controller's ``pose`` comes from the localisation (``pose_topic``, default
-``localization/pose``); ``odom`` (encoder odometry) and the execution of ``accel_cmd`` come
-from the CAN bridge.  The trajectory publisher waits for ``~/start`` (``wait_for_start`` in
-its chair params file).
+``ros2 launch wheelchair_control chair.launch.py --show-args`` lists the arguments with their
+descriptions and defaults.  The controller's ``pose`` comes from the localisation
+(``pose_topic``, default ``localization/pose``); ``odom`` (encoder odometry) and the execution
+of ``accel_cmd`` come from the CAN bridge.  The trajectory publisher waits for ``~/start``
+(``wait_for_start`` in its chair params file).  ``can_interface`` and ``can_channel`` override
+the bridge's params file only when given (empty: the file's ``can.interface`` /
+``can.channel``).
 """
 
 from __future__ import annotations
@@ -15,35 +19,77 @@ from __future__ import annotations
 import os
 
 from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch import LaunchContext, LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
 
 PACKAGE = 'wheelchair_control'
+
+
+def _can_overrides(context: LaunchContext) -> dict[str, str]:
+    """Return the bridge's ``can.*`` parameters given as launch arguments (empty ones skipped)."""
+    overrides = {}
+    for argument, parameter in (('can_interface', 'can.interface'),
+                                ('can_channel', 'can.channel')):
+        value = LaunchConfiguration(argument).perform(context).strip()
+        if value:
+            overrides[parameter] = value
+    return overrides
+
+
+def _nodes(context: LaunchContext) -> list[Node]:
+    """Return the chair's nodes, the launch arguments resolved."""
+    namespace = LaunchConfiguration('namespace')
+    sim_time = {'use_sim_time': ParameterValue(LaunchConfiguration('use_sim_time'),
+                                               value_type=bool)}
+    return [
+        Node(package=PACKAGE, executable='can_bridge', name='can_bridge', namespace=namespace,
+             output='screen',
+             parameters=[LaunchConfiguration('can_bridge_params_file'), sim_time,
+                         _can_overrides(context)]),
+        Node(package=PACKAGE, executable='trajectory_publisher', name='trajectory_publisher',
+             namespace=namespace, output='screen',
+             parameters=[LaunchConfiguration('trajectory_params_file'), sim_time]),
+        Node(package=PACKAGE, executable='controller', name='controller', namespace=namespace,
+             output='screen',
+             parameters=[LaunchConfiguration('controller_params_file'), sim_time],
+             remappings=[('pose', LaunchConfiguration('pose_topic'))]),
+    ]
 
 
 def generate_launch_description() -> LaunchDescription:
     """Return the chair launch description."""
     config = os.path.join(get_package_share_directory(PACKAGE), 'config')
     return LaunchDescription([
+        DeclareLaunchArgument('namespace', default_value='',
+                              description='ROS namespace of the three nodes and their topics '
+                                          '(empty: none)'),
+        DeclareLaunchArgument('use_sim_time', default_value='false',
+                              choices=['true', 'false'],
+                              description='Use /clock instead of the wall clock (a bag replay '
+                                          'or a simulator; false on the chair)'),
         DeclareLaunchArgument('controller_params_file',
                               default_value=os.path.join(config, 'controller_chair.yaml'),
-                              description='Params file of the controller'),
+                              description='Params file of the controller (gains, limits, '
+                                          'Table 2)'),
         DeclareLaunchArgument('trajectory_params_file',
                               default_value=os.path.join(config,
                                                          'trajectory_publisher_chair.yaml'),
                               description='Params file of the trajectory publisher'),
         DeclareLaunchArgument('can_bridge_params_file',
                               default_value=os.path.join(config, 'can_bridge.yaml'),
-                              description='Params file of the CAN bridge'),
+                              description='Params file of the CAN bridge (drives, geometry, '
+                                          'limits, timeouts)'),
+        DeclareLaunchArgument('can_interface', default_value='',
+                              description='python-can interface of the bridge, e.g. socketcan '
+                                          "(empty: the params file's can.interface)"),
+        DeclareLaunchArgument('can_channel', default_value='',
+                              description='CAN channel of the bridge, e.g. can0 '
+                                          "(empty: the params file's can.channel)"),
         DeclareLaunchArgument('pose_topic', default_value='localization/pose',
-                              description='nav_msgs/Odometry pose of base_link (C)'),
-        Node(package=PACKAGE, executable='can_bridge', name='can_bridge', output='screen',
-             parameters=[LaunchConfiguration('can_bridge_params_file')]),
-        Node(package=PACKAGE, executable='trajectory_publisher', name='trajectory_publisher',
-             output='screen', parameters=[LaunchConfiguration('trajectory_params_file')]),
-        Node(package=PACKAGE, executable='controller', name='controller', output='screen',
-             parameters=[LaunchConfiguration('controller_params_file')],
-             remappings=[('pose', LaunchConfiguration('pose_topic'))]),
+                              description='nav_msgs/Odometry pose of base_link (C) from the '
+                                          "localisation, remapped to the controller's pose"),
+        OpaqueFunction(function=_nodes),
     ])
