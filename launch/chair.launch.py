@@ -11,7 +11,9 @@ descriptions and defaults.  The controller's ``pose`` comes from the localisatio
 of ``accel_cmd`` come from the CAN bridge.  The trajectory publisher waits for ``~/start``
 (``wait_for_start`` in its chair params file).  ``can_interface`` and ``can_channel`` override
 the bridge's params file only when given (empty: the file's ``can.interface`` /
-``can.channel``).
+``can.channel``).  The params files are read here and given to each node as its parameters
+(their ``/**`` entries, then those under the node's name): a file's top-level key is the bare
+node name, which rcl would not match to a node in a namespace.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
+from wheelchair_control.core.params import params_for_node
 
 PACKAGE = 'wheelchair_control'
 
@@ -39,6 +42,11 @@ def _can_overrides(context: LaunchContext) -> dict[str, str]:
     return overrides
 
 
+def _file_params(context: LaunchContext, argument: str, node_name: str) -> dict[str, object]:
+    """Return the parameters of ``node_name`` in the params file named by ``argument``."""
+    return params_for_node([LaunchConfiguration(argument).perform(context)], node_name)
+
+
 def _nodes(context: LaunchContext) -> list[Node]:
     """Return the chair's nodes, the launch arguments resolved."""
     namespace = LaunchConfiguration('namespace')
@@ -47,14 +55,16 @@ def _nodes(context: LaunchContext) -> list[Node]:
     return [
         Node(package=PACKAGE, executable='can_bridge', name='can_bridge', namespace=namespace,
              output='screen',
-             parameters=[LaunchConfiguration('can_bridge_params_file'), sim_time,
-                         _can_overrides(context)]),
+             parameters=[_file_params(context, 'can_bridge_params_file', 'can_bridge'),
+                         sim_time, _can_overrides(context)]),
         Node(package=PACKAGE, executable='trajectory_publisher', name='trajectory_publisher',
              namespace=namespace, output='screen',
-             parameters=[LaunchConfiguration('trajectory_params_file'), sim_time]),
+             parameters=[_file_params(context, 'trajectory_params_file',
+                                      'trajectory_publisher'), sim_time]),
         Node(package=PACKAGE, executable='controller', name='controller', namespace=namespace,
              output='screen',
-             parameters=[LaunchConfiguration('controller_params_file'), sim_time],
+             parameters=[_file_params(context, 'controller_params_file', 'controller'),
+                         sim_time],
              remappings=[('pose', LaunchConfiguration('pose_topic'))]),
     ]
 

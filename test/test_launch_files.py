@@ -111,3 +111,17 @@ def test_the_chair_can_arguments_override_only_when_given():
     for argument in ('can_interface', 'can_channel'):
         assert _string(_keyword(declared[argument], 'default_value')) == ''
     assert _string(_keyword(declared['use_sim_time'], 'default_value')) == 'false'
+
+
+def test_the_chair_params_files_hold_parameters_for_their_nodes():
+    # the chair launch reads each file for its node (namespaces: a bare key matches no node)
+    from wheelchair_control.core.params import params_for_node
+    tree = ast.parse((LAUNCH / 'chair.launch.py').read_text(encoding='utf-8'))
+    declared = _declared(tree)
+    reads = [(_string(call.args[1]), _string(call.args[2]))
+             for call in _calls(tree, '_file_params')]
+    assert len(reads) == 3, reads
+    for argument, node in reads:
+        files = [_string(n) for n in ast.walk(_keyword(declared[argument], 'default_value'))
+                 if _string(n)]
+        assert params_for_node([REPO / 'config' / files[-1]], node), (argument, node)
