@@ -35,11 +35,13 @@ import json
 import os
 from pathlib import Path
 import random
+import shutil
 import signal
 import struct
 import subprocess
 import sys
 import threading
+import tempfile
 import time
 from typing import Any, Sequence
 import uuid
@@ -62,7 +64,9 @@ from wheelchair_control.can.drive import Cia402Drive  # noqa: E402
 from wheelchair_control.can.master import CanMaster  # noqa: E402
 from wheelchair_control.can.sim_drive import SimDriveParams  # noqa: E402
 from wheelchair_control.can.sim_drives import start_sim_drives  # noqa: E402
-from wheelchair_control.nodes.common import latched, reliable  # noqa: E402
+from wheelchair_control.core.params import params_for_node, write_params_file  # noqa: E402
+from wheelchair_control.nodes.common import (EXECUTOR_ENV, latched, make_executor,  # noqa: E402
+                                             reliable)
 
 BIN = Path(sys.executable).parent
 REPO = Path(__file__).resolve().parents[1]
@@ -73,7 +77,7 @@ CLOCK_TICKS = os.sysconf('SC_CLK_TCK')
 READY_TIMEOUT_S = 60.0
 WARMUP_S = 3.0
 #: The variants, in the order of the table.
-VARIANTS = ('relays', 'processes', 'one_process')
+VARIANTS = ('relays', 'processes_rclpy', 'processes', 'one_process')
 
 
 # -- CPU from /proc ----------------------------------------------------------------------------
@@ -294,14 +298,17 @@ def wait_enabled(sim: Any, bridge: Any) -> None:
 
 def run_bridge(args: Sequence[str]) -> int:
     """The ``can_bridge`` node as its ``main`` runs it, with simulated drives beside it."""
-    from rclpy.executors import MultiThreadedExecutor
     from wheelchair_control.nodes.can_bridge import CanBridge
     sim, channel, before = start_drives()
     rclpy.init(args=list(args))
     node = None
     try:
         node = CanBridge(parameter_overrides=bridge_overrides(channel))
-        executor = MultiThreadedExecutor()
+        if os.environ.get(EXECUTOR_ENV) == 'rclpy':
+            from rclpy.executors import MultiThreadedExecutor
+            executor = MultiThreadedExecutor()  # what can_bridge's main ran before issue 11
+        else:
+            executor = make_executor()
         executor.add_node(node)
         ready = threading.Thread(target=lambda: (wait_enabled(sim, node),
                                                  announce(excluded_tids=drive_tids(before))),
@@ -323,9 +330,11 @@ def run_bridge(args: Sequence[str]) -> int:
 class Role:
     """A process of a variant; ``ready`` once it announced itself (and its excluded threads)."""
 
-    def __init__(self, variant: str, name: str, cmd: list[str], announces: bool) -> None:
+    def __init__(self, variant: str, name: str, cmd: list[str], announces: bool,
+                 env: dict[str, str] | None = None) -> None:
         self.variant, self.name = variant, name
-        self.process = subprocess.Popen(cmd, env=dict(os.environ), stdout=subprocess.PIPE,
+        self.process = subprocess.Popen(cmd, env={**os.environ, **(env or {})},
+                                        stdout=subprocess.PIPE,
                                         stderr=subprocess.STDOUT, text=True)
         self.excluded: list[int] = []
         self.ready = not announces
@@ -355,26 +364,37 @@ class Role:
                 self.process.wait(5)
 
 
-def _params(name: str) -> list[str]:
-    return ['--params-file', str(CONFIG / name)]
+#: The params file of each chair node, and what the bench sets on top.
+NODE_FILES = {'controller': 'controller_chair.yaml',
+              'trajectory_publisher': 'trajectory_publisher_chair.yaml',
+              'can_bridge': 'can_bridge_sim.yaml'}
 
 
-def node_args(reference_rate_hz: float) -> dict[str, list[str]]:
-    """Return the ``--ros-args`` of each chair node (after its params file)."""
-    return {
-        'controller': _params('controller_chair.yaml') + [
-            '-p', f'control_period_s:={1.0 / RATE_HZ}', '-p', 'input_timeout_s:=0.5'],
-        'trajectory_publisher': _params('trajectory_publisher_chair.yaml') + [
-            '-p', 'wait_for_start:=false', '-p', f'publish_rate_hz:={reference_rate_hz}',
-            '-p', 'trajectory.length_m:=1000.0'],
-        'can_bridge': _params('can_bridge_sim.yaml'),
+def node_values(reference_rate_hz: float) -> dict[str, dict[str, Any]]:
+    """Return the parameters of each chair node: its params file, then the bench's changes."""
+    changes: dict[str, dict[str, Any]] = {
+        'controller': {'control_period_s': 1.0 / RATE_HZ},
+        'trajectory_publisher': {'wait_for_start': False,
+                                 'publish_rate_hz': float(reference_rate_hz),
+                                 'trajectory.length_m': 1000.0},
+        'can_bridge': {'autostart': True},
     }
+    return {node: {**params_for_node([CONFIG / name], node), **changes[node]}
+            for node, name in NODE_FILES.items()}
 
 
-def start_variant(variant: str, reference_rate_hz: float) -> list[Role]:
+def params_file(directory: Path, variant: str, node: str, values: dict[str, Any]) -> list[str]:
+    """Write ``values`` for ``/<variant>/<node>`` (a key a namespaced node matches)."""
+    path = directory / f'{variant}_{node}.yaml'
+    write_params_file(path, {f'/{variant}/{node}': values})
+    return ['--params-file', str(path)]
+
+
+def start_variant(variant: str, reference_rate_hz: float, directory: Path) -> list[Role]:
     me = [sys.executable, str(Path(__file__).resolve())]
     ns = ['-r', f'__ns:=/{variant}']
-    args = node_args(reference_rate_hz)
+    values = node_values(reference_rate_hz)
+    args = {node: params_file(directory, variant, node, v) for node, v in values.items()}
     if variant == 'relays':
         return [Role(variant, 'trajectory_publisher',
                      me + ['--role', 'relay_trajectory', '--reference-rate-hz',
@@ -383,14 +403,15 @@ def start_variant(variant: str, reference_rate_hz: float) -> list[Role]:
                      + ns, True),
                 Role(variant, 'can_bridge', me + ['--role', 'relay_bridge', '--ros-args'] + ns,
                      True)]
-    if variant == 'processes':
+    if variant in ('processes', 'processes_rclpy'):
+        env = {EXECUTOR_ENV: 'rclpy' if variant == 'processes_rclpy' else 'lean'}
         return [Role(variant, 'trajectory_publisher',
                      [str(BIN / 'trajectory_publisher'), '--ros-args'] + ns
-                     + args['trajectory_publisher'], False),
+                     + args['trajectory_publisher'], False, env),
                 Role(variant, 'controller', [str(BIN / 'controller'), '--ros-args'] + ns
-                     + args['controller'], False),
+                     + args['controller'], False, env),
                 Role(variant, 'can_bridge', me + ['--role', 'bridge', '--ros-args'] + ns
-                     + args['can_bridge'], True)]
+                     + args['can_bridge'], True, env)]
     if variant == 'one_process':
         return [Role(variant, 'stack', me + ['--role', 'one_process', '--reference-rate-hz',
                                              str(reference_rate_hz), '--ros-args'] + ns, True)]
@@ -458,7 +479,8 @@ def _spin_for(executor, seconds: float, done=lambda: False) -> None:
 
 def measure(variants: Sequence[str], seconds: float, windows: int,
             reference_rate_hz: float) -> dict[str, Any]:
-    roles = [r for v in variants for r in start_variant(v, reference_rate_hz)]
+    directory = Path(tempfile.mkdtemp(prefix='bench-stack-'))
+    roles = [r for v in variants for r in start_variant(v, reference_rate_hz, directory)]
     rclpy.init()
     loc = Localisation(variants)
     executor = SingleThreadedExecutor()
@@ -494,6 +516,7 @@ def measure(variants: Sequence[str], seconds: float, windows: int,
         rclpy.try_shutdown()
         for r in roles:
             r.stop()
+        shutil.rmtree(directory, ignore_errors=True)
     figures: dict[str, Any] = {'windows': per_window, 'loadavg': load, 'variants': {}}
     for v in variants:
         names = [r.name for r in roles if r.variant == v]

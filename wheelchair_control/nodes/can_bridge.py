@@ -23,7 +23,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, TwistStamped
 from nav_msgs.msg import Odometry
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.lifecycle import Node, State as LifecycleState, TransitionCallbackReturn
@@ -43,7 +43,7 @@ from wheelchair_control.core.errors import ConfigError
 from wheelchair_control.nodes.can_msgs_util import (bridge_diagnostics, BusLoad,
                                                     declare_from_spec, joint_state_msg,
                                                     odometry_msg, parameter_values)
-from wheelchair_control.nodes.common import latched
+from wheelchair_control.nodes.common import latched, make_executor
 from wheelchair_control.nodes.conversions import s_to_stamp, stamp_to_s
 
 #: Longest wait of the feedback thread for an event, which bounds its stop time [s].
@@ -329,17 +329,20 @@ class CanBridge(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the bridge on a multi-threaded executor until SIGINT or shutdown."""
+    """Run the bridge on :func:`~.common.make_executor`'s executor until SIGINT or shutdown."""
     rclpy.init(args=args)
     node = None
+    executor = None
     try:
+        executor = make_executor()
         node = CanBridge()
-        executor = MultiThreadedExecutor()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -4,24 +4,48 @@ What every node executable shares: the Jazzy-safe ``main()`` and QoS profiles.
 ``run_node(NodeClass, args)`` is the body of each executable's ``main()``: ``rclpy.init``; the
 node built inside ``try``; ``KeyboardInterrupt`` and ``ExternalShutdownException`` end it
 quietly; a :class:`ConfigError` at start-up prints one line naming the parameter and exits
-with status 2; ``finally`` destroys the node and calls ``rclpy.try_shutdown()``.
+with status 2; ``finally`` destroys the node and calls ``rclpy.try_shutdown()``.  The node spins
+on :func:`make_executor`'s executor: :class:`~.lean_executor.LeanExecutor` (a small cost per
+wake), or rclpy's ``SingleThreadedExecutor`` with ``WHEELCHAIR_CONTROL_EXECUTOR=rclpy`` in the
+environment.
 """
 
 from __future__ import annotations
 
+import os
 import sys
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from wheelchair_control.core.errors import ConfigError
 from wheelchair_control.core.params import NodeSpec
+from wheelchair_control.nodes.lean_executor import LeanExecutor
 
 #: Exit status of a node stopped by bad configuration.
 EXIT_CONFIG_ERROR = 2
+#: The environment variable that chooses the executor of the node executables.
+EXECUTOR_ENV = 'WHEELCHAIR_CONTROL_EXECUTOR'
+#: Its values.
+EXECUTORS = ('lean', 'rclpy')
+
+
+def make_executor(context: Any = None) -> Executor:
+    """
+    Return the executor of a node executable: ``$WHEELCHAIR_CONTROL_EXECUTOR``, default lean.
+
+    ``lean``: :class:`~.lean_executor.LeanExecutor`; ``rclpy``: rclpy's
+    ``SingleThreadedExecutor``.  Another value raises :class:`ConfigError` naming the variable.
+    """
+    choice = os.environ.get(EXECUTOR_ENV, 'lean').strip().lower() or 'lean'
+    if choice not in EXECUTORS:
+        raise ConfigError(f'{EXECUTOR_ENV}={choice!r}: expected one of {", ".join(EXECUTORS)}')
+    if choice == 'rclpy':
+        return SingleThreadedExecutor(context=context)
+    return LeanExecutor(context=context)
 
 
 def reliable(depth: int) -> QoSProfile:
@@ -67,16 +91,21 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None,
         return 0
     rclpy.init(args=argv)
     node = None
+    executor = None
     status = 0
     try:
+        executor = make_executor()
         node = factory()
-        rclpy.spin(node)
+        executor.add_node(node)
+        executor.spin()
     except ConfigError as err:
         print(f'configuration error: {err}', file=sys.stderr)
         status = EXIT_CONFIG_ERROR
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
