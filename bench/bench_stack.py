@@ -58,6 +58,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  #
 from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
+from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
 from wheelchair_control.can.bridge_params import bridge_config  # noqa: E402
 from wheelchair_control.can.drive import Cia402Drive  # noqa: E402
@@ -485,16 +486,28 @@ def measure(variants: Sequence[str], seconds: float, windows: int,
     loc = Localisation(variants)
     executor = SingleThreadedExecutor()
     executor.add_node(loc)
+    # the bridges start before their controllers command: their watchdog stops the wheels,
+    # and (as on the chair) ~/enable of the bridge and of the controller move them again
+    enable = {v: (loc.create_client(Trigger, f'/{v}/can_bridge/enable'),
+                  loc.create_client(SetBool, f'/{v}/controller/enable'))
+              for v in variants if v != 'relays'}
     try:
         deadline = time.monotonic() + READY_TIMEOUT_S
-        while not (all(r.ready for r in roles)
-                   and all(loc.commands[v] > 50 for v in variants)):
+        flowing: set[str] = set()
+        while flowing != set(variants) or not all(r.ready for r in roles):
             if time.monotonic() > deadline or any(r.process.poll() is not None for r in roles):
                 raise RuntimeError('not ready: ' + '; '.join(
                     f'{r.variant}/{r.name} ready={r.ready} rc={r.process.poll()} '
                     f'{"".join(r.output[-5:])}' for r in roles)
                     + f' commands={loc.commands}')
-            _spin_for(executor, 0.1)
+            before = dict(loc.commands)
+            _spin_for(executor, 1.0)
+            flowing = {v for v in variants if loc.commands[v] - before[v] > 0.8 * RATE_HZ}
+            for v, (bridge, controller) in enable.items():
+                if v not in flowing and bridge.service_is_ready():
+                    bridge.call_async(Trigger.Request())
+                if v not in flowing and controller.service_is_ready():
+                    controller.call_async(SetBool.Request(data=True))
         _spin_for(executor, WARMUP_S)
         per_window: list[dict[str, float]] = []
         loc.measure = True
@@ -566,21 +579,16 @@ def run_one_process(args: Sequence[str], reference_rate_hz: float) -> int:
     """The three chair nodes in one process on one executor (``nodes.chair_stack``)."""
     from wheelchair_control.nodes import chair_stack
     sim, channel, before = start_drives()
-    namespace = ''
-    if '__ns:=' in ' '.join(args):
-        namespace = [a for a in args if a.startswith('__ns:=')][0][len('__ns:='):]
-    node_cli = node_args(reference_rate_hz)
+    values = node_values(reference_rate_hz)
+    values['can_bridge'].update({p.name: p.value for p in bridge_overrides(channel)})
 
     def on_ready(stack: Any) -> None:
         wait_enabled(sim, stack.bridge)
         announce(excluded_tids=drive_tids(before))
     try:
-        return chair_stack.run(
-            namespace=namespace,
-            params={name: cli for name, cli in node_cli.items()},
-            bridge_overrides=bridge_overrides(channel),
-            on_ready=lambda stack: threading.Thread(target=on_ready, args=(stack,),
-                                                    daemon=True).start())
+        return chair_stack.run(['bench_stack'] + list(args), overrides=values,
+                               on_ready=lambda stack: threading.Thread(
+                                   target=on_ready, args=(stack,), daemon=True).start())
     finally:
         sim.stop()
 

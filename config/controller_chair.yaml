@@ -39,3 +39,6 @@ controller:
     sync_wait_s: 0.0
     qos_depth: 10
     base_frame_id: base_link
+    # the debug topics (~/velocity_target, ~/tracking_error, ~/adaptation) at a tenth of the
+    # pose rate: three of its four messages a step (issue 11's CPU budget)
+    debug_topics_every: 10

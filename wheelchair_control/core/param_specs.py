@@ -109,6 +109,9 @@ CONTROLLER = NodeSpec('controller', _GEOMETRY + (
     P('qos_depth', 'int', 10, 'Queue depth of every subscription and publisher', '', 1, 1000,
       read_only=True),
     P('base_frame_id', 'string', 'base_link', 'Frame of accel_cmd and the controller outputs'),
+    P('debug_topics_every', 'int', 1, 'Publish ~/velocity_target, ~/tracking_error and '
+      '~/adaptation on every Nth tracking or braking step (1: every step; 0: never); '
+      'accel_cmd goes out on every step', '', 0, 1000),
 ))
 
 

@@ -17,7 +17,8 @@ out ``accel_cmd`` (``geometry_msgs/AccelStamped``): ``accel.linear.x`` = v_dot [
     ``accel.angular.z`` = omega_dot [rad/s^2], stamped with the header stamp of the pose.
 out ``~/velocity_target`` (``TwistStamped``: v_T, omega_T), ``~/tracking_error``
     (``Vector3Stamped``: x_e, y_e [m], theta_e [rad]), ``~/adaptation`` (``Float64MultiArray``,
-    labels in ``layout.dim[0].label``: see ``conversions.ADAPTATION_LABELS``), for tracking steps.
+    labels in ``layout.dim[0].label``: see ``conversions.ADAPTATION_LABELS``), for tracking steps:
+    every ``debug_topics_every``-th one (the first of a run included; 0: none).
 out ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``): every ``diagnostics_period_s`` and
     at once when the level changes.
 
@@ -70,6 +71,7 @@ class Controller(Node):
         self._fault_logged = False
         self._pose_stamps: OrderedDict[float, TimeMsg] = OrderedDict()
         self._last_level: Level | None = None
+        self._debug_steps = 0
         qos = reliable(values['qos_depth'])
         self._accel_pub = self.create_publisher(AccelStamped, 'accel_cmd', qos)
         self._target_pub = self.create_publisher(TwistStamped, '~/velocity_target', qos)
@@ -187,12 +189,21 @@ class Controller(Node):
             stamp = self._pose_stamps.get(out.stamp_s) or conv.s_to_stamp(out.stamp_s)
             frame = self.params.values['base_frame_id']
             self._accel_pub.publish(conv.command_to_accel(out.command, stamp, frame))
-            if out.diagnostics is not None:
+            if out.diagnostics is not None and self._debug_due():
                 self._target_pub.publish(conv.velocity_target(out.diagnostics, stamp, frame))
                 self._error_pub.publish(conv.tracking_error(out.diagnostics, stamp, frame))
                 self._adaptation_pub.publish(conv.adaptation(out.diagnostics))
         if self.loop.status_level(*self._times()) is not self._last_level:
             self._publish_diagnostics()
+
+    def _debug_due(self) -> bool:
+        """Return whether this step's debug topics go out (``debug_topics_every``)."""
+        every = self.params.values['debug_topics_every']
+        if every <= 0:
+            return False
+        due = self._debug_steps % every == 0
+        self._debug_steps += 1
+        return due
 
     def _publish_diagnostics(self) -> None:
         status = self.loop.status(*self._times())

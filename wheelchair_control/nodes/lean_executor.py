@@ -205,6 +205,8 @@ class LeanExecutor(Executor):
         result = callback(*args)
         self.callbacks += 1
         if inspect.isawaitable(result):
+            if inspect.iscoroutine(result):
+                result.close()
             raise TypeError(f'{callback!r} is a coroutine: LeanExecutor runs plain callbacks')
         return result
 

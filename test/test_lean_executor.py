@@ -1,0 +1,163 @@
+"""
+:class:`LeanExecutor` on real rclpy and DDS: what rclpy's executor does, with less per wake.
+
+Subscriptions, timers, services, clients, tasks and guard conditions run; entities made or
+destroyed while spinning are picked up; ``spin`` ends on shutdown; the node executables spin
+on it unless ``WHEELCHAIR_CONTROL_EXECUTOR=rclpy``; a bad value stops them naming it.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import threading
+import time
+
+import pytest
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+from test_node_support import (DISCOVERY_TIMEOUT_S, find_executable, fresh_domain,
+                               ros_context, ros_env, spin_for, spin_until, STOP_TIMEOUT_S)
+
+from wheelchair_control.core.errors import ConfigError
+from wheelchair_control.nodes.common import EXECUTOR_ENV, make_executor, reliable
+from wheelchair_control.nodes.lean_executor import LeanExecutor
+
+pytestmark = [pytest.mark.ros, pytest.mark.realtime]
+
+
+@pytest.fixture
+def rig():
+    """Two nodes of one context on a LeanExecutor."""
+    with ros_context(fresh_domain()) as context:
+        from rclpy.node import Node
+        a, b = Node('a', context=context), Node('b', context=context)
+        executor = LeanExecutor(context=context)
+        executor.add_node(a)
+        executor.add_node(b)
+        yield a, b, executor
+        executor.shutdown()
+        a.destroy_node()
+        b.destroy_node()
+
+
+def test_subscription_timer_and_service_run(rig):
+    a, b, executor = rig
+    got: list[str] = []
+    ticks: list[int] = []
+    a.create_subscription(String, 'chatter', lambda msg: got.append(msg.data), reliable(50))
+    a.create_timer(0.01, lambda: ticks.append(1))
+    a.create_service(Trigger, 'ask', lambda req, resp: Trigger.Response(success=True,
+                                                                        message='yes'))
+    pub = b.create_publisher(String, 'chatter', reliable(50))
+    spin_until(executor, lambda: pub.get_subscription_count() > 0, DISCOVERY_TIMEOUT_S,
+               'the subscription')
+    for i in range(20):
+        pub.publish(String(data=str(i)))
+    spin_until(executor, lambda: len(got) == 20, DISCOVERY_TIMEOUT_S, 'the messages')
+    assert got == [str(i) for i in range(20)]
+    spin_for(executor, 0.2)
+    assert len(ticks) > 3
+    client = b.create_client(Trigger, 'ask')
+    assert client.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT_S)
+    future = client.call_async(Trigger.Request())
+    executor.spin_until_future_complete(future, timeout_sec=DISCOVERY_TIMEOUT_S)
+    assert future.done() and future.result().message == 'yes'
+
+
+def test_entities_made_and_destroyed_while_spinning_are_picked_up(rig):
+    a, b, executor = rig
+    ticks: list[str] = []
+    first = a.create_timer(0.01, lambda: ticks.append('first'))
+    spin_until(executor, lambda: 'first' in ticks, DISCOVERY_TIMEOUT_S, 'the first timer')
+
+    def swap() -> None:  # a callback that destroys its own timer and makes another
+        a.destroy_timer(swapper)
+        a.destroy_timer(first)
+        a.create_timer(0.01, lambda: ticks.append('second'))
+    swapper = a.create_timer(0.02, swap)
+    spin_until(executor, lambda: 'second' in ticks, DISCOVERY_TIMEOUT_S, 'the second timer')
+    ticks.clear()
+    spin_for(executor, 0.2)
+    assert ticks and set(ticks) == {'second'}
+
+
+def test_tasks_and_guard_conditions_run(rig):
+    a, b, executor = rig
+    done: list[str] = []
+    guard = a.create_guard_condition(lambda: done.append('guard'))
+    executor.create_task(lambda: done.append('task'))
+    guard.trigger()
+    spin_until(executor, lambda: {'task', 'guard'} <= set(done), DISCOVERY_TIMEOUT_S,
+               'the task and the guard condition')
+
+
+@pytest.mark.parametrize('executor_class', [SingleThreadedExecutor, LeanExecutor])
+@pytest.mark.parametrize('from_thread', [False, True])
+def test_spin_ends_on_shutdown_of_the_context_as_rclpy_does(executor_class, from_thread):
+    """From a callback, or from another thread while the executor waits with nothing due."""
+    with ros_context(fresh_domain()) as context:
+        from rclpy.node import Node
+        node = Node('n', context=context)
+        executor = executor_class(context=context)
+        executor.add_node(node)
+        if from_thread:
+            threading.Timer(0.2, context.shutdown).start()
+        else:
+            node.create_timer(0.05, context.shutdown)
+        started = time.monotonic()
+        try:
+            executor.spin()
+        except ExternalShutdownException:
+            pass
+        assert not context.ok() and time.monotonic() - started < STOP_TIMEOUT_S
+        executor.shutdown()
+        node.destroy_node()
+
+
+def test_coroutine_callbacks_are_refused(rig):
+    a, b, executor = rig
+
+    async def later() -> None:
+        pass
+    a.create_timer(0.01, later)
+    with pytest.raises(TypeError, match='coroutine'):
+        spin_for(executor, 1.0)
+
+
+def test_the_executables_choose_by_environment(monkeypatch):
+    monkeypatch.delenv(EXECUTOR_ENV, raising=False)
+    with ros_context(fresh_domain()) as context:
+        assert isinstance(make_executor(context), LeanExecutor)
+        monkeypatch.setenv(EXECUTOR_ENV, 'rclpy')
+        chosen = make_executor(context)
+        assert type(chosen) is SingleThreadedExecutor
+        monkeypatch.setenv(EXECUTOR_ENV, 'events')
+        with pytest.raises(ConfigError, match=EXECUTOR_ENV):
+            make_executor(context)
+
+
+def test_a_bad_executor_choice_stops_an_executable_naming_it():
+    env = ros_env(fresh_domain())
+    env[EXECUTOR_ENV] = 'events'
+    proc = subprocess.run([str(find_executable('controller'))], env=env, capture_output=True,
+                          text=True, timeout=DISCOVERY_TIMEOUT_S)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert EXECUTOR_ENV in proc.stderr and 'Traceback' not in proc.stderr
+
+
+def test_an_executable_on_it_stops_on_sigint(tmp_path):
+    from test_node_support import NodeProcess
+    proc = NodeProcess('trajectory_publisher', [], fresh_domain(), tmp_path)
+    try:
+        deadline = time.monotonic() + DISCOVERY_TIMEOUT_S
+        while 'trajectory' not in proc.output() and time.monotonic() < deadline:
+            time.sleep(0.1)  # up: it logs the trajectory at start
+        assert proc.process.poll() is None, proc.output()
+        started = time.monotonic()
+        proc.process.send_signal(signal.SIGINT)
+        status = proc.process.wait(STOP_TIMEOUT_S)
+        assert status == 0 and time.monotonic() - started < STOP_TIMEOUT_S, proc.output()
+    finally:
+        proc.stop()
