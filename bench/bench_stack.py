@@ -50,12 +50,15 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 100)))
 
 import can  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import AccelStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  # noqa: E402
+from rcl_interfaces.srv import SetParameters  # noqa: E402
 from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
@@ -66,6 +69,7 @@ from wheelchair_control.can.master import CanMaster  # noqa: E402
 from wheelchair_control.can.sim_drive import SimDriveParams  # noqa: E402
 from wheelchair_control.can.sim_drives import start_sim_drives  # noqa: E402
 from wheelchair_control.core.params import params_for_node, write_params_file  # noqa: E402
+from wheelchair_control.nodes.conversions import quaternion_to_yaw  # noqa: E402
 from wheelchair_control.nodes.common import (EXECUTOR_ENV, latched, make_executor,  # noqa: E402
                                              reliable)
 
@@ -375,7 +379,7 @@ def node_values(reference_rate_hz: float) -> dict[str, dict[str, Any]]:
     """Return the parameters of each chair node: its params file, then the bench's changes."""
     changes: dict[str, dict[str, Any]] = {
         'controller': {'control_period_s': 1.0 / RATE_HZ},
-        'trajectory_publisher': {'wait_for_start': False,
+        'trajectory_publisher': {'wait_for_start': True,
                                  'publish_rate_hz': float(reference_rate_hz),
                                  'trajectory.length_m': 1000.0},
         'can_bridge': {'autostart': True},
@@ -433,10 +437,17 @@ class Localisation(Node):
         self.latency_ns: dict[str, list[int]] = {v: [] for v in variants}
         self.commands = dict.fromkeys(variants, 0)
         self.measure = False
+        self.diagnostics: dict[str, str] = {}
+        self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, qos)
         for v in variants:
             self.create_subscription(Odometry, f'/{v}/odom', self._odom(v), qos)
             self.create_subscription(AccelStamped, f'/{v}/accel_cmd', self._accel(v), qos)
         self.create_timer(1.0 / RATE_HZ, self._tick)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name.endswith(('tracking', 'bridge')):
+                self.diagnostics[status.hardware_id or status.name] = status.message
 
     def _odom(self, variant: str):
         def receive(msg: Odometry) -> None:
@@ -472,6 +483,54 @@ class Localisation(Node):
             self.sent.clear()
 
 
+class ChairStarter:
+    """Enables a variant's bridge, then starts its trajectory; again if nothing moves."""
+
+    def __init__(self, node: Localisation, variant: str) -> None:
+        self.node = node
+        self.state = ''
+        node.create_subscription(String, f'/{variant}/bridge_state', self._on_state, latched())
+        self.bridge = node.create_client(Trigger, f'/{variant}/can_bridge/enable')
+        self.controller = node.create_client(SetBool, f'/{variant}/controller/enable')
+        self.start = node.create_client(Trigger, f'/{variant}/trajectory_publisher/start')
+        self.reset = node.create_client(Trigger, f'/{variant}/trajectory_publisher/reset')
+        self.params = node.create_client(SetParameters,
+                                         f'/{variant}/trajectory_publisher/set_parameters')
+        self.variant = variant
+        self.started = 0
+
+    def _on_state(self, msg: String) -> None:
+        self.state = msg.data
+
+    def step(self) -> None:
+        """Called each second while the variant's commands do not flow."""
+        clients = (self.bridge, self.controller, self.start, self.reset, self.params)
+        if not all(c.service_is_ready() for c in clients):
+            return
+        if self.state != 'enabled':
+            self.bridge.call_async(Trigger.Request())
+        elif self.started == 0:
+            self.controller.call_async(SetBool.Request(data=True))
+            self.start.call_async(Trigger.Request())
+            self.started = 1
+        elif self.started >= 3:
+            # started, but nothing moves (a stall on this loaded machine stopped it): the
+            # trajectory again from where the chair stands
+            odom = self.node.latest[self.variant]
+            if odom is not None:
+                p = odom.pose.pose.position
+                yaw = quaternion_to_yaw(odom.pose.pose.orientation)
+                start = Parameter('trajectory.start_pose', value=[p.x, p.y, yaw])
+                self.params.call_async(SetParameters.Request(
+                    parameters=[start.to_parameter_msg()]))
+            self.started = -1
+        elif self.started == -1:
+            self.reset.call_async(Trigger.Request())
+            self.started = 0
+        else:
+            self.started += 1
+
+
 def _spin_for(executor, seconds: float, done=lambda: False) -> None:
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline and not done():
@@ -486,11 +545,9 @@ def measure(variants: Sequence[str], seconds: float, windows: int,
     loc = Localisation(variants)
     executor = SingleThreadedExecutor()
     executor.add_node(loc)
-    # the bridges start before their controllers command: their watchdog stops the wheels,
-    # and (as on the chair) ~/enable of the bridge and of the controller move them again
-    enable = {v: (loc.create_client(Trigger, f'/{v}/can_bridge/enable'),
-                  loc.create_client(SetBool, f'/{v}/controller/enable'))
-              for v in variants if v != 'relays'}
+    # as on the chair: the bridge enabled (its watchdog stops wheels nobody commands), then the
+    # trajectory started (wait_for_start), so that it starts where the chair stands
+    starters = {v: ChairStarter(loc, v) for v in variants if v != 'relays'}
     try:
         deadline = time.monotonic() + READY_TIMEOUT_S
         flowing: set[str] = set()
@@ -499,15 +556,13 @@ def measure(variants: Sequence[str], seconds: float, windows: int,
                 raise RuntimeError('not ready: ' + '; '.join(
                     f'{r.variant}/{r.name} ready={r.ready} rc={r.process.poll()} '
                     f'{"".join(r.output[-5:])}' for r in roles)
-                    + f' commands={loc.commands}')
+                    + f' commands={loc.commands} diagnostics={loc.diagnostics}')
             before = dict(loc.commands)
             _spin_for(executor, 1.0)
-            flowing = {v for v in variants if loc.commands[v] - before[v] > 0.8 * RATE_HZ}
-            for v, (bridge, controller) in enable.items():
-                if v not in flowing and bridge.service_is_ready():
-                    bridge.call_async(Trigger.Request())
-                if v not in flowing and controller.service_is_ready():
-                    controller.call_async(SetBool.Request(data=True))
+            flowing = {v for v in variants if loc.commands[v] - before[v] > 0.5 * RATE_HZ}
+            for v, starter in starters.items():
+                if v not in flowing and all(r.ready for r in roles if r.variant == v):
+                    starter.step()
         _spin_for(executor, WARMUP_S)
         per_window: list[dict[str, float]] = []
         loc.measure = True
