@@ -33,6 +33,8 @@ setup(
             'sim_platform = wheelchair_control.nodes.sim_platform:main',
             'can_bridge = wheelchair_control.nodes.can_bridge:main',
             'sim_drives = wheelchair_control.can.sim_drives:main',
+            # controller, can_bridge and trajectory_publisher in one process (less CPU)
+            'chair_stack = wheelchair_control.nodes.chair_stack:main',
             # tools
             'wheelchair-sim = wheelchair_control.cli.sim:main',
             'wheelchair-bringup = wheelchair_control.nodes.bringup:main',

@@ -3,7 +3,7 @@ The chair: trajectory_publisher, controller and the CAN bridge to the motor driv
 
 ``ros2 launch wheelchair_control chair.launch.py [namespace:=...] [use_sim_time:=false]
 [controller_params_file:=...] [trajectory_params_file:=...] [can_bridge_params_file:=...]
-[can_interface:=socketcan] [can_channel:=can0] [pose_topic:=...]``
+[can_interface:=socketcan] [can_channel:=can0] [pose_topic:=...] [single_process:=false]``
 
 ``ros2 launch wheelchair_control chair.launch.py --show-args`` lists the arguments with their
 descriptions and defaults.  The controller's ``pose`` comes from the localisation
@@ -13,12 +13,16 @@ of ``accel_cmd`` come from the CAN bridge.  The trajectory publisher waits for `
 the bridge's params file only when given (empty: the file's ``can.interface`` /
 ``can.channel``).  The params files are read here and given to each node as its parameters
 (their ``/**`` entries, then those under the node's name): a file's top-level key is the bare
-node name, which rcl would not match to a node in a namespace.
+node name, which rcl would not match to a node in a namespace.  ``single_process:=true`` runs
+the three nodes in one ``chair_stack`` process on one executor (less CPU: BENCHMARKS.md), with
+the same names, topics, services and parameters (written to a params file of their fully
+qualified names).
 """
 
 from __future__ import annotations
 
 import os
+import tempfile
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchContext, LaunchDescription
@@ -26,7 +30,7 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
-from wheelchair_control.core.params import params_for_node
+from wheelchair_control.core.params import params_for_node, write_params_file
 
 PACKAGE = 'wheelchair_control'
 
@@ -47,8 +51,31 @@ def _file_params(context: LaunchContext, argument: str, node_name: str) -> dict[
     return params_for_node([LaunchConfiguration(argument).perform(context)], node_name)
 
 
+def _single_process(context: LaunchContext) -> list[Node]:
+    """Return the one ``chair_stack`` process, its three nodes' parameters in one file."""
+    namespace = LaunchConfiguration('namespace').perform(context).strip('/')
+    prefix = f'/{namespace}/' if namespace else '/'
+    sim_time = LaunchConfiguration('use_sim_time').perform(context).lower() == 'true'
+    nodes = {
+        'can_bridge': {**_file_params(context, 'can_bridge_params_file', 'can_bridge'),
+                       **_can_overrides(context)},
+        'trajectory_publisher': _file_params(context, 'trajectory_params_file',
+                                             'trajectory_publisher'),
+        'controller': _file_params(context, 'controller_params_file', 'controller'),
+    }
+    handle, path = tempfile.mkstemp(prefix='chair_stack_', suffix='.yaml')
+    os.close(handle)
+    write_params_file(path, {prefix + name: {**values, 'use_sim_time': sim_time}
+                             for name, values in nodes.items()})
+    return [Node(package=PACKAGE, executable='chair_stack', namespace=namespace or None,
+                 output='screen', parameters=[path],
+                 remappings=[('pose', LaunchConfiguration('pose_topic'))])]
+
+
 def _nodes(context: LaunchContext) -> list[Node]:
     """Return the chair's nodes, the launch arguments resolved."""
+    if LaunchConfiguration('single_process').perform(context).lower() == 'true':
+        return _single_process(context)
     namespace = LaunchConfiguration('namespace')
     sim_time = {'use_sim_time': ParameterValue(LaunchConfiguration('use_sim_time'),
                                                value_type=bool)}
@@ -101,5 +128,9 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument('pose_topic', default_value='localization/pose',
                               description='nav_msgs/Odometry pose of base_link (C) from the '
                                           "localisation, remapped to the controller's pose"),
+        DeclareLaunchArgument('single_process', default_value='false',
+                              choices=['true', 'false'],
+                              description='Run the three nodes in one chair_stack process on '
+                                          'one executor (less CPU)'),
         OpaqueFunction(function=_nodes),
     ])

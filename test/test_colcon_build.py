@@ -19,7 +19,8 @@ PACKAGE = 'wheelchair_control'
 #: What of the repository makes the package (the rest, .venv, .git, outputs, stays out).
 PACKAGE_FILES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', PACKAGE, 'launch', 'config',
                  'test')
-EXECUTABLES = ('trajectory_publisher', 'controller', 'sim_platform', 'wheelchair-bringup')
+EXECUTABLES = ('trajectory_publisher', 'controller', 'sim_platform', 'can_bridge',
+               'chair_stack', 'wheelchair-bringup')
 BUILD_TIMEOUT_S = 600
 #: What ``colcon test`` runs in the workspace: the executable lookup and the tests that run the
 #: installed executables, the lint as ament runs it, the package's own configuration checks.

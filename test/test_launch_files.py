@@ -21,7 +21,7 @@ LAUNCH = REPO / 'launch'
 REQUIRED_ARGUMENTS = {
     'chair.launch.py': {'namespace', 'use_sim_time', 'controller_params_file',
                         'trajectory_params_file', 'can_bridge_params_file', 'can_interface',
-                        'can_channel', 'pose_topic'},
+                        'can_channel', 'pose_topic', 'single_process'},
     'sim.launch.py': {'use_sim_time', 'controller_params_file', 'trajectory_params_file',
                       'platform_params_file'},
 }
@@ -120,7 +120,7 @@ def test_the_chair_params_files_hold_parameters_for_their_nodes():
     declared = _declared(tree)
     reads = [(_string(call.args[1]), _string(call.args[2]))
              for call in _calls(tree, '_file_params')]
-    assert len(reads) == 3, reads
+    assert len(reads) == 6, reads  # three nodes, in their processes or in one
     for argument, node in reads:
         files = [_string(n) for n in ast.walk(_keyword(declared[argument], 'default_value'))
                  if _string(n)]
