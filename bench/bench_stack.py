@@ -375,10 +375,17 @@ NODE_FILES = {'controller': 'controller_chair.yaml',
               'can_bridge': 'can_bridge_sim.yaml'}
 
 
+#: The bench's settings of the chair nodes (main() sets them from the command line).
+SETTINGS: dict[str, Any] = {'debug_topics_every': None, 'profile': None}
+
+
 def node_values(reference_rate_hz: float) -> dict[str, dict[str, Any]]:
     """Return the parameters of each chair node: its params file, then the bench's changes."""
+    controller: dict[str, Any] = {'control_period_s': 1.0 / RATE_HZ}
+    if SETTINGS['debug_topics_every'] is not None:
+        controller['debug_topics_every'] = SETTINGS['debug_topics_every']
     changes: dict[str, dict[str, Any]] = {
-        'controller': {'control_period_s': 1.0 / RATE_HZ},
+        'controller': controller,
         'trajectory_publisher': {'wait_for_start': True,
                                  'publish_rate_hz': float(reference_rate_hz),
                                  'trajectory.length_m': 1000.0},
@@ -395,31 +402,45 @@ def params_file(directory: Path, variant: str, node: str, values: dict[str, Any]
     return ['--params-file', str(path)]
 
 
+def _python(variant: str, name: str) -> list[str]:
+    """Return the interpreter command of a role, under cProfile with ``--profile DIR``."""
+    if SETTINGS['profile'] is None:
+        return [sys.executable]
+    return [sys.executable, '-m', 'cProfile', '-o',
+            str(Path(SETTINGS['profile']) / f'{variant}_{name}.prof')]
+
+
 def start_variant(variant: str, reference_rate_hz: float, directory: Path) -> list[Role]:
-    me = [sys.executable, str(Path(__file__).resolve())]
+    def me(name: str) -> list[str]:
+        return _python(variant, name) + [str(Path(__file__).resolve())]
+    flags = ([] if SETTINGS['debug_topics_every'] is None
+             else ['--debug-topics-every', str(SETTINGS['debug_topics_every'])])
     ns = ['-r', f'__ns:=/{variant}']
     values = node_values(reference_rate_hz)
     args = {node: params_file(directory, variant, node, v) for node, v in values.items()}
+    rate = ['--reference-rate-hz', str(reference_rate_hz)]
     if variant == 'relays':
-        return [Role(variant, 'trajectory_publisher',
-                     me + ['--role', 'relay_trajectory', '--reference-rate-hz',
-                           str(reference_rate_hz), '--ros-args'] + ns, True),
-                Role(variant, 'controller', me + ['--role', 'relay_controller', '--ros-args']
-                     + ns, True),
-                Role(variant, 'can_bridge', me + ['--role', 'relay_bridge', '--ros-args'] + ns,
-                     True)]
+        return [Role(variant, 'trajectory_publisher', me('trajectory_publisher')
+                     + ['--role', 'relay_trajectory'] + rate + ['--ros-args'] + ns, True),
+                Role(variant, 'controller', me('controller')
+                     + ['--role', 'relay_controller', '--ros-args'] + ns, True),
+                Role(variant, 'can_bridge', me('can_bridge')
+                     + ['--role', 'relay_bridge', '--ros-args'] + ns, True)]
     if variant in ('processes', 'processes_rclpy'):
         env = {EXECUTOR_ENV: 'rclpy' if variant == 'processes_rclpy' else 'lean'}
         return [Role(variant, 'trajectory_publisher',
-                     [str(BIN / 'trajectory_publisher'), '--ros-args'] + ns
+                     _python(variant, 'trajectory_publisher')
+                     + [str(BIN / 'trajectory_publisher'), '--ros-args'] + ns
                      + args['trajectory_publisher'], False, env),
-                Role(variant, 'controller', [str(BIN / 'controller'), '--ros-args'] + ns
-                     + args['controller'], False, env),
-                Role(variant, 'can_bridge', me + ['--role', 'bridge', '--ros-args'] + ns
+                Role(variant, 'controller', _python(variant, 'controller')
+                     + [str(BIN / 'controller'), '--ros-args'] + ns + args['controller'],
+                     False, env),
+                Role(variant, 'can_bridge', _python(variant, 'can_bridge')
+                     + [str(Path(__file__).resolve()), '--role', 'bridge', '--ros-args'] + ns
                      + args['can_bridge'], True, env)]
     if variant == 'one_process':
-        return [Role(variant, 'stack', me + ['--role', 'one_process', '--reference-rate-hz',
-                                             str(reference_rate_hz), '--ros-args'] + ns, True)]
+        return [Role(variant, 'stack', me('stack') + ['--role', 'one_process'] + rate + flags
+                     + ['--ros-args'] + ns, True)]
     raise ValueError(f'unknown variant {variant!r}')
 
 
@@ -564,19 +585,35 @@ def measure(variants: Sequence[str], seconds: float, windows: int,
                 if v not in flowing and all(r.ready for r in roles if r.variant == v):
                     starter.step()
         _spin_for(executor, WARMUP_S)
-        per_window: list[dict[str, float]] = []
+        # a window counts for a variant only if its commands flowed all through it (this
+        # shared machine stalls now and then; a stalled variant is started again meanwhile)
+        valid: dict[str, list[dict[str, Any]]] = {v: [] for v in variants}
+        attempts = 0
         loc.measure = True
-        for _ in range(windows):
+        while min(len(w) for w in valid.values()) < windows and attempts < 3 * windows:
+            attempts += 1
             cpu0 = {id(r): r.cpu_s() for r in roles}
             commands0 = dict(loc.commands)
-            wall0 = time.monotonic()
-            _spin_for(executor, seconds)
-            wall = time.monotonic() - wall0
-            window = {f'{r.variant}/{r.name}': 100.0 * (r.cpu_s() - cpu0[id(r)]) / wall
-                      for r in roles}
             for v in variants:
-                window[f'{v}/commands_per_s'] = (loc.commands[v] - commands0[v]) / wall
-            per_window.append(window)
+                loc.latency_ns[v] = []
+            flowed = set(variants)
+            wall0 = time.monotonic()
+            while time.monotonic() - wall0 < seconds:
+                before = dict(loc.commands)
+                _spin_for(executor, 1.0)
+                for v in variants:
+                    if loc.commands[v] - before[v] < 0.9 * RATE_HZ:
+                        flowed.discard(v)
+                        if v in starters:
+                            starters[v].step()
+            wall = time.monotonic() - wall0
+            for v in flowed:
+                if len(valid[v]) < windows:
+                    valid[v].append({
+                        'cpu_pct': {r.name: 100.0 * (r.cpu_s() - cpu0[id(r)]) / wall
+                                    for r in roles if r.variant == v},
+                        'commands_per_s': (loc.commands[v] - commands0[v]) / wall,
+                        'latency_ns': list(loc.latency_ns[v])})
         load = os.getloadavg()
     finally:
         executor.shutdown()
@@ -585,15 +622,20 @@ def measure(variants: Sequence[str], seconds: float, windows: int,
         for r in roles:
             r.stop()
         shutil.rmtree(directory, ignore_errors=True)
-    figures: dict[str, Any] = {'windows': per_window, 'loadavg': load, 'variants': {}}
+    figures: dict[str, Any] = {'loadavg': load, 'attempts': attempts, 'variants': {}}
     for v in variants:
-        names = [r.name for r in roles if r.variant == v]
-        cpu = {n: float(np.median([w[f'{v}/{n}'] for w in per_window])) for n in names}
-        total = float(np.median([sum(w[f'{v}/{n}'] for n in names) for w in per_window]))
-        lat = np.array(loc.latency_ns[v], dtype=float) / 1e6
+        got = valid[v]
+        if not got:
+            figures['variants'][v] = {'windows': 0}
+            continue
+        names = list(got[0]['cpu_pct'])
+        lat = np.array([x for w in got for x in w['latency_ns']], dtype=float) / 1e6
         figures['variants'][v] = {
-            'cpu_pct': cpu, 'total_pct': total,
-            'commands_per_s': float(np.median([w[f'{v}/commands_per_s'] for w in per_window])),
+            'windows': len(got),
+            'cpu_pct': {n: float(np.median([w['cpu_pct'][n] for w in got])) for n in names},
+            'total_pct': float(np.median([sum(w['cpu_pct'].values()) for w in got])),
+            'per_window_total_pct': [sum(w['cpu_pct'].values()) for w in got],
+            'commands_per_s': float(np.median([w['commands_per_s'] for w in got])),
             'latency_ms': {'samples': int(lat.size),
                            'p50': float(np.percentile(lat, 50)) if lat.size else None,
                            'p99': float(np.percentile(lat, 99)) if lat.size else None}}
@@ -602,14 +644,18 @@ def measure(variants: Sequence[str], seconds: float, windows: int,
 
 def table(figures: dict[str, Any], seconds: float, windows: int) -> str:
     variants = figures['variants']
-    base = variants.get('relays')
-    lines = [f'CPU [% of one core], median of {windows} windows of {seconds:g} s, all variants '
-             f'at once (load average {figures["loadavg"][0]:.2f} at the end, '
+    base = variants.get('relays') if variants.get('relays', {}).get('windows') else None
+    lines = [f'CPU [% of one core], median of the windows of {seconds:g} s in which the '
+             f'variant\'s commands flowed (of {figures["attempts"]}), all variants at once '
+             f'(load average {figures["loadavg"][0]:.2f} at the end, '
              f'ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]})', '',
-             '| variant | trajectory_publisher | controller | can_bridge | whole stack | '
-             'accel_cmd/s | pose -> accel_cmd p50 / p99 [ms] |',
-             '|---|---:|---:|---:|---:|---:|---:|']
+             '| variant | windows | trajectory_publisher | controller | can_bridge | '
+             'whole stack | accel_cmd/s | pose -> accel_cmd p50 / p99 [ms] |',
+             '|---|---:|---:|---:|---:|---:|---:|---:|']
     for v, f in variants.items():
+        if not f['windows']:
+            lines.append(f'| {v} | 0 | | | | | | (stalled in every window) |')
+            continue
         cpu = f['cpu_pct']
 
         def cell(name: str) -> str:
@@ -624,9 +670,9 @@ def table(figures: dict[str, Any], seconds: float, windows: int) -> str:
             total += f' ({f["total_pct"] / max(base["total_pct"], 1e-3):.2f}x)'
         lat = f['latency_ms']
         latency = (f'{lat["p50"]:.2f} / {lat["p99"]:.2f}' if lat['p50'] is not None else '-')
-        lines.append(f'| {v} | {cell("trajectory_publisher")} | {cell("controller")} | '
-                     f'{cell("can_bridge")} | {total} | {f["commands_per_s"]:.0f} | '
-                     f'{latency} |')
+        lines.append(f'| {v} | {f["windows"]} | {cell("trajectory_publisher")} | '
+                     f'{cell("controller")} | {cell("can_bridge")} | {total} | '
+                     f'{f["commands_per_s"]:.0f} | {latency} |')
     return '\n'.join(lines)
 
 
@@ -660,9 +706,18 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help=f'comma-separated, of {", ".join(VARIANTS)}')
     parser.add_argument('--reference-rate-hz', type=float, default=RATE_HZ,
                         help='rate of the reference [Hz] (the chair config ships 10)')
+    parser.add_argument('--debug-topics-every', type=int,
+                        help="the controller's debug_topics_every (default: the chair config's)")
+    parser.add_argument('--profile', type=Path,
+                        help='run the chair nodes under cProfile, their profiles into this '
+                             'directory (the CPU figures then include the profiler)')
     parser.add_argument('--json', type=Path, help='write the figures here')
     parser.add_argument('--role', help=argparse.SUPPRESS)
     opts = parser.parse_args(own)
+    SETTINGS['debug_topics_every'] = opts.debug_topics_every
+    if opts.profile is not None and opts.role is None:
+        opts.profile.mkdir(parents=True, exist_ok=True)
+        SETTINGS['profile'] = str(opts.profile.resolve())
     if opts.role == 'relay_trajectory':
         return _spin_relay(lambda: TrajectoryRelay(opts.reference_rate_hz), ros_args)
     if opts.role == 'relay_controller':
