@@ -381,7 +381,8 @@ SETTINGS: dict[str, Any] = {'debug_topics_every': None, 'profile': None}
 
 def node_values(reference_rate_hz: float) -> dict[str, dict[str, Any]]:
     """Return the parameters of each chair node: its params file, then the bench's changes."""
-    controller: dict[str, Any] = {'control_period_s': 1.0 / RATE_HZ}
+    # control_period_s stays the chair's 0.1 s: a step per pose; its timer only checks timeouts
+    controller: dict[str, Any] = {}
     if SETTINGS['debug_topics_every'] is not None:
         controller['debug_topics_every'] = SETTINGS['debug_topics_every']
     changes: dict[str, dict[str, Any]] = {
