@@ -108,12 +108,12 @@ def own_tids() -> set[int]:
     return {int(t) for t in os.listdir('/proc/self/task')}
 
 
-def drive_tids(before: set[int]) -> list[int]:
-    """Return the threads of the simulated drives: those started since ``before``, and their
-    heartbeat producers (python-can's cyclic tasks, re-made at each boot)."""
+def drive_tids(started: set[int]) -> list[int]:
+    """Return the threads of the simulated drives: ``started`` (those that starting them made)
+    and their heartbeat producers (python-can's cyclic tasks, re-made at each boot)."""
     beat = {t.native_id for t in threading.enumerate()
             if t.name.startswith('Cyclic send task for 0x70') and not t.name.endswith('0x77F')}
-    return sorted((own_tids() - before) | {t for t in beat if t is not None})
+    return sorted(started | {t for t in beat if t is not None})
 
 
 def announce(**fields: Any) -> None:
@@ -250,12 +250,13 @@ def _bridge_relay_setup(node: BridgeRelay):
     channel = f'bench-stack-{uuid.uuid4().hex}'
     before = own_tids()
     sim = start_sim_drives(channel, [1, 2])
+    started = own_tids() - before
     config = bridge_config({})
     setup = CanMaster('virtual', channel, 500000, 127, receive_own_messages=False)
     for drive_config in (config.left, config.right):
         Cia402Drive(setup.network, drive_config).configure()
     setup.close()
-    excluded = drive_tids(before)
+    excluded = drive_tids(started)
     bus = can.Bus(interface='virtual', channel=channel, receive_own_messages=False)
     master = BareCanMaster(bus, node.on_pair)
     node.master = master
@@ -284,12 +285,12 @@ def bridge_overrides(channel: str) -> list[Any]:
 
 
 def start_drives() -> tuple[Any, str, set[int]]:
-    """Start two simulated drives on a fresh virtual channel; return them, it, the tids before."""
+    """Start two simulated drives on a fresh virtual channel; return them, it, their threads."""
     channel = f'bench-stack-{uuid.uuid4().hex}'
     before = own_tids()
     sim = start_sim_drives(channel, [1, 2], params=[SimDriveParams(),
                                                     SimDriveParams(mounted_inverted=True)])
-    return sim, channel, before
+    return sim, channel, own_tids() - before
 
 
 def wait_enabled(sim: Any, bridge: Any) -> None:
@@ -304,7 +305,7 @@ def wait_enabled(sim: Any, bridge: Any) -> None:
 def run_bridge(args: Sequence[str]) -> int:
     """The ``can_bridge`` node as its ``main`` runs it, with simulated drives beside it."""
     from wheelchair_control.nodes.can_bridge import CanBridge
-    sim, channel, before = start_drives()
+    sim, channel, started = start_drives()
     rclpy.init(args=list(args))
     node = None
     try:
@@ -316,7 +317,7 @@ def run_bridge(args: Sequence[str]) -> int:
             executor = make_executor()
         executor.add_node(node)
         ready = threading.Thread(target=lambda: (wait_enabled(sim, node),
-                                                 announce(excluded_tids=drive_tids(before))),
+                                                 announce(excluded_tids=drive_tids(started))),
                                  daemon=True)
         ready.start()
         executor.spin()
@@ -680,13 +681,13 @@ def table(figures: dict[str, Any], seconds: float, windows: int) -> str:
 def run_one_process(args: Sequence[str], reference_rate_hz: float) -> int:
     """The three chair nodes in one process on one executor (``nodes.chair_stack``)."""
     from wheelchair_control.nodes import chair_stack
-    sim, channel, before = start_drives()
+    sim, channel, started = start_drives()
     values = node_values(reference_rate_hz)
     values['can_bridge'].update({p.name: p.value for p in bridge_overrides(channel)})
 
     def on_ready(stack: Any) -> None:
         wait_enabled(sim, stack.bridge)
-        announce(excluded_tids=drive_tids(before))
+        announce(excluded_tids=drive_tids(started))
     try:
         return chair_stack.run(['bench_stack'] + list(args), overrides=values,
                                on_ready=lambda stack: threading.Thread(
