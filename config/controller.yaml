@@ -40,3 +40,4 @@ controller:
     sync_wait_s: 0.0
     qos_depth: 10
     base_frame_id: base_link
+    debug_topics_every: 1
