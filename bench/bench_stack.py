@@ -117,8 +117,9 @@ def drive_tids(started: set[int]) -> list[int]:
 
 
 def announce(**fields: Any) -> None:
-    """Tell the bench (stdout, one JSON line) that this role is ready."""
-    print('READY ' + json.dumps(fields), flush=True)
+    """Tell the bench (stdout, one JSON line) that this role is ready, and its threads' names."""
+    names = {t.native_id: t.name for t in threading.enumerate() if t.native_id is not None}
+    print('READY ' + json.dumps({**fields, 'threads': names}), flush=True)
 
 
 # -- the relays (the baseline) -----------------------------------------------------------------
@@ -343,6 +344,7 @@ class Role:
                                         stdout=subprocess.PIPE,
                                         stderr=subprocess.STDOUT, text=True)
         self.excluded: list[int] = []
+        self.thread_names: dict[int, str] = {}
         self.ready = not announces
         self.output: list[str] = []
         self._reader = threading.Thread(target=self._read, daemon=True)
@@ -352,13 +354,32 @@ class Role:
         assert self.process.stdout is not None
         for line in self.process.stdout:
             if line.startswith('READY '):
-                self.excluded = json.loads(line[6:])['excluded_tids']
+                fields = json.loads(line[6:])
+                self.excluded = fields['excluded_tids']
+                self.thread_names = {int(k): v for k, v in fields['threads'].items()}
                 self.ready = True
             else:
                 self.output.append(line)
 
     def cpu_s(self) -> float:
         return cpu_s(self.process.pid, self.excluded)
+
+    def thread_cpu_s(self) -> dict[str, float]:
+        """Return the CPU time [s] of each thread now alive, by name (``comm`` for DDS's)."""
+        out: dict[str, float] = {}
+        for tid in os.listdir(f'/proc/{self.process.pid}/task'):
+            try:
+                ticks = _ticks(f'/proc/{self.process.pid}/task/{tid}/stat')
+                with open(f'/proc/{self.process.pid}/task/{tid}/comm', encoding='ascii') as f:
+                    comm = f.read().strip()
+            except FileNotFoundError:
+                continue
+            if int(tid) in self.excluded:
+                continue
+            name = self.thread_names.get(int(tid), comm)
+            name = 'dds' if comm.startswith('dds.') else name
+            out[name] = out.get(name, 0.0) + ticks / CLOCK_TICKS
+        return out
 
     def stop(self) -> None:
         if self.process.poll() is None:
@@ -595,6 +616,7 @@ def measure(variants: Sequence[str], seconds: float, windows: int,
         while min(len(w) for w in valid.values()) < windows and attempts < 3 * windows:
             attempts += 1
             cpu0 = {id(r): r.cpu_s() for r in roles}
+            threads0 = {id(r): r.thread_cpu_s() for r in roles}
             commands0 = dict(loc.commands)
             for v in variants:
                 loc.latency_ns[v] = []
@@ -615,6 +637,9 @@ def measure(variants: Sequence[str], seconds: float, windows: int,
                         'cpu_pct': {r.name: 100.0 * (r.cpu_s() - cpu0[id(r)]) / wall
                                     for r in roles if r.variant == v},
                         'commands_per_s': (loc.commands[v] - commands0[v]) / wall,
+                        'threads_pct': {f'{r.name}/{t}': 100.0 * (c - threads0[id(r)].get(t, 0.0))
+                                        / wall for r in roles if r.variant == v
+                                        for t, c in r.thread_cpu_s().items()},
                         'latency_ns': list(loc.latency_ns[v])})
         load = os.getloadavg()
     finally:
@@ -638,6 +663,8 @@ def measure(variants: Sequence[str], seconds: float, windows: int,
             'total_pct': float(np.median([sum(w['cpu_pct'].values()) for w in got])),
             'per_window_total_pct': [sum(w['cpu_pct'].values()) for w in got],
             'commands_per_s': float(np.median([w['commands_per_s'] for w in got])),
+            'threads_pct': {t: float(np.median([w['threads_pct'].get(t, 0.0) for w in got]))
+                            for t in got[0]['threads_pct']},
             'latency_ms': {'samples': int(lat.size),
                            'p50': float(np.percentile(lat, 50)) if lat.size else None,
                            'p99': float(np.percentile(lat, 99)) if lat.size else None}}
@@ -733,6 +760,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     variants = [v for v in opts.variants.split(',') if v]
     figures = measure(variants, opts.seconds, opts.windows, opts.reference_rate_hz)
     print(table(figures, opts.seconds, opts.windows))
+    print('\nCPU by thread [% of one core] (threads alive at both ends of a window; the rest of a '
+          'process, threads that ended, is in the table only):')
+    for v, f in figures['variants'].items():
+        if f.get('windows'):
+            ranked = sorted(f['threads_pct'].items(), key=lambda kv: -kv[1])
+            print(f'- {v}: ' + ', '.join(f'{t} {c:.1f}' for t, c in ranked if c >= 0.1))
     if opts.json is not None:
         opts.json.write_text(json.dumps(figures, indent=2) + '\n', encoding='utf-8')
     return 0
