@@ -40,8 +40,8 @@ import signal
 import struct
 import subprocess
 import sys
-import threading
 import tempfile
+import threading
 import time
 from typing import Any, Sequence
 import uuid
@@ -54,9 +54,9 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import AccelStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 import numpy as np  # noqa: E402
+from rcl_interfaces.srv import SetParameters  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  # noqa: E402
-from rcl_interfaces.srv import SetParameters  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
@@ -69,9 +69,9 @@ from wheelchair_control.can.master import CanMaster  # noqa: E402
 from wheelchair_control.can.sim_drive import SimDriveParams  # noqa: E402
 from wheelchair_control.can.sim_drives import start_sim_drives  # noqa: E402
 from wheelchair_control.core.params import params_for_node, write_params_file  # noqa: E402
-from wheelchair_control.nodes.conversions import quaternion_to_yaw  # noqa: E402
 from wheelchair_control.nodes.common import (EXECUTOR_ENV, latched, make_executor,  # noqa: E402
                                              reliable)
+from wheelchair_control.nodes.conversions import quaternion_to_yaw  # noqa: E402
 
 BIN = Path(sys.executable).parent
 REPO = Path(__file__).resolve().parents[1]
@@ -109,8 +109,12 @@ def own_tids() -> set[int]:
 
 
 def drive_tids(started: set[int]) -> list[int]:
-    """Return the threads of the simulated drives: ``started`` (those that starting them made)
-    and their heartbeat producers (python-can's cyclic tasks, re-made at each boot)."""
+    """
+    Return the threads of the simulated drives.
+
+    ``started``: those that starting them made; and their heartbeat producers (python-can's
+    cyclic tasks, re-made at each boot).
+    """
     beat = {t.native_id for t in threading.enumerate()
             if t.name.startswith('Cyclic send task for 0x70') and not t.name.endswith('0x77F')}
     return sorted(started | {t for t in beat if t is not None})
@@ -304,7 +308,7 @@ def wait_enabled(sim: Any, bridge: Any) -> None:
 
 
 def run_bridge(args: Sequence[str]) -> int:
-    """The ``can_bridge`` node as its ``main`` runs it, with simulated drives beside it."""
+    """Run the ``can_bridge`` node as its ``main`` does, with simulated drives beside it."""
     from wheelchair_control.nodes.can_bridge import CanBridge
     sim, channel, started = start_drives()
     rclpy.init(args=list(args))
@@ -547,7 +551,7 @@ class ChairStarter:
         self.state = msg.data
 
     def step(self) -> None:
-        """Called each second while the variant's commands do not flow."""
+        """Take the next start-up action: called each second while the commands do not flow."""
         clients = (self.bridge, self.controller, self.start, self.reset, self.params)
         if not all(c.service_is_ready() for c in clients):
             return
@@ -706,7 +710,7 @@ def table(figures: dict[str, Any], seconds: float, windows: int) -> str:
 
 
 def run_one_process(args: Sequence[str], reference_rate_hz: float) -> int:
-    """The three chair nodes in one process on one executor (``nodes.chair_stack``)."""
+    """Run the three chair nodes in one process on one executor (``nodes.chair_stack``)."""
     from wheelchair_control.nodes import chair_stack
     sim, channel, started = start_drives()
     values = node_values(reference_rate_hz)

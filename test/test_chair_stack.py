@@ -18,8 +18,8 @@ from rclpy.node import Node
 from test_node_support import CONFIG, DISCOVERY_TIMEOUT_S, fresh_domain, ros_context, \
     ros_env, spin_until
 
-from wheelchair_control.can.bridge_params import CAN_BRIDGE
 from wheelchair_control.can.bridge_core import RunState
+from wheelchair_control.can.bridge_params import CAN_BRIDGE
 from wheelchair_control.can.sim_drive import SimDriveParams
 from wheelchair_control.can.sim_drives import start_sim_drives
 from wheelchair_control.core.control_loop import Mode

@@ -54,6 +54,7 @@ class ChairStack:
     overrides:
         Parameters by node name (``controller``, ``can_bridge``, ``trajectory_publisher``)
         that win over the params files: ``{dotted_name: value}``.
+
     """
 
     def __init__(self, context: Context | None = None, namespace: str = '',

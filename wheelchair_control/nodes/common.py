@@ -83,6 +83,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None,
         Command-line arguments (``None``: ``sys.argv``), ``--ros-args`` included.
     spec, summary:
         For ``--help`` (before any ``--ros-args``): print :func:`usage` and return 0.
+
     """
     argv = list(sys.argv if args is None else args)
     own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv

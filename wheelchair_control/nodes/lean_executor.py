@@ -84,6 +84,7 @@ class LeanExecutor(Executor):
     ----------
     context:
         The rclpy context (``None``: the default one).
+
     """
 
     def __init__(self, *, context: Optional[Any] = None) -> None:
