@@ -161,3 +161,20 @@ def test_an_executable_on_it_stops_on_sigint(tmp_path):
         assert status == 0 and time.monotonic() - started < STOP_TIMEOUT_S, proc.output()
     finally:
         proc.stop()
+
+
+def test_a_task_awaiting_a_service_call_completes_without_spinning_hot(rig):
+    a, b, executor = rig
+    a.create_service(Trigger, 'ask', lambda req, resp: Trigger.Response(success=True))
+    client = b.create_client(Trigger, 'ask')
+    assert client.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT_S)
+    answers: list[bool] = []
+
+    async def ask() -> None:
+        response = await client.call_async(Trigger.Request())
+        answers.append(response.success)
+    executor.create_task(ask)
+    spin_until(executor, lambda: answers == [True], DISCOVERY_TIMEOUT_S, 'the awaited answer')
+    wakes = executor.wakes
+    spin_for(executor, 0.5)  # nothing pending: the executor sleeps in its wait
+    assert executor.wakes - wakes < 60

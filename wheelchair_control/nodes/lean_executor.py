@@ -116,8 +116,9 @@ class LeanExecutor(Executor):
             raise ShutdownException()
         if wait_condition():
             raise ConditionReachedException()
-        if self._run_tasks():
-            return
+        self._run_tasks()
+        if wait_condition():
+            raise ConditionReachedException()
         timeout = getattr(timeout_sec, 'timeout', timeout_sec)
         timeout_ns = timeout_sec_to_nsec(timeout)
         for _ in range(3):
@@ -266,17 +267,19 @@ class LeanExecutor(Executor):
             pass
         self.callbacks += 1
 
-    def _run_tasks(self) -> bool:
-        """Run each pending task one step (``create_task``, futures); return whether any ran."""
+    def _run_tasks(self) -> None:
+        """
+        Run each pending task one step (``create_task``, futures' done callbacks).
+
+        Once per wake, before waiting: a task that awaits a future runs again when that
+        future's completion wakes the executor (its done callbacks come as new tasks).
+        """
         with self._tasks_lock:
             tasks = [task for task, _, _ in self._tasks]
         if not tasks:
-            return False
-        ran = False
+            return
         for task in tasks:
             if not task.executing() and not task.done():
                 task()
-                ran = True
         with self._tasks_lock:
             self._tasks = [t for t in self._tasks if not t[0].done() and not t[0].cancelled()]
-        return ran
