@@ -1,19 +1,30 @@
-"""ament_flake8, as ``colcon test`` runs it: flake8, ament's plugins, ament's configuration."""
+"""
+ament_flake8, as ``colcon test`` runs it: flake8, ament's plugins, ament's configuration.
+
+In a process of its own: flake8 forks its workers, and a fork of this pytest process, which
+holds rclpy contexts and DDS threads of the tests before, crashes in the child (seen under
+``colcon test``: every worker died with a segmentation fault and the pool made new ones).
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
+import subprocess
+import sys
 
-from ament_flake8.main import main_with_errors
 from lint_support import codes, ini_section, lint_paths, REPO
 import pytest
+
+#: Longest run of ament_flake8 over the package [s].
+FLAKE8_TIMEOUT_S = 300
 
 
 @pytest.mark.flake8
 @pytest.mark.linter
 def test_flake8():
-    rc, errors = main_with_errors(argv=lint_paths())
-    assert rc == 0, f'{len(errors)} flake8 findings:\n' + '\n'.join(errors)
+    proc = subprocess.run([sys.executable, '-m', 'ament_flake8.main', *lint_paths()],
+                          cwd=REPO, capture_output=True, text=True, timeout=FLAKE8_TIMEOUT_S)
+    assert proc.returncode == 0, proc.stdout[-8000:] + proc.stderr[-2000:]
 
 
 def test_setup_cfg_repeats_ament_flake8_configuration():
