@@ -37,10 +37,10 @@ import rclpy  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
+from wheelchair_control.can.bridge_params import bridge_config  # noqa: E402
 from wheelchair_control.can.cia402 import State  # noqa: E402
 from wheelchair_control.can.drive import Cia402Drive, Feedback  # noqa: E402
 from wheelchair_control.can.master import CanMaster  # noqa: E402
-from wheelchair_control.can.bridge_params import bridge_config  # noqa: E402
 from wheelchair_control.can.sim_drive import SimDriveParams  # noqa: E402
 from wheelchair_control.can.sim_drives import start_sim_drives  # noqa: E402
 from wheelchair_control.nodes.can_bridge import CanBridge  # noqa: E402

@@ -25,6 +25,7 @@ import can
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import AccelStamped, TwistStamped
 from nav_msgs.msg import Odometry
+from polling import wait_until
 import pytest
 import rclpy
 from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
@@ -33,11 +34,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from polling import wait_until
+from wheelchair_control.can.bridge_core import RunState
 from wheelchair_control.can.cia402 import State
 from wheelchair_control.can.sim_drive import FaultKind, SimDriveParams
 from wheelchair_control.can.sim_drives import SimDrivesHandle, start_sim_drives
-from wheelchair_control.can.bridge_core import RunState
 from wheelchair_control.nodes.can_bridge import CanBridge, main
 from wheelchair_control.nodes.common import latched
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-import yaml
 
 from wheelchair_control.can.bridge_params import bridge_config, CAN_BRIDGE
 from wheelchair_control.core.params import flatten, params_for_node
+import yaml
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 FILES = ('can_bridge.yaml', 'can_bridge_sim.yaml')

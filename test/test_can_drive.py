@@ -15,9 +15,9 @@ from typing import Callable
 import uuid
 
 import can
+from polling import wait_until
 import pytest
 
-from polling import wait_until
 from wheelchair_control.can.cia402 import Mode, State
 from wheelchair_control.can.drive import (Cia402Drive, DriveConfig, Feedback, HeartbeatEvent,
                                           HeartbeatEventKind)

@@ -107,8 +107,8 @@ def test_wheel_limit_keeps_curvature():
 @pytest.mark.parametrize('field, value', [('max_velocity', 0.0), ('max_jerk', float('inf')),
                                           ('min_velocity', 0.1)])
 def test_bad_limits_are_config_errors(field, value):
-    kwargs = dict(max_velocity=1.0, min_velocity=-0.5, max_acceleration=1.0,
-                  max_deceleration=1.0, max_jerk=1.0)
+    kwargs = {'max_velocity': 1.0, 'min_velocity': -0.5, 'max_acceleration': 1.0,
+              'max_deceleration': 1.0, 'max_jerk': 1.0}
     kwargs[field] = value
     with pytest.raises(ConfigError, match=field):
         AxisLimits(**kwargs)

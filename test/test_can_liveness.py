@@ -17,9 +17,9 @@ import time
 import uuid
 
 import can
+from polling import wait_until
 import pytest
 
-from polling import wait_until
 from wheelchair_control.can.cia402 import Mode, State, SW_VOLTAGE_ENABLED
 from wheelchair_control.can.drive import (Cia402Drive, DriveConfig, HeartbeatEvent,
                                           HeartbeatEventKind)

@@ -47,7 +47,7 @@ def test_controlword_commands(word, command):
 
 
 def _drive_transition(state: State, controlword: int) -> State:
-    """CiA 402-2 figure 14, for the transitions that next_controlword can ask for."""
+    """Figure 14 of CiA 402-2, for the transitions that next_controlword can ask for."""
     command = decode_controlword(controlword)
     table = {
         (State.SWITCH_ON_DISABLED, Command.SHUTDOWN): State.READY_TO_SWITCH_ON,

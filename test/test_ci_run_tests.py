@@ -14,10 +14,10 @@ import textwrap
 
 SCRIPT = Path(__file__).resolve().parents[1] / '.ci' / 'run_tests.py'
 
-CONFTEST = '''
+CONFTEST = """
 def pytest_configure(config):
     config.addinivalue_line('markers', 'realtime: depends on timing')
-'''
+"""
 
 HEADER = '''
 from pathlib import Path
@@ -36,26 +36,26 @@ def runs(name):
     return n
 '''
 
-FLAKY = '''
+FLAKY = """
 @pytest.mark.realtime
 def test_flaky():
     assert runs('flaky') > 1
-'''
+"""
 
-ALWAYS_FAILS_REALTIME = '''
+ALWAYS_FAILS_REALTIME = """
 @pytest.mark.realtime
 def test_always_late():
     runs('late')
     assert False, 'late again'
-'''
+"""
 
-ALWAYS_FAILS = '''
+ALWAYS_FAILS = """
 def test_wrong():
     runs('wrong')
     assert 1 + 1 == 3
-'''
+"""
 
-PASSES = '''
+PASSES = """
 def test_right():
     runs('right')
 
@@ -63,7 +63,7 @@ def test_right():
 @pytest.mark.parametrize('n', [1, 2])
 def test_skipped(n):
     pytest.skip('not here')
-'''
+"""
 
 
 def run_script(tmp_path: Path, *parts: str) -> tuple[subprocess.CompletedProcess, Path]:
@@ -120,9 +120,9 @@ def test_a_passing_suite_ends_with_pytests_own_summary(tmp_path):
 
 
 def test_a_collection_error_fails_without_a_rerun(tmp_path):
-    proc, counts = run_script(tmp_path, FLAKY, textwrap.dedent('''
+    proc, counts = run_script(tmp_path, FLAKY, textwrap.dedent("""
         import no_such_module_here
-    '''))
+    """))
     assert proc.returncode != 0
     assert 'no rerun' in proc.stdout
     assert count(counts, 'flaky') == 0

@@ -21,7 +21,7 @@ BOUND = StopBound(detect_bound_s=0.5, detect_bound_name='test', sync_period_s=0.
 
 def trace_of(speed_fn, detected_fn=lambda t: False, error_fn=lambda t: 0.05,
              t_end=6.0) -> Trace:
-    """A straight run along x with speed(t) and the given detection and tracking error."""
+    """Return a straight run along x with speed(t), the given detection and tracking error."""
     rows, x = [], 0.0
     for t in np.arange(0.0, t_end, DT):
         v = speed_fn(t)

@@ -10,9 +10,9 @@ from numpy.testing import assert_allclose
 import pytest
 
 from wheelchair_control.core.geometry import wrap_angle
-from wheelchair_control.core.kinematic import (BiasEstimatorConfig, ItcGains, ItcLaw,
-                                               itc_error, itc_law, KtcGains, ktc_error,
-                                               ktc_law, TrackingError)
+from wheelchair_control.core.kinematic import (BiasEstimatorConfig, itc_error, itc_law,
+                                               ItcGains, ItcLaw, ktc_error, ktc_law, KtcGains,
+                                               TrackingError)
 from wheelchair_control.core.trajectories import Reference
 
 A = 0.25
@@ -54,7 +54,7 @@ def test_ktc_error_and_law_against_hand_computed_values():
 
 
 def error_rates(err, v, w, ref, a):
-    """The paper's eq. (12)/(26): derivative of the G-point error for motion (v, w) at C."""
+    """Return the paper's eq. (12)/(26): the G-point error's derivative for (v, w) at C."""
     return (err.y_e * w - v + ref.v * math.cos(err.theta_e)
             - a * ref.omega * math.sin(err.theta_e),
             -err.x_e * w + ref.v * math.sin(err.theta_e) - a * w

@@ -1,6 +1,8 @@
 """
-The layers' import rules: the algorithm layers import with rclpy and every message package
-blocked, and no two modules of the package import each other, directly or round a cycle.
+The layers' import rules.
+
+The algorithm layers import with rclpy and every message package blocked, and no two modules
+of the package import each other, directly or round a cycle.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import wheelchair_control
 
 ROS_FREE_LAYERS = ('core', 'can', 'offline', 'cli')
 
-BLOCKER = r'''
+BLOCKER = r"""
 import importlib.abc, sys
 
 class Block(importlib.abc.MetaPathFinder):
@@ -34,7 +36,7 @@ for name in sys.argv[1:]:
 leaked = [m for m in sys.modules if m.split('.')[0] == 'rclpy' or m.endswith('_msgs')]
 assert not leaked, leaked
 print('ok', len(sys.argv) - 1)
-'''
+"""
 
 
 def algorithm_modules():
@@ -164,7 +166,7 @@ def test_no_import_cycle_between_package_modules():
 
 
 def test_function_level_type_checking_and_relative_imports_are_seen():
-    source = textwrap.dedent('''
+    source = textwrap.dedent("""
         from typing import TYPE_CHECKING
         from . import sibling
         from ..core import params
@@ -175,7 +177,7 @@ def test_function_level_type_checking_and_relative_imports_are_seen():
         def build():
             import pkg.can.drive
             from pkg.nodes.backend import config_dir
-    ''')
+    """)
     names = imported_names('pkg.nodes.sim_can', source)
     assert {'pkg.nodes.sibling', 'pkg.core.params', 'pkg.nodes.bringup', 'pkg.can.drive',
             'pkg.nodes.backend'} <= names

@@ -23,11 +23,11 @@ from test_node_support import (DISCOVERY_TIMEOUT_S, executor_for, fresh_domain, 
                                spin_for, spin_until)
 
 from wheelchair_control.core.control_loop import Mode
+from wheelchair_control.core.geometry import integrate_arc, Pose
 from wheelchair_control.nodes import controller as controller_module
 from wheelchair_control.nodes.common import latched, reliable
 from wheelchair_control.nodes.controller import Controller
 from wheelchair_control.nodes.conversions import platform_odometry, yaw_to_quaternion
-from wheelchair_control.core.geometry import integrate_arc, Pose
 
 pytestmark = [pytest.mark.ros, pytest.mark.realtime]
 
@@ -123,7 +123,7 @@ class ScriptedChair(Node):
 
 @pytest.fixture
 def rig():
-    """A controller (real time, ITC) and the scripted chair on one executor, tracking."""
+    """Yield a controller (real time, ITC) and the scripted chair on one executor, tracking."""
     with ros_context(fresh_domain()) as context:
         controller = Controller(context=context, parameter_overrides=[
             Parameter('diagnostics_period_s', value=0.2)])
@@ -154,7 +154,7 @@ def test_stale_pose_brakes_to_a_stop_and_reports_error(rig):
     stop_t = chair.now_s()
     spin_until(executor, lambda: controller.loop.mode is Mode.IDLE, DISCOVERY_TIMEOUT_S,
                'standstill after braking')
-    braking = [a for a in chair.accels_since(stop_t + controller.loop.values['input_timeout_s'])]
+    braking = list(chair.accels_since(stop_t + controller.loop.values['input_timeout_s']))
     assert braking, 'no braking command'
     assert all(a[1] <= 0.0 for a in braking)
     assert min(a[1] for a in braking) >= -controller.loop.values['limits.linear.max_deceleration']

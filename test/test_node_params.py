@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import subprocess
 
+import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
-import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.node import Node

@@ -80,9 +80,9 @@ def test_white_bias_is_uncorrelated_and_ou_is_correlated():
 
 
 def matched_chair(**changes):
-    base = dict(wheel_radius_left_m=0.17, wheel_radius_right_m=0.17, motor_gain_left=1.0,
-                motor_gain_right=1.0, motor_tau_left_s=0.12, motor_tau_right_s=0.12,
-                caster_torque_nm=0.0, encoder_noise_counts=0.0, bias=NO_BIAS)
+    base = {'wheel_radius_left_m': 0.17, 'wheel_radius_right_m': 0.17, 'motor_gain_left': 1.0,
+            'motor_gain_right': 1.0, 'motor_tau_left_s': 0.12, 'motor_tau_right_s': 0.12,
+            'caster_torque_nm': 0.0, 'encoder_noise_counts': 0.0, 'bias': NO_BIAS}
     base.update(changes)
     return PhysicalPlatform(PhysicalConfig(**base), seed=0)
 

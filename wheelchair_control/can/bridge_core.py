@@ -169,6 +169,7 @@ class OdomSample:
         Pose, twist and covariances of C.
     wheel_angles_rad, wheel_rates_rad_s, wheel_efforts_nm:
         (left, right) joint positions [rad], velocities [rad/s] and efforts [N m].
+
     """
 
     stamp_s: float
@@ -199,6 +200,7 @@ class BridgeCore:
         Bus master (SYNC, heartbeat, bus state).
     drives:
         (left, right) drives.
+
     """
 
     def __init__(self, config: BridgeConfig, master: MasterPort,
@@ -259,7 +261,7 @@ class BridgeCore:
     # ------------------------------------------------------------------ lifecycle
 
     def activate(self, now_s: float, now_mono_s: float, enable: bool) -> None:
-        """The lifecycle activation: from rest, enabled only if ``enable`` (autostart)."""
+        """Activate (lifecycle): from rest, enabled only if ``enable`` (autostart)."""
         self.active = True
         self._activated_mono_s = now_mono_s
         self.run_state = RunState.DISABLED
@@ -269,7 +271,7 @@ class BridgeCore:
             self._enable(now_mono_s)
 
     def deactivate(self) -> None:
-        """The lifecycle deactivation (the node then runs :func:`stop_drives`)."""
+        """Deactivate (lifecycle; the node then runs :func:`stop_drives`)."""
         self.active = False
         self.run_state = RunState.DISABLED
 
@@ -384,7 +386,7 @@ class BridgeCore:
         self._reset_motion()
 
     def callback_failed(self, where: str, err: BaseException) -> None:
-        """An exception at a callback boundary: latch FAULT and send zero targets."""
+        """Handle an exception at a callback boundary: latch FAULT and send zero targets."""
         self.counters['callback_exceptions'] += 1
         self.latch_fault(f'exception in {where}: {type(err).__name__}: {err}')
         try:
@@ -394,12 +396,12 @@ class BridgeCore:
             pass
 
     def on_emcy(self, node_id: int, code: int, words: str, is_reset: bool) -> None:
-        """An EMCY frame: every one but an error reset latches FAULT."""
+        """Handle an EMCY frame: every one but an error reset latches FAULT."""
         if not is_reset:
             self.latch_fault(f'EMCY from the {self._name(node_id)} drive: 0x{code:04X} {words}')
 
     def on_heartbeat_event(self, event: HeartbeatEvent) -> None:
-        """A boot-up, or an NMT state change of a drive, while active."""
+        """Handle a boot-up, or an NMT state change of a drive, while active."""
         if not self.active:
             return
         since_s = event.received_monotonic_s - self._activated_mono_s

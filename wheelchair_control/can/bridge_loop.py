@@ -29,8 +29,9 @@ E = TypeVar('E')
 
 class BoundedEventQueue(Generic[E]):
     """
-    A queue whose ``put`` never blocks (a CAN notifier thread calls it): when full, the
-    oldest event is dropped and counted in :attr:`dropped`.
+    A queue whose ``put`` never blocks (a CAN notifier thread calls it).
+
+    When full, the oldest event is dropped and counted in :attr:`dropped`.
     """
 
     def __init__(self, maxlen: int) -> None:

@@ -256,6 +256,7 @@ def bridge_config(values: Mapping[str, Any]) -> BridgeConfig:
     ------
     ConfigError
         With a message that names the offending parameter.
+
     """
     v: dict[str, Any] = CAN_BRIDGE.resolve(values, allow_unknown=True)  # checked: typed
     geometry = DriveGeometry(

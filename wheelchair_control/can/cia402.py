@@ -101,6 +101,7 @@ def decode_statusword(statusword: int) -> State:
     -------
     State
         :attr:`State.UNKNOWN` for bit patterns that the standard does not define.
+
     """
     for mask, value, state in _STATE_PATTERNS:
         if statusword & mask == value:
@@ -177,6 +178,7 @@ def next_controlword(state: State, target: State) -> int:
     int
         The controlword.  A drive in Fault gets DISABLE_VOLTAGE: leaving Fault needs an explicit
         fault reset (:attr:`Controlword.FAULT_RESET`), which this function never sends.
+
     """
     if target is State.QUICK_STOP_ACTIVE:
         if state in (State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE):

@@ -95,6 +95,7 @@ class DriveConfig:
     ------
     ConfigError
         ``rpdo_timeout_ms`` is out of range (0 would switch the supervision off).
+
     """
 
     node_id: int
@@ -143,6 +144,7 @@ class Feedback:
         Reception time of the TPDO1 frame on the bus clock [s].
     received_monotonic_s:
         ``time.monotonic()`` when the notifier thread handled it [s].
+
     """
 
     node_id: int
@@ -200,6 +202,7 @@ class Cia402Drive:
         on the notifier thread, must be thread-safe and must not block.
     eds:
         Path of the EDS; the package's by default.
+
     """
 
     def __init__(self, network: canopen.Network, config: DriveConfig,
@@ -246,6 +249,7 @@ class Cia402Drive:
         DriveConfigError
             The device is not a CiA 402 drive, its encoder resolution differs from the
             configuration, or it refused an object.
+
         """
         cfg = self.config
         self._booted.clear()
@@ -443,6 +447,7 @@ class Cia402Drive:
         ------
         BusError
             The frame could not be sent (bus closed, bus-off, transmit buffer full).
+
         """
         controlword = self.next_controlword()
         if self._target_index == od.TARGET_TORQUE:

@@ -94,6 +94,7 @@ def describe_error_code(code: int) -> str:
     str
         Exact meaning when the code is in :data:`EXACT_CODES`, else its class followed by the code
         in hexadecimal, e.g. ``'current (0x2399)'``.
+
     """
     if code in EXACT_CODES:
         return EXACT_CODES[code]
@@ -125,6 +126,7 @@ class EmcyEvent:
         The five manufacturer-specific bytes.
     timestamp_s:
         Reception time [s] on the bus clock.
+
     """
 
     node_id: int
@@ -161,6 +163,7 @@ def decode_emcy(node_id: int, payload: bytes, timestamp_s: float = 0.0) -> EmcyE
         The eight data bytes of the frame; shorter frames are zero-padded.
     timestamp_s:
         Reception time [s].
+
     """
     data = bytes(payload[:8]).ljust(8, b'\x00')
     code, register, vendor = _EMCY.unpack(data)

@@ -37,6 +37,7 @@ class AxisLimits:
         Highest rate of decrease of ``|v|``, > 0 (used by the watchdog ramp).
     max_jerk:
         Highest rate of change of the acceleration, > 0.
+
     """
 
     max_velocity: float
@@ -75,6 +76,7 @@ class AxisLimiter:
     ----------
     limits:
         The axis' limits.
+
     """
 
     def __init__(self, limits: AxisLimits) -> None:
@@ -115,6 +117,7 @@ class AxisLimiter:
         wanted_acceleration:
             Commanded acceleration [unit/s^2]; NaN is treated as 0 (the caller drops and counts
             NaN commands before they get here), infinities are clipped.
+
         """
         if not (math.isfinite(dt_s) and dt_s > 0.0):
             return self.state
@@ -223,6 +226,7 @@ class BodyLimiter:
     geometry:
         Converts (v, omega) to wheel speeds.  Any object with ``body_to_wheels`` and
         ``wheels_to_body`` (:class:`wheelchair_control.can.units.DriveGeometry`).
+
     """
 
     def __init__(self, limits: BodyLimits, geometry) -> None:

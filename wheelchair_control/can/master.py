@@ -77,6 +77,7 @@ class CanMaster:
         Node id of the heartbeat this master produces (0x700 + id).
     bus_kwargs:
         Extra keyword arguments of :class:`can.Bus` (``receive_own_messages`` ...).
+
     """
 
     def __init__(self, interface: str, channel: str, bitrate: int, master_node_id: int,
@@ -123,6 +124,7 @@ class CanMaster:
         ------
         ValueError
             ``period_s`` is not positive.
+
         """
         if not period_s > 0.0:
             raise ValueError(f'heartbeat period must be positive, got {period_s!r} s')
@@ -154,6 +156,7 @@ class CanMaster:
         BusError
             The frame could not be sent; the heartbeat is stopped (:attr:`heartbeat_running`
             turns False) until :meth:`arm_heartbeat` is called again.
+
         """
         if not self._heartbeat_armed:
             return False

@@ -26,6 +26,7 @@ class OdometryNoise:
         Variance of a wheel's travel per metre travelled [m^2/m]: var(ds) = k |ds|.
     min_twist_variance:
         Floor of the twist variances [(m/s)^2, (rad/s)^2] so that a filter never sees zero.
+
     """
 
     k_wheel_m: float = 1e-4
@@ -47,6 +48,7 @@ class OdometryState:
         3x3 covariance of (x, y, theta).
     twist_covariance:
         2x2 covariance of (v, omega).
+
     """
 
     x_m: float = 0.0
@@ -75,6 +77,7 @@ def arc_step(x_m: float, y_m: float, theta_rad: float, ds_m: float,
     -------
     tuple of float
         The new (x [m], y [m], theta [rad]), theta not wrapped.
+
     """
     if abs(dtheta_rad) < 1e-9:
         mid = theta_rad + 0.5 * dtheta_rad
@@ -96,6 +99,7 @@ class EncoderOdometry:
         Geometry [m].
     noise:
         Error model of the covariances.
+
     """
 
     def __init__(self, left_wheel_radius_m: float, right_wheel_radius_m: float,
@@ -127,6 +131,7 @@ class EncoderOdometry:
             The drives' own velocity measurements (0x606C) of the left and right wheel
             [rad/s]; when given, the twist comes from them instead of increments over
             ``dt_s`` (which carries the jitter of frame reception).
+
         """
         ds_left = dphi_left_rad * self.left_wheel_radius_m
         ds_right = dphi_right_rad * self.right_wheel_radius_m

@@ -87,7 +87,7 @@ class FaultKind(enum.Enum):
 
     @property
     def register(self) -> int:
-        """Return the error register (0x1001) value reported with it."""
+        """Return the value of the error register 0x1001 reported with it."""
         return self.value[1]
 
 
@@ -127,6 +127,7 @@ class SimDriveParams:
         How long the error must last [s].
     mounted_inverted:
         The drive counts backwards when its wheel turns forward (right side of most chairs).
+
     """
 
     velocity_time_constant_s: float = 0.02
@@ -168,6 +169,7 @@ class SimDrive:
     clock:
         Monotonic clock [s] that times the arrival of frames (RPDO, master heartbeat) and is the
         default time of :meth:`step`; a test passes a stepped one.
+
     """
 
     def __init__(self, network: canopen.Network, node_id: int,
@@ -423,7 +425,7 @@ class SimDrive:
 
     @property
     def statusword(self) -> int:
-        """Return the statusword (0x6041) of the current state."""
+        """Return the current state's statusword, object 0x6041."""
         reached = abs(self.velocity_inc_s - self.target_velocity_inc_s) < 1.0
         held = self.disable_input
         return encode_statusword(
@@ -674,6 +676,7 @@ class SimDrive:
         now_monotonic_s:
             Time for the heartbeat and RPDO deadline checks [s], on the drive's clock (by
             default its reading).
+
         """
         now = self._clock() if now_monotonic_s is None else now_monotonic_s
         emcys: list[tuple[int, int]] = []

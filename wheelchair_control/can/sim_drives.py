@@ -71,6 +71,7 @@ class FrameLoss:
     ----------
     received, received_dropped, sent, sent_dropped:
         Frames subject to loss in each direction, and how many of them were dropped.
+
     """
 
     def __init__(self, probability: float, seed: int = 0, *, receive: bool = True,
@@ -184,6 +185,7 @@ class SimDrivesHandle:
         The simulator's canopen network (its own bus connection).
     drives:
         The drives by node id, in the order given.
+
     """
 
     network: canopen.Network
@@ -201,6 +203,7 @@ class SimDrivesHandle:
         -------
         FrameLoss or None
             The filter in force, with its counters (None for ``probability`` 0).
+
         """
         loss = (FrameLoss(probability, seed, receive=receive, transmit=transmit,
                           configuration=configuration) if probability > 0.0 else None)
@@ -272,6 +275,7 @@ def start_sim_drives(channel: str, node_ids: Sequence[int], *, interface: str = 
     clock:
         The drives' monotonic clock [s] (see :class:`SimDrive`); a test that steps the drives
         itself (``physics_rate_hz=None``) passes a stepped one.
+
     """
     kwargs: dict[str, Any] = {}
     if interface == 'virtual':

@@ -35,6 +35,7 @@ class DriveGeometry:
         Encoder increments per motor revolution [inc/rev].
     left_inverted, right_inverted:
         True when the drive counts backwards for a forward-turning wheel.
+
     """
 
     left_wheel_radius_m: float
@@ -70,6 +71,7 @@ class DriveGeometry:
             Linear velocity at C [m/s].
         omega_rad_s:
             Angular velocity [rad/s], positive counter-clockwise (REP 103).
+
         """
         half = 0.5 * self.wheel_separation_m
         return ((v_m_s - half * omega_rad_s) / self.left_wheel_radius_m,
@@ -132,6 +134,7 @@ class TorqueModel:
         Nominal inertia about the vertical axis through C [kg m^2].
     motor_rated_torque_nm:
         Rated torque of the motor (0x6076, here in N m) [N m].
+
     """
 
     mass_kg: float

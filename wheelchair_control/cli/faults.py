@@ -63,7 +63,7 @@ def report_text(classes: dict[str, Any], meta: dict[str, Any], plot_name: str,
     failed = [n for n, c in classes.items() if not c['passed']]
     text = (f"Last run: `wheelchair-faults --injections {meta['injections']} --seed "
             f"{meta['seed']}`, {len(classes)} classes, {meta['wall_s']:.0f} s wall time; "
-            f"{len(classes) - len(failed)} passed, {len(failed)} failed.\n\n")
+            f'{len(classes) - len(failed)} passed, {len(failed)} failed.\n\n')
     text += markdown_table(classes, descriptions)
     if failed:
         text += '\nWhy the failed classes failed (notes of their failed injections):\n\n'

@@ -1,9 +1,9 @@
-"""
+r"""
 ``wheelchair-replay``: replay a recorded bag through the controller, and report.
 
 Examples::
 
-    wheelchair-replay bags/paper_itc_line_circle --params config/controller.yaml \\
+    wheelchair-replay bags/paper_itc_line_circle --params config/controller.yaml \
         --json out/replay.json --report out/replay
     wheelchair-replay BAG --mode closed-loop --params tuned.yaml --platform platform.yaml
 
@@ -37,7 +37,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument('--params', action='append', default=[], metavar='FILE.yaml',
                         help='params file of the controller (repeatable; later files win)')
     parser.add_argument('--controller', choices=('itc', 'ktc'), default=None,
-                        help='controller type (default: the params\' controller_type)')
+                        help="controller type (default: the params' controller_type)")
     parser.add_argument('--topics', default=None, metavar='ROLE=TOPIC,...',
                         help='topic of a role: pose, odom, reference, accel_cmd '
                              '(default pose=pose or ground_truth, odom=odom, ...)')
@@ -47,7 +47,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                              'from the bag)')
     parser.add_argument('--seed', type=int, default=0, help='closed loop: seed of the bias')
     parser.add_argument('--sync-wait-s', type=float, default=None, metavar='S',
-                        help='controller sync_wait_s (default: the params\'; raised to '
+                        help="controller sync_wait_s (default: the params'; raised to "
                              f'{replay.LOCKSTEP_SYNC_WAIT_S:g} s for a lockstep bag with /clock, '
                              'as wheelchair-bringup does)')
     parser.add_argument('--json', default=None, metavar='OUT.json', help='write a summary')

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
+from wheelchair_control.core import trajectories as tr
 from wheelchair_control.core.bias import BiasConfig, BiasKind
 from wheelchair_control.core.controller import (ControllerConfig, ControllerType, Limits,
                                                 TrackingController)
@@ -16,7 +17,6 @@ from wheelchair_control.core.kinematic import BiasEstimatorConfig, ItcGains, Ktc
 from wheelchair_control.core.mrac import AdaptationMode, MracAxisConfig
 from wheelchair_control.core.paper_platform import PaperPlatform, PaperPlatformConfig, Platform
 from wheelchair_control.core.physical_platform import PhysicalConfig, PhysicalPlatform
-from wheelchair_control.core import trajectories as tr
 
 Values = Mapping[str, Any]
 
@@ -26,8 +26,8 @@ def controller_config(values: Values, controller_type: str | None = None) -> Con
     kind = ControllerType(controller_type or values['controller_type'])
     theta = values['itc.theta_init'] if kind is ControllerType.ITC else values['ktc.theta_init']
     mode = AdaptationMode(values['mrac.mode'])
-    common = dict(mode=mode, theta_min=tuple(values['mrac.theta_min']),
-                  theta_max=tuple(values['mrac.theta_max']), leakage=values['mrac.leakage'])
+    common = {'mode': mode, 'theta_min': tuple(values['mrac.theta_min']),
+              'theta_max': tuple(values['mrac.theta_max']), 'leakage': values['mrac.leakage']}
     return ControllerConfig(
         controller_type=kind,
         a_m=values['geometry.a_m'],

@@ -211,6 +211,7 @@ class StepOutput:
         The reference used (moved to ``stamp_s``), ``None`` for braking.
     reference_stamp_s:
         Stamp of the reference message it came from [s] (NaN for braking).
+
     """
 
     stamp_s: float
@@ -264,6 +265,7 @@ def reference_at(stamp_s: float, ref_stamp_s: float, x: float, y: float, theta: 
     Reference
         At ``t = stamp_s``; when the stamps agree within :data:`STAMP_TOLERANCE_S` the message
         itself (not moved).  ``v_dot``, ``omega_dot`` are 0 (the message carries none).
+
     """
     x_c, y_c = c_from_g(x, y, theta, a_m)
     dt = stamp_s - ref_stamp_s
@@ -316,13 +318,14 @@ class ControlLoop:
         True (the node): nothing is commanded until :meth:`on_bridge_state` reports
         ``'enabled'``.  False (offline replay): there is no bridge state input and the wheels
         are taken to follow the commands.
+
     """
 
     def __init__(self, values: Mapping[str, Any], *, bridge_state_input: bool = True) -> None:
         self._values = dict(values)
         self.controller: TrackingController = make_controller(self._values)
         self._gates = {name: InputGate(name, self._gate_config(name)) for name in INPUTS}
-        self._ongoing: dict[str, DropReason | None] = {name: None for name in INPUTS}
+        self._ongoing: dict[str, DropReason | None] = dict.fromkeys(INPUTS)
         self._superseded = 0
         self._refs: deque[_Ref] = deque(maxlen=BUFFER_LENGTH)
         self._odom: deque[tuple[float, float, float]] = deque(maxlen=BUFFER_LENGTH)
@@ -356,7 +359,7 @@ class ControlLoop:
 
     @property
     def values(self) -> dict[str, Any]:
-        """The parameter values in use (a copy)."""
+        """Return the parameter values in use (a copy)."""
         return dict(self._values)
 
     def _gate_config(self, name: str) -> GateConfig:

@@ -21,7 +21,7 @@ import enum
 import math
 
 from wheelchair_control.core.kinematic import (BiasEstimatorConfig, ItcGains, ItcLaw,
-                                               KtcGains, ktc_error, ktc_law, TrackingError)
+                                               ktc_error, ktc_law, KtcGains, TrackingError)
 from wheelchair_control.core.mrac import MracAxis, MracAxisConfig
 from wheelchair_control.core.trajectories import Reference
 

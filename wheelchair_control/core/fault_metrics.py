@@ -93,6 +93,7 @@ class StopBound:
         takes ``decel / jerk``, which adds at most ``v a / (2 j)`` to the distance (``a^3 / (24
         j^2)`` more than the exact figure when the ramp reaches ``decel``; an upper bound
         also when it does not).
+
     """
 
     detect_bound_s: float
@@ -131,6 +132,7 @@ class Trace:
         Latest tracking error of G [m] (NaN when none), shape (n,).
     track_m:
         Wheel separation [m], for :func:`speed`.
+
     """
 
     t_s: np.ndarray
@@ -259,6 +261,7 @@ def measure_injection(trace: Trace, index: int, t_inject_s: float, t_request_s: 
         Largest tracking error of a ride-through [m].
     v_inject_mps:
         The speed at the injection [m/s]; by default the trace's speed at ``t_inject_s``.
+
     """
     w = trace.window(t_inject_s, t_request_s)
     v0 = trace.speed_at(t_inject_s) if v_inject_mps is None else float(v_inject_mps)

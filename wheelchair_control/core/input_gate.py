@@ -1,5 +1,5 @@
 """
-One gate for every stamped input: is this message usable, and is the latest one still fresh?
+One gate for every stamped input: whether a message is usable and the latest still fresh.
 
 The controller (:class:`~wheelchair_control.core.control_loop.ControlLoop`) and the CAN bridge
 (:class:`~wheelchair_control.can.bridge_core.BridgeCore`) both admit their inputs through
@@ -90,6 +90,7 @@ class GateConfig:
         order; ``()`` checks none.
     unstamped:
         Policy for stamp 0.
+
     """
 
     max_age_s: float
@@ -118,6 +119,7 @@ class Admitted:
         Node time of its arrival [s].
     arrival_mono_s:
         Monotonic time of its arrival [s].
+
     """
 
     stamp_s: float
@@ -145,6 +147,7 @@ class InputGate:
         Input name, the prefix of the counters (``'pose'``, ``'accel_cmd'``).
     config:
         Its rules.
+
     """
 
     def __init__(self, name: str, config: GateConfig) -> None:
@@ -163,6 +166,7 @@ class InputGate:
         -------
         Admitted or None
             The admitted message (also kept as :attr:`last`), or ``None``: dropped and counted.
+
         """
         reason = self._check(stamp_s, values, now_s)
         if isinstance(reason, DropReason):

@@ -150,6 +150,7 @@ class ItcLaw:
         Distance ``d`` behind C of the point tracked while reversing [m], > 0.
     reverse_hysteresis_mps:
         v_R must pass below ``-h`` to start reversing and above ``+h`` to stop [m/s].
+
     """
 
     def __init__(self, a_m: float, gains: ItcGains, v_b_mps: float = 0.0,

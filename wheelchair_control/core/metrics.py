@@ -69,6 +69,7 @@ def tracking_metrics(t: np.ndarray, ref_xy_theta: np.ndarray, g_xy_theta: np.nda
         Platform G pose per sample, shape (M, 3).
     accel:
         Commanded accelerations per sample, shape (M, 2).
+
     """
     t = np.asarray(t, dtype=float)
     ref = np.asarray(ref_xy_theta, dtype=float)

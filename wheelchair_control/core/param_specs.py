@@ -55,7 +55,7 @@ CONTROLLER = NodeSpec('controller', _GEOMETRY + (
       0.0, 0.5),
     P('bias_estimator.max_omega_radps', 'double', 0.5, 'Bound of the angular bias estimate',
       'rad/s', 0.0, 1.0),
-    P('mrac.mode', 'string', 'paper', 'Adaptation law: the paper\'s, or normalised with '
+    P('mrac.mode', 'string', 'paper', "Adaptation law: the paper's, or normalised with "
       'projection and leakage', choices=('paper', 'robust')),
     P('mrac.linear.lambda', 'double', 1.0, 'Linear reference-model bandwidth lambda_v', '1/s',
       0.01, 50.0),
@@ -121,34 +121,34 @@ def _check_controller(values: Mapping[str, Any]) -> None:
     v_max = values['limits.linear.max_velocity']
     if dt * v_max / a > MAX_DT_V_OVER_A:
         raise ConfigError(
-            f'parameter \'limits.linear.max_velocity\' = {v_max:g} m/s is too fast for '
+            f"parameter 'limits.linear.max_velocity' = {v_max:g} m/s is too fast for "
             f'control_period_s = {dt:g} s and geometry.a_m = {a:g} m: dt v_max / a = '
             f'{dt * v_max / a:.2f} > {MAX_DT_V_OVER_A} (the sampled loop diverges)')
     d = values['reverse.offset_m']
     v_rev = -values['limits.linear.min_velocity']
     if dt * v_rev / d > MAX_DT_V_OVER_A:
         raise ConfigError(
-            f'parameter \'limits.linear.min_velocity\' = {-v_rev:g} m/s is too fast for '
+            f"parameter 'limits.linear.min_velocity' = {-v_rev:g} m/s is too fast for "
             f'control_period_s = {dt:g} s and reverse.offset_m = {d:g} m: dt |v_min| / d = '
             f'{dt * v_rev / d:.2f} > {MAX_DT_V_OVER_A}')
     for prefix in ('itc', 'ktc'):
         k_x = values[f'{prefix}.k_x']
         if k_x * dt > MAX_KX_DT:
             raise ConfigError(
-                f'parameter \'{prefix}.k_x\' = {k_x:g} 1/s is past the sampled-loop limit: '
+                f"parameter '{prefix}.k_x' = {k_x:g} 1/s is past the sampled-loop limit: "
                 f'k_x dt = {k_x * dt:.2f} > {MAX_KX_DT}')
     k_y = values['itc.k_y']
     if a * k_y * dt > MAX_A_KY_DT:
         raise ConfigError(
-            f'parameter \'itc.k_y\' = {k_y:g} is past the sampled-loop limit: a k_y dt = '
+            f"parameter 'itc.k_y' = {k_y:g} is past the sampled-loop limit: a k_y dt = "
             f'{a * k_y * dt:.2f} > {MAX_A_KY_DT}')
     lo, hi = values['mrac.theta_min'], values['mrac.theta_max']
     if not all(low < high for low, high in zip(lo, hi)):
-        raise ConfigError('parameter \'mrac.theta_min\' must be below \'mrac.theta_max\' '
+        raise ConfigError("parameter 'mrac.theta_min' must be below 'mrac.theta_max' "
                           'element by element')
     if values['itc.k_x'] <= 0.0 or values['itc.k_y'] <= 0.0:
         if values['controller_type'] == 'itc':
-            raise ConfigError('parameters \'itc.k_x\' and \'itc.k_y\' must be > 0 for ITC '
+            raise ConfigError("parameters 'itc.k_x' and 'itc.k_y' must be > 0 for ITC "
                               '(the Lyapunov proof needs positive gains)')
 
 
@@ -172,7 +172,7 @@ TRAJECTORY_PUBLISHER = NodeSpec('trajectory_publisher', _GEOMETRY + (
     P('trajectory.radius_m', 'double', 1.5, 'Radius of the figure-eight loops', 'm', 0.2,
       100.0),
     P('trajectory.ramp_s', 'double', 0.0, 'Time to reach the reference velocity from rest '
-      '(0: the paper\'s start step)', 's', 0.0, 60.0),
+      "(0: the paper's start step)", 's', 0.0, 60.0),
     P('trajectory.blend_s', 'double', 1.0, 'Time over which the figure-eight reverses its '
       'turn', 's', 0.1, 60.0),
     P('trajectory.forward_m', 'double', 2.0, 'Reversing: forward leg', 'm', 0.1, 100.0),
@@ -198,17 +198,17 @@ TRAJECTORY_PUBLISHER = NodeSpec('trajectory_publisher', _GEOMETRY + (
 def _check_trajectory(values: Mapping[str, Any]) -> None:
     if values['trajectory.type'] == 'waypoints':
         if len(values['trajectory.waypoints_x']) != len(values['trajectory.waypoints_y']):
-            raise ConfigError('parameters \'trajectory.waypoints_x\' and '
-                              '\'trajectory.waypoints_y\' must have the same length')
+            raise ConfigError("parameters 'trajectory.waypoints_x' and "
+                              "'trajectory.waypoints_y' must have the same length")
         if len(values['trajectory.waypoints_x']) < 2:
-            raise ConfigError('parameter \'trajectory.waypoints_x\' needs at least 2 points')
+            raise ConfigError("parameter 'trajectory.waypoints_x' needs at least 2 points")
 
 
 TRAJECTORY_PUBLISHER = NodeSpec(TRAJECTORY_PUBLISHER.node_name, TRAJECTORY_PUBLISHER.params,
                                 (_check_trajectory,))
 
 SIM_PLATFORM = NodeSpec('sim_platform', _GEOMETRY + (
-    P('model', 'string', 'paper', 'Platform model: the paper\'s unicycle with bias, or the '
+    P('model', 'string', 'paper', "Platform model: the paper's unicycle with bias, or the "
       'physical differential drive', choices=('paper', 'physical')),
     P('rate_hz', 'double', 10.0, 'Simulation (and odometry) rate', 'Hz', 1.0, 1000.0),
     P('seed', 'int', 0, 'Seed of every random process', '', 0, 2 ** 31 - 1),
@@ -268,7 +268,7 @@ SIM_PLATFORM = NodeSpec('sim_platform', _GEOMETRY + (
       '', 16, 10 ** 7),
     P('physical.encoder_noise_counts', 'double', 0.5, 'Standard deviation of encoder count '
       'noise', 'counts', 0.0, 100.0),
-    P('physical.course', 'string', 'flat', 'Ground: flat, or the paper\'s inclined course '
+    P('physical.course', 'string', 'flat', "Ground: flat, or the paper's inclined course "
       '(section 4.2.4)', choices=('flat', 'incline')),
     P('physical.substep_s', 'double', 0.002, 'Integration step of the physical model', 's',
       1e-4, 0.01),

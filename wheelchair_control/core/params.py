@@ -22,9 +22,8 @@ import math
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-import yaml
-
 from wheelchair_control.core.errors import ConfigError
+import yaml
 
 ParamValue = bool | int | float | str | list[float] | list[int] | list[str]
 
@@ -60,10 +59,11 @@ class ParamSpec:
         Hardware identity or geometry: settable from a params file at start-up only.
     length:
         Required length of an array parameter, when fixed.
+
     """
 
     name: str
-    type: str
+    type: str  # noqa: A003 - the parameter's ROS type name, the spec's vocabulary
     default: ParamValue
     description: str
     units: str = ''

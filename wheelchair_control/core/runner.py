@@ -18,8 +18,8 @@ def control_period(params: Mapping[str, Mapping[str, Any]]) -> float:
     dt = params['controller']['control_period_s']
     rate = params['sim_platform']['rate_hz']
     if abs(dt * rate - 1.0) > 1e-9:
-        raise ConfigError(f'parameter \'control_period_s\' = {dt:g} s of the controller does '
-                          f'not match \'rate_hz\' = {rate:g} Hz of sim_platform')
+        raise ConfigError(f"parameter 'control_period_s' = {dt:g} s of the controller does "
+                          f"not match 'rate_hz' = {rate:g} Hz of sim_platform")
     return dt
 
 

@@ -163,6 +163,6 @@ def resolve_scenario(scenario: Scenario, params_files: Iterable[str] = (),
     # one geometry for the three nodes
     a_values = {out[n]['geometry.a_m'] for n in out}
     if len(a_values) != 1:
-        raise ConfigError('parameter \'geometry.a_m\' differs between the nodes: '
+        raise ConfigError("parameter 'geometry.a_m' differs between the nodes: "
                           f'{sorted(a_values)}')
     return out

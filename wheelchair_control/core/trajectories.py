@@ -97,7 +97,7 @@ class Segment:
 
     @property
     def constant(self) -> bool:
-        """True when velocities do not change over the segment."""
+        """Return whether the velocities do not change over the segment."""
         return self.v0 == self.v1 and self.w0 == self.w1
 
     def velocities(self, tau: float) -> tuple[float, float, float, float]:
@@ -155,6 +155,7 @@ class SegmentTrajectory:
         Pose of the virtual platform's C point at t = 0 (x [m], y [m], theta [rad]).
     name:
         What the trajectory is, for reports.
+
     """
 
     def __init__(self, segments: Sequence[Segment], a_m: float,
@@ -207,7 +208,7 @@ def _ramped(v_mps: float, w_radps: float, duration_s: float, ramp_s: float,
 
 def line(speed_mps: float, length_m: float, a_m: float, ramp_s: float = 0.0,
          start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> SegmentTrajectory:
-    """A straight line of ``length_m`` at ``speed_mps`` (the ramp's distance included)."""
+    """Return a straight line of ``length_m`` at ``speed_mps`` (the ramp's distance in it)."""
     if speed_mps <= 0.0 or length_m <= 0.0:
         raise TrajectoryError('line: speed and length must be > 0')
     cruise_s = (length_m - 0.5 * speed_mps * ramp_s) / speed_mps
@@ -219,7 +220,7 @@ def line(speed_mps: float, length_m: float, a_m: float, ramp_s: float = 0.0,
 def arc(speed_mps: float, omega_radps: float, duration_s: float, a_m: float,
         ramp_s: float = 0.0, start: tuple[float, float, float] = (0.0, 0.0, 0.0)
         ) -> SegmentTrajectory:
-    """An arc (a circle when long enough) at constant ``speed_mps`` and ``omega_radps``."""
+    """Return a circular arc at constant ``speed_mps`` and ``omega_radps`` (or a circle)."""
     return SegmentTrajectory(_ramped(speed_mps, omega_radps, duration_s, ramp_s), a_m, start,
                              'arc')
 
@@ -229,7 +230,7 @@ def line_then_circle(a_m: float, speed_mps: float = 0.4, omega_radps: float = 0.
                      start: tuple[float, float, float] = (0.0, 0.0, 0.0)
                      ) -> SegmentTrajectory:
     """
-    The paper's section 4.1.1 scenario: a straight line, then a circle of radius v/omega.
+    Return the paper's section 4.1.1 scenario: a straight line, then a circle of radius v/omega.
 
     The paper gives no durations; 10 s of line then one full circle fits its Figure 4.
     """

@@ -43,11 +43,11 @@ class BackendSetup(Protocol):
 
     @property
     def params(self) -> dict[str, dict[str, Any]]:
-        """Resolved parameters by node name."""
+        """Return the resolved parameters by node name."""
 
     @property
     def params_files(self) -> list[Path]:
-        """The params files of the bring-up, in the order they are read."""
+        """Return the params files of the bring-up, in the order they are read."""
 
     def parameters(self, node: str) -> list[Parameter]:
         """Return the parameter overrides of ``node``."""

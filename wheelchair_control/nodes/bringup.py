@@ -61,9 +61,9 @@ from wheelchair_control.core.params import params_for_node, write_params_file
 from wheelchair_control.core.runner import control_period
 from wheelchair_control.core.scenarios import get_scenario
 from wheelchair_control.core.simulate import step_count
+from wheelchair_control.nodes import conversions as conv
 from wheelchair_control.nodes.backend import Backend, BackendSetup, config_dir, SIM_PARAMS_FILES
 from wheelchair_control.nodes.controller import Controller
-from wheelchair_control.nodes import conversions as conv
 from wheelchair_control.nodes.sim_can import build_sim_can_backend
 from wheelchair_control.nodes.sim_platform import SimPlatform
 from wheelchair_control.nodes.trajectory_publisher import TrajectoryPublisher
@@ -182,6 +182,7 @@ class BagRecorder(Node):
         An open ``rosbags.rosbag2.Writer`` or ``None`` (no recording).
     on_message:
         Called with (topic, message) for every message.
+
     """
 
     def __init__(self, writer: Any | None, on_message: Callable[[str, Any], None],

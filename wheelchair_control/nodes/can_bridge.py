@@ -22,10 +22,10 @@ from typing import Any, Callable
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, TwistStamped
 from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.lifecycle import Node, State as LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -33,9 +33,9 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from wheelchair_control.can.bridge_core import BridgeCore, OdomSample, RunState
-from wheelchair_control.can.bridge_loop import (BoundedEventQueue, run_every, STOP_TIMEOUT_S,
-                                                stop_drives)
-from wheelchair_control.can.bridge_params import BridgeConfig, bridge_config, CAN_BRIDGE
+from wheelchair_control.can.bridge_loop import (BoundedEventQueue, run_every, stop_drives,
+                                                STOP_TIMEOUT_S)
+from wheelchair_control.can.bridge_params import bridge_config, BridgeConfig, CAN_BRIDGE
 from wheelchair_control.can.drive import Cia402Drive, DriveEvent
 from wheelchair_control.can.errors import CanLayerError
 from wheelchair_control.can.master import CanMaster
@@ -97,7 +97,7 @@ class CanBridge(Node):
 
     @property
     def counters(self) -> dict[str, int]:
-        """Return the core's counters (drops by reason, stops, errors)."""
+        """Return the core's counters: drops by reason, stops, errors."""
         return self.core.counter_values() if self.core is not None else {}
 
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:

@@ -304,6 +304,7 @@ class FaultChain:
         Where to record the bag (must not exist); ``None``: no recording.
     context:
         rclpy context (initialised).
+
     """
 
     def __init__(self, bag_dir: Path | None, context: Context | None = None) -> None:
@@ -654,7 +655,7 @@ class Injector:
         """End the fault."""
 
     def repair(self, chain: FaultChain) -> None:
-        """What a supervisor does after the fault (restart a thread, a node)."""
+        """Do what a supervisor does after the fault (restart a thread, a node)."""
 
 
 class StreamFault(Injector):
@@ -713,8 +714,12 @@ class ControllerHang(Injector):
 
 
 class SyncThreadDeath(BaseException):
-    """Raised inside the bridge's SYNC step to end its thread (not an ``Exception``: no guard
-    catches it, as a thread killed by the interpreter or a native crash)."""
+    """
+    Raised inside the bridge's SYNC step to end its thread.
+
+    Not an ``Exception``: no guard catches it, as a thread killed by the interpreter or a
+    native crash.
+    """
 
 
 class SyncLoopFault(Injector):
@@ -1031,7 +1036,7 @@ CLASSES: dict[str, FaultClass] = {c.name: c for c in [
                'in another process on a localhost bus server', Expect.STOP, 'master_heartbeat',
                lambda seed: Injector(), processes=True,
                notes='python-can-remote serves the virtual bus on 127.0.0.1; the chair '
-               "parameters (can_bridge.yaml: heartbeat consumer 300 ms, RPDO deadline 100 ms)"),
+               'parameters (can_bridge.yaml: heartbeat consumer 300 ms, RPDO deadline 100 ms)'),
     FaultClass('drive_heartbeat_lost', 'the left drive stops its heartbeat (keeps driving)',
                Expect.STOP, 'drive_heartbeat', lambda seed: DriveHeartbeatLost()),
     FaultClass('emcy', 'the left drive sends an EMCY (0x3210) and keeps driving',
@@ -1046,7 +1051,7 @@ CLASSES: dict[str, FaultClass] = {c.name: c for c in [
                'master_heartbeat', lambda seed: BusWrap(bus_off=True),
                notes='the bridge cannot send a quick stop: the drives stop when the bridge '
                'heartbeat is lost'),
-    FaultClass('send_errors', "every send of the bridge fails", Expect.STOP,
+    FaultClass('send_errors', 'every send of the bridge fails', Expect.STOP,
                'master_heartbeat', lambda seed: BusWrap(fail=True),
                notes='the bridge cannot send a quick stop: the drives stop when the bridge '
                'heartbeat is lost'),

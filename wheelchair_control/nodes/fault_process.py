@@ -37,7 +37,7 @@ from rclpy.context import Context
 from wheelchair_control.can.bridge_params import CAN_BRIDGE
 from wheelchair_control.can.cia402 import State
 from wheelchair_control.can.sim_drive import SimDriveParams
-from wheelchair_control.can.sim_drives import start_sim_drives, SimDrivesHandle
+from wheelchair_control.can.sim_drives import SimDrivesHandle, start_sim_drives
 from wheelchair_control.core.fault_metrics import (Expect, InjectionResult, measure_injection,
                                                    StopBound, summarise_class, Trace)
 from wheelchair_control.core.params import params_for_node

@@ -88,6 +88,7 @@ class SpecParameters:
     ConfigError
         At start-up, for a parameter of the wrong type or out of range, or a failed
         cross-parameter check; the message names the parameter.
+
     """
 
     def __init__(self, node: Node, spec: NodeSpec,

@@ -70,6 +70,7 @@ class SimChair(Node):
     bridge_values:
         Resolved ``can_bridge`` parameters (channel, node ids, inversion, wheel geometry,
         encoder and gear): the drives are built to match the bridge's configuration.
+
     """
 
     def __init__(self, platform_values: dict[str, Any], bridge_values: dict[str, Any],

@@ -88,7 +88,7 @@ BRAKING_LIMITS = Limits()
 
 def _check(values: dict[str, Any]) -> None:
     if values['lockstep'] and not values['publish_clock']:
-        raise ConfigError('parameter \'lockstep\' needs \'publish_clock\': true (the other '
+        raise ConfigError("parameter 'lockstep' needs 'publish_clock': true (the other "
                           'nodes follow the simulated time on /clock)')
 
 
@@ -100,7 +100,7 @@ class SimPlatform(Node):
         self.params = SpecParameters(self, SIM_PLATFORM, validate=_check, live=LIVE_PARAMETERS)
         values = self.params.values
         if values['publish_clock'] and self.get_parameter('use_sim_time').value:
-            raise ConfigError('parameter \'use_sim_time\' must be false on sim_platform when '
+            raise ConfigError("parameter 'use_sim_time' must be false on sim_platform when "
                               'it publishes /clock')
         self.platform = make_platform(values)
         self.period_ns = round(1e9 / values['rate_hz'])
@@ -132,7 +132,7 @@ class SimPlatform(Node):
 
     @property
     def sim_time_s(self) -> float:
-        """Simulated time since the start of the motion [s]."""
+        """Return the simulated time since the start of the motion [s]."""
         return self.platform.t
 
     # -- commands --------------------------------------------------------------------------

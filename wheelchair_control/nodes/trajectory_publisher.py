@@ -85,7 +85,7 @@ class TrajectoryPublisher(Node):
 
     @property
     def finished(self) -> bool:
-        """True once the trajectory has ended."""
+        """Return whether the trajectory has ended."""
         return self.state is State.FINISHED
 
     # -- parameters ----------------------------------------------------------------------------
@@ -106,9 +106,11 @@ class TrajectoryPublisher(Node):
 
     def _trajectory_ns(self) -> int:
         """
-        Return the time base of the trajectory [ns]: ``/clock`` under ``use_sim_time``, else
-        the monotonic clock, so that a step of the computer's clock (NTP, chrony) changes the
-        stamps but does not make the reference jump along the trajectory.
+        Return the time base of the trajectory [ns].
+
+        ``/clock`` under ``use_sim_time``, else the monotonic clock, so that a step of the
+        computer's clock (NTP, chrony) changes the stamps but does not make the reference jump
+        along the trajectory.
         """
         if self.get_parameter('use_sim_time').value:
             return self._now_ns()

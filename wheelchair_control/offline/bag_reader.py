@@ -86,6 +86,7 @@ class TopicSeries:
         Field name -> float64 array, one value per message (``data`` of a multi-array is 2-D,
         padded with NaN).  Poses give ``x, y`` [m], ``theta`` [rad, wrapped]; odometry also
         ``v`` [m/s], ``omega`` [rad/s]; ``accel_cmd`` gives ``v_dot``, ``omega_dot``.
+
     """
 
     topic: str
@@ -333,7 +334,7 @@ def _collect(reader: Any, path: Path, topics: Mapping[str, str], total: int,
 
 
 def _fields_from_message(msg: Any, msgtype: str) -> dict[str, Any]:
-    """The reference decoder: fields of a deserialised message (see :class:`TopicSeries`)."""
+    """Return the fields of a deserialised message (the reference decoder; TopicSeries)."""
     if msgtype in (ODOMETRY, POSE_COV_STAMPED):
         pose = msg.pose.pose
     elif msgtype == POSE_STAMPED:
@@ -455,6 +456,7 @@ def read_bag(path: str | Path, required: Sequence[str], optional: Sequence[str] 
         Keep NaN/inf values (the controller's own input checks then see them).
     progress:
         Called as ``progress(messages_read, messages_total)`` while reading.
+
     """
     directory = resolve_bag_path(path)
     reader = _open_reader(directory)

@@ -17,12 +17,12 @@ import sqlite3
 from typing import Any, Iterable, Iterator
 
 import numpy as np
-import yaml
 
 from wheelchair_control.core.simulate import COLUMN, SimResult
 from wheelchair_control.offline.bag_reader import (ACCEL_STAMPED, FLOAT64_ARRAY, ODOMETRY,
                                                    TWIST_STAMPED, VECTOR3_STAMPED)
 from wheelchair_control.offline.errors import OutputExistsError
+import yaml
 
 Message = tuple[str, str, int, Any]
 

@@ -257,6 +257,7 @@ def simulate_batch(controller_values: Mapping[str, Any], controller_type: str,
         Some of :data:`BATCH_PARAMS` -> arrays of shape (C,).
     record:
         Keep the history of ``x_g, y_g, theta, v_dot, omega_dot, theta_v1 ... theta_w2``.
+
     """
     cv = controller_values
     p, count = candidate_values(cv, candidates)

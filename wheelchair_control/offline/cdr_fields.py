@@ -121,6 +121,7 @@ def decode(raws: Sequence[bytes], layout: HeaderDoublesLayout
         Field name -> float64 array of shape (n,).
 
     Raises :class:`CdrLayoutError` if a message does not fit the layout.
+
     """
     n = len(raws)
     stamp_ns = np.empty(n, dtype=np.int64)

@@ -8,8 +8,8 @@ dicts and arrays.
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
+import re
 from typing import Any, Mapping, Sequence
 
 import numpy as np

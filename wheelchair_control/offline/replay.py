@@ -58,6 +58,7 @@ class Replay:
         JSON-friendly figures of the replay itself (command comparison, drop counters ...).
     recorded_accel:
         Recorded ``accel_cmd`` matched to each row, shape (rows, 2), NaN where none.
+
     """
 
     mode: str

@@ -81,8 +81,9 @@ def write_recorded_params(name: str, repository: Path, force: bool = False) -> P
 
 
 #: The calibration run: drive gains and time constant, bias seen by the lifted wheels.
-CALIBRATION: dict[str, Any] = dict(dt_s=0.1, duration_s=40.0, k_v=1.2, k_w=0.9, tau_s=0.15,
-                                   v_b_mps=0.01, omega_b_radps=0.11, noise=0.002, seed=0)
+CALIBRATION: dict[str, Any] = {'dt_s': 0.1, 'duration_s': 40.0, 'k_v': 1.2, 'k_w': 0.9,
+                               'tau_s': 0.15, 'v_b_mps': 0.01, 'omega_b_radps': 0.11,
+                               'noise': 0.002, 'seed': 0}
 
 
 def make_sample(sample: SampleBag, directory: Path, force: bool = False) -> Path:
