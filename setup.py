@@ -19,7 +19,7 @@ setup(
     ],
     package_data={PACKAGE: ['data/*.yaml', 'data/*.eds']},
     install_requires=['setuptools'],
-    extras_require={'test': ['pytest', 'hypothesis']},
+    extras_require={'test': ['pytest', 'pytest-timeout', 'hypothesis', 'mypy']},
     zip_safe=True,
     maintainer='wheelchair_control developers',
     maintainer_email='wheelchair-control@example.org',
@@ -34,6 +34,8 @@ setup(
             'sim_platform = wheelchair_control.nodes.sim_platform:main',
             'can_bridge = wheelchair_control.nodes.can_bridge:main',
             'sim_drives = wheelchair_control.can.sim_drives:main',
+            # controller, can_bridge and trajectory_publisher in one process (less CPU)
+            'chair_stack = wheelchair_control.nodes.chair_stack:main',
             # tools
             'wheelchair-sim = wheelchair_control.cli.sim:main',
             'wheelchair-bringup = wheelchair_control.nodes.bringup:main',

@@ -7,13 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from wheelchair_control.can.bridge_params import CAN_BRIDGE
 from wheelchair_control.core.calibration_trajectory import (CalibrationTrajectory,
                                                             chirp_duration_s, CHIRP_START_HZ,
                                                             VARIANTS)
 from wheelchair_control.core.config import make_trajectory
 from wheelchair_control.core.errors import TrajectoryError
 from wheelchair_control.core.param_specs import CONTROLLER, TRAJECTORY_PUBLISHER
-from wheelchair_control.can.bridge_params import CAN_BRIDGE
 from wheelchair_control.core.params import params_for_node
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config'

@@ -1,7 +1,8 @@
 """
-What ships is what is tested: every shipped params file runs through its scenarios within the
-stated bounds, README's chair figures are the shipped files' own, and config/ is found when
-installed.
+What ships is what is tested.
+
+Every shipped params file runs through its scenarios within the stated bounds, README's chair
+figures are the shipped files' own, and config/ is found when installed.
 """
 
 from __future__ import annotations

@@ -222,7 +222,7 @@ def test_an_orientation_that_is_no_rotation_is_refused_unless_allowed(tmp_path):
         messages.append(('/odom', bag_reader.ODOMETRY, 1000 + i, msg))
     path = bag_writer.write_messages(tmp_path / 'bag', messages)
     with pytest.raises(BagError, match="orientation of message 1 on '/odom' is no rotation "
-                                       r"\(quaternion norm 0\)"):
+                                       r'\(quaternion norm 0\)'):
         bag_reader.read_bag(path, ('odom',))
     bag = bag_reader.read_bag(path, ('odom',), allow_nonfinite=True)
     theta = bag['odom']['theta']

@@ -123,7 +123,7 @@ def test_pareto_front_keeps_only_non_dominated_points():
 
 
 def test_a_candidate_over_a_comfort_bound_ranks_below_every_one_within():
-    base = {k: 1.0 for k in tuner.MSE_KEYS + tuner.COMFORT_KEYS}
+    base = dict.fromkeys(tuner.MSE_KEYS + tuner.COMFORT_KEYS, 1.0)
     means = {k: np.array([0.5, 3.0]) for k in tuner.MSE_KEYS}        # b is 6x less accurate
     means.update({k: np.array([2.9, 1.0]) for k in tuner.COMFORT_KEYS})  # a accelerates 2.9x
     free = tuner.objective_values(means, base, 'mse', 1.0)

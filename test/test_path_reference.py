@@ -24,7 +24,7 @@ SLACK = 1.02
 
 
 def sine_path(step_m: float = 0.1) -> list[list[float]]:
-    """A smooth S-shaped path of C as a planner gives it: a point every ``step_m``."""
+    """Return a smooth S-shaped path of C as a planner gives it: a point every ``step_m``."""
     return [[float(x), 0.5 * math.sin(0.8 * x)] for x in np.arange(0.0, 6.0 + 1e-9, step_m)]
 
 

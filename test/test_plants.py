@@ -88,9 +88,9 @@ def straight_run(config: PhysicalConfig, seconds: float = 6.0, seed: int = 0):
     return p, np.array(headings), np.array(enc_v)
 
 
-MATCHED = dict(wheel_radius_left_m=0.17, wheel_radius_right_m=0.17, motor_gain_left=1.0,
-               motor_gain_right=1.0, motor_tau_left_s=0.12, motor_tau_right_s=0.12,
-               caster_torque_nm=0.0, encoder_noise_counts=0.0, bias=NO_BIAS)
+MATCHED = {'wheel_radius_left_m': 0.17, 'wheel_radius_right_m': 0.17, 'motor_gain_left': 1.0,
+           'motor_gain_right': 1.0, 'motor_tau_left_s': 0.12, 'motor_tau_right_s': 0.12,
+           'caster_torque_nm': 0.0, 'encoder_noise_counts': 0.0, 'bias': NO_BIAS}
 
 
 def test_a_slipping_left_wheel_on_the_patch_turns_the_chair_left():

@@ -33,6 +33,7 @@ class PlanarTransform:
         Translation of the child's origin in the parent frame [m] (z is 0).
     quaternion_xyzw:
         Rotation of the child in the parent frame, a unit quaternion about z.
+
     """
 
     stamp_s: float

@@ -42,6 +42,7 @@ class JoystickConfig:
         Deflection under which an axis counts as neutral, a fraction of full deflection [-].
     max_linear_velocity_m_s, max_angular_velocity_rad_s:
         The user's maximum speeds at full deflection [m/s], [rad/s].
+
     """
 
     axis_linear: int = 1
@@ -70,6 +71,7 @@ class JoystickCommand:
         Commanded linear [m/s] and angular [rad/s] velocity (0 within the deadband).
     deflected:
         Some axis is beyond the deadband: the occupant is driving.
+
     """
 
     v_m_s: float

@@ -41,7 +41,7 @@ def describe_controller(values: Mapping[str, Any]) -> str:
                       f'{_g(theta[3])}), that is (1, λ) on both axes: velocity feedback from '
                       'the first step')
     elif theta[1] == 0.0 and theta[3] == 0.0:
-        theta_text = (f'θ(0) = ({_g(theta[0])}, 0, {_g(theta[2])}, 0), the paper\'s '
+        theta_text = (f"θ(0) = ({_g(theta[0])}, 0, {_g(theta[2])}, 0), the paper's "
                       'simulation values: no velocity feedback until θ2 has adapted')
     else:
         theta_text = 'θ(0) = (' + ', '.join(_g(t) for t in theta) + ')'
@@ -90,7 +90,7 @@ def render() -> str:
     lines = [describe_controller(values), '',
              f'ITC with the shipped chair files (`wheelchair-sim --scenario NAME --controllers '
              f'itc --seeds {len(SEEDS)}`; means over seeds {SEEDS[0]}-{SEEDS[-1]}, max lateral '
-             'error: the worst seed; the paper\'s figures are its experiments on the real chair, '
+             "error: the worst seed; the paper's figures are its experiments on the real chair, "
              'for orientation only):', '',
              '| scenario | plant | MSE_x [m²] | MSE_y [m²] | MSE_θ [rad²] | max lateral [m] '
              '| RMS v̇ [m/s²] | paper ITC MSE_x / MSE_y |',

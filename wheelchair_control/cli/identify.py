@@ -44,7 +44,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         help='topics of the roles pose, odom, accel_cmd')
     parser.add_argument('--model', choices=('paper', 'physical'), default='paper',
                         help='paper: gains, first-order lags, bias (default); physical: the '
-                        'drives\' PI loops, inertia, radii and bias (needs a pose topic)')
+                        "drives' PI loops, inertia, radii and bias (needs a pose topic)")
     parser.add_argument('--platform', action='append', default=[], metavar='FILE.yaml',
                         help='--model physical: sim_platform params of what is not identified '
                         '(masses, geometry, resistance; default: the spec defaults)')

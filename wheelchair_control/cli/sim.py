@@ -47,7 +47,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument('--controllers', default='itc,ktc',
                         help='comma-separated controller types (default: itc,ktc)')
     parser.add_argument('--plant', default=None, choices=sorted(PLANTS),
-                        help='plant variant instead of the scenario\'s (see --list-plants)')
+                        help="plant variant instead of the scenario's (see --list-plants)")
     parser.add_argument('--list-plants', action='store_true',
                         help='print the plant variants and their sim_platform values, and exit')
     parser.add_argument('--seeds', type=int, default=None,
@@ -65,7 +65,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     group = parser.add_argument_group('robustness matrix')
     group.add_argument('--matrix', action='store_true',
                        help='run ITC across plants x chair trajectories x seeds for the shipped '
-                            'chair file, the paper\'s values and every --matrix-set; --plot '
+                            "chair file, the paper's values and every --matrix-set; --plot "
                             'draws a heat map')
     group.add_argument('--matrix-set', action='append', default=[], metavar='LABEL=FILE[,FILE]',
                        help='another set of params files, read over the chair files '

@@ -51,7 +51,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         help='comfort bound: RMS v_dot and omega_dot each at most R times the '
                         "start values' (a constraint of the search)")
     parser.add_argument('--max-jerk-ratio', type=float, default=None, metavar='R',
-                        help="comfort bound: RMS jerk of each axis at most R times the start "
+                        help='comfort bound: RMS jerk of each axis at most R times the start '
                         "values'")
     parser.add_argument('--max-jerk', type=float, default=None, metavar='M',
                         help='comfort bound: RMS linear jerk at most M [m/s^3]')

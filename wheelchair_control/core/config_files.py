@@ -44,12 +44,13 @@ def config_dir() -> Path:
     ------
     ConfigError
         If none of them holds the shipped params files.
+
     """
     candidates = _candidates()
     for path in candidates:
         if all((path / name).is_file() for name in _MARKERS):
             return path
-    raise ConfigError('the package\'s config/ directory was not found (looked in '
+    raise ConfigError("the package's config/ directory was not found (looked in "
                       + ', '.join(str(p) for p in candidates) + ')')
 
 

@@ -40,7 +40,7 @@ class LatencyConfig:
 
     @property
     def active(self) -> bool:
-        """True if any latency is set."""
+        """Return whether any latency is set."""
         return self.pose_latency_s > 0.0 or self.odom_latency_s > 0.0
 
 

@@ -88,9 +88,7 @@ class FinishWatch:
         self.stopped = False
 
     def on_finished(self, finished: bool, sim_time_s: float) -> bool:
-        """
-        Take the trajectory's ``finished`` flag; return True when a stopped run must resume.
-        """
+        """Take the trajectory's ``finished`` flag; return True when a stopped run must resume."""
         self.trajectory_finished = finished
         if finished:
             if self._finished_at_s is None:

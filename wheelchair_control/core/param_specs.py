@@ -55,7 +55,7 @@ CONTROLLER = NodeSpec('controller', _GEOMETRY + (
       0.0, 0.5),
     P('bias_estimator.max_omega_radps', 'double', 0.5, 'Bound of the angular bias estimate',
       'rad/s', 0.0, 1.0),
-    P('mrac.mode', 'string', 'paper', 'Adaptation law: the paper\'s, or normalised with '
+    P('mrac.mode', 'string', 'paper', "Adaptation law: the paper's, or normalised with "
       'projection and leakage', choices=('paper', 'robust')),
     P('mrac.linear.lambda', 'double', 1.0, 'Linear reference-model bandwidth lambda_v', '1/s',
       0.01, 50.0),
@@ -109,6 +109,9 @@ CONTROLLER = NodeSpec('controller', _GEOMETRY + (
     P('qos_depth', 'int', 10, 'Queue depth of every subscription and publisher', '', 1, 1000,
       read_only=True),
     P('base_frame_id', 'string', 'base_link', 'Frame of accel_cmd and the controller outputs'),
+    P('debug_topics_every', 'int', 1, 'Publish ~/velocity_target, ~/tracking_error and '
+      '~/adaptation on every Nth tracking or braking step (1: every step; 0: never); '
+      'accel_cmd goes out on every step', '', 0, 1000),
 ))
 
 
@@ -118,34 +121,34 @@ def _check_controller(values: Mapping[str, Any]) -> None:
     v_max = values['limits.linear.max_velocity']
     if dt * v_max / a > MAX_DT_V_OVER_A:
         raise ConfigError(
-            f'parameter \'limits.linear.max_velocity\' = {v_max:g} m/s is too fast for '
+            f"parameter 'limits.linear.max_velocity' = {v_max:g} m/s is too fast for "
             f'control_period_s = {dt:g} s and geometry.a_m = {a:g} m: dt v_max / a = '
             f'{dt * v_max / a:.2f} > {MAX_DT_V_OVER_A} (the sampled loop diverges)')
     d = values['reverse.offset_m']
     v_rev = -values['limits.linear.min_velocity']
     if dt * v_rev / d > MAX_DT_V_OVER_A:
         raise ConfigError(
-            f'parameter \'limits.linear.min_velocity\' = {-v_rev:g} m/s is too fast for '
+            f"parameter 'limits.linear.min_velocity' = {-v_rev:g} m/s is too fast for "
             f'control_period_s = {dt:g} s and reverse.offset_m = {d:g} m: dt |v_min| / d = '
             f'{dt * v_rev / d:.2f} > {MAX_DT_V_OVER_A}')
     for prefix in ('itc', 'ktc'):
         k_x = values[f'{prefix}.k_x']
         if k_x * dt > MAX_KX_DT:
             raise ConfigError(
-                f'parameter \'{prefix}.k_x\' = {k_x:g} 1/s is past the sampled-loop limit: '
+                f"parameter '{prefix}.k_x' = {k_x:g} 1/s is past the sampled-loop limit: "
                 f'k_x dt = {k_x * dt:.2f} > {MAX_KX_DT}')
     k_y = values['itc.k_y']
     if a * k_y * dt > MAX_A_KY_DT:
         raise ConfigError(
-            f'parameter \'itc.k_y\' = {k_y:g} is past the sampled-loop limit: a k_y dt = '
+            f"parameter 'itc.k_y' = {k_y:g} is past the sampled-loop limit: a k_y dt = "
             f'{a * k_y * dt:.2f} > {MAX_A_KY_DT}')
     lo, hi = values['mrac.theta_min'], values['mrac.theta_max']
     if not all(low < high for low, high in zip(lo, hi)):
-        raise ConfigError('parameter \'mrac.theta_min\' must be below \'mrac.theta_max\' '
+        raise ConfigError("parameter 'mrac.theta_min' must be below 'mrac.theta_max' "
                           'element by element')
     if values['itc.k_x'] <= 0.0 or values['itc.k_y'] <= 0.0:
         if values['controller_type'] == 'itc':
-            raise ConfigError('parameters \'itc.k_x\' and \'itc.k_y\' must be > 0 for ITC '
+            raise ConfigError("parameters 'itc.k_x' and 'itc.k_y' must be > 0 for ITC "
                               '(the Lyapunov proof needs positive gains)')
 
 
@@ -169,7 +172,7 @@ TRAJECTORY_PUBLISHER = NodeSpec('trajectory_publisher', _GEOMETRY + (
     P('trajectory.radius_m', 'double', 1.5, 'Radius of the figure-eight loops', 'm', 0.2,
       100.0),
     P('trajectory.ramp_s', 'double', 0.0, 'Time to reach the reference velocity from rest '
-      '(0: the paper\'s start step)', 's', 0.0, 60.0),
+      "(0: the paper's start step)", 's', 0.0, 60.0),
     P('trajectory.blend_s', 'double', 1.0, 'Time over which the figure-eight reverses its '
       'turn', 's', 0.1, 60.0),
     P('trajectory.chirp_max_hz', 'double', 0.8, 'Calibration manoeuvre: highest frequency of '
@@ -208,7 +211,7 @@ TRAJECTORY_PUBLISHER = NodeSpec('trajectory_publisher', _GEOMETRY + (
       'm/s^2', 0.01, 5.0),
     P('path.min_spacing_m', 'double', 0.25, 'Path points closer than this to the previous '
       'kept one are dropped before the spline', 'm', 0.01, 5.0),
-    P('path.allow_reverse', 'bool', True, 'Drive backwards where the path\'s poses face away '
+    P('path.allow_reverse', 'bool', True, "Drive backwards where the path's poses face away "
       'from the direction of travel (off: such paths are refused)'),
     # node-only parameters
     P('path_resolution_s', 'double', 0.1, 'Time between two poses of reference_path', 's',
@@ -220,17 +223,17 @@ TRAJECTORY_PUBLISHER = NodeSpec('trajectory_publisher', _GEOMETRY + (
 def _check_trajectory(values: Mapping[str, Any]) -> None:
     if values['trajectory.type'] == 'waypoints':
         if len(values['trajectory.waypoints_x']) != len(values['trajectory.waypoints_y']):
-            raise ConfigError('parameters \'trajectory.waypoints_x\' and '
-                              '\'trajectory.waypoints_y\' must have the same length')
+            raise ConfigError("parameters 'trajectory.waypoints_x' and "
+                              "'trajectory.waypoints_y' must have the same length")
         if len(values['trajectory.waypoints_x']) < 2:
-            raise ConfigError('parameter \'trajectory.waypoints_x\' needs at least 2 points')
+            raise ConfigError("parameter 'trajectory.waypoints_x' needs at least 2 points")
 
 
 TRAJECTORY_PUBLISHER = NodeSpec(TRAJECTORY_PUBLISHER.node_name, TRAJECTORY_PUBLISHER.params,
                                 (_check_trajectory,))
 
 SIM_PLATFORM = NodeSpec('sim_platform', _GEOMETRY + (
-    P('model', 'string', 'paper', 'Platform model: the paper\'s unicycle with bias, or the '
+    P('model', 'string', 'paper', "Platform model: the paper's unicycle with bias, or the "
       'physical differential drive', choices=('paper', 'physical')),
     P('rate_hz', 'double', 10.0, 'Simulation (and odometry) rate', 'Hz', 1.0, 1000.0),
     P('seed', 'int', 0, 'Seed of every random process', '', 0, 2 ** 31 - 1),
@@ -252,7 +255,7 @@ SIM_PLATFORM = NodeSpec('sim_platform', _GEOMETRY + (
     P('paper.k_v', 'double', 1.0, 'Linear actuator gain k_v (paper model)', '', 0.1, 10.0),
     P('paper.k_w', 'double', 1.0, 'Angular actuator gain k_w (paper model)', '', 0.1, 10.0),
     P('paper.tau_v_s', 'double', 0.0, 'Paper model: first-order lag of a velocity-controlled '
-      'linear drive behind its integrated set-point (0: none, the paper\'s plant)', 's', 0.0,
+      "linear drive behind its integrated set-point (0: none, the paper's plant)", 's', 0.0,
       2.0),
     P('paper.tau_omega_s', 'double', 0.0, 'Paper model: first-order lag of the angular '
       'velocity behind its set-point (0: none)', 's', 0.0, 2.0),
@@ -299,7 +302,7 @@ SIM_PLATFORM = NodeSpec('sim_platform', _GEOMETRY + (
       '', 16, 10 ** 7),
     P('physical.encoder_noise_counts', 'double', 0.5, 'Standard deviation of encoder count '
       'noise', 'counts', 0.0, 100.0),
-    P('physical.course', 'string', 'flat', 'Ground: flat, or the paper\'s inclined course '
+    P('physical.course', 'string', 'flat', "Ground: flat, or the paper's inclined course "
       '(section 4.2.4)', choices=('flat', 'incline')),
     P('physical.substep_s', 'double', 0.002, 'Integration step of the physical model', 's',
       1e-4, 0.01),
@@ -335,8 +338,8 @@ SIM_PLATFORM = NodeSpec('sim_platform', _GEOMETRY + (
 
 def _check_sim_platform(values: Mapping[str, Any]) -> None:
     if values['physical.slip_from_m'] > values['physical.slip_to_m']:
-        raise ConfigError('parameter \'physical.slip_from_m\' must not be past '
-                          '\'physical.slip_to_m\'')
+        raise ConfigError("parameter 'physical.slip_from_m' must not be past "
+                          "'physical.slip_to_m'")
 
 
 SIM_PLATFORM = NodeSpec(SIM_PLATFORM.node_name, SIM_PLATFORM.params, (_check_sim_platform,))

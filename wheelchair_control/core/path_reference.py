@@ -404,6 +404,7 @@ class PathReference:
     allow_reverse:
         Drive chords backwards where the poses face away from them; off: such a path is
         refused (planners that leave the orientations unset).
+
     """
 
     def __init__(self, poses: Sequence[PathPose], a_m: float, limits: PathLimits,

@@ -40,7 +40,7 @@ def _lag(tau_s: float) -> dict[str, Any]:
 PLANTS: dict[str, Plant] = {p.name: p for p in (
     Plant('chair', 'chair', 'the physical chair model as shipped (config/sim_platform_chair.yaml)',
           {}),
-    Plant('paper', 'paper', 'the paper\'s unicycle (v\' = u exactly) with the chair\'s bias',
+    Plant('paper', 'paper', "the paper's unicycle (v' = u exactly) with the chair's bias",
           {'model': 'paper'}),
     Plant('lag-0.1', 'velocity drive', 'velocity-controlled drives: the integrated command '
           'followed with a 0.1 s first-order lag', _lag(0.1)),
@@ -60,16 +60,16 @@ PLANTS: dict[str, Plant] = {p.name: p for p in (
           'travel, casters 3x as stiff at start and a 3 N m random caster torque',
           {'physical.slip_left': 0.2, 'physical.slip_from_m': 2.0, 'physical.slip_to_m': 4.0,
            'physical.caster_torque_nm': 18.0, 'physical.caster_flutter_nm': 3.0}),
-    Plant('incline', 'incline', 'the paper\'s course (section 4.2.4): 2.5 cm step, +/-10 % '
+    Plant('incline', 'incline', "the paper's course (section 4.2.4): 2.5 cm step, +/-10 % "
           'inclines', {'physical.course': 'incline'}),
-    Plant('bias-constant', 'bias', 'a constant bias per run, drawn about the chair\'s means '
+    Plant('bias-constant', 'bias', "a constant bias per run, drawn about the chair's means "
           'with standard deviations 0.02 m/s, 0.05 rad/s',
           {'bias.kind': 'constant', 'bias.std_v_mps': 0.02, 'bias.std_omega_radps': 0.05}),
-    Plant('bias-drift', 'bias', 'the chair\'s bias with means drifting by 0.002 m/s and '
+    Plant('bias-drift', 'bias', "the chair's bias with means drifting by 0.002 m/s and "
           '0.005 rad/s per second (+0.1 rad/s over 20 s)',
           {'bias.drift_v_mps_per_s': 0.002, 'bias.drift_omega_radps_per_s': 0.005}),
-    Plant('bias-white', 'bias', 'white bias drawn every step about the chair\'s means, the '
-          'paper\'s standard deviations 0.1 m/s, 0.1 rad/s',
+    Plant('bias-white', 'bias', "white bias drawn every step about the chair's means, the "
+          "paper's standard deviations 0.1 m/s, 0.1 rad/s",
           {'bias.kind': 'white', 'bias.std_v_mps': 0.1, 'bias.std_omega_radps': 0.1}),
     Plant('latency-25ms', 'latency', 'pose and odometry 25 ms old',
           {'latency.pose_s': 0.025, 'latency.odom_s': 0.025}),

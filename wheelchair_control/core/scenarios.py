@@ -51,7 +51,7 @@ class Scenario:
 
     @property
     def for_chair(self) -> bool:
-        """True if the scenario stands for the chair (runs the chair's params files)."""
+        """Return whether the scenario stands for the chair (runs the chair's params files)."""
         return self.files == CHAIR_FILES
 
 
@@ -161,6 +161,6 @@ def resolve_scenario(scenario: Scenario, params_files: Iterable[str] = (),
     # one geometry for the three nodes
     a_values = {out[n]['geometry.a_m'] for n in out}
     if len(a_values) != 1:
-        raise ConfigError('parameter \'geometry.a_m\' differs between the nodes: '
+        raise ConfigError("parameter 'geometry.a_m' differs between the nodes: "
                           f'{sorted(a_values)}')
     return out

@@ -64,7 +64,7 @@ class TrajectoryClock:
 
     @property
     def started(self) -> bool:
-        """True once :meth:`start` was called."""
+        """Return whether :meth:`start` was called."""
         return self._segment is not None
 
     def start(self, now_ns: int, tau_s: float = 0.0) -> None:
@@ -99,11 +99,11 @@ class TrajectoryClock:
 
     @property
     def pausing(self) -> bool:
-        """True from :meth:`pause` until :meth:`resume` or :meth:`start`."""
+        """Return whether it pauses: from :meth:`pause` until :meth:`resume` or :meth:`start`."""
         return self._segment is not None and self._segment.target == 0.0
 
     def at_rest(self, now_ns: int) -> bool:
-        """True when paused and the rate has reached 0."""
+        """Return whether it is paused and the rate has reached 0."""
         return self.pausing and self.rate(now_ns) == 0.0
 
     def scale(self, sample: Reference, now_ns: int) -> Reference:

@@ -52,11 +52,11 @@ import sys
 import time
 from typing import Any, Callable, Sequence
 
+from nav_msgs.msg import Path as PathMsg
 import numpy as np
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
-from nav_msgs.msg import Path as PathMsg
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -73,9 +73,9 @@ from wheelchair_control.core.path_reference import load_waypoints, PathPose, pol
 from wheelchair_control.core.runner import control_period
 from wheelchair_control.core.scenarios import get_scenario
 from wheelchair_control.core.simulate import step_count
+from wheelchair_control.nodes import conversions as conv
 from wheelchair_control.nodes.backend import Backend, BackendSetup, config_dir, SIM_PARAMS_FILES
 from wheelchair_control.nodes.controller import Controller
-from wheelchair_control.nodes import conversions as conv
 from wheelchair_control.nodes.sim_can import build_sim_can_backend
 from wheelchair_control.nodes.sim_platform import SimPlatform
 from wheelchair_control.nodes.trajectory_publisher import State, TrajectoryPublisher
@@ -194,6 +194,7 @@ class BagRecorder(Node):
         An open ``rosbags.rosbag2.Writer`` or ``None`` (no recording).
     on_message:
         Called with (topic, message) for every message.
+
     """
 
     def __init__(self, writer: Any | None, on_message: Callable[[str, Any], None],

@@ -25,10 +25,10 @@ from typing import Any, Callable
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, TwistStamped
 from nav_msgs.msg import Odometry
-import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rcl_interfaces.msg import SetParametersResult
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.lifecycle import Node, State as LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState, Joy
@@ -36,9 +36,9 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from wheelchair_control.can.bridge_core import BridgeCore, OdomSample, RunState
-from wheelchair_control.can.bridge_loop import (BoundedEventQueue, run_every, STOP_TIMEOUT_S,
-                                                stop_drives)
-from wheelchair_control.can.bridge_params import BridgeConfig, bridge_config, CAN_BRIDGE
+from wheelchair_control.can.bridge_loop import (BoundedEventQueue, run_every, stop_drives,
+                                                STOP_TIMEOUT_S)
+from wheelchair_control.can.bridge_params import bridge_config, BridgeConfig, CAN_BRIDGE
 from wheelchair_control.can.drive import Cia402Drive, DriveEvent
 from wheelchair_control.can.errors import CanLayerError
 from wheelchair_control.can.frames import odom_to_base
@@ -48,7 +48,7 @@ from wheelchair_control.nodes.can_msgs_util import (bridge_diagnostics, BusLoad,
                                                     declare_from_spec, joint_state_msg,
                                                     odometry_msg, parameter_values,
                                                     tf_message_type, transform_msg)
-from wheelchair_control.nodes.common import latched
+from wheelchair_control.nodes.common import latched, make_executor
 from wheelchair_control.nodes.conversions import s_to_stamp, stamp_to_s
 
 #: Longest wait of the feedback thread for an event, which bounds its stop time [s].
@@ -113,7 +113,7 @@ class CanBridge(Node):
 
     @property
     def counters(self) -> dict[str, int]:
-        """Return the core's counters (drops by reason, stops, errors)."""
+        """Return the core's counters: drops by reason, stops, errors."""
         return self.core.counter_values() if self.core is not None else {}
 
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -367,17 +367,20 @@ class CanBridge(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the bridge on a multi-threaded executor until SIGINT or shutdown."""
+    """Run the bridge on :func:`~.common.make_executor`'s executor until SIGINT or shutdown."""
     rclpy.init(args=args)
     node = None
+    executor = None
     try:
+        executor = make_executor()
         node = CanBridge()
-        executor = MultiThreadedExecutor()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

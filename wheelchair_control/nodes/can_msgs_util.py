@@ -77,8 +77,9 @@ def odometry_msg(state: OdometryState, stamp: TimeMsg, odom_frame: str,
 
 def tf_message_type() -> tuple[Any, str]:
     """
-    Return ``(tf2_msgs.msg.TFMessage, '')``, or ``(None, why)`` where ``tf2_msgs`` is not
-    importable (it is not on PyPI: a pip-only install has no /tf; a ROS install has).
+    Return ``(tf2_msgs.msg.TFMessage, '')``, or ``(None, why)`` where it is not importable.
+
+    ``tf2_msgs`` is not on PyPI: a pip-only install has no /tf; a ROS install has.
     """
     try:
         module = importlib.import_module('tf2_msgs.msg')

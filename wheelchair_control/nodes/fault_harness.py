@@ -306,6 +306,7 @@ class FaultChain:
         Where to record the bag (must not exist); ``None``: no recording.
     context:
         rclpy context (initialised).
+
     """
 
     def __init__(self, bag_dir: Path | None, context: Context | None = None) -> None:
@@ -659,7 +660,7 @@ class Injector:
         """End the fault."""
 
     def repair(self, chain: FaultChain) -> None:
-        """What a supervisor does after the fault (restart a thread, a node)."""
+        """Do what a supervisor does after the fault (restart a thread, a node)."""
 
 
 class StreamFault(Injector):
@@ -718,8 +719,12 @@ class ControllerHang(Injector):
 
 
 class SyncThreadDeath(BaseException):
-    """Raised inside the bridge's SYNC step to end its thread (not an ``Exception``: no guard
-    catches it, as a thread killed by the interpreter or a native crash)."""
+    """
+    Raised inside the bridge's SYNC step to end its thread.
+
+    Not an ``Exception``: no guard catches it, as a thread killed by the interpreter or a
+    native crash.
+    """
 
 
 class SyncLoopFault(Injector):
@@ -1088,7 +1093,7 @@ CLASSES: dict[str, FaultClass] = {c.name: c for c in [
                'in another process on a localhost bus server', Expect.STOP, 'master_heartbeat',
                lambda seed: Injector(), processes=True,
                notes='python-can-remote serves the virtual bus on 127.0.0.1; the chair '
-               "parameters (can_bridge.yaml: heartbeat consumer 300 ms, RPDO deadline 100 ms)"),
+               'parameters (can_bridge.yaml: heartbeat consumer 300 ms, RPDO deadline 100 ms)'),
     FaultClass('drive_heartbeat_lost', 'the left drive stops its heartbeat (keeps driving)',
                Expect.STOP, 'drive_heartbeat', lambda seed: DriveHeartbeatLost()),
     FaultClass('emcy', 'the left drive sends an EMCY (0x3210) and keeps driving',
@@ -1103,7 +1108,7 @@ CLASSES: dict[str, FaultClass] = {c.name: c for c in [
                'master_heartbeat', lambda seed: BusWrap(bus_off=True),
                notes='the bridge cannot send a quick stop: the drives stop when the bridge '
                'heartbeat is lost'),
-    FaultClass('send_errors', "every send of the bridge fails", Expect.STOP,
+    FaultClass('send_errors', 'every send of the bridge fails', Expect.STOP,
                'master_heartbeat', lambda seed: BusWrap(fail=True),
                notes='the bridge cannot send a quick stop: the drives stop when the bridge '
                'heartbeat is lost'),
@@ -1123,7 +1128,7 @@ CLASSES: dict[str, FaultClass] = {c.name: c for c in [
     FaultClass('joystick_takeover', 'the occupant pulls the joystick back mid-trajectory '
                'until the chair stops, then lets go', Expect.STOP, 'joystick',
                lambda seed: JoystickTakeover(),
-               notes="the bridge follows the joystick (run state manual) through its limiter; "
+               notes='the bridge follows the joystick (run state manual) through its limiter; '
                'autonomy only after ~/enable'),
 ]}
 

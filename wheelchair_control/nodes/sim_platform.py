@@ -100,7 +100,7 @@ BRAKING_LIMITS = Limits()
 
 def _check(values: dict[str, Any]) -> None:
     if values['lockstep'] and not values['publish_clock']:
-        raise ConfigError('parameter \'lockstep\' needs \'publish_clock\': true (the other '
+        raise ConfigError("parameter 'lockstep' needs 'publish_clock': true (the other "
                           'nodes follow the simulated time on /clock)')
 
 
@@ -112,7 +112,7 @@ class SimPlatform(Node):
         self.params = SpecParameters(self, SIM_PLATFORM, validate=_check, live=LIVE_PARAMETERS)
         values = self.params.values
         if values['publish_clock'] and self.get_parameter('use_sim_time').value:
-            raise ConfigError('parameter \'use_sim_time\' must be false on sim_platform when '
+            raise ConfigError("parameter 'use_sim_time' must be false on sim_platform when "
                               'it publishes /clock')
         self.platform = make_platform(values)
         self.period_ns = round(1e9 / values['rate_hz'])
@@ -148,7 +148,7 @@ class SimPlatform(Node):
 
     @property
     def sim_time_s(self) -> float:
-        """Simulated time since the start of the motion [s]."""
+        """Return the simulated time since the start of the motion [s]."""
         return self.platform.t
 
     # -- commands --------------------------------------------------------------------------
@@ -180,7 +180,7 @@ class SimPlatform(Node):
 
     @property
     def clock_stopped(self) -> bool:
-        """True while a finished lockstep run holds /clock (module docstring)."""
+        """Return whether a finished lockstep run holds /clock (module docstring)."""
         return self.finish_watch.stopped
 
     def _advance(self, command: Command) -> None:

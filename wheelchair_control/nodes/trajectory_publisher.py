@@ -129,7 +129,7 @@ class TrajectoryPublisher(Node):
         try:
             return self._path_trajectory(load_waypoints(name), None, values)
         except TrajectoryError as err:
-            raise ConfigError(f'parameter \'path.waypoints_file\': {err}') from err
+            raise ConfigError(f"parameter 'path.waypoints_file': {err}") from err
 
     @staticmethod
     def _path_trajectory(poses: list[PathPose], start: Reference | None,
@@ -140,12 +140,12 @@ class TrajectoryPublisher(Node):
 
     @property
     def running(self) -> bool:
-        """True while the reference moves along the trajectory (running or pausing)."""
+        """Return whether the reference moves along the trajectory (running or pausing)."""
         return self.state in (State.RUNNING, State.PAUSED)
 
     @property
     def finished(self) -> bool:
-        """True once the trajectory has ended."""
+        """Return whether the trajectory has ended."""
         return self.state is State.FINISHED
 
     # -- parameters ----------------------------------------------------------------------------
@@ -166,9 +166,11 @@ class TrajectoryPublisher(Node):
 
     def _trajectory_ns(self) -> int:
         """
-        Return the time base of the trajectory [ns]: ``/clock`` under ``use_sim_time``, else
-        the monotonic clock, so that a step of the computer's clock (NTP, chrony) changes the
-        stamps but does not make the reference jump along the trajectory.
+        Return the time base of the trajectory [ns].
+
+        ``/clock`` under ``use_sim_time``, else the monotonic clock, so that a step of the
+        computer's clock (NTP, chrony) changes the stamps but does not make the reference jump
+        along the trajectory.
         """
         if self.get_parameter('use_sim_time').value:
             return self._now_ns()
@@ -215,10 +217,7 @@ class TrajectoryPublisher(Node):
         return response
 
     def start(self) -> tuple[bool, str]:
-        """
-        Start (or resume after ``~/stop`` or ``~/pause``) the trajectory now; return (success,
-        message).
-        """
+        """Start (or resume after ``~/stop`` or ``~/pause``) now; return (success, message)."""
         now = self._now_ns()
         if now <= 0:
             return False, 'no clock yet'

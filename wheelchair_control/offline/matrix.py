@@ -84,7 +84,7 @@ class CellTask:
 class Cell:
     """The figures of one cell: means over seeds, worst seeds, and the verdicts."""
 
-    set: str
+    set: str  # noqa: A003 - the matrix's set label, as in its JSON and tables
     plant: str
     trajectory: str
     seeds: list[int]

@@ -29,7 +29,7 @@ import numpy as np
 from wheelchair_control.core.bias import BiasProcess
 from wheelchair_control.core.config import physical_config
 from wheelchair_control.core.geometry import integrate_arcs
-from wheelchair_control.core.physical_platform import (INCLINE_KNOTS, GRAVITY_MPS2,
+from wheelchair_control.core.physical_platform import (GRAVITY_MPS2, INCLINE_KNOTS,
                                                        PhysicalConfig)
 
 #: Smoothing speeds of Coulomb friction, as the core model's [m/s], [rad/s].
@@ -95,6 +95,7 @@ class PhysicalPlantBatch:
         C pose at t = 0 [m, m, rad].
     values:
         Fields of :data:`ARRAY_FIELDS` -> arrays broadcastable to (C, S).
+
     """
 
     def __init__(self, config: PhysicalConfig, seeds: Sequence[int], steps: int, dt_s: float,

@@ -401,9 +401,11 @@ def tune(problem: TuneProblem, *, max_generations: int = 40, population: int = 8
 
 def held_out_front(result: TuneResult, size: int) -> list[tuple[Explored, dict[str, float]]]:
     """
-    Return the Pareto front of the search (:func:`pareto_front`), each point rounded as a
-    params file would hold it and evaluated on the held-out seeds: (point, seed means with
-    ``accel_rms_ratio`` / ``jerk_rms_ratio`` against the start values there).
+    Return the Pareto front of the search (:func:`pareto_front`) on the held-out seeds.
+
+    Each point is rounded as a params file would hold it and evaluated on the held-out seeds:
+    (point, seed means with ``accel_rms_ratio`` / ``jerk_rms_ratio`` against the start values
+    there).
     """
     p = result.problem
     front = pareto_front(result.explored, size)
