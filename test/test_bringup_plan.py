@@ -14,7 +14,7 @@ import subprocess
 
 import numpy as np
 import pytest
-from test_node_support import BIN, CONFIG, fresh_domain, ros_context, ros_env
+from test_node_support import CONFIG, find_executable, fresh_domain, ros_context, ros_env
 
 from wheelchair_control.core.path_reference import PathPose
 from wheelchair_control.nodes import bringup
@@ -32,7 +32,7 @@ SLACK = 1.001
 
 def test_cli_plan_tracks_the_sample_path_within_5_cm_at_half_a_metre_per_second(tmp_path):
     report = tmp_path / 'plan.json'
-    cmd = [str(BIN / 'wheelchair-bringup'), 'sim', '--plan', str(SAMPLE), '--json',
+    cmd = [str(find_executable('wheelchair-bringup')), 'sim', '--plan', str(SAMPLE), '--json',
            str(report)]
     proc = subprocess.run(cmd, env=ros_env(fresh_domain()), capture_output=True, text=True,
                           timeout=RUN_TIMEOUT_S)
@@ -52,7 +52,7 @@ def test_cli_plan_tracks_the_sample_path_within_5_cm_at_half_a_metre_per_second(
 def test_a_bad_plan_file_is_one_line_and_non_zero(tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text('[[0, 0], [1]]\n')
-    proc = subprocess.run([str(BIN / 'wheelchair-bringup'), 'sim', '--plan', str(bad)],
+    proc = subprocess.run([str(find_executable('wheelchair-bringup')), 'sim', '--plan', str(bad)],
                           env=ros_env(fresh_domain()), capture_output=True, text=True,
                           timeout=60)
     assert proc.returncode == bringup.EXIT_ERROR

@@ -20,7 +20,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from test_node_support import BIN, fresh_domain, ros_env
+from test_node_support import find_executable, fresh_domain, ros_env
 from wheelchair_control.cli import identify as identify_cli
 from wheelchair_control.cli import replay as replay_cli
 from wheelchair_control.cli import tune as tune_cli
@@ -50,7 +50,7 @@ def _truth() -> dict:
 def path(tmp_path_factory):
     out = tmp_path_factory.mktemp('calibration')
     bag = out / 'calibration'
-    cmd = [str(BIN / 'wheelchair-bringup'), 'sim', '--params', str(CHAIR), '--params',
+    cmd = [str(find_executable('wheelchair-bringup')), 'sim', '--params', str(CHAIR), '--params',
            str(CALIBRATION), *[a for f in TRUTH_FILES for a in ('--params', str(f))],
            '--record', str(bag)]
     proc = subprocess.run(cmd, env=ros_env(fresh_domain()), capture_output=True, text=True,
