@@ -506,3 +506,22 @@ def test_recovery_is_not_judged_on_feedback_from_before_the_fault_reset():
         rig.tick()
         states.append(rig.core.run_state)
     assert RunState.RECOVERING in states[:2] and states[-1] is RunState.ENABLED
+
+
+def test_a_fault_seen_in_a_tpdo_before_its_emcy_still_names_the_emcy():
+    # The drive's statusword (TPDO) can reach the bridge before its EMCY frame: the fault is
+    # latched on the state, and the EMCY that follows names the cause in the same reason.
+    rig = Rig()
+    rig.tick(3)
+    rig.right.state = rig.right.held = State.FAULT_REACTION_ACTIVE
+    rig.tick()
+    assert rig.core.run_state is RunState.FAULT
+    assert rig.core.fault_reason == 'right drive in Fault Reaction Active (last EMCY: none)'
+    rig.core.on_emcy(rig.right.config.node_id, 0x2310, 'continuous over-current',
+                     is_reset=False)
+    rig.core.on_emcy(rig.right.config.node_id, 0x2310, 'continuous over-current',
+                     is_reset=False)
+    assert rig.core.fault_reason == ('right drive in Fault Reaction Active (last EMCY: none); '
+                                     'then EMCY from the right drive: 0x2310 continuous '
+                                     'over-current')
+    assert rig.core.run_state is RunState.FAULT

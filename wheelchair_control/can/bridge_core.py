@@ -111,6 +111,8 @@ NMT_GRACE_PERIODS = 3
 #: received a period or more after the recovery attempt began, before a recovery counts
 #: (feedback from before the fault reset still says Operation Enabled).
 RECOVERY_CONFIRM_PERIODS = 3
+#: EMCYs after the first reason that a fault's text still names (the cause may come second).
+MAX_LATER_EMCYS = 3
 #: Wheel speed under which a wheel counts as stopped [rad/s].
 STOPPED_WHEEL_RAD_S = 0.01
 #: Bits on the wire of one CAN 2.0A frame with 8 data bytes, with stuffing, for bus load [bit].
@@ -471,8 +473,15 @@ class BridgeCore:
 
     def on_emcy(self, node_id: int, code: int, words: str, is_reset: bool) -> None:
         """Handle an EMCY frame: every one but an error reset latches FAULT."""
-        if not is_reset:
-            self.latch_fault(f'EMCY from the {self._name(node_id)} drive: 0x{code:04X} {words}')
+        if is_reset:
+            return
+        reason = f'EMCY from the {self._name(node_id)} drive: 0x{code:04X} {words}'
+        if self.run_state is RunState.FAULT and f'0x{code:04X}' not in self.fault_reason \
+                and self.fault_reason.count('; then ') < MAX_LATER_EMCYS:
+            # the state machine's word (a TPDO) came before the drive's EMCY: name the cause
+            self.fault_reason += f'; then {reason}'
+            self._fault_origin += f'; then {reason}'
+        self.latch_fault(reason)
 
     def on_heartbeat_event(self, event: HeartbeatEvent) -> None:
         """Handle a boot-up, or an NMT state change of a drive, while active."""
@@ -498,7 +507,8 @@ class BridgeCore:
     def _in_fault_reason(self, drive: DrivePort) -> str:
         emcy = getattr(drive, 'last_emcy', None)
         last = f'0x{emcy.code:04X} {emcy.words}' if emcy else 'none'
-        return f'{drive.config.name} drive in Fault (last EMCY: {last})'
+        where = 'Fault' if drive.state is State.FAULT else 'Fault Reaction Active'
+        return f'{drive.config.name} drive in {where} (last EMCY: {last})'
 
     def _check_health(self, now_mono_s: float) -> None:
         timeout_s = self.config.drive_heartbeat_timeout_s
@@ -513,7 +523,8 @@ class BridgeCore:
             if now_mono_s - since > timeout_s:
                 self.latch_fault(f'no TPDO from the {drive.config.name} drive for '
                                  f'{now_mono_s - since:.3f} s (> {timeout_s:g} s)')
-            if drive.state is State.FAULT and self.run_state is not RunState.RECOVERING:
+            if (drive.state in (State.FAULT, State.FAULT_REACTION_ACTIVE)
+                    and self.run_state is not RunState.RECOVERING):
                 self.latch_fault(self._in_fault_reason(drive))
         if self.master.bus_off:
             self.latch_fault('CAN bus-off')
