@@ -23,17 +23,14 @@ from __future__ import annotations
 import sys
 from typing import Any, Callable, Sequence
 
-import rclpy
 from rclpy.context import Context
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from wheelchair_control.can.bridge_params import CAN_BRIDGE
-from wheelchair_control.core.errors import ConfigError
 from wheelchair_control.core.param_specs import CONTROLLER, TRAJECTORY_PUBLISHER
 from wheelchair_control.nodes.can_bridge import CanBridge
-from wheelchair_control.nodes.common import EXIT_CONFIG_ERROR, make_executor, usage
+from wheelchair_control.nodes.common import spin_nodes, usage
 from wheelchair_control.nodes.controller import Controller
 from wheelchair_control.nodes.trajectory_publisher import TrajectoryPublisher
 
@@ -97,30 +94,18 @@ def run(args: Sequence[str] | None = None, namespace: str = '',
     once the nodes are built, before spinning (benchmarks).
     """
     argv = list(sys.argv if args is None else args)
-    rclpy.init(args=argv)
-    stack = None
-    executor = None
-    status = 0
-    try:
-        executor = make_executor()
+
+    def build() -> list[Node]:
         stack = ChairStack(namespace=namespace, overrides=overrides)
-        for node in stack.nodes:
-            executor.add_node(node)
         if on_ready is not None:
-            on_ready(stack)
-        executor.spin()
-    except ConfigError as err:
-        print(f'configuration error: {err}', file=sys.stderr)
-        status = EXIT_CONFIG_ERROR
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if executor is not None:
-            executor.shutdown()
-        if stack is not None:
-            stack.destroy()
-        rclpy.try_shutdown()
-    return status
+            try:
+                on_ready(stack)
+            except BaseException:
+                stack.destroy()
+                raise
+        return stack.nodes  # the bridge first: spin_nodes destroys it last
+
+    return spin_nodes(argv, build)
 
 
 def main(args: list[str] | None = None) -> int:

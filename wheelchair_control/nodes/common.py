@@ -101,14 +101,26 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None,
     if spec is not None and ('--help' in own or '-h' in own):
         print(usage(spec, summary))
         return 0
-    rclpy.init(args=argv)
-    node = None
+    return spin_nodes(argv, lambda: [factory()])
+
+
+def spin_nodes(argv: Sequence[str], build: Callable[[], Sequence[Node]]) -> int:
+    """
+    Initialise rclpy with ``argv``, spin the nodes ``build`` returns until shut down.
+
+    One executor (:func:`make_executor`) runs them all; they are destroyed in reverse order.
+    A :class:`ConfigError` prints one line and returns :data:`EXIT_CONFIG_ERROR`; SIGINT or an
+    external shutdown returns 0.
+    """
+    rclpy.init(args=list(argv))
+    nodes: Sequence[Node] = ()
     executor = None
     status = 0
     try:
         executor = make_executor()
-        node = factory()
-        executor.add_node(node)
+        nodes = build()
+        for node in nodes:
+            executor.add_node(node)
         executor.spin()
     except ConfigError as err:
         print(f'configuration error: {err}', file=sys.stderr)
@@ -118,7 +130,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None,
     finally:
         if executor is not None:
             executor.shutdown()
-        if node is not None:
+        for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
     return status
