@@ -1,9 +1,10 @@
 """
 What ``wheelchair-bringup`` and its platform back-ends share, so that neither imports the other.
 
-:func:`config_dir` finds the params files; :class:`BackendSetup` is what a back-end reads of a
-resolved bring-up (:class:`wheelchair_control.nodes.bringup.Bringup` is one);
-:data:`Backend` is the type of a back-end's builder.  ``bringup`` imports the back-ends (such
+:class:`BackendSetup` is what a back-end reads of a resolved bring-up
+(:class:`wheelchair_control.nodes.bringup.Bringup` is one); :data:`Backend` is the type of a
+back-end's builder; the params files are found by
+:func:`wheelchair_control.core.config_files.config_dir`.  ``bringup`` imports the back-ends (such
 as :mod:`wheelchair_control.nodes.sim_can`), and they import only this module of it.
 """
 
@@ -16,21 +17,8 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-PACKAGE = 'wheelchair_control'
 #: The simulation params files, in the order they are read.
 SIM_PARAMS_FILES = ('controller.yaml', 'trajectory_publisher.yaml', 'sim_platform.yaml')
-
-
-def config_dir() -> Path:
-    """Return the installed ``share/wheelchair_control/config``, else the source tree's."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        installed = Path(get_package_share_directory(PACKAGE)) / 'config'
-        if all((installed / name).exists() for name in SIM_PARAMS_FILES):
-            return installed
-    except (ImportError, LookupError, OSError, ValueError):
-        pass
-    return Path(__file__).resolve().parents[2] / 'config'
 
 
 class BackendSetup(Protocol):

@@ -63,6 +63,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 
 from wheelchair_control.core.config import make_trajectory
+from wheelchair_control.core.config_files import config_dir
 from wheelchair_control.core.control_loop import reference_at
 from wheelchair_control.core.errors import ConfigError
 from wheelchair_control.core.errors import TrajectoryError
@@ -74,7 +75,7 @@ from wheelchair_control.core.runner import control_period
 from wheelchair_control.core.scenarios import get_scenario
 from wheelchair_control.core.simulate import step_count
 from wheelchair_control.nodes import conversions as conv
-from wheelchair_control.nodes.backend import Backend, BackendSetup, config_dir, SIM_PARAMS_FILES
+from wheelchair_control.nodes.backend import Backend, BackendSetup, SIM_PARAMS_FILES
 from wheelchair_control.nodes.controller import Controller
 from wheelchair_control.nodes.sim_can import build_sim_can_backend
 from wheelchair_control.nodes.sim_platform import SimPlatform

@@ -38,10 +38,10 @@ from wheelchair_control.can.bridge_params import CAN_BRIDGE
 from wheelchair_control.can.cia402 import State
 from wheelchair_control.can.sim_drive import SimDriveParams
 from wheelchair_control.can.sim_drives import SimDrivesHandle, start_sim_drives
+from wheelchair_control.core.config_files import config_dir
 from wheelchair_control.core.fault_metrics import (Expect, InjectionResult, measure_injection,
                                                    StopBound, summarise_class, Trace)
 from wheelchair_control.core.params import params_for_node
-from wheelchair_control.nodes.backend import config_dir
 from wheelchair_control.nodes.common import poll_until
 
 #: The chair's bridge parameters, with the bus on the localhost server.

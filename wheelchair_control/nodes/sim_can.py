@@ -33,9 +33,10 @@ from wheelchair_control.can.bridge_params import CAN_BRIDGE
 from wheelchair_control.can.sim_drive import SimDriveParams
 from wheelchair_control.can.sim_drives import start_sim_drives
 from wheelchair_control.core.config import bias_config
+from wheelchair_control.core.config_files import config_dir
 from wheelchair_control.core.params import params_for_node
 from wheelchair_control.core.wheel_platform import WheelDrivenPlatform, WheelPlatformConfig
-from wheelchair_control.nodes.backend import BackendSetup, config_dir
+from wheelchair_control.nodes.backend import BackendSetup
 from wheelchair_control.nodes.can_bridge import CanBridge
 from wheelchair_control.nodes.common import reliable
 from wheelchair_control.nodes.conversions import platform_odometry
