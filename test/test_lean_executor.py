@@ -13,6 +13,7 @@ import subprocess
 import threading
 import time
 
+from polling import wait_until
 import pytest
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from std_msgs.msg import String
@@ -151,9 +152,8 @@ def test_an_executable_on_it_stops_on_sigint(tmp_path):
     from test_node_support import NodeProcess
     proc = NodeProcess('trajectory_publisher', [], fresh_domain(), tmp_path)
     try:
-        deadline = time.monotonic() + DISCOVERY_TIMEOUT_S
-        while 'trajectory' not in proc.output() and time.monotonic() < deadline:
-            time.sleep(0.1)  # up: it logs the trajectory at start
+        # up: it logs the trajectory at start
+        wait_until(lambda: 'trajectory' in proc.output(), DISCOVERY_TIMEOUT_S, period_s=0.1)
         assert proc.process.poll() is None, proc.output()
         started = time.monotonic()
         proc.process.send_signal(signal.SIGINT)
