@@ -59,6 +59,8 @@ can_bridge:
       deadband: 0.1
       max_linear_velocity: 0.6
       max_angular_velocity: 0.8
+      # a button that must be held for the stick to drive (sensor_msgs/Joy); -1: none
+      deadman_button: -1
     frames: {odom: odom, base: base_link}
     # odom -> base_link on /tf (REP 105); false where an EKF owns that transform
     tf: {publish: true}

@@ -35,6 +35,12 @@ controller:
     standstill_velocity: 0.01
     max_step_s: 0.5
     resume_position_tolerance_m: 0.3
+    # a localisation jump or a chair that cannot follow latches a braking stop (issue 15)
+    max_tracking_error_m: 0.5
+    max_pose_jump_m: 0.3
+    max_pose_jump_rad: 0.5
+    # odometry beyond what the wheels can do (8 rad/s x 0.17 m) is dropped, never braked from
+    odom: {max_linear_velocity: 1.4, max_angular_velocity: 5.0}
     enabled: true
     diagnostics_period_s: 1.0
     sync_wait_s: 0.0

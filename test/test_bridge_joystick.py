@@ -39,19 +39,23 @@ class JoyRig(Rig):
         axes = [0.0] * 4
         axes[self.config.joystick.axis_linear] = forward
         axes[self.config.joystick.axis_angular] = turn
-        command = self.mapping.from_axes(axes)
-        assert command is not None
-        return self.core.on_joystick(self.now_s if stamp_s is None else stamp_s, command,
+        return self.core.on_joy_axes(self.now_s if stamp_s is None else stamp_s, axes,
                                      self.now_s, self.mono_s)
 
     def enable(self):
         return self.core.request_enable(self.mono_s, self.now_s)
 
+    def centre(self):
+        """Publish the stick at rest, as its driver does before anyone touches it."""
+        assert self.joy()
+
     def cruise(self, seconds=1.0, accel=0.5):
-        """Enable, then accelerate under accel_cmd (autonomy) for ``seconds``."""
+        """Enable, then accelerate under accel_cmd (autonomy) for ``seconds``; stick at rest."""
         self.tick(3)
         assert self.core.run_state is RunState.ENABLED
-        self.drive_at(accel, seconds)
+        self.drive_at(accel, seconds - PERIOD_S)
+        self.centre()
+        self.drive_at(accel, PERIOD_S)
 
 
 # ------------------------------------------------------------------ the mapping
@@ -128,6 +132,7 @@ def test_a_deflection_cancels_autonomy_within_one_sync_period():
 def test_the_joystick_drives_through_the_limiter_at_the_users_maximum_speed():
     rig = JoyRig(**{'joystick.max_linear_velocity': 0.4})
     rig.tick(3)
+    rig.centre()
     v_before = rig.v
     steps = []
     for _ in range(200):
@@ -172,18 +177,22 @@ def test_no_autonomous_motion_until_enable_with_the_stick_neutral():
 def test_a_stale_deflected_joystick_stops_the_chair():
     rig = JoyRig()
     rig.tick(3)
+    rig.centre()
     for _ in range(150):
         rig.joy(forward=1.0)
         rig.tick()
     assert rig.v == pytest.approx(JOY_MAX_V)
-    ticks_until_ramp = 0
-    speeds = []
-    while rig.core.run_state is RunState.MANUAL and ticks_until_ramp < 500:
+    speeds, states = [], []
+    while rig.v > 0.0 and len(speeds) < 500:
         rig.accel(0.5)  # a stray controller command does not keep it going either
         rig.tick()
         speeds.append(rig.v)
-        ticks_until_ramp += 1
-    assert rig.core.run_state is RunState.STOPPED
+        states.append(rig.core.run_state)
+    # STOPPED (latched) at the first stale SYNC step, at speed; the ramp runs inside it
+    first_stop = states.index(RunState.STOPPED)
+    assert speeds[first_stop] > 0.5
+    assert set(states[:first_stop]) == {RunState.MANUAL}
+    assert set(states[first_stop:]) == {RunState.STOPPED}
     assert rig.v == 0.0 and rig.left.target_state is State.QUICK_STOP_ACTIVE
     # Fresh for cmd_timeout_s, then the ramp at the deceleration limit (a jerk-limited ramp).
     held = sum(1 for v in speeds if v == pytest.approx(JOY_MAX_V))
@@ -288,6 +297,8 @@ def test_joy_axes_and_joystick_twists_reach_the_core_through_its_mapping():
     assert rig.core.run_state is RunState.ENABLED
     assert rig.core.on_joy_axes(rig.now_s, [0.0, 0.0, 0.0, 0.0, 0.02], rig.now_s, rig.mono_s)
     assert rig.core.run_state is RunState.ENABLED  # within the deadband
+    rig.tick()
+    assert rig.core.on_joystick_twist(rig.now_s, 0.0, 0.0, rig.now_s, rig.mono_s)  # at rest
     rig.tick()
     assert rig.core.on_joystick_twist(rig.now_s, 0.0, -0.5, rig.now_s, rig.mono_s)
     assert rig.core.run_state is RunState.MANUAL

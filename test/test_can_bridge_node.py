@@ -640,6 +640,10 @@ def test_a_joy_deflection_takes_over_from_autonomy_until_enable_with_the_stick_n
         bench.accel(0.5)  # the controller would go on commanding until it sees 'manual'
         bench.joy(forward, turn)
 
+    # The joystick's driver publishes the stick at rest (a stick must be seen neutral
+    # before it drives: issue 15).
+    assert wait_until(lambda: 'joy' in node.core.centred_sticks(),
+                      tick=lambda: autonomy_and_stick(0.0, 0.0), period_s=0.02)
     # Stick to the left, no forward: the chair turns on the spot, autonomy or not.
     assert wait_until(lambda: bench.states[-1] == 'manual',
                       tick=lambda: autonomy_and_stick(0.0, 1.0), period_s=0.02)

@@ -28,23 +28,36 @@ Calls
     controller's period), then the wheels hold their velocity: a late command does not stretch
     the previous acceleration.  It also moves the wheels at once (at most one RPDO between two
     SYNCs, so a command storm cannot flood the bus).
-``on_joystick(stamp_s, command, now_s, now_mono_s)``
+``on_joystick(stamp_s, command, now_s, now_mono_s, source)``, ``on_joy_axes(...)``
     The occupant's joystick (a :class:`~wheelchair_control.can.joystick.JoystickCommand`),
-    through its own gate with the same rules.  A deflected joystick always wins: in ``ENABLED``
-    an admitted deflection switches to ``MANUAL`` at once (the controller, told through
-    ``bridge_state``, goes idle), and from the next SYNC step on the wheels follow the joystick
-    through the same limiter; accel_cmd and cmd_vel are ignored until ``~/enable``.  A neutral
-    joystick is no command: it neither moves the chair nor feeds the watchdog in ``ENABLED``.
+    one gate per source (``joy``: ``sensor_msgs/Joy``, with the optional deadman button;
+    ``joystick``: ``TwistStamped``), so one source's stamps cannot make the other's look out of
+    order.  A deflected joystick always wins: in ``ENABLED`` any admitted deflection switches
+    to ``MANUAL`` at once (the controller, told through ``bridge_state``, goes idle), and from
+    the next SYNC step on the wheels follow the joystick through the same limiter; accel_cmd
+    and cmd_vel are ignored until ``~/enable``.  A source drives the wheels only once it has
+    been seen neutral since the last activation or recovery, and while it stays fresh (a stick
+    held through a fault, held at start-up, or a driver that went silent and came back
+    deflected, holds the chair at rest until it is centred).  A neutral joystick is no
+    command: it neither moves the chair nor feeds the watchdog in ``ENABLED``.
 ``on_feedback(feedback, now_s, now_mono_s) -> OdomSample | None``
     One drive's TPDO.  TPDOs are paired by the SYNC they answer (the last SYNC sent before
     their reception), never by arrival order: a lost frame drops that period's pair, it does
     not skew the wheels against each other.  A pair older than :data:`FEEDBACK_MAX_AGE_S` on
-    arrival (a backlog) is dropped, not published as fresh.  The odometry is stamped with
-    the node time of its SYNC, when the drives sampled their encoders.
+    arrival (a backlog) is dropped, not published as fresh; a pair whose wheel speeds are
+    beyond what the wheels can do (:data:`PLAUSIBLE_WHEEL_SPEED_FACTOR` times
+    ``limits.wheel.max_velocity``) is dropped, and never taken as the chair's speed.  The
+    odometry is stamped with the node time of its SYNC, when the drives sampled their
+    encoders.
 ``on_emcy(node_id, code, words)``, ``on_heartbeat_event(event)``
     An EMCY (other than error reset), a boot-up, or a drive leaving NMT Operational latch FAULT.
 ``request_enable()``, ``request_disable()``, ``request_halt()``, ``request_recover()``
-    The services.  Each returns ``(accepted, message)``.
+    The services.  Each returns ``(accepted, message)``.  ``~/enable`` and ``~/recover`` are
+    refused while a joystick is fresh and deflected.
+``refuse_update(config, now_s, now_mono_s)``, ``update_config(config)``
+    Run-time parameters: the joystick's mapping cannot change while it drives or is
+    deflected; every other bound is in the parameter spec (floors of the deceleration and
+    jerk limits, a read-only ``cmd_timeout_s`` of at most 1 s).
 
 Run states (:class:`RunState`, published as ``bridge_state``)
 -------------------------------------------------------------
@@ -58,10 +71,17 @@ Run states (:class:`RunState`, published as ``bridge_state``)
   ramp to zero at the deceleration limits, then ``STOPPED``.  Only ``~/enable`` with the
   stick neutral (or silent) gives the chair back to autonomy (``ENABLED``); an enable with the
   stick deflected is refused.
-- ``STOPPED``: the command watchdog stopped the chair (after motion was commanded, no fresh
-  command for ``cmd_timeout_s``: ramp to zero, then Quick Stop Active).  Level ERROR.  Only
-  ``~/enable`` leaves it; a fresh command alone does not (no unexpected motion).
+- ``STOPPED``: the command watchdog stopped the chair.  It latches at the first SYNC step
+  that finds no fresh command (accel_cmd, cmd_vel; in ``MANUAL`` no fresh joystick) while the
+  setpoint or a wheel moves or the last command asked for motion; a stale stream at rest with
+  zero commanded is no stop (Nav2 between goals).  The ramp to zero runs inside ``STOPPED``,
+  then Quick Stop Active.  Level ERROR.  Only ``~/enable`` leaves it; a fresh command alone
+  does not, even mid-ramp (no unexpected motion).
 - ``HALTED``: ``~/halt``; ramp to zero, then Quick Stop Active.  ``~/enable`` leaves it.
+- Every ramp (``STOPPED``, ``HALTED``, ``DISABLED``) has a time bound, set at its first step
+  from the state and the limits then (:meth:`~.limiter.BodyLimiter.stop_time_bound_s`); past
+  it the drives quick-stop on their own ramp.  A drive that leaves Operation Enabled during
+  the ramp latches ``FAULT`` (both drives quick-stop), as it does while following commands.
 - ``FAULT`` (latched): a lost drive heartbeat or TPDO stream, an EMCY, a drive in Fault, a
   drive leaving Operation Enabled that was not asked to (its quick-stop input, STO,
   undervoltage), a reboot, bus-off, a send error, an exception at a callback boundary, or
@@ -79,6 +99,7 @@ from collections import Counter, deque
 from dataclasses import dataclass
 import enum
 import logging
+import math
 from typing import Protocol, Sequence
 
 from wheelchair_control.can.bridge_params import BridgeConfig
@@ -124,6 +145,25 @@ BITS_PER_FRAME = 135
 MAX_RECEIVED_BUS_LOAD = 0.6
 #: Window over which the received bus load is judged [s].
 BUS_LOAD_WINDOW_S = 0.25
+#: Added to the time bound of a ramped stop, in SYNC periods (the steps' discretisation).
+RAMP_BOUND_SLACK_PERIODS = 3
+#: A wheel faster than ``limits.wheel.max_velocity`` times this is not what the wheels can do:
+#: its TPDO pair is dropped (``feedback_implausible``) and never taken as the chair's speed [-].
+PLAUSIBLE_WHEEL_SPEED_FACTOR = 1.5
+#: The occupant's joystick sources, one gate each: ``sensor_msgs/Joy`` on ``joy`` and
+#: ``TwistStamped`` on ``joystick``.
+JOYSTICK_SOURCES = ('joy', 'joystick')
+#: A command whose values are all within this of zero asks for no motion [SI].
+ZERO_COMMAND = 1e-9
+
+
+#: The joystick at rest (no message yet, or a reset).
+NEUTRAL = JoystickCommand(0.0, 0.0, deflected=False)
+
+
+def _moves(values: tuple[float, float]) -> bool:
+    """Return True if a command's values ask for motion (not all zero)."""
+    return any(abs(v) > ZERO_COMMAND for v in values)
 
 
 class RunState(enum.Enum):
@@ -240,11 +280,18 @@ class BridgeCore:
         self.setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._accel: tuple[float, float] = (0.0, 0.0)
         self._vel: tuple[float, float] = (0.0, 0.0)
-        self._joystick = JoystickCommand(0.0, 0.0, deflected=False)
+        self._sticks = {source: NEUTRAL for source in JOYSTICK_SOURCES}
+        #: A source drives the chair only once it was seen neutral since the last activation
+        #: or recovery, and while it stays fresh (a stick held through a fault, or a stuck
+        #: axis at start-up, never drives it).
+        self._stick_armed = dict.fromkeys(JOYSTICK_SOURCES, False)
+        self._last_command_moves = False
+        self._ramp_deadline_mono_s: float | None = None
+        self._ramp_timed_out = False
+        self._drives_wanted_enabled = False
         self._last_step_mono_s: float | None = None
         self._last_step_s = 0.0
         self._rpdo_sent_between_syncs = False
-        self._commanded_since_enable = False
         self._enable_deadline_mono_s: float | None = None
         self._activated_mono_s = 0.0
         self._recover_attempt = 0
@@ -269,13 +316,28 @@ class BridgeCore:
                           bounds=(MAX_LINEAR_COMMAND, MAX_ANGULAR_COMMAND))
         self.joystick_mapping = JoystickMapping(config.joystick)
         old = getattr(self, 'gates', None)
-        self.gates = {'accel_cmd': InputGate('accel_cmd', gate),
-                      'cmd_vel': InputGate('cmd_vel', gate),
-                      'joystick': InputGate('joystick', gate)}
+        self.gates = {name: InputGate(name, gate)
+                      for name in ('accel_cmd', 'cmd_vel') + JOYSTICK_SOURCES}
         if old is not None:  # keep the counts and the order of the commands
             for name, g in old.items():
                 self.gates[name].dropped, self.gates[name].last = g.dropped, g.last
                 self.gates[name].admitted = g.admitted
+
+    def refuse_update(self, config: BridgeConfig, now_s: float, now_mono_s: float
+                      ) -> str | None:
+        """
+        Return why ``config`` may not be applied now, or ``None`` (the node's on-set check).
+
+        The joystick's mapping (axes, signs, scales, deadband, deadman, maximum speeds) cannot
+        change while the joystick drives (``MANUAL``) or is deflected: a sign flipped under a
+        held stick would turn forward into reverse.  The bounds of every other parameter are
+        in its spec (:data:`~wheelchair_control.can.bridge_params.CAN_BRIDGE`).
+        """
+        if config.joystick != self.config.joystick and (
+                self.run_state is RunState.MANUAL or self.joystick_deflected(now_s, now_mono_s)):
+            return ('joystick.* cannot change while the joystick drives or is deflected '
+                    f'(run state {self.run_state.value}); release the stick, ~/enable, then set')
+        return None
 
     def update_config(self, config: BridgeConfig) -> None:
         """Apply tunable parameters (limits, timeouts, odometry noise) from the next step."""
@@ -294,6 +356,7 @@ class BridgeCore:
         self.run_state = RunState.DISABLED
         self.fault_reason = ''
         self._reset_motion()
+        self._disarm_sticks()
         if enable:
             self._enable(now_mono_s)
 
@@ -314,7 +377,7 @@ class BridgeCore:
             # What was current acted until now, the new acceleration acts from now.
             self._control_step(now_s, now_mono_s, send_sync=False)
         self._accel = (accel_m_s2, alpha_rad_s2)
-        self._note_command()
+        self._last_command_moves = _moves(self._accel)
         if self.run_state is RunState.ENABLED and self._drives_enabled():
             self._control_step(now_s, now_mono_s, send_sync=False)
         return True
@@ -326,33 +389,52 @@ class BridgeCore:
                                        now_mono_s) is None:
             return False
         self._vel = (v_m_s, omega_rad_s)
-        self._note_command()
+        self._last_command_moves = _moves(self._vel)
         return True
 
     def on_joystick(self, stamp_s: float, command: JoystickCommand, now_s: float,
-                    now_mono_s: float) -> bool:
-        """Take a joystick reading; a deflection takes over from autonomy; True if admitted."""
-        if self.gates['joystick'].admit(stamp_s, (command.v_m_s, command.omega_rad_s), now_s,
-                                        now_mono_s) is None:
+                    now_mono_s: float, source: str = 'joystick') -> bool:
+        """
+        Take a joystick reading of ``source`` (``'joy'`` or ``'joystick'``); True if admitted.
+
+        Each source has its own gate, so that one source's stamps cannot make the other's
+        messages look out of order.  Any admitted deflection takes over from autonomy
+        (``ENABLED`` -> ``MANUAL``); the wheels follow a source only once it was seen neutral
+        since the last activation or recovery (module docstring).
+        """
+        if self.gates[source].admit(stamp_s, (command.v_m_s, command.omega_rad_s), now_s,
+                                    now_mono_s) is None:
             return False
-        self._joystick = command
-        if command.deflected and self.run_state is RunState.ENABLED:
+        self._sticks[source] = command
+        if not command.deflected:
+            if not self._stick_armed[source]:
+                self._stick_armed[source] = True
+                logger.info('joystick %s seen neutral: it may drive the chair in manual', source)
+            return True
+        if not self._stick_armed[source]:
+            self.counters['joystick_not_centred'] += 1
+        if self.run_state is RunState.ENABLED:
             self.run_state = RunState.MANUAL
             self.counters['joystick_takeovers'] += 1
             logger.warning('joystick deflected: autonomy cancelled, the wheels follow the '
                            'joystick; ~/enable with the stick neutral gives them back')
-        if self.run_state is RunState.MANUAL:
-            self._commanded_since_enable = True
         return True
 
     def on_joy_axes(self, stamp_s: float, axes: Sequence[float], now_s: float,
-                    now_mono_s: float) -> bool:
-        """Take ``sensor_msgs/Joy`` axes (mapped by ``joystick.*``); True if admitted."""
-        command = self.joystick_mapping.from_axes(axes)
+                    now_mono_s: float, buttons: Sequence[int] = ()) -> bool:
+        """
+        Take ``sensor_msgs/Joy`` axes and buttons (mapped by ``joystick.*``); True if admitted.
+
+        With ``joystick.deadman_button`` set, the stick is neutral unless that button is held.
+        """
+        deadman = self.joystick_mapping.config.deadman_button
+        if deadman >= len(buttons) and deadman >= 0:
+            self.counters['joystick_buttons_missing'] += 1
+        command = self.joystick_mapping.from_axes(axes, buttons)
         if command is None:
             self.counters['joystick_axes_missing'] += 1
             return False
-        return self.on_joystick(stamp_s, command, now_s, now_mono_s)
+        return self.on_joystick(stamp_s, command, now_s, now_mono_s, source='joy')
 
     def on_joystick_twist(self, stamp_s: float, v_m_s: float, omega_rad_s: float,
                           now_s: float, now_mono_s: float) -> bool:
@@ -361,12 +443,49 @@ class BridgeCore:
                                 now_s, now_mono_s)
 
     def joystick_deflected(self, now_s: float, now_mono_s: float) -> bool:
-        """Return True while the latest joystick message is fresh and deflected."""
-        return self._joystick.deflected and self._fresh('joystick', now_s, now_mono_s)
+        """Return True while the latest message of some joystick source is fresh and deflected."""
+        return any(self._sticks[s].deflected and self._fresh(s, now_s, now_mono_s)
+                   for s in JOYSTICK_SOURCES)
 
-    def _note_command(self) -> None:
-        if self.run_state is RunState.ENABLED:
-            self._commanded_since_enable = True
+    def _deflected_command(self, now_s: float, now_mono_s: float) -> JoystickCommand | None:
+        """Return the fresh deflected command that arrived last, or ``None``."""
+        best: tuple[float, JoystickCommand] | None = None
+        for source in JOYSTICK_SOURCES:
+            gate, command = self.gates[source], self._sticks[source]
+            if command.deflected and gate.last is not None and self._fresh(
+                    source, now_s, now_mono_s):
+                if best is None or gate.last.arrival_mono_s > best[0]:
+                    best = (gate.last.arrival_mono_s, command)
+        return None if best is None else best[1]
+
+    def _manual_target(self, now_s: float, now_mono_s: float) -> tuple[float, float] | None:
+        """
+        Return the velocity the joystick asks for in ``MANUAL`` (``None``: every source stale).
+
+        The fresh deflected source that spoke last drives, if it was seen neutral since the last
+        activation or recovery (else the chair holds at rest: a stick held through a fault);
+        no deflection: rest.  A source that goes stale must be seen neutral again.
+        """
+        fresh = [s for s in JOYSTICK_SOURCES if self._fresh(s, now_s, now_mono_s)]
+        if not fresh:
+            return None
+        best: tuple[float, JoystickCommand] | None = None
+        for source in fresh:
+            gate, command = self.gates[source], self._sticks[source]
+            if command.deflected and self._stick_armed[source] and gate.last is not None:
+                if best is None or gate.last.arrival_mono_s > best[0]:
+                    best = (gate.last.arrival_mono_s, command)
+        return (0.0, 0.0) if best is None else (best[1].v_m_s, best[1].omega_rad_s)
+
+    def centred_sticks(self) -> list[str]:
+        """Return the joystick sources seen neutral since the last activation or recovery."""
+        return [source for source in JOYSTICK_SOURCES if self._stick_armed[source]]
+
+    def _disarm_sticks(self, now_s: float | None = None, now_mono_s: float = 0.0) -> None:
+        """Disarm every joystick source (with the times: only the stale ones)."""
+        for source in JOYSTICK_SOURCES:
+            if now_s is None or not self._fresh(source, now_s, now_mono_s):
+                self._stick_armed[source] = False
 
     def _fresh(self, name: str, now_s: float, now_mono_s: float) -> bool:
         return self.gates[name].fresh(self.config.cmd_timeout_s, now_s, now_mono_s)
@@ -387,11 +506,9 @@ class BridgeCore:
             return False, f'in fault ({self.fault_reason}); call ~/recover'
         if now_s is None:
             now_s = self._last_step_s
-        if self.joystick_deflected(now_s, now_mono_s):
-            cmd = self._joystick
-            return False, ('refused: the joystick is deflected (v '
-                           f'{cmd.v_m_s:.2f} m/s, omega {cmd.omega_rad_s:.2f} rad/s); release '
-                           'it to neutral, then call ~/enable')
+        refused = self._refused_while_deflected('~/enable', now_s, now_mono_s)
+        if refused:
+            return False, refused
         if self.run_state is RunState.ENABLED:
             return True, 'already enabled'
         self._reset_motion(from_measured=True)
@@ -411,16 +528,34 @@ class BridgeCore:
             return False, 'not active (lifecycle)'
         if self.run_state in (RunState.FAULT, RunState.RECOVERING):
             return True, 'in fault: the drives are stopped'
-        self.run_state = run_state
-        self._enable_deadline_mono_s = None
+        self._begin_stop(run_state, f'~/{run_state.value}')
         return True, f'{run_state.value}: ramping to zero, then quick stop'
 
-    def request_recover(self, now_mono_s: float) -> tuple[bool, str]:
-        """``~/recover``: fault reset and enable, retried by policy (only from FAULT)."""
+    def _refused_while_deflected(self, service: str, now_s: float, now_mono_s: float) -> str:
+        """Return why ``service`` is refused while a joystick is deflected, or ``''``."""
+        command = self._deflected_command(now_s, now_mono_s)
+        if command is None:
+            return ''
+        return ('refused: the joystick is deflected (v '
+                f'{command.v_m_s:.2f} m/s, omega {command.omega_rad_s:.2f} rad/s); release '
+                f'it to neutral, then call {service}')
+
+    def request_recover(self, now_mono_s: float, now_s: float | None = None
+                        ) -> tuple[bool, str]:
+        """
+        ``~/recover``: fault reset and enable, retried by policy (only from FAULT).
+
+        Refused while a joystick is fresh and deflected, like ``~/enable``; a source must be
+        seen neutral again after the recovery before it drives.
+        """
         if not self.active:
             return False, 'not active (lifecycle)'
         if self.run_state is not RunState.FAULT:
             return True, f'nothing to recover ({self.run_state.value})'
+        refused = self._refused_while_deflected(
+            '~/recover', self._last_step_s if now_s is None else now_s, now_mono_s)
+        if refused:
+            return False, refused
         timeout_s = self.config.drive_heartbeat_timeout_s
         causes = [f'{d.config.name} drive heartbeat lost' for d in self.drives
                   if d.heartbeat_age_s(now_mono_s) > timeout_s]
@@ -433,6 +568,7 @@ class BridgeCore:
         self.run_state = RunState.RECOVERING
         self._recover_attempt = 0
         self._reset_motion()
+        self._disarm_sticks()
         self._start_recovery_attempt(now_mono_s)
         return True, (f'recovery started (up to {self.config.recover_max_attempts} attempts); '
                       'see /diagnostics')
@@ -443,15 +579,14 @@ class BridgeCore:
         if name == 'enable':
             return self.request_enable(now_mono_s, now_s)
         if name == 'recover':
-            return self.request_recover(now_mono_s)
+            return self.request_recover(now_mono_s, now_s)
         return {'disable': self.request_disable, 'halt': self.request_halt}[name]()
 
     # ------------------------------------------------------------------ faults
 
     def latch_fault(self, reason: str) -> None:
         """Quick-stop both drives and stay in FAULT until ``~/recover`` (first reason kept)."""
-        for drive in self.drives:
-            drive.request_state(State.QUICK_STOP_ACTIVE)
+        self._request_drives(State.QUICK_STOP_ACTIVE)
         if self.run_state is RunState.FAULT:
             return
         logger.error('FAULT, stopping both drives: %s', reason)
@@ -533,13 +668,16 @@ class BridgeCore:
             self.latch_fault(f'CAN bus flooded: {100.0 * load:.0f} % of the bit rate received '
                              f'over {BUS_LOAD_WINDOW_S:g} s (a babbling node?)')
         enabled = self._drives_enabled()
-        following = self.run_state in (RunState.ENABLED, RunState.MANUAL)
-        if following and self._were_enabled and not enabled:
+        # The bridge wants the drives in Operation Enabled from an enable until it asks for
+        # another state: while following commands, and through a ramped stop (~/halt,
+        # ~/disable, the watchdog) until the ramp reaches rest.
+        wanted = self._drives_wanted_enabled and self.run_state is not RunState.RECOVERING
+        if wanted and self._were_enabled and not enabled:
             left = [f'{d.config.name}: {d.state.value}' for d in self.drives
                     if d.state is not State.OPERATION_ENABLED]
             self.latch_fault('a drive left Operation Enabled without being asked '
                              f'({", ".join(left)}): its quick-stop input, STO or supply?')
-        self._were_enabled = enabled and following
+        self._were_enabled = enabled and wanted
 
     def _received_load(self, now_mono_s: float) -> float:
         """Return the received bus load over the last :data:`BUS_LOAD_WINDOW_S` [fraction]."""
@@ -559,6 +697,7 @@ class BridgeCore:
     def step(self, now_s: float, now_mono_s: float) -> None:
         """One SYNC period: health, run state, RPDOs, SYNC and the bridge heartbeat."""
         self._check_health(now_mono_s)
+        self._disarm_sticks(now_s, now_mono_s)  # a source gone silent must be seen neutral again
         self._control_step(now_s, now_mono_s, send_sync=True)
 
     def _drives_enabled(self) -> bool:
@@ -586,13 +725,8 @@ class BridgeCore:
             self._step_joystick(dt, now_s, now_mono_s)
             moving = True
         elif state in (RunState.HALTED, RunState.DISABLED, RunState.STOPPED) and enabled:
-            self.setpoint = self.limiter.step_towards(dt, 0.0, 0.0, stop=True)
+            self._step_ramp(dt, now_mono_s)
             moving = True
-            if self.limiter.at_rest:
-                wanted = (State.SWITCH_ON_DISABLED if state is RunState.DISABLED
-                          else State.QUICK_STOP_ACTIVE)
-                for drive in self.drives:
-                    drive.request_state(wanted)
         if not moving:
             self.limiter.reset()
             self.setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -613,24 +747,16 @@ class BridgeCore:
             self.latch_fault(f'CAN send error: {err}')
 
     def _step_joystick(self, dt: float, now_s: float, now_mono_s: float) -> None:
-        """MANUAL: the limiter towards the fresh joystick, or the watchdog ramp then STOPPED."""
-        if self._fresh('joystick', now_s, now_mono_s):
-            cmd = self._joystick
-            self.setpoint = self.limiter.step_towards(dt, cmd.v_m_s, cmd.omega_rad_s)
+        """MANUAL: the limiter towards the joystick's target, or (all stale) STOPPED at once."""
+        target = self._manual_target(now_s, now_mono_s)
+        if target is None:
+            self._begin_stop(RunState.STOPPED, 'no fresh joystick message for cmd_timeout_s')
+            self._step_ramp(dt, now_mono_s)
             return
-        self.setpoint = self.limiter.step_towards(dt, 0.0, 0.0, stop=True)
-        if self.limiter.at_rest:
-            self._watchdog_stop('no fresh joystick message for cmd_timeout_s')
-
-    def _watchdog_stop(self, why: str) -> None:
-        self.run_state = RunState.STOPPED
-        self.counters['watchdog_stops'] += 1
-        logger.warning('%s: wheels ramped to zero, quick stop; ~/enable to move again', why)
-        for drive in self.drives:
-            drive.request_state(State.QUICK_STOP_ACTIVE)
+        self.setpoint = self.limiter.step_towards(dt, *target)
 
     def _step_commands(self, dt: float, now_s: float, now_mono_s: float) -> None:
-        """Limiter step from the fresh command, or the watchdog ramp to zero then STOPPED."""
+        """Limiter step from the fresh command, or (stale while moving) STOPPED at once."""
         if self._fresh('accel_cmd', now_s, now_mono_s):
             gate = self.gates['accel_cmd']
             acting = (gate.last is not None and now_mono_s - gate.last.arrival_mono_s
@@ -638,10 +764,73 @@ class BridgeCore:
             self.setpoint = self.limiter.step(dt, *(self._accel if acting else (0.0, 0.0)))
         elif self.config.cmd_vel_enabled and self._fresh('cmd_vel', now_s, now_mono_s):
             self.setpoint = self.limiter.step_towards(dt, *self._vel)
-        else:
-            self.setpoint = self.limiter.step_towards(dt, 0.0, 0.0, stop=True)
-            if self.limiter.at_rest and self._commanded_since_enable:
-                self._watchdog_stop('no fresh command for cmd_timeout_s')
+        elif self._moving_or_commanded():
+            self._begin_stop(RunState.STOPPED, 'no fresh command for cmd_timeout_s')
+            self._step_ramp(dt, now_mono_s)
+        else:  # at rest with no motion commanded (Nav2 between goals): hold, stay enabled
+            self.limiter.reset()
+            self.setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def _moving_or_commanded(self) -> bool:
+        """Return True while the setpoint or a wheel moves, or the last command asks for motion."""
+        if not self.limiter.at_rest or self._last_command_moves:
+            return True
+        geometry = self.config.geometry
+        for side, drive in zip(('left', 'right'), self.drives):
+            feedback = drive.feedback
+            if feedback is not None and abs(geometry.drive_to_wheel_velocity(
+                    side, feedback.velocity_inc_s)) > STOPPED_WHEEL_RAD_S:
+                return True
+        return False
+
+    def _begin_stop(self, state: RunState, why: str) -> None:
+        """
+        Enter a stop (``STOPPED``, ``HALTED``, ``DISABLED``): it latches at once.
+
+        The ramp to zero runs inside the stopped state (:meth:`_step_ramp`); only an explicit
+        request leaves it.  ``bridge_state`` says so from this SYNC period on, so the
+        controller stops tracking at once.
+        """
+        if state is RunState.STOPPED:
+            self.counters['watchdog_stops'] += 1
+            logger.warning('%s: stopped; the wheels ramp to zero, then quick stop; ~/enable to '
+                           'move again', why)
+        self.run_state = state
+        self._enable_deadline_mono_s = None
+        self._ramp_deadline_mono_s = None
+        self._ramp_timed_out = False
+
+    def _step_ramp(self, dt: float, now_mono_s: float) -> None:
+        """
+        One step of a ramped stop: to zero at the deceleration limits, within a time bound.
+
+        The bound is set at the ramp's first step from the state and limits then
+        (:meth:`BodyLimiter.stop_time_bound_s`, plus :data:`RAMP_BOUND_SLACK_PERIODS`): a limit
+        lowered during the ramp cannot stretch it.  Past the bound the drives quick-stop on
+        their own ramp (0x6085).  At rest: Quick Stop Active (``DISABLED``: Switch On Disabled).
+        """
+        if self._ramp_deadline_mono_s is None:
+            self._ramp_deadline_mono_s = (now_mono_s + self.limiter.stop_time_bound_s()
+                                          + RAMP_BOUND_SLACK_PERIODS * self.config.sync_period_s)
+        if not self.limiter.at_rest and now_mono_s > self._ramp_deadline_mono_s:
+            if not self._ramp_timed_out:
+                self._ramp_timed_out = True
+                self.counters['ramp_timeouts'] += 1
+                logger.error('the ramp to zero took longer than its bound: quick stop')
+            self.limiter.reset()
+            self.setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            self._request_drives(State.QUICK_STOP_ACTIVE)
+            return
+        self.setpoint = self.limiter.step_towards(dt, 0.0, 0.0, stop=True)
+        if self.limiter.at_rest:
+            self._request_drives(State.SWITCH_ON_DISABLED if self.run_state is RunState.DISABLED
+                                 and not self._ramp_timed_out else State.QUICK_STOP_ACTIVE)
+
+    def _request_drives(self, state: State) -> None:
+        """Ask both drives for ``state``; remember whether the bridge wants them enabled."""
+        self._drives_wanted_enabled = state is State.OPERATION_ENABLED
+        for drive in self.drives:
+            drive.request_state(state)
 
     def drive_targets(self) -> tuple[int, int]:
         """Return the RPDO targets (inc/s, or per mille in torque mode) of the setpoint."""
@@ -665,14 +854,16 @@ class BridgeCore:
 
     def _enable(self, now_mono_s: float) -> None:
         self._enable_deadline_mono_s = now_mono_s + self.config.enable_timeout_s
-        self._commanded_since_enable = False
+        self._last_command_moves = False
+        self._ramp_deadline_mono_s = None
+        self._ramp_timed_out = False
         self._were_enabled = False
-        for gate in self.gates.values():
-            gate.rearm()
+        for name, gate in self.gates.items():
+            if name not in JOYSTICK_SOURCES:  # a joystick held through the enable stays seen
+                gate.rearm()
         if self.run_state is not RunState.RECOVERING:
             self.run_state = RunState.ENABLED
-        for drive in self.drives:
-            drive.request_state(State.OPERATION_ENABLED)
+        self._request_drives(State.OPERATION_ENABLED)
 
     def _check_enable_deadline(self, now_mono_s: float) -> None:
         deadline = self._enable_deadline_mono_s
@@ -699,10 +890,12 @@ class BridgeCore:
             self.run_state = RunState.ENABLED
             self.fault_reason = ''
             self._reset_motion()
-            self._commanded_since_enable = False
+            self._disarm_sticks()
+            self._last_command_moves = False
             self._were_enabled = False
-            for gate in self.gates.values():
-                gate.rearm()
+            for name, gate in self.gates.items():
+                if name not in JOYSTICK_SOURCES:
+                    gate.rearm()
             self._enable_deadline_mono_s = None
             return
         deadline = self._enable_deadline_mono_s
@@ -714,8 +907,7 @@ class BridgeCore:
             self.fault_reason = (f'recovery failed after {self._recover_attempt} attempts '
                                  f'({states}); fault: {self._fault_origin}')
             logger.error('%s', self.fault_reason)
-            for drive in self.drives:
-                drive.request_state(State.QUICK_STOP_ACTIVE)
+            self._request_drives(State.QUICK_STOP_ACTIVE)
             return
         self._start_recovery_attempt(now_mono_s)
 
@@ -727,7 +919,7 @@ class BridgeCore:
         self._enable_deadline_mono_s = now_mono_s + self.config.enable_timeout_s
         for drive in self.drives:
             drive.request_fault_reset()
-            drive.request_state(State.OPERATION_ENABLED)
+        self._request_drives(State.OPERATION_ENABLED)
 
     def _reset_motion(self, from_measured: bool = False) -> None:
         """Restart the limiter: at rest, or at the wheels' measured velocity."""
@@ -738,7 +930,8 @@ class BridgeCore:
         self.setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._accel = (0.0, 0.0)
         self._vel = (0.0, 0.0)
-        self._joystick = JoystickCommand(0.0, 0.0, deflected=False)
+        self._last_command_moves = False
+        self._sticks = {source: NEUTRAL for source in JOYSTICK_SOURCES}
         self._last_step_mono_s = None
 
     def measured_body_velocity(self) -> tuple[float, float]:
@@ -747,9 +940,15 @@ class BridgeCore:
         rates = []
         for side, drive in zip(('left', 'right'), self.drives):
             feedback = drive.feedback
-            rates.append(0.0 if feedback is None
-                         else geometry.drive_to_wheel_velocity(side, feedback.velocity_inc_s))
+            rate = (0.0 if feedback is None
+                    else geometry.drive_to_wheel_velocity(side, feedback.velocity_inc_s))
+            rates.append(rate if self._plausible_wheel_rate(rate) else 0.0)
         return geometry.wheels_to_body(rates[0], rates[1])
+
+    def _plausible_wheel_rate(self, rate_rad_s: float) -> bool:
+        """Return True for a wheel speed [rad/s] that the wheels can do."""
+        limit = PLAUSIBLE_WHEEL_SPEED_FACTOR * self.config.limits.max_wheel_velocity_rad_s
+        return math.isfinite(rate_rad_s) and abs(rate_rad_s) <= limit
 
     def wheels_at_rest(self) -> bool:
         """Return True when both drives report a stopped wheel outside Operation Enabled."""
@@ -828,10 +1027,16 @@ class BridgeCore:
             left.position_inc, base[left.node_id].position_inc))
         d_right = geometry.drive_to_wheel_angle('right', position_delta_inc(
             right.position_inc, base[right.node_id].position_inc))
-        self._wheel_angle_rad[0] += d_left
-        self._wheel_angle_rad[1] += d_right
         rates = (geometry.drive_to_wheel_velocity('left', left.velocity_inc_s),
                  geometry.drive_to_wheel_velocity('right', right.velocity_inc_s))
+        if dt <= 0.0 or not all(self._plausible_wheel_rate(r) for r in (
+                *rates, d_left / dt, d_right / dt)):
+            # beyond what the wheels can do (a corrupted TPDO, a position reset): not odometry;
+            # the next pair starts from this one
+            self.counters['feedback_implausible'] += 1
+            return None
+        self._wheel_angle_rad[0] += d_left
+        self._wheel_angle_rad[1] += d_right
         state = self.odometry.update(d_left, d_right, dt, rates)
         torque = self.config.torque
         efforts = tuple(fb.torque_permille / 1000.0 * torque.motor_rated_torque_nm
@@ -852,17 +1057,21 @@ class BridgeCore:
         out: dict[str, int] = {}
         for gate in self.gates.values():
             out.update(gate.counters())
-        for name in ('send_errors', 'watchdog_stops', 'recover_attempts', 'callback_exceptions',
-                     'feedback_unpaired', 'feedback_stale', 'rpdos_sent', 'joystick_takeovers',
-                     'joystick_axes_missing'):
+        for name in ('send_errors', 'watchdog_stops', 'ramp_timeouts', 'recover_attempts',
+                     'callback_exceptions', 'feedback_unpaired', 'feedback_stale',
+                     'feedback_implausible', 'rpdos_sent', 'joystick_takeovers',
+                     'joystick_not_centred', 'joystick_axes_missing',
+                     'joystick_buttons_missing'):
             out[name] = self.counters[name]
         return out
 
     def status(self) -> Status:
         """Return the bridge's health (ERROR in FAULT and after a watchdog stop)."""
-        values: dict[str, object] = {'run_state': self.run_state.value, 'active': self.active,
-                                     'fault': self.fault_reason or 'none',
-                                     **self.counter_values()}
+        values: dict[str, object] = {
+            'run_state': self.run_state.value, 'active': self.active,
+            'fault': self.fault_reason or 'none',
+            'joystick_centred': ','.join(self.centred_sticks()) or 'none',
+            **self.counter_values()}
         if self.run_state is RunState.FAULT:
             return Status('ERROR', self.fault_reason, values)
         if self.run_state is RunState.STOPPED:
@@ -871,6 +1080,9 @@ class BridgeCore:
         if self.run_state is RunState.RECOVERING:
             return Status('WARN', 'recovering', values)
         if self.run_state is RunState.MANUAL:
+            if not any(self._stick_armed.values()):
+                return Status('WARN', 'manual: the joystick has not been seen neutral since '
+                              'the last start or recovery; centre it to drive', values)
             return Status('OK', "manual: the occupant's joystick drives; ~/enable with the "
                           'stick neutral gives the chair back to autonomy', values)
         return Status('OK', self.run_state.value, values)

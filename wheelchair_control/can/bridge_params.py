@@ -27,6 +27,14 @@ INTERFACES = ('socketcan', 'virtual', 'pcan', 'kvaser', 'slcan', 'ixxat', 'vecto
 #: Shortest RPDO deadline, in SYNC periods: a setpoint late by a period or one lost frame is
 #: ridden through.
 RPDO_TIMEOUT_MIN_PERIODS = 3
+#: Floors of the deceleration limits (the watchdog's, ~/halt's and ~/disable's ramps), linear
+#: [m/s^2] and angular [rad/s^2]: no value a user can set makes a ramped stop longer than the
+#: bound these give (issue 15: 0.001 made a stop from 0.99 m/s take 120 s and 112 m).
+MIN_DECELERATION = {'linear.x': 0.5, 'angular.z': 1.0}
+#: Floors of the jerk limits, linear [m/s^3] and angular [rad/s^3] (0.001: 58 s and 31 m).
+MIN_JERK = {'linear.x': 1.0, 'angular.z': 2.0}
+#: Longest command timeout [s]: the watchdog's detection time, in every stop distance.
+MAX_CMD_TIMEOUT_S = 1.0
 
 MODES = {'profile_velocity': Mode.PROFILE_VELOCITY,
          'cyclic_sync_velocity': Mode.CYCLIC_SYNC_VELOCITY,
@@ -36,6 +44,7 @@ MODES = {'profile_velocity': Mode.PROFILE_VELOCITY,
 def _axis(prefix: str, unit: str, vmax: float, vmin: float, amax: float, dmax: float,
           jmax: float) -> tuple[ParamSpec, ...]:
     what = 'linear velocity' if unit == 'm' else 'angular velocity'
+    axis = prefix.removeprefix('limits.')
     return (
         ParamSpec(f'{prefix}.max_velocity', 'double', vmax, f'highest {what}', f'{unit}/s',
                   min_value=1e-3, max_value=10.0),
@@ -46,10 +55,12 @@ def _axis(prefix: str, unit: str, vmax: float, vmin: float, amax: float, dmax: f
                   f'highest rate of increase of |{what}|', f'{unit}/s^2',
                   min_value=1e-3, max_value=50.0),
         ParamSpec(f'{prefix}.max_deceleration', 'double', dmax,
-                  f'highest rate of decrease of |{what}|, also the watchdog ramp',
-                  f'{unit}/s^2', min_value=1e-3, max_value=50.0),
-        ParamSpec(f'{prefix}.max_jerk', 'double', jmax, f'highest jerk of the {what}',
-                  f'{unit}/s^3', min_value=1e-3, max_value=1000.0),
+                  f'highest rate of decrease of |{what}|, also the ramp of every stop (its '
+                  'floor bounds the stop)', f'{unit}/s^2', min_value=MIN_DECELERATION[axis],
+                  max_value=50.0),
+        ParamSpec(f'{prefix}.max_jerk', 'double', jmax, f'highest jerk of the {what} (its '
+                  'floor bounds a stop)', f'{unit}/s^3', min_value=MIN_JERK[axis],
+                  max_value=1000.0),
     )
 
 
@@ -136,9 +147,10 @@ PARAMS: tuple[ParamSpec, ...] = (
               'highest wheel speed; both wheels are scaled together above it', 'rad/s',
               min_value=0.1, max_value=200.0, read_only=True),
     ParamSpec('cmd_timeout_s', 'double', 0.25,
-              'a command is fresh for this long from its stamp; none fresh: ramp to zero at the '
-              'deceleration limits, then quick stop (cannot be disabled)', 's', min_value=0.01,
-              max_value=5.0),
+              'a command is fresh for this long from its stamp; none fresh while moving: '
+              'stopped at once (latched), ramp to zero at the deceleration limits, then quick '
+              'stop (cannot be disabled)', 's', min_value=0.01, max_value=MAX_CMD_TIMEOUT_S,
+              read_only=True),
     ParamSpec('cmd_max_age_s', 'double', 0.5,
               'commands stamped longer ago than this are refused and counted', 's',
               min_value=0.001, max_value=10.0),
@@ -176,6 +188,9 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('joystick.max_angular_velocity', 'double', 0.8,
               "the user's maximum turn rate at full deflection (then the limits.* apply)",
               'rad/s', min_value=0.01, max_value=10.0),
+    ParamSpec('joystick.deadman_button', 'int', -1,
+              'index in Joy.buttons of a button that must be held for the stick to drive '
+              '(released: neutral); -1: none', min_value=-1, max_value=127),
     ParamSpec('frames.odom', 'string', 'odom',
               'frame id of the odometry, the parent of the odom -> base TF (REP 105)'),
     ParamSpec('frames.base', 'string', 'base_link',
@@ -340,7 +355,7 @@ def bridge_config(values: Mapping[str, Any]) -> BridgeConfig:
         joystick_enabled=v['joystick.enabled'], joystick=JoystickConfig(
             axis_linear=v['joystick.axis_linear'], axis_angular=v['joystick.axis_angular'],
             scale_linear=v['joystick.scale_linear'], scale_angular=v['joystick.scale_angular'],
-            deadband=v['joystick.deadband'],
+            deadband=v['joystick.deadband'], deadman_button=v['joystick.deadman_button'],
             max_linear_velocity_m_s=v['joystick.max_linear_velocity'],
             max_angular_velocity_rad_s=v['joystick.max_angular_velocity']),
         odom_frame=v['frames.odom'], base_frame=v['frames.base'], tf_publish=v['tf.publish'],

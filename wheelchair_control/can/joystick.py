@@ -4,6 +4,8 @@ The occupant's joystick as a velocity command (no ROS in here).
 The ``can_bridge`` node takes the joystick two ways and hands both to :class:`JoystickMapping`:
 
 ``sensor_msgs/Joy`` on ``joy`` (:meth:`JoystickMapping.from_axes`)
+    With ``joystick.deadman_button`` (>= 0) the stick is neutral unless that button is held
+    (a resting or stuck axis cannot drive the chair).
     Two axes, each a deflection in [-1, 1]: ``joystick.axis_linear`` (forward) and
     ``joystick.axis_angular`` (turn left), each multiplied by its ``joystick.scale_*`` (its sign
     flips an axis that counts the other way).  A deflection within ``joystick.deadband`` is 0;
@@ -42,6 +44,9 @@ class JoystickConfig:
         Deflection under which an axis counts as neutral, a fraction of full deflection [-].
     max_linear_velocity_m_s, max_angular_velocity_rad_s:
         The user's maximum speeds at full deflection [m/s], [rad/s].
+    deadman_button:
+        Index in ``Joy.buttons`` of the button that must be held for the stick to drive;
+        -1: none.
 
     """
 
@@ -52,6 +57,7 @@ class JoystickConfig:
     deadband: float = 0.1
     max_linear_velocity_m_s: float = 0.6
     max_angular_velocity_rad_s: float = 0.8
+    deadman_button: int = -1
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.deadband < 1.0:
@@ -95,15 +101,20 @@ class JoystickMapping:
             return 0.0
         return math.copysign((magnitude - band) / (1.0 - band), deflection)
 
-    def from_axes(self, axes: Sequence[float]) -> JoystickCommand | None:
+    def from_axes(self, axes: Sequence[float], buttons: Sequence[int] = ()
+                  ) -> JoystickCommand | None:
         """
-        Map ``Joy.axes`` to a command; ``None`` when an axis the mapping uses is missing.
+        Map ``Joy.axes`` (and ``Joy.buttons``) to a command; ``None`` when an axis is missing.
 
         Non-finite axes give a non-finite command (the bridge's gate drops and counts it).
+        With a deadman button that is not held (or not in ``buttons``) the command is neutral.
         """
         cfg = self.config
         if max(cfg.axis_linear, cfg.axis_angular) >= len(axes):
             return None
+        if cfg.deadman_button >= 0 and not (cfg.deadman_button < len(buttons)
+                                            and buttons[cfg.deadman_button]):
+            return JoystickCommand(0.0, 0.0, deflected=False)
         linear = self._shaped(cfg.scale_linear * float(axes[cfg.axis_linear]))
         angular = self._shaped(cfg.scale_angular * float(axes[cfg.axis_angular]))
         return JoystickCommand(linear * cfg.max_linear_velocity_m_s,

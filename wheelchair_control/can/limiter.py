@@ -151,6 +151,22 @@ class AxisLimiter:
         self.state = AxisState(velocity, accel)
         return self.state
 
+    def stop_time_bound_s(self) -> float:
+        """
+        Return an upper bound of the time a ramp to zero takes from the current state [s].
+
+        The jerk limit first turns the acceleration ``a0`` (at worst pushing ``|v|`` up) into
+        the deceleration ``d``: at most ``(|a0| + d) / j``, during which ``|v|`` grows by at
+        most ``a0^2 / (2 j)``; then ``|v|`` falls at no less than ``d`` (the ramp's rate near
+        zero is ``min(|v| / dt, sqrt(2 j |v|))``, which only shortens it).  Infinite limits are
+        not possible (:class:`AxisLimits` checks them).
+        """
+        lim = self.limits
+        v = abs(self.state.velocity)
+        a0 = abs(self._jerk_accel)
+        j, d = lim.max_jerk, lim.max_deceleration
+        return (a0 + d) / j + (v + a0 * a0 / (2.0 * j)) / d
+
     def acceleration_towards(self, dt_s: float, target_velocity: float,
                              stop: bool = False) -> float:
         """
@@ -244,6 +260,10 @@ class BodyLimiter:
     def at_rest(self) -> bool:
         """Return True when both velocity setpoints are exactly zero."""
         return self.linear.state.velocity == 0.0 and self.angular.state.velocity == 0.0
+
+    def stop_time_bound_s(self) -> float:
+        """Return an upper bound of the time a ramp of both axes to zero takes [s]."""
+        return max(self.linear.stop_time_bound_s(), self.angular.stop_time_bound_s())
 
     def step(self, dt_s: float, accel_m_s2: float, alpha_rad_s2: float) -> WheelSetpoint:
         """

@@ -56,8 +56,9 @@ Step semantics
   :class:`~wheelchair_control.core.input_gate.InputGate` (the gate the CAN bridge uses too).
   A message with a NaN/inf field (``nonfinite``; a pose whose quaternion is not a rotation
   arrives with a NaN heading), an absurd value (``absurd``: :data:`MAX_POSITION_M`,
-  :data:`MAX_SPEED_MPS`, :data:`MAX_RATE_RADPS`), no stamp (``unstamped``: dropped), a stamp
-  more than ``input_max_future_s`` ahead of the node clock (``future``: one message from the
+  :data:`MAX_SPEED_MPS`, :data:`MAX_RATE_RADPS`; odometry beyond what the wheels can do,
+  ``odom.max_linear_velocity`` and ``odom.max_angular_velocity``), no stamp
+  (``unstamped``: dropped), a stamp more than ``input_max_future_s`` ahead of the node clock (``future``: one message from the
   future must not make every later one look out of order), equal to the last accepted one
   (``duplicate``) or older (``out_of_order``), or older than ``input_timeout_s`` on arrival
   (``stale_on_arrival``) is dropped, never used, and counted in :meth:`~ControlLoop.counters`
@@ -101,6 +102,13 @@ Step semantics
 - **Stops latch too.**  After tracking stopped on a stale input, tracking resumes only after
   an explicit request (``set_enabled(True)``, :meth:`~ControlLoop.reset`), then through the
   resume check: a pose that comes back never restarts the chair by itself (ISO 7176-14).
+  The same latched braking stop follows, while tracking, a pose of C farther than
+  ``max_tracking_error_m`` from the reference's C point, or farther than
+  ``max_pose_jump_m`` / ``max_pose_jump_rad`` from where the encoder velocities moved the
+  previous pose (a localisation jump is never tracked; ``pose_stops`` counts them).
+- **Braking never starts from a glitch.**  During the open-loop stop the estimate is
+  bounded towards zero by every fresh encoder velocity (one that lags reads high while the
+  wheels slow, never low), so one odometry sample too high is forgotten at the next.
 - **Faults latch.**  :meth:`~ControlLoop.fault` (an exception in a node callback) brakes at
   once and latches: later poses only brake (``braking_command``, never the tracking code) to a
   standstill, then ``IDLE``; the status stays ERROR.  Only ``set_enabled(True)`` or
@@ -306,6 +314,15 @@ class ForwardClock:
         return self._total
 
 
+def _towards_zero(estimate: float, measured: float) -> float:
+    """Return ``estimate`` bounded by ``measured`` towards zero (0 if the sign differs)."""
+    if estimate > 0.0:
+        return max(0.0, min(estimate, measured))
+    if estimate < 0.0:
+        return min(0.0, max(estimate, measured))
+    return 0.0
+
+
 def _since(stamp_s: float, now_at_s: float, mono_at_s: float, now_s: float,
            now_mono_s: float) -> float:
     """Return the time [s] since ``stamp_s`` (seen at ``now_at_s``, ``mono_at_s``), both clocks."""
@@ -349,6 +366,8 @@ class ControlLoop:
         self._fresh_start = True
         self._prev_step_stamp = -math.inf
         self._prev_step_mono_s = -math.inf
+        #: Pose of C and encoder velocity of the previous tracking step (the jump check).
+        self._prev_tracked: tuple[float, float, float, float, float] | None = None
         self.clock_steps = 0
         self._braking_since: tuple[float, float, float] | None = None
         self._v_est = 0.0
@@ -361,6 +380,8 @@ class ControlLoop:
         self.latched_stop: str | None = None
         self.last_fault: str | None = None
         self.faults = 0
+        #: Stops latched by :meth:`_implausible_pose` (tracking error, pose jump).
+        self.pose_stops = 0
 
     # -- configuration ---------------------------------------------------------------------
 
@@ -370,9 +391,13 @@ class ControlLoop:
         return dict(self._values)
 
     def _gate_config(self, name: str) -> GateConfig:
+        bounds = INPUT_BOUNDS[name]
+        if name == 'odom':  # what the wheels can do, not just what is absurd
+            bounds = (min(bounds[0], self._values['odom.max_linear_velocity']),
+                      min(bounds[1], self._values['odom.max_angular_velocity']))
         return GateConfig(max_age_s=self._values['input_timeout_s'],
                           max_future_s=self._values['input_max_future_s'],
-                          bounds=INPUT_BOUNDS[name], unstamped=Unstamped.DROP)
+                          bounds=bounds, unstamped=Unstamped.DROP)
 
     def update_values(self, values: Mapping[str, Any]) -> None:
         """Apply new resolved parameter values from the next step on (module docstring)."""
@@ -677,8 +702,47 @@ class ControlLoop:
         restart = self._fresh_start or (step_dt is None and not (0.0 < dt <= max_step))
         if restart and not self._fresh_start:
             self.restarts += 1
+        why = self._implausible_pose(x, y, theta, odom, found[0],
+                                     None if restart else (dt if step_dt is None else step_dt))
+        if why is not None:
+            self._start_braking(why)
+            self.latched_stop = why
+            self.pose_stops += 1
+            return self._brake(stamp, self._values['control_period_s'], odom, now_s,
+                               now_mono_s)
         return self._track(stamp, x, y, theta, odom, found, restart, now_s, now_mono_s,
                            dt_s=step_dt)
+
+    def _implausible_pose(self, x: float, y: float, theta: float, odom: tuple[float, float],
+                          ref: Reference, dt_s: float | None) -> str | None:
+        """
+        Return why a pose must not be tracked, or ``None`` (module docstring, Stops latch).
+
+        The pose of C farther than ``max_tracking_error_m`` from the reference's C point, or
+        farther than ``max_pose_jump_m`` / ``max_pose_jump_rad`` from where the encoder
+        velocities (the mean of this step's and the previous one's) moved the previous pose
+        over ``dt_s`` (not checked on the first step after a start or a restart).
+        """
+        error = math.hypot(x - ref.x_c, y - ref.y_c)
+        if error > self._values['max_tracking_error_m']:
+            return (f'tracking error {error:.2f} m > max_tracking_error_m '
+                    f"{self._values['max_tracking_error_m']:g} m (a pose jump, or the chair "
+                    'cannot follow)')
+        prev = self._prev_tracked
+        if prev is None or dt_s is None:
+            return None
+        px, py, ptheta, pv, pw = prev
+        ex, ey, etheta = integrate_arc(px, py, ptheta, 0.5 * (pv + odom[0]),
+                                       0.5 * (pw + odom[1]), dt_s)
+        jump = math.hypot(x - ex, y - ey)
+        turn = abs(wrap_angle(theta - etheta))
+        if jump > self._values['max_pose_jump_m']:
+            return (f'pose jumped {jump:.2f} m from where the odometry moved it (> '
+                    f"max_pose_jump_m {self._values['max_pose_jump_m']:g} m)")
+        if turn > self._values['max_pose_jump_rad']:
+            return (f'pose heading jumped {turn:.2f} rad from the odometry (> '
+                    f"max_pose_jump_rad {self._values['max_pose_jump_rad']:g} rad)")
+        return None
 
     def _can_start(self, pose: Admitted, odom: tuple[float, float] | None,
                    found: tuple[Reference, float] | None, x: float, y: float, now_s: float,
@@ -734,6 +798,7 @@ class ControlLoop:
             dt = stamp - self._prev_step_stamp if dt_s is None else dt_s
         ref, ref_stamp = found
         cmd, diag = self.controller.step(dt, Measurement(x, y, theta, v, w), ref)
+        self._prev_tracked = (x, y, theta, v, w)
         self.mode = Mode.TRACKING
         self.reason = 'tracking'
         self.steps += 1
@@ -750,6 +815,7 @@ class ControlLoop:
     def _start_braking(self, reason: str) -> None:
         self.mode = Mode.BRAKING
         self.reason = reason
+        self._prev_tracked = None
         self._braking_since = None
         self._fresh_start = True
         self._braking_open_loop = True
@@ -779,6 +845,13 @@ class ControlLoop:
         def stopped(v: float, w: float) -> bool:
             return abs(v) <= still and a_m * abs(w) <= still
 
+        if self._braking_open_loop and odom is not None:
+            # An encoder velocity lags the wheels: while they slow it reads high, never low.
+            # So one below the estimate (or of the other sign) is the better bound; a glitch
+            # that started the estimate high is forgotten at the next sample, and the stop
+            # never brakes past zero on it.
+            self._v_est = _towards_zero(self._v_est, odom[0])
+            self._w_est = _towards_zero(self._w_est, odom[1])
         if self._braking_open_loop and stopped(self._v_est, self._w_est):
             self._braking_open_loop = False
             # at a standstill from the start, the encoder velocity it came from says so
@@ -858,6 +931,7 @@ class ControlLoop:
         if self.last_output is not None:
             values['last_dt_s'] = f'{self.last_output.dt_s:.6f}'
         values['faults'] = str(self.faults)
+        values['pose_stops'] = str(self.pose_stops)
         if self.last_fault is not None:
             values['last_fault'] = self.last_fault
         return Status(level, message, values)

@@ -21,6 +21,17 @@ MAX_KX_DT = 2.0
 #: Largest ``a K_y dt`` accepted (divergence at about 1.4) [-].
 MAX_A_KY_DT = 1.2
 
+#: Floor of the controller's braking deceleration (limits.linear.max_deceleration) [m/s^2]:
+#: issue 15: 0.01 with braking_timeout_s 60 braked for 61 s over 23 m after the pose was lost.
+MIN_BRAKING_DECELERATION = 0.5
+#: Floor of its angular braking rate (limits.angular.max_acceleration) [rad/s^2].
+MIN_BRAKING_ALPHA = 0.5
+#: Ceiling of braking_timeout_s [s]: from the wheels' top speed at the floor deceleration
+#: (1.36 / 0.5 = 2.7 s) with a margin; then the bridge's watchdog stops the chair.
+MAX_BRAKING_TIMEOUT_S = 5.0
+#: Ceiling of input_timeout_s [s]: the detection time of a lost pose, odometry or reference.
+MAX_INPUT_TIMEOUT_S = 1.0
+
 P = ParamSpec
 
 _GEOMETRY = (
@@ -75,12 +86,14 @@ CONTROLLER = NodeSpec('controller', _GEOMETRY + (
       'm/s', -3.0, 0.0),
     P('limits.linear.max_acceleration', 'double', 10.0, 'Largest linear acceleration command',
       'm/s^2', 0.01, 20.0),
-    P('limits.linear.max_deceleration', 'double', 10.0, 'Largest linear deceleration command',
-      'm/s^2', 0.01, 20.0),
+    P('limits.linear.max_deceleration', 'double', 10.0, 'Largest linear deceleration command, '
+      'also the rate of every braking stop (its floor bounds the stop)', 'm/s^2',
+      MIN_BRAKING_DECELERATION, 20.0),
     P('limits.angular.max_velocity', 'double', 1.5, 'Largest angular velocity', 'rad/s', 0.01,
       5.0),
     P('limits.angular.max_acceleration', 'double', 10.0, 'Largest angular acceleration '
-      'command', 'rad/s^2', 0.01, 30.0),
+      'command, also the angular rate of every braking stop (its floor bounds the stop)',
+      'rad/s^2', MIN_BRAKING_ALPHA, 30.0),
     P('reverse.offset_m', 'double', 0.25, 'Distance behind C of the point tracked while '
       'reversing', 'm', 0.01, 2.0, read_only=True),
     P('reverse.hysteresis_mps', 'double', 0.02, 'v_R past which the driving direction '
@@ -88,18 +101,36 @@ CONTROLLER = NodeSpec('controller', _GEOMETRY + (
     P('input_timeout_s', 'double', 0.5, 'Pose, odometry or reference older than this stops '
       'the chair (cannot be disabled) and is dropped if it arrives so old; its age is the '
       'larger of the node-clock age and the monotonic age since arrival (use_sim_time: the '
-      'forward steps of /clock, so a paused lockstep clock ages nothing)', 's', 0.01, 5.0),
+      'forward steps of /clock, so a paused lockstep clock ages nothing)', 's', 0.01,
+      MAX_INPUT_TIMEOUT_S, read_only=True),
     P('input_max_future_s', 'double', 0.2, 'Pose, odometry or reference stamped more than '
       'this ahead of the node clock is dropped (lockstep: at least one simulation period, '
       'a state can arrive before its /clock)', 's', 0.0, 1.0),
     P('braking_timeout_s', 'double', 5.0, 'Braking commands stop after this long even if the '
-      'chair is not seen to stand still', 's', 0.1, 60.0),
+      "chair is not seen to stand still (then the bridge's watchdog stops it)", 's', 0.1,
+      MAX_BRAKING_TIMEOUT_S),
     P('standstill_velocity', 'double', 0.01, 'Encoder speed under which the chair stands '
       'still', 'm/s', 0.0, 0.5),
     P('max_step_s', 'double', 0.5, 'Largest accepted time between two pose messages; longer '
       'gaps restart the controller', 's', 0.001, 5.0),
     P('resume_position_tolerance_m', 'double', 0.3, 'After a stop, control resumes only when '
       'the pose is within this distance of the reference', 'm', 0.01, 10.0),
+    P('max_tracking_error_m', 'double', 0.5, 'While tracking, the pose of C farther than this '
+      "from the reference's C point latches a braking stop (a localisation jump, a chair "
+      'that cannot follow); ~/enable to resume; above resume_position_tolerance_m', 'm', 0.05,
+      10.0),
+    P('max_pose_jump_m', 'double', 0.3, 'While tracking, a pose of C farther than this from '
+      'where the odometry moved the previous one latches a braking stop (a localisation '
+      'jump); ~/enable to resume', 'm', 0.01, 10.0),
+    P('max_pose_jump_rad', 'double', 0.5, 'The same for the heading: a pose whose heading is '
+      'farther than this from the odometry-moved previous one latches a braking stop', 'rad',
+      0.01, 3.15),
+    P('odom.max_linear_velocity', 'double', 1.4, 'Odometry faster than this is not what the '
+      'wheels can do (wheel speed limit x radius): dropped as absurd, never braked from',
+      'm/s', 0.05, 10.0),
+    P('odom.max_angular_velocity', 'double', 5.0, 'Odometry turning faster than this is '
+      'dropped as absurd (2 x wheel speed limit x radius / wheel separation)', 'rad/s', 0.05,
+      20.0),
     P('enabled', 'bool', True, 'Start with control enabled (~/enable switches it)'),
     P('diagnostics_period_s', 'double', 1.0, 'Period of /diagnostics', 's', 0.05, 10.0),
     # node-only parameters (not used by the offline tools)
@@ -146,6 +177,12 @@ def _check_controller(values: Mapping[str, Any]) -> None:
     if not all(low < high for low, high in zip(lo, hi)):
         raise ConfigError("parameter 'mrac.theta_min' must be below 'mrac.theta_max' "
                           'element by element')
+    if values['max_tracking_error_m'] <= values['resume_position_tolerance_m']:
+        raise ConfigError("parameter 'max_tracking_error_m' "
+                          f"({values['max_tracking_error_m']:g} m) must be above "
+                          "'resume_position_tolerance_m' "
+                          f"({values['resume_position_tolerance_m']:g} m): a resumed chair "
+                          'would stop at once')
     if values['itc.k_x'] <= 0.0 or values['itc.k_y'] <= 0.0:
         if values['controller_type'] == 'itc':
             raise ConfigError("parameters 'itc.k_x' and 'itc.k_y' must be > 0 for ITC "

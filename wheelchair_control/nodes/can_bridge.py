@@ -120,9 +120,14 @@ class CanBridge(Node):
         values = parameter_values(self, CAN_BRIDGE)
         values.update({p.name: p.value for p in params})
         try:
-            bridge_config(values)
+            config = bridge_config(values)
         except ConfigError as err:
             return SetParametersResult(successful=False, reason=str(err))
+        with self._lock:
+            reason = (self.core.refuse_update(config, self._now_s(), time.monotonic())
+                      if self.core is not None else None)
+        if reason:
+            return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, params: list[Parameter]) -> None:
@@ -287,7 +292,7 @@ class CanBridge(Node):
 
     def _on_joy(self, msg: Joy) -> None:
         self.core.on_joy_axes(stamp_to_s(msg.header.stamp), msg.axes,  # type: ignore
-                              self._now_s(), time.monotonic())
+                              self._now_s(), time.monotonic(), buttons=msg.buttons)
         self._publish_state()
 
     def _on_joystick_twist(self, msg: TwistStamped) -> None:
