@@ -58,8 +58,9 @@ Step semantics
   arrives with a NaN heading), an absurd value (``absurd``: :data:`MAX_POSITION_M`,
   :data:`MAX_SPEED_MPS`, :data:`MAX_RATE_RADPS`; odometry beyond what the wheels can do,
   ``odom.max_linear_velocity`` and ``odom.max_angular_velocity``), no stamp
-  (``unstamped``: dropped), a stamp more than ``input_max_future_s`` ahead of the node clock (``future``: one message from the
-  future must not make every later one look out of order), equal to the last accepted one
+  (``unstamped``: dropped), a stamp more than ``input_max_future_s`` ahead of the node
+  clock (``future``: one message from the future must not make every later one look out of
+  order), equal to the last accepted one
   (``duplicate``) or older (``out_of_order``), or older than ``input_timeout_s`` on arrival
   (``stale_on_arrival``) is dropped, never used, and counted in :meth:`~ControlLoop.counters`
   as ``'<input>.<reason>'``; a pose replaced while it waited for inputs as
