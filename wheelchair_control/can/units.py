@@ -117,14 +117,26 @@ def position_delta_inc(new_inc: int, old_inc: int, bits: int = 32) -> int:
     return delta
 
 
+#: Defaults of the torque-mode speed loop (the ``torque.*`` parameters take theirs from here).
+SPEED_KP_PER_S = 15.0
+SPEED_KI_PER_S2 = 60.0
+MAX_TORQUE_PERMILLE = 1000
+OVERSPEED_MARGIN_RAD_S = 1.0
+OVERSPEED_FAULT_MARGIN_RAD_S = 3.0
+OVERSPEED_FAULT_TIME_S = 0.5
+
+
 @dataclass(frozen=True)
 class TorqueModel:
     """
-    Nominal rigid-body model that maps accelerations to wheel torques (profile torque, mode 4).
+    Nominal rigid-body model of profile torque (mode 4), and the settings of its speed loop.
 
-    An approximation: it ignores rolling resistance, caster drag, slope and the offset of the
-    centre of mass from the axle, and uses a nominal mass and yaw inertia.  The velocity loop of
-    the controller closes around it; it is a feed-forward, not a model of the chair.
+    The model maps accelerations to wheel torques.  An approximation: it ignores rolling
+    resistance, caster drag, slope and the offset of the centre of mass from the axle, and uses a
+    nominal mass and yaw inertia.  It is the feed-forward of the bridge's speed loop
+    (:class:`~wheelchair_control.can.torque_loop.TorqueLoop`), which closes around it on the
+    wheel velocities that the drives measure; the loop holds the chair on a slope and brakes a
+    wheel that runs over its speed limit.
 
     Attributes
     ----------
@@ -134,18 +146,51 @@ class TorqueModel:
         Nominal inertia about the vertical axis through C [kg m^2].
     motor_rated_torque_nm:
         Rated torque of the motor (0x6076, here in N m) [N m].
+    speed_kp_per_s:
+        Proportional gain of the speed loop [1/s]: body acceleration per speed error, the same
+        for the linear [m/s^2 per m/s] and angular [rad/s^2 per rad/s] axis; the nominal
+        mass and yaw inertia turn it into torque.
+    speed_ki_per_s2:
+        Integral gain of the speed loop [1/s^2]: body acceleration per integrated speed error.
+        A constant slope of ``g sin(theta)`` leaves the chair ``g sin(theta) / speed_ki`` down
+        the slope from where it was held (at the defaults: 1.1 cm at 4 degrees).
+    max_torque_permille:
+        Torque limit of the loop [per mille of rated motor torque], at most 1000.
+    overspeed_margin_rad_s:
+        A wheel measured faster than the wheel-speed limit plus this gets full braking torque
+        against its motion [rad/s].
+    overspeed_fault_margin_rad_s:
+        A wheel measured faster than the wheel-speed limit plus this latches FAULT [rad/s]
+        (more than ``overspeed_margin_rad_s``).
+    overspeed_fault_time_s:
+        A wheel over its braking bound for longer than this latches FAULT [s].
 
     """
 
     mass_kg: float
     yaw_inertia_kg_m2: float
     motor_rated_torque_nm: float
+    speed_kp_per_s: float = SPEED_KP_PER_S
+    speed_ki_per_s2: float = SPEED_KI_PER_S2
+    max_torque_permille: int = MAX_TORQUE_PERMILLE
+    overspeed_margin_rad_s: float = OVERSPEED_MARGIN_RAD_S
+    overspeed_fault_margin_rad_s: float = OVERSPEED_FAULT_MARGIN_RAD_S
+    overspeed_fault_time_s: float = OVERSPEED_FAULT_TIME_S
 
     def __post_init__(self) -> None:
-        for name in ('mass_kg', 'yaw_inertia_kg_m2', 'motor_rated_torque_nm'):
+        for name in ('mass_kg', 'yaw_inertia_kg_m2', 'motor_rated_torque_nm', 'speed_kp_per_s',
+                     'speed_ki_per_s2', 'overspeed_margin_rad_s', 'overspeed_fault_time_s'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ConfigError(f'torque model: {name} must be finite and > 0, got {value!r}')
+        if not 1 <= self.max_torque_permille <= 1000:
+            raise ConfigError('torque model: max_torque_permille must be 1 to 1000, got '
+                              f'{self.max_torque_permille!r}')
+        fault = self.overspeed_fault_margin_rad_s
+        if not (math.isfinite(fault) and fault > self.overspeed_margin_rad_s):
+            raise ConfigError('torque model: overspeed_fault_margin_rad_s must be finite and > '
+                              f'overspeed_margin_rad_s ({self.overspeed_margin_rad_s!r}), got '
+                              f'{fault!r}')
 
     def wheel_torques_nm(self, geometry: DriveGeometry, accel_m_s2: float,
                          alpha_rad_s2: float) -> tuple[float, float]:
@@ -158,6 +203,10 @@ class TorqueModel:
         turn_force = self.yaw_inertia_kg_m2 * alpha_rad_s2 / geometry.wheel_separation_m
         return ((half_force - turn_force) * geometry.left_wheel_radius_m,
                 (half_force + turn_force) * geometry.right_wheel_radius_m)
+
+    def wheel_torque_limit_nm(self, geometry: DriveGeometry) -> float:
+        """Return the wheel torque of ``max_torque_permille`` [N m] (through the gear)."""
+        return self.max_torque_permille / 1000.0 * self.motor_rated_torque_nm * geometry.gear_ratio
 
     def drive_torque_permille(self, geometry: DriveGeometry, side: str,
                               wheel_torque_nm: float) -> int:
