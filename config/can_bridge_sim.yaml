@@ -33,7 +33,9 @@ can_bridge:
       wheel_separation: 0.55
       gear_ratio: 20.0
       encoder_counts_per_rev: 4096
-    torque: {mass: 120.0, yaw_inertia: 8.0, motor_rated_torque: 2.0}
+    torque: {mass: 120.0, yaw_inertia: 8.0, motor_rated_torque: 2.0, speed_kp: 15.0,
+             speed_ki: 60.0, max_torque: 1000, overspeed_margin: 1.0,
+             overspeed_fault_margin: 3.0, overspeed_fault_time_s: 0.5}
     limits:
       linear:
         x: {max_velocity: 1.2, min_velocity: -0.4, max_acceleration: 0.8,

@@ -90,6 +90,7 @@ from wheelchair_control.can.errors import CanLayerError
 from wheelchair_control.can.joystick import JoystickCommand, JoystickMapping
 from wheelchair_control.can.limiter import BodyLimiter, WheelSetpoint
 from wheelchair_control.can.odometry import EncoderOdometry, OdometryState
+from wheelchair_control.can.torque_loop import TorqueLoop, wheel_speeds
 from wheelchair_control.can.units import position_delta_inc
 from wheelchair_control.core.input_gate import GateConfig, InputGate
 
@@ -234,6 +235,8 @@ class BridgeCore:
         self.counters: Counter[str] = Counter()
         self._configure(config)
         self.limiter = BodyLimiter(config.limits, config.geometry)
+        self.torque_loop = TorqueLoop(config.torque, config.geometry, config.limits,
+                                      config.sync_period_s)
         self.odometry = EncoderOdometry(config.geometry.left_wheel_radius_m,
                                         config.geometry.right_wheel_radius_m,
                                         config.geometry.wheel_separation_m, config.odom_noise)
@@ -644,24 +647,23 @@ class BridgeCore:
                 self._watchdog_stop('no fresh command for cmd_timeout_s')
 
     def drive_targets(self) -> tuple[int, int]:
-        """Return the RPDO targets (inc/s, or per mille in torque mode) of the setpoint."""
+        """
+        Return the RPDO targets: inc/s, or in torque mode per mille from the speed loop.
+
+        Torque mode (:mod:`~wheelchair_control.can.torque_loop`): a PI loop on the measured
+        wheel speeds towards the setpoint, the acceleration as feed-forward; it holds the chair
+        at a zero setpoint, brakes a wheel over its speed limit and latches FAULT beyond it.
+        """
         geometry = self.config.geometry
         sp = self.setpoint
         if self.config.mode is not Mode.PROFILE_TORQUE:
             return (geometry.wheel_to_drive_velocity('left', sp.left_rad_s),
                     geometry.wheel_to_drive_velocity('right', sp.right_rad_s))
-        torque = self.config.torque
-        left_nm, right_nm = torque.wheel_torques_nm(geometry, sp.accel_m_s2, sp.alpha_rad_s2)
-        out = []
-        limit = self.config.limits.max_wheel_velocity_rad_s
-        for side, wheel_nm, drive in zip(('left', 'right'), (left_nm, right_nm), self.drives):
-            feedback = drive.feedback
-            if feedback is not None:  # torque mode: keep the wheel under its speed limit
-                speed = geometry.drive_to_wheel_velocity(side, feedback.velocity_inc_s)
-                if abs(speed) >= limit and wheel_nm * speed > 0.0:
-                    wheel_nm = 0.0
-            out.append(torque.drive_torque_permille(geometry, side, wheel_nm))
-        return out[0], out[1]
+        out = self.torque_loop.step(self._last_step_mono_s, sp, wheel_speeds(
+            geometry, [d.feedback for d in self.drives]), self._drives_enabled())
+        if out.fault:
+            self.latch_fault(out.fault)
+        return out.left_permille, out.right_permille
 
     def _enable(self, now_mono_s: float) -> None:
         self._enable_deadline_mono_s = now_mono_s + self.config.enable_timeout_s

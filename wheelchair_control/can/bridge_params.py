@@ -17,6 +17,8 @@ from wheelchair_control.can.drive import DriveConfig
 from wheelchair_control.can.joystick import JoystickConfig
 from wheelchair_control.can.limiter import AxisLimits, BodyLimits
 from wheelchair_control.can.odometry import OdometryNoise
+from wheelchair_control.can import units
+from wheelchair_control.can.torque_loop import check_params as check_torque_params
 from wheelchair_control.can.units import DriveGeometry, TorqueModel
 from wheelchair_control.core.errors import ConfigError
 from wheelchair_control.core.params import NodeSpec, ParamSpec
@@ -80,8 +82,9 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('drives.right.inverted', 'bool', False,
               'the right drive counts backwards when its wheel turns forward', read_only=True),
     ParamSpec('drives.mode', 'string', 'cyclic_sync_velocity',
-              'CiA 402 mode of operation; profile_torque maps acceleration to torque with the '
-              'nominal torque.* model (an approximation)', choices=tuple(MODES), read_only=True),
+              'CiA 402 mode of operation; profile_torque: the bridge closes a speed loop on '
+              'the measured wheel speeds around the nominal torque.* model (torque.speed_*), '
+              'holds the chair at rest and brakes an over-speed wheel', choices=tuple(MODES), read_only=True),
     ParamSpec('drives.heartbeat_period_ms', 'int', 50, 'heartbeat period of each drive (0x1017)',
               'ms', min_value=10, max_value=1000, read_only=True),
     ParamSpec('drives.heartbeat_timeout_s', 'double', 0.3,
@@ -130,6 +133,28 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('torque.motor_rated_torque', 'double', 2.0,
               'motor rated torque, the 1000 per mille of 0x6071 (mode 4 only)', 'N m',
               min_value=0.01, max_value=1000.0, read_only=True),
+    ParamSpec('torque.speed_kp', 'double', units.SPEED_KP_PER_S,
+              'mode 4 speed loop: body acceleration per speed error, linear and angular; at '
+              'most 0.25 * can.sync_rate_hz', '1/s', min_value=1.0, max_value=100.0,
+              read_only=True),
+    ParamSpec('torque.speed_ki', 'double', units.SPEED_KI_PER_S2,
+              'mode 4 speed loop: acceleration per integrated speed error; on a slope theta '
+              'the chair is held g sin(theta) / speed_ki down from where the loop took it '
+              'over (1.1 cm at 4 degrees); at most speed_kp^2 / 2', '1/s^2', min_value=1.0, max_value=1000.0,
+              read_only=True),
+    ParamSpec('torque.max_torque', 'int', units.MAX_TORQUE_PERMILLE,
+              'mode 4 torque limit of the speed loop and of the over-speed braking',
+              'per mille of rated torque', min_value=1, max_value=1000, read_only=True),
+    ParamSpec('torque.overspeed_margin', 'double', units.OVERSPEED_MARGIN_RAD_S,
+              'mode 4: a wheel faster than limits.wheel.max_velocity plus this gets full '
+              'braking torque', 'rad/s', min_value=0.1, max_value=50.0, read_only=True),
+    ParamSpec('torque.overspeed_fault_margin', 'double', units.OVERSPEED_FAULT_MARGIN_RAD_S,
+              'mode 4: a wheel faster than limits.wheel.max_velocity plus this latches FAULT '
+              '(more than torque.overspeed_margin)', 'rad/s', min_value=0.2, max_value=100.0,
+              read_only=True),
+    ParamSpec('torque.overspeed_fault_time_s', 'double', units.OVERSPEED_FAULT_TIME_S,
+              'mode 4: a wheel over the braking bound for longer than this latches FAULT', 's',
+              min_value=0.01, max_value=5.0, read_only=True),
     *_axis('limits.linear.x', 'm', 1.2, -0.4, 0.8, 1.5, 5.0),
     *_axis('limits.angular.z', 'rad', 1.5, -1.5, 2.0, 3.0, 20.0),
     ParamSpec('limits.wheel.max_velocity', 'double', 8.0,
@@ -229,7 +254,7 @@ def _check_cross(values: Mapping[str, Any]) -> None:
                           'not stop the chair')
 
 
-CAN_BRIDGE = NodeSpec(NODE_NAME, PARAMS, cross_checks=(_check_cross,))
+CAN_BRIDGE = NodeSpec(NODE_NAME, PARAMS, cross_checks=(_check_cross, check_torque_params))
 
 
 @dataclass(frozen=True)
@@ -329,7 +354,10 @@ def bridge_config(values: Mapping[str, Any]) -> BridgeConfig:
         master_node_id=v['can.master_node_id'], sync_period_s=1.0 / v['can.sync_rate_hz'],
         heartbeat_period_s=v['can.heartbeat_period_s'], geometry=geometry, limits=limits,
         torque=TorqueModel(v['torque.mass'], v['torque.yaw_inertia'],
-                           v['torque.motor_rated_torque']),
+                           v['torque.motor_rated_torque'], v['torque.speed_kp'],
+                           v['torque.speed_ki'], v['torque.max_torque'],
+                           v['torque.overspeed_margin'], v['torque.overspeed_fault_margin'],
+                           v['torque.overspeed_fault_time_s']),
         left=drive('left'), right=drive('right'),
         drive_heartbeat_timeout_s=v['drives.heartbeat_timeout_s'],
         boot_timeout_s=v['drives.boot_timeout_s'], enable_timeout_s=v['drives.enable_timeout_s'],

@@ -60,8 +60,9 @@ No feedback
 -----------
 Feedback that is missing, not finite, or older than :data:`FEEDBACK_MAX_AGE_PERIODS` periods
 gives the feed-forward torque alone: no proportional or integral torque, and the integral is not
-advanced (it resumes when feedback returns; the bridge's TPDO watchdog latches FAULT after
-``drives.heartbeat_timeout_s``).
+advanced (it resumes when feedback returns).  After :data:`FEEDBACK_FAULT_PERIODS` periods
+without usable feedback the loop returns a fault reason (0.1 s at 100 Hz, before the bridge's
+TPDO watchdog at ``drives.heartbeat_timeout_s``, which misses TPDOs that arrive unusable).
 
 Reset
 -----
@@ -85,6 +86,10 @@ from wheelchair_control.core.errors import ConfigError
 #: Feedback older than this many SYNC periods (on the monotonic clock) counts as absent: one or
 #: two lost TPDOs are ridden through on the last sample [-].
 FEEDBACK_MAX_AGE_PERIODS = 3.5
+#: Enabled without usable feedback for longer than this many SYNC periods latches FAULT: in
+#: mode 4 nothing else holds the chair (the bridge's TPDO watchdog misses a drive that sends
+#: TPDOs with an unusable velocity) [-].
+FEEDBACK_FAULT_PERIODS = 10
 #: Longest step of the integral, in SYNC periods (after lost feedback) [-].
 MAX_INTEGRATION_PERIODS = 5
 #: Highest ``torque.speed_kp`` times the SYNC period accepted [-] (a discrete loop with two
@@ -200,6 +205,9 @@ class TorqueLoop:
         self._integral = (0.0, 0.0)
         self._last_sample_mono_s: float | None = None
         self._overspeed_since: list[float | None] = [None, None]
+        self._unusable_since_mono_s: float | None = None
+        #: The latest output (for diagnostics).
+        self.last = TorqueCommand(0, 0)
 
     @property
     def integral(self) -> tuple[float, float]:
@@ -224,6 +232,11 @@ class TorqueLoop:
             Both drives are in Operation Enabled; if not, zero torque and a reset.
 
         """
+        self.last = self._step(now_mono_s, reference, measured, enabled)
+        return self.last
+
+    def _step(self, now_mono_s: float | None, reference: WheelSetpoint,
+              measured: WheelSpeeds | None, enabled: bool) -> TorqueCommand:
         if not enabled:
             self.reset()
             return TorqueCommand(0, 0)
@@ -232,7 +245,9 @@ class TorqueLoop:
         if measured is None:
             left_nm, right_nm = self._limited(self._torques(ff, (0.0, 0.0), (0.0, 0.0)))
             return TorqueCommand(self._permille('left', left_nm),
-                                 self._permille('right', right_nm), integral=self._integral)
+                                 self._permille('right', right_nm), self._open_fault(now_mono_s),
+                                 integral=self._integral)
+        self._unusable_since_mono_s = None
         period = self.period_s
         v, omega = self.geometry.wheels_to_body(measured.left_rad_s, measured.right_rad_s)
         # the setpoint of the period that the drives measured
@@ -273,6 +288,20 @@ class TorqueLoop:
                 > FEEDBACK_MAX_AGE_PERIODS * self.period_s):
             return None
         return measured
+
+    def _open_fault(self, now_mono_s: float | None) -> str:
+        """Return a fault reason once the loop has run without usable feedback for too long."""
+        if now_mono_s is None:
+            return ''
+        since = self._unusable_since_mono_s
+        if since is None:
+            self._unusable_since_mono_s = now_mono_s
+            return ''
+        bound_s = FEEDBACK_FAULT_PERIODS * self.period_s
+        if now_mono_s - since <= bound_s:
+            return ''
+        return (f'torque mode: no usable wheel speed from the drives for {now_mono_s - since:.3f} '
+                f's (> {bound_s:g} s): the speed loop cannot hold the chair')
 
     def _torques(self, ff: tuple[float, float], error: tuple[float, float],
                  integral: tuple[float, float]) -> tuple[float, float]:
