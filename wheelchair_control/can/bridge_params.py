@@ -12,12 +12,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Mapping
 
+from wheelchair_control.can import units
 from wheelchair_control.can.cia402 import Mode
 from wheelchair_control.can.drive import DriveConfig
 from wheelchair_control.can.joystick import JoystickConfig
 from wheelchair_control.can.limiter import AxisLimits, BodyLimits
 from wheelchair_control.can.odometry import OdometryNoise
-from wheelchair_control.can import units
 from wheelchair_control.can.torque_loop import check_params as check_torque_params
 from wheelchair_control.can.units import DriveGeometry, TorqueModel
 from wheelchair_control.core.errors import ConfigError
@@ -84,7 +84,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('drives.mode', 'string', 'cyclic_sync_velocity',
               'CiA 402 mode of operation; profile_torque: the bridge closes a speed loop on '
               'the measured wheel speeds around the nominal torque.* model (torque.speed_*), '
-              'holds the chair at rest and brakes an over-speed wheel', choices=tuple(MODES), read_only=True),
+              'holds the chair at rest and brakes an over-speed wheel', choices=tuple(MODES),
+              read_only=True),
     ParamSpec('drives.heartbeat_period_ms', 'int', 50, 'heartbeat period of each drive (0x1017)',
               'ms', min_value=10, max_value=1000, read_only=True),
     ParamSpec('drives.heartbeat_timeout_s', 'double', 0.3,
@@ -140,8 +141,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('torque.speed_ki', 'double', units.SPEED_KI_PER_S2,
               'mode 4 speed loop: acceleration per integrated speed error; on a slope theta '
               'the chair is held g sin(theta) / speed_ki down from where the loop took it '
-              'over (1.1 cm at 4 degrees); at most speed_kp^2 / 2', '1/s^2', min_value=1.0, max_value=1000.0,
-              read_only=True),
+              'over (1.1 cm at 4 degrees); at most speed_kp^2 / 2', '1/s^2', min_value=1.0,
+              max_value=1000.0, read_only=True),
     ParamSpec('torque.max_torque', 'int', units.MAX_TORQUE_PERMILLE,
               'mode 4 torque limit of the speed loop and of the over-speed braking',
               'per mille of rated torque', min_value=1, max_value=1000, read_only=True),

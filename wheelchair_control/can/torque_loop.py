@@ -122,7 +122,7 @@ class WheelSpeeds:
 
 def wheel_speeds(geometry: DriveGeometry,
                  feedback: Sequence[Feedback | None]) -> WheelSpeeds | None:
-    """Return the (left, right) drives' latest velocities as wheel speeds (None if one is missing)."""
+    """Return the (left, right) drives' latest velocities as wheel speeds (None: one missing)."""
     left, right = feedback
     if left is None or right is None:
         return None
@@ -261,12 +261,12 @@ class TorqueLoop:
         braking, fault = self._overspeed(measured)
         if dt > 0.0 and not any(braking):
             ki = self.model.speed_ki_per_s2
-            new = tuple(min(max(i + ki * e * dt, -bound), bound)
-                        for i, e, bound in zip(self._integral, error, self.integral_max))
+            new = (self._clamped(0, self._integral[0] + ki * error[0] * dt),
+                   self._clamped(1, self._integral[1] + ki * error[1] * dt))
             grown = self._peak(self._torques(ff, error, new))
             if grown <= self.limit_nm or grown <= self._peak(
                     self._torques(ff, error, self._integral)):
-                self._integral = (new[0], new[1])
+                self._integral = new
         torques = list(self._limited(self._torques(ff, error, self._integral)))
         speeds = (measured.left_rad_s, measured.right_rad_s)
         for i in range(2):
@@ -309,6 +309,10 @@ class TorqueLoop:
         kp = self.model.speed_kp_per_s
         return self.model.wheel_torques_nm(self.geometry, ff[0] + kp * error[0] + integral[0],
                                            ff[1] + kp * error[1] + integral[1])
+
+    def _clamped(self, axis: int, integral: float) -> float:
+        bound = self.integral_max[axis]
+        return min(max(integral, -bound), bound)
 
     @staticmethod
     def _peak(torques: tuple[float, float]) -> float:
