@@ -290,7 +290,7 @@ def test_a_ramped_setpoint_is_tracked_up_and_down_the_slope(slope_deg):
     track(1.0, 0.0)
     assert rig.core.run_state is RunState.ENABLED
     assert min(row['v_ref'] for row in rig.log) < -0.3  # it did reverse
-    assert max(abs(e) for e in errors) < 0.03  # [m/s]
+    assert max(abs(e) for e in errors) < 0.02  # [m/s]
     steady = errors[-50:]
     assert max(abs(e) for e in steady) < 2e-3
 
@@ -322,27 +322,44 @@ def test_a_heavier_or_lighter_chair_than_nominal_still_holds_and_tracks():
 # ------------------------------------------------------------------ (d) over-speed
 
 
-def test_over_speed_with_too_little_torque_brakes_then_latches_fault():
-    """(d) 10 % downhill with the torque limited to 10 %: full braking, then FAULT."""
+def test_a_slope_too_steep_for_the_torque_limit_latches_fault_long_before_over_speed():
+    """(d) 10 % downhill with the torque limited to 10 %: the loop cannot hold; FAULT."""
     rig = SlopeRig(ChairParams(slope_deg=TEN_PERCENT_DEG), **{'torque.max_torque': 100})
-    limit = rig.config.limits.max_wheel_velocity_rad_s
-    bound = limit + rig.config.torque.overspeed_margin_rad_s
-    rig.run(6.0)
+    rig.run(3.0)
     assert rig.core.run_state is RunState.FAULT
-    assert 'over-speed' not in rig.core.fault_reason  # the reason names the bound instead
-    assert 'torque.overspeed' in rig.core.fault_reason
-    braking = [row for row in rig.log if any(row['braking'])]
-    assert braking, 'full braking torque against the motion'
-    assert all(row['permille'] == (-100, -100) for row in braking)
-    first_brake = braking[0]['t']
-    wheel_at_brake = braking[0]['v'] / 0.17
-    assert wheel_at_brake > bound
+    assert 'does not follow its setpoint at the torque limit' in rig.core.fault_reason
+    assert 'torque.max_torque 100' in rig.core.fault_reason
+    saturated = [row for row in rig.log if row['permille'] == (-100, -100)]
+    assert saturated[0]['t'] < 0.1  # braking with all it has from the start
     fault_t = next(row['t'] for row in rig.log if row['state'] is RunState.FAULT)
-    # latched within the time bound (0.5 s) after braking started, before the second bound
-    assert fault_t - first_brake < rig.config.torque.overspeed_fault_time_s + 0.05
-    assert rig.peak('v') / 0.17 < limit + rig.config.torque.overspeed_fault_margin_rad_s
+    # 1 rad/s of error after ~0.3 s, then the time bound (0.5 s)
+    assert fault_t < 1.0
+    assert rig.peak('v') < 0.5  # [m/s], far under the over-speed bound (9 rad/s, 1.5 m/s)
     assert rig.left.target_state is State.QUICK_STOP_ACTIVE
-    assert rig.chair.v == 0.0
+    assert rig.chair.v == 0.0  # the brakes hold
+
+
+def test_a_wheel_over_speed_gets_full_braking_torque_then_latches_after_the_time_bound():
+    """(d) The left wheel runs at 9.5 rad/s (over 8 + 1, under 8 + 3): brake it, then FAULT."""
+    rig = SlopeRig()
+    rig.run(1.0)
+    rig.run(1.0, each=lambda: rig.accel(0.5))
+    rig.tick()
+    over_t = rig.t
+    for _ in range(70):
+        rig.left.spike_rad_s = 9.5  # what its encoder says, e.g. a wheel off the ground
+        rig.accel(0.0)
+        rig.tick()
+        if rig.core.run_state is RunState.FAULT:
+            break
+    braking = [row for row in rig.log if row['braking'][0]]
+    assert braking and all(row['permille'][0] == -1000 for row in braking)
+    assert not any(row['braking'][1] for row in rig.log)
+    assert rig.core.run_state is RunState.FAULT
+    assert 'the left wheel over 9 rad/s' in rig.core.fault_reason
+    assert 'torque.overspeed_fault_time_s' in rig.core.fault_reason
+    fault_t = next(row['t'] for row in rig.log if row['state'] is RunState.FAULT)
+    assert fault_t - over_t == pytest.approx(0.5 + 2 * PERIOD_S, abs=0.015)
 
 
 def test_a_measured_speed_spike_beyond_the_fault_bound_brakes_and_latches_at_once():

@@ -148,13 +148,15 @@ PARAMS: tuple[ParamSpec, ...] = (
               'per mille of rated torque', min_value=1, max_value=1000, read_only=True),
     ParamSpec('torque.overspeed_margin', 'double', units.OVERSPEED_MARGIN_RAD_S,
               'mode 4: a wheel faster than limits.wheel.max_velocity plus this gets full '
-              'braking torque', 'rad/s', min_value=0.1, max_value=50.0, read_only=True),
+              'braking torque; a wheel this far off its setpoint at the torque limit is '
+              'lagging', 'rad/s', min_value=0.1, max_value=50.0, read_only=True),
     ParamSpec('torque.overspeed_fault_margin', 'double', units.OVERSPEED_FAULT_MARGIN_RAD_S,
               'mode 4: a wheel faster than limits.wheel.max_velocity plus this latches FAULT '
               '(more than torque.overspeed_margin)', 'rad/s', min_value=0.2, max_value=100.0,
               read_only=True),
     ParamSpec('torque.overspeed_fault_time_s', 'double', units.OVERSPEED_FAULT_TIME_S,
-              'mode 4: a wheel over the braking bound for longer than this latches FAULT', 's',
+              'mode 4: a wheel over the braking bound, or lagging at the torque limit, for '
+              'longer than this latches FAULT', 's',
               min_value=0.01, max_value=5.0, read_only=True),
     *_axis('limits.linear.x', 'm', 1.2, -0.4, 0.8, 1.5, 5.0),
     *_axis('limits.angular.z', 'rad', 1.5, -1.5, 2.0, 3.0, 20.0),

@@ -33,11 +33,13 @@ accel_cmd that moves the wheels at once) recomputes the torque without integrati
 Gains (``torque.speed_kp``, ``torque.speed_ki``)
 ------------------------------------------------
 ``kp`` 15 1/s and ``ki`` 60 1/s^2: for the nominal mass the linear axis is then
-``s^2 + kp s + ki`` (damping 0.97, about 2.4 Hz), and a constant slope ``g sin(theta)`` leaves
+``s^2 + kp s + ki`` (damping 0.97, 7.7 rad/s), and a constant slope ``g sin(theta)`` leaves
 the chair ``g sin(theta) / ki`` down the slope from where the loop took it over (1.1 cm at 4
 degrees, 1.6 cm on a 10 % slope), with no steady speed error.  At 100 Hz, with one period of
-delay, the discrete loop stays stable for a plant gain up to 6.4 times the nominal (a chair 6.4
-times lighter than ``torque.mass``), 3.9 times with two periods.  :func:`check_params` refuses
+delay (and the hold of the RPDO), the open loop crosses over at 15.5 rad/s with 62 degrees of
+phase margin (a delay margin of about 70 ms more); the discrete loop stays stable for a plant
+gain up to 6.4 times the nominal (a chair 6.4 times lighter than ``torque.mass``), 3.9 times
+with two periods of delay (53 degrees).  :func:`check_params` refuses
 gains with ``kp T > 0.25`` or ``ki > kp^2 / 2``, which are stable at the nominal mass with two
 periods of delay.
 
@@ -54,7 +56,10 @@ A wheel measured faster than ``limits.wheel.max_velocity + torque.overspeed_marg
 full braking torque against its motion (and the integrals stop).  A wheel faster than
 ``limits.wheel.max_velocity + torque.overspeed_fault_margin``, or over the braking bound for
 longer than ``torque.overspeed_fault_time_s``, returns a fault reason in
-:attr:`TorqueCommand.fault`: the bridge latches FAULT on it.
+:attr:`TorqueCommand.fault`: the bridge latches FAULT on it.  So does a chair that cannot
+follow: the torque at its limit and a wheel more than ``torque.overspeed_margin`` off its
+setpoint for longer than ``torque.overspeed_fault_time_s`` (a slope too steep for the torque, a
+stalled wheel), well before it reaches the over-speed bounds.
 
 No feedback
 -----------
@@ -205,6 +210,7 @@ class TorqueLoop:
         self._integral = (0.0, 0.0)
         self._last_sample_mono_s: float | None = None
         self._overspeed_since: list[float | None] = [None, None]
+        self._lagging_since_mono_s: float | None = None
         self._unusable_since_mono_s: float | None = None
         #: The latest output (for diagnostics).
         self.last = TorqueCommand(0, 0)
@@ -267,7 +273,11 @@ class TorqueLoop:
             if grown <= self.limit_nm or grown <= self._peak(
                     self._torques(ff, error, self._integral)):
                 self._integral = new
-        torques = list(self._limited(self._torques(ff, error, self._integral)))
+        unlimited = self._torques(ff, error, self._integral)
+        if not fault:
+            fault = self._lagging(measured.sampled_mono_s, error,
+                                  self._peak(unlimited) > self.limit_nm)
+        torques = list(self._limited(unlimited))
         speeds = (measured.left_rad_s, measured.right_rad_s)
         for i in range(2):
             if braking[i]:
@@ -330,6 +340,28 @@ class TorqueLoop:
         limit = self.model.max_torque_permille
         permille = self.model.drive_torque_permille(self.geometry, side, wheel_nm)
         return min(max(permille, -limit), limit)
+
+    def _lagging(self, sampled_mono_s: float, error: tuple[float, float],
+                 saturated: bool) -> str:
+        """Return a fault reason once a wheel lags its setpoint at the torque limit too long."""
+        model = self.model
+        half = 0.5 * self.geometry.wheel_separation_m
+        wheel_errors = ((error[0] - half * error[1]) / self.geometry.left_wheel_radius_m,
+                        (error[0] + half * error[1]) / self.geometry.right_wheel_radius_m)
+        worst = max(abs(wheel_errors[0]), abs(wheel_errors[1]))
+        if not (saturated and worst > model.overspeed_margin_rad_s):
+            self._lagging_since_mono_s = None
+            return ''
+        since = self._lagging_since_mono_s
+        if since is None:
+            self._lagging_since_mono_s = since = sampled_mono_s
+        if sampled_mono_s - since <= model.overspeed_fault_time_s:
+            return ''
+        side = SIDES[0] if abs(wheel_errors[0]) >= abs(wheel_errors[1]) else SIDES[1]
+        return (f'torque mode: the chair does not follow its setpoint at the torque limit '
+                f'(torque.max_torque {model.max_torque_permille} per mille): the {side} wheel '
+                f'{worst:.2f} rad/s off (> torque.overspeed_margin) for '
+                f'{sampled_mono_s - since:.2f} s (> torque.overspeed_fault_time_s)')
 
     def _overspeed(self, measured: WheelSpeeds) -> tuple[list[bool], str]:
         """Return which wheels brake, and a fault reason ('' if none)."""

@@ -158,12 +158,13 @@ class TorqueModel:
         Torque limit of the loop [per mille of rated motor torque], at most 1000.
     overspeed_margin_rad_s:
         A wheel measured faster than the wheel-speed limit plus this gets full braking torque
-        against its motion [rad/s].
+        against its motion; a wheel this far off its setpoint with the torque at its limit
+        lags [rad/s].
     overspeed_fault_margin_rad_s:
         A wheel measured faster than the wheel-speed limit plus this latches FAULT [rad/s]
         (more than ``overspeed_margin_rad_s``).
     overspeed_fault_time_s:
-        A wheel over its braking bound for longer than this latches FAULT [s].
+        A wheel over its braking bound, or lagging, for longer than this latches FAULT [s].
 
     """
 
