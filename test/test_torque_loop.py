@@ -237,6 +237,7 @@ def test_manual_with_the_stick_neutral_holds_on_the_slope():
     """(b) The occupant drives down 4 degrees, lets go of the stick: the chair stops and stays."""
     rig = SlopeRig(ChairParams(slope_deg=4.0))
     rig.tick(3)
+    rig.run(0.1, each=lambda: rig.joystick(0.0))  # the stick at rest before it is touched
     rig.run(1.0, each=lambda: rig.joystick(0.5))
     assert rig.core.run_state is RunState.MANUAL
     assert rig.chair.v > 0.3
@@ -325,7 +326,9 @@ def test_a_heavier_or_lighter_chair_than_nominal_still_holds_and_tracks():
 def test_a_slope_too_steep_for_the_torque_limit_latches_fault_long_before_over_speed():
     """(d) 10 % downhill with the torque limited to 10 %: the loop cannot hold; FAULT."""
     rig = SlopeRig(ChairParams(slope_deg=TEN_PERCENT_DEG), **{'torque.max_torque': 100})
-    rig.run(3.0)
+    # the controller holds the chair at rest (without commands the watchdog would stop it
+    # as soon as a wheel moves)
+    rig.run(3.0, each=lambda: rig.accel(0.0))
     assert rig.core.run_state is RunState.FAULT
     assert 'does not follow its setpoint at the torque limit' in rig.core.fault_reason
     assert 'torque.max_torque 100' in rig.core.fault_reason

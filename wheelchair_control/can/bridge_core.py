@@ -84,8 +84,10 @@ Run states (:class:`RunState`, published as ``bridge_state``)
   the ramp latches ``FAULT`` (both drives quick-stop), as it does while following commands.
 - ``FAULT`` (latched): a lost drive heartbeat or TPDO stream, an EMCY, a drive in Fault, a
   drive leaving Operation Enabled that was not asked to (its quick-stop input, STO,
-  undervoltage), a reboot, bus-off, a send error, an exception at a callback boundary, or
-  drives that do not reach Operation Enabled in time.  Both drives quick-stop on their own
+  undervoltage), a reboot, bus-off, a send error, an exception at a callback boundary,
+  drives that do not reach Operation Enabled in time, or in torque mode a wheel over its
+  speed bound, a wheel that cannot follow at the torque limit, or no usable speed feedback
+  (:mod:`~wheelchair_control.can.torque_loop`).  Both drives quick-stop on their own
   ramps.  Only ``~/recover`` leaves it (into ``RECOVERING``, then ``ENABLED`` from rest).
 - ``RECOVERING``: fault reset and enable, up to ``recover_max_attempts`` times.
 
@@ -154,6 +156,9 @@ PLAUSIBLE_WHEEL_SPEED_FACTOR = 1.5
 #: The occupant's joystick sources, one gate each: ``sensor_msgs/Joy`` on ``joy`` and
 #: ``TwistStamped`` on ``joystick``.
 JOYSTICK_SOURCES = ('joy', 'joystick')
+#: Rim speed of a wheel that moves, for the watchdog [m/s]: above a wheel held against a
+#: slope (torque mode: 0.05 m/s at most on 10 %), below any motion a person notices.
+MOVING_WHEEL_MPS = 0.1
 #: A command whose values are all within this of zero asks for no motion [SI].
 ZERO_COMMAND = 1e-9
 
@@ -360,6 +365,7 @@ class BridgeCore:
         self.fault_reason = ''
         self._reset_motion()
         self._disarm_sticks()
+        self.torque_loop.reset()
         if enable:
             self._enable(now_mono_s)
 
@@ -572,6 +578,7 @@ class BridgeCore:
         self._recover_attempt = 0
         self._reset_motion()
         self._disarm_sticks()
+        self.torque_loop.reset()
         self._start_recovery_attempt(now_mono_s)
         return True, (f'recovery started (up to {self.config.recover_max_attempts} attempts); '
                       'see /diagnostics')
@@ -779,10 +786,12 @@ class BridgeCore:
         if not self.limiter.at_rest or self._last_command_moves:
             return True
         geometry = self.config.geometry
-        for side, drive in zip(('left', 'right'), self.drives):
+        for side, radius, drive in zip(('left', 'right'), (geometry.left_wheel_radius_m,
+                                                           geometry.right_wheel_radius_m),
+                                       self.drives):
             feedback = drive.feedback
-            if feedback is not None and abs(geometry.drive_to_wheel_velocity(
-                    side, feedback.velocity_inc_s)) > STOPPED_WHEEL_RAD_S:
+            if feedback is not None and radius * abs(geometry.drive_to_wheel_velocity(
+                    side, feedback.velocity_inc_s)) > MOVING_WHEEL_MPS:
                 return True
         return False
 
@@ -865,6 +874,8 @@ class BridgeCore:
                 gate.rearm()
         if self.run_state is not RunState.RECOVERING:
             self.run_state = RunState.ENABLED
+        if not self._drives_enabled():  # enabled ones keep holding (torque mode) meanwhile
+            self.torque_loop.reset()
         self._request_drives(State.OPERATION_ENABLED)
 
     def _check_enable_deadline(self, now_mono_s: float) -> None:
