@@ -266,11 +266,13 @@ def test_joystick_messages_pass_the_same_gate_as_every_command():
     now, mono = rig.now_s, rig.mono_s
     assert not rig.core.on_joystick(0.0, deflected, now, mono)
     assert not rig.core.on_joystick(now, JoystickCommand(math.nan, 0.0, True), now, mono)
+    assert rig.core.run_state is RunState.ENABLED  # neither took over
     assert not rig.core.on_joystick(now - 1.0, deflected, now, mono)
     counts = rig.core.counter_values()
     assert (counts['joystick.unstamped'], counts['joystick.nonfinite'],
             counts['joystick.stale_on_arrival']) == (1, 1, 1)
-    assert rig.core.run_state is RunState.ENABLED  # none of them took over
+    # a deflection dropped for its stamp alone still cancels autonomy (it does not drive)
+    assert rig.core.run_state is RunState.MANUAL and rig.v == 0.0
 
 
 def test_a_drive_leaving_operation_enabled_in_manual_latches_a_fault():

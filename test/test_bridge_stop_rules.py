@@ -313,3 +313,20 @@ def test_a_deflection_takes_over_at_once_even_from_an_unarmed_stick():
     rig.tick(100)  # the stick went silent: stopped
     assert rig.core.run_state is RunState.STOPPED and rig.v == 0.0
     assert max(idle(rig, 1.0)) < RESUME_MPS
+
+
+@pytest.mark.parametrize('offset_s', [-1.0, +0.2], ids=['clock stepped back', 'future'])
+def test_a_deflection_with_a_wrong_stamp_still_cancels_autonomy(offset_s):
+    """
+    The joystick driver's clock stepped: its messages are dropped for their stamps.
+
+    Before: they were dropped without a word and the autonomy carried on; now the occupant's
+    deflection still stops autonomy (it cannot drive on messages that are not fresh).
+    """
+    rig = JoyRig()
+    rig.cruise(1.0)
+    rig.tick()
+    assert not rig.joy(forward=0.5, stamp_s=rig.now_s + offset_s)
+    assert rig.core.run_state is RunState.MANUAL
+    rig.tick(100)
+    assert rig.v == 0.0 and rig.core.run_state is RunState.STOPPED

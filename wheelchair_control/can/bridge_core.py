@@ -38,8 +38,10 @@ Calls
     and cmd_vel are ignored until ``~/enable``.  A source drives the wheels only once it has
     been seen neutral since the last activation or recovery, and while it stays fresh (a stick
     held through a fault, held at start-up, or a driver that went silent and came back
-    deflected, holds the chair at rest until it is centred).  A neutral joystick is no
-    command: it neither moves the chair nor feeds the watchdog in ``ENABLED``.
+    deflected, holds the chair at rest until it is centred).  A deflected message dropped for
+    its stamp only (out of order, from the future, stale on arrival: its driver's clock
+    stepped) still cancels autonomy, without driving.  A neutral joystick is no command: it
+    neither moves the chair nor feeds the watchdog in ``ENABLED``.
 ``on_feedback(feedback, now_s, now_mono_s) -> OdomSample | None``
     One drive's TPDO.  TPDOs are paired by the SYNC they answer (the last SYNC sent before
     their reception), never by arrival order: a lost frame drops that period's pair, it does
@@ -115,7 +117,7 @@ from wheelchair_control.can.limiter import BodyLimiter, WheelSetpoint
 from wheelchair_control.can.odometry import EncoderOdometry, OdometryState
 from wheelchair_control.can.torque_loop import TorqueLoop, wheel_speeds
 from wheelchair_control.can.units import position_delta_inc
-from wheelchair_control.core.input_gate import GateConfig, InputGate
+from wheelchair_control.core.input_gate import DropReason, GateConfig, InputGate
 
 logger = logging.getLogger(__name__)
 
@@ -163,6 +165,10 @@ MOVING_WHEEL_MPS = 0.1
 ZERO_COMMAND = 1e-9
 
 
+#: Drops of a joystick message that say nothing against its deflection (its stamp, not its
+#: values, is wrong): such a deflection still cancels autonomy.
+TIMING_DROPS = frozenset({DropReason.OUT_OF_ORDER, DropReason.FUTURE,
+                          DropReason.STALE_ON_ARRIVAL})
 #: The joystick at rest (no message yet, or a reset).
 NEUTRAL = JoystickCommand(0.0, 0.0, deflected=False)
 
@@ -411,8 +417,17 @@ class BridgeCore:
         (``ENABLED`` -> ``MANUAL``); the wheels follow a source only once it was seen neutral
         since the last activation or recovery (module docstring).
         """
-        if self.gates[source].admit(stamp_s, (command.v_m_s, command.omega_rad_s), now_s,
-                                    now_mono_s) is None:
+        gate = self.gates[source]
+        if gate.admit(stamp_s, (command.v_m_s, command.omega_rad_s), now_s, now_mono_s) is None:
+            if (command.deflected and gate.last_drop in TIMING_DROPS
+                    and self.run_state is RunState.ENABLED):
+                # a deflection whose stamp is wrong (its driver's clock stepped, a backlog)
+                # still says the occupant wants the chair: autonomy stops; it does not drive
+                self.run_state = RunState.MANUAL
+                self.counters['joystick_takeovers'] += 1
+                logger.warning('joystick deflected (a message dropped as %s): autonomy '
+                               'cancelled; the stick drives once its messages are fresh and '
+                               'it was seen neutral', gate.last_drop.value)
             return False
         self._sticks[source] = command
         if not command.deflected:

@@ -156,6 +156,8 @@ class InputGate:
         self.dropped: Counter[DropReason] = Counter()
         self.admitted = 0
         self.last: Admitted | None = None
+        #: Why the latest message was dropped (``None`` when it was admitted).
+        self.last_drop: DropReason | None = None
 
     def admit(self, stamp_s: float, values: Sequence[float], now_s: float,
               now_mono_s: float) -> Admitted | None:
@@ -171,7 +173,9 @@ class InputGate:
         reason = self._check(stamp_s, values, now_s)
         if isinstance(reason, DropReason):
             self.dropped[reason] += 1
+            self.last_drop = reason
             return None
+        self.last_drop = None
         admitted = Admitted(reason, now_s, now_mono_s)
         self.last = admitted
         self.admitted += 1
