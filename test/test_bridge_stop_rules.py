@@ -278,29 +278,42 @@ def test_a_drive_leaving_operation_enabled_during_halt_latches_a_fault():
     assert rig.right.target_state is State.QUICK_STOP_ACTIVE
 
 
-def test_feedback_beyond_what_the_wheels_can_do_is_refused():
-    """Item 4 (bridge): a TPDO velocity of 9 m/s is not odometry, nor the chair's speed."""
-    rig = Rig()
-    cruise(rig, 0.5)
-    published = len(rig.odom)
-    geometry = rig.config.geometry
-    spike = geometry.wheel_to_drive_velocity('left', 9.0 / 0.17)
+def _tpdo_pair(rig, velocity_inc_s=None, position_jump_inc=0):
+    """One SYNC step whose TPDOs carry a velocity actual or a position jump; the odometry."""
     rig.now_s += PERIOD_S
     rig.mono_s += PERIOD_S
     for drive in (rig.left, rig.right):
         drive.last_heartbeat_s = rig.mono_s
     rig.core.step(rig.now_s, rig.mono_s)
+    out = None
     for drive in (rig.left, rig.right):
         good = drive.tpdo(rig.mono_s + 0.001)
-        bad = Feedback(good.node_id, 0, good.state, good.position_inc, spike, 0, 9,
+        bad = Feedback(good.node_id, 0, good.state, good.position_inc + position_jump_inc,
+                       good.velocity_inc_s if velocity_inc_s is None else velocity_inc_s, 0, 9,
                        good.bus_timestamp_s, good.received_monotonic_s)
         drive.feedback = bad
-        assert rig.core.on_feedback(bad, rig.now_s, rig.mono_s + 0.002) is None
+        out = rig.core.on_feedback(bad, rig.now_s, rig.mono_s + 0.002) or out
+    return out
+
+
+def test_feedback_beyond_what_the_wheels_can_do_is_refused():
+    """Item 4 (bridge): a TPDO velocity of 9 m/s is not odometry, nor the chair's speed."""
+    rig = Rig()
+    cruise(rig, 0.5)
+    spike = rig.config.geometry.wheel_to_drive_velocity('left', 9.0 / 0.17)
+    sample = _tpdo_pair(rig, velocity_inc_s=spike)
     assert rig.core.counter_values()['feedback_implausible'] == 1
-    assert len(rig.odom) == published
+    # published with the speed its displacement shows, not 9 m/s
+    assert sample is not None and sample.state.v_m_s == pytest.approx(0.5, abs=0.1)
     assert rig.core.measured_body_velocity()[0] == 0.0  # not 9 m/s: not the chair's speed
-    rig.tick(3)  # the next pairs are odometry again
-    assert len(rig.odom) > published
+    x_before = sample.state.x_m
+    # a position that jumps by a wheel turn in a period: not a displacement; the next pair on
+    assert _tpdo_pair(rig, position_jump_inc=10 ** 6) is None
+    assert rig.core.counter_values()['feedback_implausible'] == 2
+    rig.left.position_inc += 10 ** 6
+    rig.right.position_inc += 10 ** 6
+    after = _tpdo_pair(rig)
+    assert after is not None and after.state.x_m - x_before < 0.05
 
 
 def test_a_deflection_takes_over_at_once_even_from_an_unarmed_stick():
@@ -330,3 +343,49 @@ def test_a_deflection_with_a_wrong_stamp_still_cancels_autonomy(offset_s):
     assert rig.core.run_state is RunState.MANUAL
     rig.tick(100)
     assert rig.v == 0.0 and rig.core.run_state is RunState.STOPPED
+
+
+def test_an_enable_while_rolling_waits_cmd_timeout_s_for_the_first_command():
+    """~/enable after ~/halt while the chair still rolls: the controller's first command comes."""
+    rig = Rig()
+    cruise(rig, 0.6)
+    rig.core.request_halt()
+    rig.tick(2)
+    assert rig.core.measured_body_velocity()[0] > 0.3
+    assert rig.core.request_enable(rig.mono_s, rig.now_s)[0]
+    rig.tick(8)  # 80 ms without a command: ramping, not stopped
+    assert rig.core.run_state is RunState.ENABLED
+    rig.drive_at(0.3, 0.5)
+    assert rig.core.run_state is RunState.ENABLED and rig.v > 0.3
+    rig2 = Rig()
+    cruise(rig2, 0.6)
+    rig2.core.request_halt()
+    rig2.tick(2)
+    rig2.core.request_enable(rig2.mono_s, rig2.now_s)
+    rig2.tick(round(CMD_TIMEOUT_S / PERIOD_S) + 2)  # no command at all: stopped
+    assert rig2.core.run_state is RunState.STOPPED
+
+
+def test_two_pairs_of_one_sync_publish_once_and_keep_the_displacement():
+    """A TPDO late past the next SYNC pairs with it: one message per SYNC stamp, no travel lost."""
+    rig = Rig()
+    cruise(rig, 0.5)
+    rig.now_s += PERIOD_S
+    rig.mono_s += PERIOD_S
+    for drive in (rig.left, rig.right):
+        drive.last_heartbeat_s = rig.mono_s
+    rig.core.step(rig.now_s, rig.mono_s)
+    outs = []
+    for k in (1, 2):  # two pairs, both received after this SYNC and before the next
+        for drive in (rig.left, rig.right):
+            outs.append(rig.core.on_feedback(drive.tpdo(rig.mono_s + 0.001 * k), rig.now_s,
+                                             rig.mono_s + 0.002 * k))
+    published = [o for o in outs if o is not None]
+    assert len(published) == 1
+    assert rig.core.counter_values()['feedback_same_sync'] == 1
+    x_one = published[0].state.x_m
+    rig.tick()
+    travel = 0.17 * rig.config.geometry.drive_to_wheel_angle('left', rig.left.position_inc)
+    assert rig.odom[-1].state.x_m > x_one
+    assert rig.odom[-1].stamp_s > published[0].stamp_s
+    assert rig.odom[-1].state.x_m == pytest.approx(travel, abs=0.01)

@@ -20,6 +20,10 @@ import time
 from typing import Any
 
 
+#: How long the probe's stick stays at rest after the bridge is enabled [s].
+NEUTRAL_S = 0.5
+
+
 def run_bridge(channel: str, tf_publish: bool) -> int:
     """Run the drives and the bridge until SIGTERM; return the exit code."""
     import rclpy
@@ -93,11 +97,17 @@ def run_listener(seconds: float, out: Path) -> int:
                              latched())
     joy = node.create_publisher(Joy, 'joy', 10)
     started = None
+    enabled_at = None
     deadline = time.monotonic() + 60.0  # discovery and the drives' start on a loaded machine
     while time.monotonic() < deadline:
+        if enabled_at is None and record['states'] and record['states'][-1] == 'enabled':
+            enabled_at = time.monotonic()
         msg = Joy()
         msg.header.stamp = node.get_clock().now().to_msg()
-        msg.axes = [0.5, 1.0]  # turn left, full forward
+        # at rest until the bridge is enabled and has seen it so (a stick drives only once it
+        # was seen neutral), then turn left, full forward
+        touched = enabled_at is not None and time.monotonic() - enabled_at > NEUTRAL_S
+        msg.axes = [0.5, 1.0] if touched else [0.0, 0.0]
         joy.publish(msg)
         end = time.monotonic() + 0.02
         while time.monotonic() < end:

@@ -161,6 +161,9 @@ JOYSTICK_SOURCES = ('joy', 'joystick')
 #: Rim speed of a wheel that moves, for the watchdog [m/s]: above a wheel held against a
 #: slope (torque mode: 0.05 m/s at most on 10 %), below any motion a person notices.
 MOVING_WHEEL_MPS = 0.1
+#: Setpoint speeds within these of zero are at rest for the watchdog [m/s, rad/s] (an enable
+#: starts the limiter from a measured velocity that is rarely exactly zero).
+REST_SETPOINT = (1e-3, 1e-3)
 #: A command whose values are all within this of zero asks for no motion [SI].
 ZERO_COMMAND = 1e-9
 
@@ -300,9 +303,13 @@ class BridgeCore:
         #: axis at start-up, never drives it).
         self._stick_armed = dict.fromkeys(JOYSTICK_SOURCES, False)
         self._last_command_moves = False
-        self._ramp_deadline_mono_s: float | None = None
+        #: Time bound of the ramp under way and the ramp's time so far [s] (its own steps).
+        self._ramp_bound_s: float | None = None
+        self._ramp_elapsed_s = 0.0
         self._ramp_timed_out = False
         self._drives_wanted_enabled = False
+        #: When the drives were last asked to enable (the first command may take a period).
+        self._enabled_mono_s = -math.inf
         self._last_step_mono_s: float | None = None
         self._last_step_s = 0.0
         self._rpdo_sent_between_syncs = False
@@ -790,15 +797,25 @@ class BridgeCore:
         elif self.config.cmd_vel_enabled and self._fresh('cmd_vel', now_s, now_mono_s):
             self.setpoint = self.limiter.step_towards(dt, *self._vel)
         elif self._moving_or_commanded():
-            self._begin_stop(RunState.STOPPED, 'no fresh command for cmd_timeout_s')
-            self._step_ramp(dt, now_mono_s)
+            if self._awaiting_first_command(now_mono_s):  # an enable while rolling
+                self.setpoint = self.limiter.step_towards(dt, 0.0, 0.0, stop=True)
+            else:
+                self._begin_stop(RunState.STOPPED, 'no fresh command for cmd_timeout_s')
+                self._step_ramp(dt, now_mono_s)
         else:  # at rest with no motion commanded (Nav2 between goals): hold, stay enabled
             self.limiter.reset()
             self.setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
+    def _awaiting_first_command(self, now_mono_s: float) -> bool:
+        """Return True within ``cmd_timeout_s`` of an enable before its first command."""
+        return (self.gates['accel_cmd'].last is None and self.gates['cmd_vel'].last is None
+                and now_mono_s - self._enabled_mono_s <= self.config.cmd_timeout_s)
+
     def _moving_or_commanded(self) -> bool:
         """Return True while the setpoint or a wheel moves, or the last command asks for motion."""
-        if not self.limiter.at_rest or self._last_command_moves:
+        if self._last_command_moves or (
+                abs(self.limiter.linear.state.velocity) > REST_SETPOINT[0]
+                or abs(self.limiter.angular.state.velocity) > REST_SETPOINT[1]):
             return True
         geometry = self.config.geometry
         for side, radius, drive in zip(('left', 'right'), (geometry.left_wheel_radius_m,
@@ -824,7 +841,7 @@ class BridgeCore:
                            'move again', why)
         self.run_state = state
         self._enable_deadline_mono_s = None
-        self._ramp_deadline_mono_s = None
+        self._ramp_bound_s = None
         self._ramp_timed_out = False
 
     def _step_ramp(self, dt: float, now_mono_s: float) -> None:
@@ -833,13 +850,18 @@ class BridgeCore:
 
         The bound is set at the ramp's first step from the state and limits then
         (:meth:`BodyLimiter.stop_time_bound_s`, plus :data:`RAMP_BOUND_SLACK_PERIODS`): a limit
-        lowered during the ramp cannot stretch it.  Past the bound the drives quick-stop on
-        their own ramp (0x6085).  At rest: Quick Stop Active (``DISABLED``: Switch On Disabled).
+        lowered during the ramp cannot stretch it.  It is judged on the ramp's own time (the
+        limiter's steps): a stalled SYNC loop slows the ramp down with it, and the drives' own
+        supervision (heartbeat, RPDO deadline) covers a stall.  Past the bound the drives
+        quick-stop on their own ramp (0x6085).  At rest: Quick Stop Active (``DISABLED``:
+        Switch On Disabled).
         """
-        if self._ramp_deadline_mono_s is None:
-            self._ramp_deadline_mono_s = (now_mono_s + self.limiter.stop_time_bound_s()
-                                          + RAMP_BOUND_SLACK_PERIODS * self.config.sync_period_s)
-        if not self.limiter.at_rest and now_mono_s > self._ramp_deadline_mono_s:
+        if self._ramp_bound_s is None:
+            self._ramp_elapsed_s = 0.0
+            self._ramp_bound_s = (self.limiter.stop_time_bound_s()
+                                  + RAMP_BOUND_SLACK_PERIODS * self.config.sync_period_s)
+        self._ramp_elapsed_s += dt
+        if not self.limiter.at_rest and self._ramp_elapsed_s > self._ramp_bound_s:
             if not self._ramp_timed_out:
                 self._ramp_timed_out = True
                 self.counters['ramp_timeouts'] += 1
@@ -880,8 +902,9 @@ class BridgeCore:
 
     def _enable(self, now_mono_s: float) -> None:
         self._enable_deadline_mono_s = now_mono_s + self.config.enable_timeout_s
+        self._enabled_mono_s = now_mono_s
         self._last_command_moves = False
-        self._ramp_deadline_mono_s = None
+        self._ramp_bound_s = None
         self._ramp_timed_out = False
         self._were_enabled = False
         for name, gate in self.gates.items():
@@ -920,6 +943,7 @@ class BridgeCore:
             self._reset_motion()
             self._disarm_sticks()
             self._last_command_moves = False
+            self._enabled_mono_s = now_mono_s
             self._were_enabled = False
             for name, gate in self.gates.items():
                 if name not in JOYSTICK_SOURCES:
@@ -1057,15 +1081,29 @@ class BridgeCore:
             right.position_inc, base[right.node_id].position_inc))
         rates = (geometry.drive_to_wheel_velocity('left', left.velocity_inc_s),
                  geometry.drive_to_wheel_velocity('right', right.velocity_inc_s))
-        if dt <= 0.0 or not all(self._plausible_wheel_rate(r) for r in (
-                *rates, d_left / dt, d_right / dt)):
-            # beyond what the wheels can do (a corrupted TPDO, a position reset): not odometry;
-            # the next pair starts from this one
+        reach_rad = (PLAUSIBLE_WHEEL_SPEED_FACTOR * self.config.limits.max_wheel_velocity_rad_s
+                     * (max(dt, 0.0) + FEEDBACK_MAX_AGE_S))
+        # (two pairs can share a SYNC's time: a TPDO late past the next SYNC is paired with it)
+        if max(abs(d_left), abs(d_right)) > reach_rad:
+            # farther than the wheels can turn in the time, with the sampling's slack (a
+            # position reset, a corrupted TPDO): not a displacement; the next pair starts here
             self.counters['feedback_implausible'] += 1
             return None
+        if not all(self._plausible_wheel_rate(r) for r in rates):
+            # a velocity actual beyond what the wheels can do is never published as the
+            # chair's: the displacement over the period says it instead
+            self.counters['feedback_implausible'] += 1
+            top = PLAUSIBLE_WHEEL_SPEED_FACTOR * self.config.limits.max_wheel_velocity_rad_s
+            rates = ((max(-top, min(top, d_left / dt)), max(-top, min(top, d_right / dt)))
+                     if dt > 0.0 else (0.0, 0.0))
         self._wheel_angle_rad[0] += d_left
         self._wheel_angle_rad[1] += d_right
         state = self.odometry.update(d_left, d_right, dt, rates)
+        if dt <= 0.0:
+            # a TPDO late past the next SYNC made two pairs of one SYNC: the displacement is
+            # kept, but one odometry message per SYNC stamp (stamps stay strictly increasing)
+            self.counters['feedback_same_sync'] += 1
+            return None
         torque = self.config.torque
         efforts = tuple(fb.torque_permille / 1000.0 * torque.motor_rated_torque_nm
                         * geometry.gear_ratio for fb in (left, right))
@@ -1087,7 +1125,7 @@ class BridgeCore:
             out.update(gate.counters())
         for name in ('send_errors', 'watchdog_stops', 'ramp_timeouts', 'recover_attempts',
                      'callback_exceptions', 'feedback_unpaired', 'feedback_stale',
-                     'feedback_implausible', 'rpdos_sent', 'joystick_takeovers',
+                     'feedback_implausible', 'feedback_same_sync', 'rpdos_sent', 'joystick_takeovers',
                      'joystick_not_centred', 'joystick_axes_missing',
                      'joystick_buttons_missing'):
             out[name] = self.counters[name]
