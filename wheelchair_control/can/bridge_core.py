@@ -1125,8 +1125,8 @@ class BridgeCore:
             out.update(gate.counters())
         for name in ('send_errors', 'watchdog_stops', 'ramp_timeouts', 'recover_attempts',
                      'callback_exceptions', 'feedback_unpaired', 'feedback_stale',
-                     'feedback_implausible', 'feedback_same_sync', 'rpdos_sent', 'joystick_takeovers',
-                     'joystick_not_centred', 'joystick_axes_missing',
+                     'feedback_implausible', 'feedback_same_sync', 'rpdos_sent',
+                     'joystick_takeovers', 'joystick_not_centred', 'joystick_axes_missing',
                      'joystick_buttons_missing'):
             out[name] = self.counters[name]
         return out
