@@ -1,13 +1,17 @@
 """
 ``trajectory_publisher``: the reference trajectory on ``reference``, the whole path once.
 
+Every rule (states, start/stop/pause/reset, plans and their joins, the end) is in
+:class:`~wheelchair_control.core.reference_publisher.ReferencePublisherCore`, documented and
+tested there without ROS; this node converts messages and calls it with its clocks.
+
 Topics (relative names)
 -----------------------
 ``reference`` (``nav_msgs/Odometry``, ``publish_rate_hz``)
     pose = reference G pose, twist = (v_R, omega_R) at C; stamped with the node clock.
 ``reference_path`` (``nav_msgs/Path``, transient local)
     Poses every ``path_resolution_s``; each pose's stamp is its time from the trajectory's
-    start (not a clock time).  Published at start-up and after ``~/reset``.
+    start (not a clock time).  Published at start-up, after ``~/reset`` and after a plan.
 ``~/finished`` (``std_msgs/Bool``, transient local)
     ``true`` once the trajectory has ended (it is also logged), ``false`` before.
 in ``plan`` (``nav_msgs/Path``, as Nav2's planner publishes it; RViz): a path of C in
@@ -31,9 +35,10 @@ the current parameters; waits for ``~/start`` again if ``wait_for_start``).
 Before the start nothing is published on ``reference`` (the controller stays idle and the
 chair still).  While stopped and after the end the node keeps publishing the reference it
 holds, with zero velocity, so that the controller holds the chair there instead of braking
-for a stale input.  Trajectory time is ``(now - start) / 1 s`` from integer nanoseconds of the node
-clock; with ``use_sim_time`` the first tick with a valid clock (time > 0) starts the trajectory
-(unless ``wait_for_start``), so in lockstep it starts at the platform's first state.
+for a stale input.  The core gets two clocks: the node clock (the stamps; 0 means no clock
+yet) and the time base of the trajectory, ``/clock`` under ``use_sim_time``, else the
+monotonic clock; with ``use_sim_time`` the first tick with a valid clock (time > 0) starts the
+trajectory (unless ``wait_for_start``), so in lockstep it starts at the platform's first state.
 
 Lockstep start-up: ``/clock`` stands still until the controller's first command, and the
 controller needs a reference for that; so ``~/start`` publishes the first reference at once
@@ -45,7 +50,6 @@ duplicates).  A start therefore does not depend on the order in which DDS matche
 
 from __future__ import annotations
 
-import enum
 import math
 import time
 from typing import Any
@@ -56,13 +60,10 @@ from rclpy.node import Node
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
-from wheelchair_control.core.config import make_trajectory
-from wheelchair_control.core.errors import ConfigError, TrajectoryError
 from wheelchair_control.core.param_specs import TRAJECTORY_PUBLISHER
-from wheelchair_control.core.path_reference import (limits_from_values, load_waypoints,
-                                                    PathPose, PathReference)
+from wheelchair_control.core.reference_publisher import (at_rest, LogLevel, Outcome,
+                                                         ReferencePublisherCore, State)
 from wheelchair_control.core.trajectories import Reference, Trajectory
-from wheelchair_control.core.trajectory_clock import TrajectoryClock
 from wheelchair_control.nodes.common import latched, reliable, run_node
 from wheelchair_control.nodes.conversions import (ns_to_stamp, path_to_poses,
                                                   reference_to_odometry, reference_to_pose,
@@ -73,20 +74,8 @@ NODE_NAME = TRAJECTORY_PUBLISHER.node_name
 #: Wall time between copies of the last reference while /clock stands still [s].
 REPUBLISH_PERIOD_S = 0.5
 
-
-class State(enum.Enum):
-    """Where the reference is."""
-
-    WAITING = 'waiting'
-    RUNNING = 'running'
-    PAUSED = 'paused'
-    STOPPED = 'stopped'
-    FINISHED = 'finished'
-
-
-def at_rest(ref: Reference) -> Reference:
-    """Return ``ref`` with zero velocities (a held reference)."""
-    return Reference(ref.t, ref.x, ref.y, ref.theta, 0.0, 0.0, 0.0, 0.0, ref.x_c, ref.y_c)
+__all__ = ['NODE_NAME', 'REPUBLISH_PERIOD_S', 'State', 'TrajectoryPublisher', 'at_rest',
+           'main']
 
 
 class TrajectoryPublisher(Node):
@@ -97,13 +86,8 @@ class TrajectoryPublisher(Node):
         self.params = SpecParameters(self, TRAJECTORY_PUBLISHER, on_change=self._on_change)
         values = self.params.values
         depth = values['qos_depth']
-        self.trajectory: Trajectory = self._initial_trajectory(values)
-        self.plans = 0
+        self.core = ReferencePublisherCore(values)
         self.republished = 0
-        self.state = State.WAITING
-        self._traj_clock = TrajectoryClock(values['pause.ramp_s'])
-        self._pending_plan: list[PathPose] | None = None
-        self._held_t = 0.0
         self._reference_pub = self.create_publisher(Odometry, 'reference', reliable(depth))
         self._path_pub = self.create_publisher(Path, 'reference_path', latched())
         self._finished_pub = self.create_publisher(Bool, '~/finished', latched())
@@ -121,36 +105,37 @@ class TrajectoryPublisher(Node):
         self._publish_path()
         self._finished_pub.publish(Bool(data=False))
 
-    def _initial_trajectory(self, values: dict[str, Any]) -> Trajectory:
-        """Return the path of ``path.waypoints_file`` if given, else ``trajectory.type``'s."""
-        name = values['path.waypoints_file']
-        if not name:
-            return make_trajectory(values)
-        try:
-            return self._path_trajectory(load_waypoints(name), None, values)
-        except TrajectoryError as err:
-            raise ConfigError(f"parameter 'path.waypoints_file': {err}") from err
+    # -- the core's state, for tools and tests -------------------------------------------------
 
-    @staticmethod
-    def _path_trajectory(poses: list[PathPose], start: Reference | None,
-                         values: dict[str, Any]) -> PathReference:
-        return PathReference(poses, values['geometry.a_m'], limits_from_values(values),
-                             start=start, min_spacing_m=values['path.min_spacing_m'],
-                             allow_reverse=values['path.allow_reverse'])
+    @property
+    def trajectory(self) -> Trajectory:
+        """Return the trajectory followed now."""
+        return self.core.trajectory
+
+    @property
+    def state(self) -> State:
+        """Return where the reference is."""
+        return self.core.state
+
+    @property
+    def plans(self) -> int:
+        """Return how many plans became the trajectory."""
+        return self.core.plans
 
     @property
     def running(self) -> bool:
         """Return whether the reference moves along the trajectory (running or pausing)."""
-        return self.state in (State.RUNNING, State.PAUSED)
+        return self.core.running
 
     @property
     def finished(self) -> bool:
         """Return whether the trajectory has ended."""
-        return self.state is State.FINISHED
+        return self.core.finished
 
     # -- parameters ----------------------------------------------------------------------------
 
     def _on_change(self, values: dict[str, Any]) -> None:
+        self.core.update_values(values)
         if self._timer.timer_period_ns != round(1e9 / values['publish_rate_hz']):
             self._restart_timer()
         self.get_logger().info('parameters changed; the trajectory follows them after ~/reset')
@@ -159,22 +144,31 @@ class TrajectoryPublisher(Node):
         self.destroy_timer(self._timer)
         self._timer = self.create_timer(1.0 / self.params.values['publish_rate_hz'], self._tick)
 
-    # -- services ------------------------------------------------------------------------------
+    # -- clocks --------------------------------------------------------------------------------
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
-    def _trajectory_ns(self) -> int:
-        """
-        Return the time base of the trajectory [ns].
+    def _sim_time(self) -> bool:
+        return bool(self.get_parameter('use_sim_time').value)
 
-        ``/clock`` under ``use_sim_time``, else the monotonic clock, so that a step of the
-        computer's clock (NTP, chrony) changes the stamps but does not make the reference jump
-        along the trajectory.
-        """
-        if self.get_parameter('use_sim_time').value:
+    def _trajectory_ns(self) -> int:
+        """Return the time base of the trajectory [ns]: ``/clock`` or the monotonic clock."""
+        if self._sim_time():
             return self._now_ns()
         return time.monotonic_ns()
+
+    def _elapsed_s(self, trajectory_ns: int) -> float:
+        """Return the trajectory time at ``trajectory_ns`` of :meth:`_trajectory_ns` [s]."""
+        return self.core.elapsed_s(trajectory_ns)
+
+    # -- services ------------------------------------------------------------------------------
+
+    def _respond(self, outcome: Outcome, clock_ns: int, response: Trigger.Response
+                 ) -> Trigger.Response:
+        self._apply(outcome, clock_ns)
+        response.success, response.message = outcome.success, outcome.message
+        return response
 
     def _start_srv(self, request: Trigger.Request, response: Trigger.Response
                    ) -> Trigger.Response:
@@ -183,150 +177,53 @@ class TrajectoryPublisher(Node):
 
     def _stop_srv(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
-        if self.state not in (State.RUNNING, State.PAUSED):
-            response.success, response.message = False, f'not running ({self.state.value})'
-            return response
-        self._held_t = self._elapsed_s(self._trajectory_ns())
-        self._pending_plan = None
-        self.state = State.STOPPED
-        response.success, response.message = True, f'stopped at t = {self._held_t:.3f} s'
-        return response
+        return self._respond(self.core.stop(self._trajectory_ns()), self._now_ns(), response)
 
     def _pause_srv(self, request: Trigger.Request, response: Trigger.Response
                    ) -> Trigger.Response:
-        if self.state is not State.RUNNING:
-            response.success, response.message = False, f'not running ({self.state.value})'
-            return response
-        self._traj_clock.pause(self._trajectory_ns())
-        self.state = State.PAUSED
-        response.success = True
-        response.message = (f'pausing: slowing to a stop along the path over '
-                            f'{self._traj_clock.ramp_s:g} s; ~/start resumes')
-        return response
+        return self._respond(self.core.pause(self._trajectory_ns()), self._now_ns(), response)
 
     def _reset_srv(self, request: Trigger.Request, response: Trigger.Response
                    ) -> Trigger.Response:
-        self.trajectory = self._initial_trajectory(self.params.values)
-        self.state = State.WAITING
-        self._traj_clock = TrajectoryClock(self.params.values['pause.ramp_s'])
-        self._pending_plan = None
-        self._held_t = 0.0
-        self._publish_path()
-        self._finished_pub.publish(Bool(data=False))
-        response.success, response.message = True, 'reset to the start'
-        return response
+        return self._respond(self.core.reset(self.params.values), self._now_ns(), response)
 
     def start(self) -> tuple[bool, str]:
         """Start (or resume after ``~/stop`` or ``~/pause``) now; return (success, message)."""
         now = self._now_ns()
-        if now <= 0:
-            return False, 'no clock yet'
-        if self.state in (State.RUNNING, State.FINISHED):
-            return False, f'already {self.state.value}'
-        if self.state is State.PAUSED:
-            return self._resume()
-        self._traj_clock.start(self._trajectory_ns(), self._held_t)
-        self.state = State.RUNNING
-        self.get_logger().info(f'trajectory started ({self.trajectory.duration_s:.2f} s)')
-        if not self.get_parameter('use_sim_time').value:
-            # real time: the first reference now, and the next ones in phase with it
-            self._restart_timer()
-        # under use_sim_time too: a lockstep /clock waits for the command this one allows
-        self._publish_reference(self.trajectory.sample(self._held_t), now)
-        return True, f'started at t = {self._held_t:.3f} s'
-
-    def _resume(self) -> tuple[bool, str]:
-        """Leave PAUSED: ramp back up, or start a plan received while paused from here."""
-        now_ns = self._trajectory_ns()
-        self.state = State.RUNNING
-        poses, self._pending_plan = self._pending_plan, None
-        if poses is not None:
-            tau = self._traj_clock.tau_s(now_ns)
-            here = self._traj_clock.scale(self.trajectory.sample(tau), now_ns)
-            try:
-                self.trajectory = self._path_trajectory(poses, here, self.params.values)
-            except TrajectoryError as err:
-                self.get_logger().warn(f'plan kept while paused refused: {err}')
-                self._traj_clock.resume(now_ns)
-                return True, 'resuming (the plan kept while paused was refused)'
-            self.plans += 1
-            self._traj_clock.start(now_ns, 0.0)
-            self._publish_path()
-            return True, f'resuming on plan {self.plans}'
-        self._traj_clock.resume(now_ns)
-        return True, f'resuming over {self._traj_clock.ramp_s:g} s'
+        outcome = self.core.start(now, self._trajectory_ns())
+        self._apply(outcome, now)
+        return outcome.success, outcome.message
 
     # -- plans -----------------------------------------------------------------------------
 
     def _on_plan(self, msg: Path) -> None:
-        values = self.params.values
-        frame = msg.header.frame_id
-        if frame and frame.lstrip('/') != values['frame_id'].lstrip('/'):
-            self.get_logger().warn(f'plan in frame {frame!r} refused: the reference is in '
-                                   f'{values["frame_id"]!r} (no transform here)')
-            return
-        if len(msg.poses) < 2:
-            self.get_logger().warn(f'plan with {len(msg.poses)} pose(s) refused: need 2')
-            return
-        if self.state is State.PAUSED:
-            # the occupant or an operator paused: a plan does not start the chair again
-            self._pending_plan = path_to_poses(msg)
-            self.get_logger().info(f'plan with {len(msg.poses)} poses kept until ~/start '
-                                   '(paused)')
-            return
-        now_ns = self._trajectory_ns()
-        start: Reference | None = None
-        if self.state is State.RUNNING:
-            start = self._traj_clock.scale(self.trajectory.sample(self._elapsed_s(now_ns)), now_ns)
-        elif self.state is State.STOPPED:
-            start = at_rest(self.trajectory.sample(self._held_t))
-        elif self.state is State.FINISHED:
-            start = self.trajectory.sample(self.trajectory.duration_s)
-        try:
-            trajectory = self._path_trajectory(path_to_poses(msg), start, values)
-        except TrajectoryError as err:
-            self.get_logger().warn(f'plan refused: {err}')
-            return
-        self.trajectory = trajectory
-        self.plans += 1
-        self._held_t = 0.0
-        if self.state is State.RUNNING:
-            self._traj_clock.start(now_ns, 0.0)
-        elif self.state is State.FINISHED:
-            self.state = State.RUNNING
-            self._traj_clock.start(now_ns, 0.0)
-            self._finished_pub.publish(Bool(data=False))
-        self.get_logger().info(f'plan {self.plans}: {len(msg.poses)} poses, '
-                               f'{trajectory.duration_s:.2f} s ({self.state.value})')
-        self._publish_path()
+        outcome = self.core.on_plan(path_to_poses(msg), self._trajectory_ns(),
+                                    msg.header.frame_id)
+        self._apply(outcome, self._now_ns())
 
     # -- publishing ----------------------------------------------------------------------------
 
-    def _elapsed_s(self, now_ns: int) -> float:
-        """Return the trajectory time at ``now_ns`` of :meth:`_trajectory_ns` [s]."""
-        return self._traj_clock.tau_s(now_ns)
-
     def _tick(self) -> None:
         now = self._now_ns()
-        if now <= 0:
-            return  # use_sim_time and no /clock yet
-        if self.state is State.WAITING and not self.params.values['wait_for_start']:
-            self.start()
-        if self.state in (State.RUNNING, State.PAUSED):
-            traj_ns = self._trajectory_ns()
-            t = self._elapsed_s(traj_ns)
-            ref = self._traj_clock.scale(self.trajectory.sample(t), traj_ns)
-            if t >= self.trajectory.duration_s:
-                self.state = State.FINISHED
-                self._finished_pub.publish(Bool(data=True))
-                self.get_logger().info(f'trajectory finished at t = {t:.3f} s')
-        elif self.state is State.FINISHED:
-            ref = self.trajectory.sample(self.trajectory.duration_s)
-        elif self.state is State.STOPPED:
-            ref = at_rest(self.trajectory.sample(self._held_t))
-        else:
-            return  # waiting for ~/start
-        self._publish_reference(ref, now)
+        self._apply(self.core.tick(now, self._trajectory_ns()), now)
+
+    def _apply(self, outcome: Outcome, clock_ns: int) -> None:
+        """Do what the core asks: log, re-phase the timer, publish (:class:`Outcome`)."""
+        logger = self.get_logger()
+        for level, line in outcome.logs:
+            if level is LogLevel.WARN:
+                logger.warn(line)
+            else:
+                logger.info(line)
+        if outcome.rephase and not self._sim_time():
+            # real time: the first reference now, and the next ones in phase with it
+            self._restart_timer()
+        if outcome.finished is not None:
+            self._finished_pub.publish(Bool(data=outcome.finished))
+        if outcome.path_changed:
+            self._publish_path()
+        for ref in outcome.references:
+            self._publish_reference(ref, clock_ns)
 
     def _publish_reference(self, ref: Reference, stamp_ns: int) -> None:
         msg = reference_to_odometry(ref, ns_to_stamp(stamp_ns), self.params.values['frame_id'])
@@ -337,8 +234,8 @@ class TrajectoryPublisher(Node):
 
     def _republish(self) -> None:
         """Publish the last reference again while /clock stands still (module docstring)."""
-        if (self._last_reference is None or not self.get_parameter('use_sim_time').value
-                or self.state is State.WAITING):
+        if (self._last_reference is None or not self._sim_time()
+                or self.core.state is State.WAITING):
             return
         if self._now_ns() != self._last_reference_ns:
             return
@@ -350,8 +247,9 @@ class TrajectoryPublisher(Node):
 
     def _publish_path(self) -> None:
         values = self.params.values
+        trajectory = self.core.trajectory
         step = values['path_resolution_s']
-        duration = self.trajectory.duration_s
+        duration = trajectory.duration_s
         count = int(math.floor(duration / step)) + 1
         times = [min(i * step, duration) for i in range(count)]
         if times[-1] < duration:
@@ -359,8 +257,8 @@ class TrajectoryPublisher(Node):
         msg = Path()
         msg.header.stamp = ns_to_stamp(max(self._now_ns(), 0))
         msg.header.frame_id = values['frame_id']
-        msg.poses = [reference_to_pose(self.trajectory.sample(t), s_to_stamp(t),
-                                       values['frame_id']) for t in times]
+        msg.poses = [reference_to_pose(trajectory.sample(t), s_to_stamp(t), values['frame_id'])
+                     for t in times]
         self._path_pub.publish(msg)
 
 
