@@ -9,8 +9,13 @@ import numpy as np
 import pytest
 
 from wheelchair_control.core.errors import TrajectoryError
-from wheelchair_control.core.path_reference import (load_waypoints, PathLimits, PathReference,
-                                                    polyline_distance, poses_from_points)
+from wheelchair_control.core.path_reference import (check_plan, check_plan_size,
+                                                    load_waypoints, MAX_PLAN_EXTENT_M,
+                                                    MAX_PLAN_LENGTH_M, MAX_PLAN_POSES,
+                                                    PathLimits, PathReference, PlanError,
+                                                    polyline_distance,
+                                                    poses_from_orientations,
+                                                    poses_from_points)
 from wheelchair_control.core.trajectories import Reference
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
@@ -238,3 +243,55 @@ def test_polyline_distance():
     line = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
     q = np.array([[0.5, 0.2], [2.0, 0.5], [-1.0, 0.0], [1.0, 0.5]])
     assert polyline_distance(line, q) == pytest.approx([0.2, 1.0, 1.0, 0.0])
+
+
+# -- the bounds of a plan (issue 15, item 7) ---------------------------------------------------
+
+def test_orientations_become_yaws_and_an_unset_one_none():
+    half = math.sqrt(0.5)
+    poses = poses_from_orientations(np.array([[0.0, 0.0, 0.0], [1.0, 2.0, 0.0]]),
+                                    np.array([[0.0, 0.0, half, half], [0.0, 0.0, 0.0, 0.0]]))
+    assert poses[0].yaw == pytest.approx(math.pi / 2) and poses[1].yaw is None
+    assert (poses[1].x, poses[1].y) == (1.0, 2.0)
+
+
+@pytest.mark.parametrize('q, reason', [((0.0, 0.0, math.nan, math.nan), 'not_a_rotation'),
+                                       ((0.0, 0.0, math.inf, 1.0), 'not_a_rotation'),
+                                       ((0.0, 0.0, 1.0, 1.0), 'not_a_rotation')])
+def test_an_orientation_that_is_no_rotation_is_refused_naming_the_pose(q, reason):
+    quaternions = np.array([[0.0, 0.0, 0.0, 1.0]] * 4)
+    quaternions[2] = q
+    with pytest.raises(PlanError, match='pose 2') as err:
+        poses_from_orientations(np.zeros((4, 3)), quaternions)
+    assert err.value.reason == reason
+
+
+def test_a_position_that_is_not_finite_is_refused_naming_the_pose():
+    positions = np.zeros((4, 3))
+    positions[1, 2] = math.nan  # z is not used, but a NaN there is a broken message
+    with pytest.raises(PlanError, match='pose 1') as err:
+        poses_from_orientations(positions, np.tile([0.0, 0.0, 0.0, 1.0], (4, 1)))
+    assert err.value.reason == 'nonfinite'
+
+
+def test_the_number_of_poses_is_checked_before_anything_else():
+    with pytest.raises(PlanError, match=f'at most {MAX_PLAN_POSES}') as err:
+        poses_from_orientations(np.zeros((MAX_PLAN_POSES + 1, 3)), np.zeros((1, 4)))
+    assert err.value.reason == 'too_many_poses'
+    check_plan_size(MAX_PLAN_POSES)
+
+
+def test_a_plan_at_the_bounds_is_followed_and_one_past_them_refused():
+    # the largest extent: a short path at the edge of the frame
+    edge = MAX_PLAN_EXTENT_M - 1.0
+    PathReference(poses_from_points([[edge - 2.0, 0.0], [edge, 0.0]]), A_M, LIMITS)
+    with pytest.raises(PlanError) as err:
+        PathReference(poses_from_points([[edge, 0.0], [edge + 2.0, 0.0]]), A_M, LIMITS)
+    assert err.value.reason == 'extent'
+    # the longest path, from the chair's reference
+    start = Reference(0.0, A_M, 0.0, 0.0, 0.0, 0.0, x_c=0.0, y_c=0.0)
+    check_plan(poses_from_points([[1.0, 0.0], [MAX_PLAN_LENGTH_M, 0.0]]), (0.0, 0.0))
+    with pytest.raises(PlanError) as err:
+        PathReference(poses_from_points([[1.0, 0.0], [MAX_PLAN_LENGTH_M + 0.5, 0.0]]), A_M,
+                      LIMITS, start=start)
+    assert err.value.reason == 'too_long'

@@ -167,3 +167,56 @@ def test_a_plan_that_cannot_be_followed_is_refused_with_the_reason():
     out = c.on_plan([PathPose(0.0, 0.0, math.pi), PathPose(1.0, 0.0, math.pi)], at(0.0)[1])
     assert not out.success and 'reversing is off' in out.message
     assert c.trajectory is trajectory and c.plans == 0
+
+
+# -- plan validation (issue 15, item 7): a plan that cannot be a path is refused, kept out ------
+
+def line_poses(n: int, step_m: float = 0.05) -> list[PathPose]:
+    return [PathPose(i * step_m, 0.0) for i in range(n)]
+
+
+#: The counter of each refusal.
+REASONS = {'nan_yaw': 'nonfinite', 'inf_yaw': 'nonfinite', 'nan_x': 'nonfinite',
+           'inf_y': 'nonfinite', 'huge_coordinates': 'extent',
+           'far_from_the_chair': 'far_from_the_chair', 'too_many_poses': 'too_many_poses',
+           'too_long': 'too_long'}
+
+
+@pytest.mark.parametrize('case', ['nan_yaw', 'inf_yaw', 'nan_x', 'inf_y', 'huge_coordinates',
+                                  'far_from_the_chair', 'too_many_poses', 'too_long'])
+def test_a_plan_that_is_not_a_bounded_path_is_refused_and_the_trajectory_kept(case):
+    n = {'too_many_poses': 100_000}.get(case, 10)
+    poses = line_poses(n)
+    if case == 'nan_yaw':
+        poses[3] = PathPose(poses[3].x, 0.0, math.nan)
+    elif case == 'inf_yaw':
+        poses[0] = PathPose(0.0, 0.0, math.inf)
+    elif case == 'nan_x':
+        poses[5] = PathPose(math.nan, 0.0)
+    elif case == 'inf_y':
+        poses[5] = PathPose(poses[5].x, -math.inf)
+    elif case == 'huge_coordinates':
+        poses = [PathPose(0.0, 0.0), PathPose(1e12, 0.0), PathPose(1e12, 1e12)]
+    elif case == 'far_from_the_chair':
+        poses = [PathPose(4000.0, 0.0), PathPose(4001.0, 0.0)]
+    elif case == 'too_long':
+        poses = [PathPose(0.0, 0.0), PathPose(900.0, 0.0), PathPose(900.0, 900.0)]
+    # the distance from the chair is known once the reference stands somewhere
+    for state in ('running',) if case == 'far_from_the_chair' else ('waiting', 'running'):
+        c = core(**{'trajectory.length_m': 10.0})
+        if state == 'running':
+            c.start(*at(0.0))
+            c.tick(*at(1.0))
+        trajectory = c.trajectory
+        out = c.on_plan(poses, at(1.0)[1])
+        assert not out.success, (case, state)
+        assert c.trajectory is trajectory and c.plans == 0
+        assert out.logs and out.logs[0][0] is LogLevel.WARN and 'plan refused' in out.message
+        counts = c.counters()
+        assert counts['plans_refused'] == counts['plans_received'] == 1
+        assert counts[f'plans_refused.{REASONS[case]}'] == 1
+        assert sum(v for k, v in counts.items() if k.startswith('plans_refused.')) == 1
+        assert c.last_refusal == out.message
+        if state == 'running':
+            assert c.state is State.RUNNING
+            assert c.tick(*at(1.1)).references[-1].v == pytest.approx(0.5)

@@ -31,6 +31,14 @@ yaw [rad].  :class:`PathReference` turns it into a :class:`~wheelchair_control.c
   first segment runs the other way than the chair moves, the reference first brakes to rest
   along its current arc.
 
+- **Bounds.**  A path is refused (:class:`PlanError`, naming the pose and the bound) unless
+  every pose is finite (x, y and a given yaw; :func:`poses_from_orientations`: a quaternion
+  is a rotation), it has at most :data:`MAX_PLAN_POSES` poses, every point lies within
+  :data:`MAX_PLAN_EXTENT_M` of the frame's origin, and its length plus its distance from the
+  reference it joins is at most :data:`MAX_PLAN_LENGTH_M` (so no point lies further than that
+  from the chair).  The bounds keep the work and the memory of a build bounded (a coordinate
+  of 1e12 m asked for petabytes of spline table) and are checked before anything is built.
+
 Units: SI throughout; angles in radians.
 """
 
@@ -45,7 +53,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from wheelchair_control.core.errors import TrajectoryError
-from wheelchair_control.core.geometry import g_from_c, wrap_angle
+from wheelchair_control.core.geometry import g_from_c, QUATERNION_NORM_TOLERANCE, wrap_angle
 from wheelchair_control.core.trajectories import Reference
 
 #: Arc-length step of the speed profile [m].
@@ -63,6 +71,26 @@ JOIN_MIN_M = 0.5
 _TABLE_POINTS_PER_M = 200
 #: Consecutive chords more than this apart make a cusp [rad].
 CUSP_ANGLE_RAD = math.pi / 2.0
+#: Most poses a plan may have: a kilometre of Nav2 path on a 5 cm costmap grid [-].
+MAX_PLAN_POSES = 20_000
+#: Every point of a plan lies within this distance of its frame's origin [m].
+MAX_PLAN_EXTENT_M = 5_000.0
+#: Longest plan: its polyline's length plus its distance from the reference it joins [m].
+MAX_PLAN_LENGTH_M = 1_000.0
+
+
+class PlanError(TrajectoryError):
+    """
+    A path that is no plan the chair may follow (module docstring, Bounds).
+
+    ``reason`` names the check, a key for counters: ``'too_many_poses'``, ``'too_few_poses'``,
+    ``'nonfinite'``, ``'not_a_rotation'``, ``'extent'``, ``'far_from_the_chair'``,
+    ``'too_long'``.
+    """
+
+    def __init__(self, reason: str, message: str) -> None:
+        super().__init__(message)
+        self.reason = reason
 
 
 @dataclass(frozen=True, slots=True)
@@ -119,6 +147,101 @@ def poses_from_points(points: Sequence[Sequence[float]]) -> list[PathPose]:
     if len(poses) < 2:
         raise TrajectoryError(f'a path needs at least 2 points, got {len(poses)}')
     return poses
+
+
+def check_plan_size(count: int) -> None:
+    """Raise :class:`PlanError` unless a path of ``count`` poses may be a plan (2 to the bound)."""
+    if count > MAX_PLAN_POSES:
+        raise PlanError('too_many_poses', f'path: {count} poses, at most {MAX_PLAN_POSES}')
+    if count < 2:
+        raise PlanError('too_few_poses', f'path: {count} pose(s), need 2')
+
+
+def poses_from_orientations(positions_m: np.ndarray, quaternions: np.ndarray
+                            ) -> list[PathPose]:
+    """
+    Return the poses of a message's positions and orientations (``nav_msgs/Path``).
+
+    Parameters
+    ----------
+    positions_m:
+        Shape (N, 2) or (N, 3): x, y (and z, which must be finite but is not used) [m].
+    quaternions:
+        Shape (N, 4): x, y, z, w.  All zeros (never set): the pose has no yaw; otherwise its
+        norm must be within :data:`~wheelchair_control.core.geometry.QUATERNION_NORM_TOLERANCE`
+        of 1 (a NaN or an infinite component is no rotation), and the yaw is its heading
+        (roll and pitch ignored).
+
+    Raises
+    ------
+    PlanError
+        Naming the first pose that is not finite or not a rotation, or a count out of bounds
+        (:func:`check_plan_size`, before anything else).
+
+    """
+    check_plan_size(len(positions_m))
+    pos = np.asarray(positions_m, dtype=float)
+    q = np.asarray(quaternions, dtype=float)
+    if pos.ndim != 2 or pos.shape[1] not in (2, 3) or q.shape != (len(pos), 4):
+        raise PlanError('nonfinite', f'path: positions {pos.shape} and quaternions {q.shape} '
+                        'do not match')
+    bad = ~np.all(np.isfinite(pos), axis=1)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise PlanError('nonfinite', f'path: pose {i}: position {pos[i].tolist()} not finite')
+    unset = np.all(q == 0.0, axis=1)
+    with np.errstate(invalid='ignore', over='ignore'):
+        norm = np.sqrt(np.sum(q * q, axis=1))
+        rotation = np.abs(norm - 1.0) <= QUATERNION_NORM_TOLERANCE  # NaN fails it too
+    bad = ~(unset | rotation)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise PlanError('not_a_rotation', f'path: pose {i}: orientation {q[i].tolist()} is '
+                        'not a rotation')
+    qx, qy, qz, qw = q.T
+    yaw = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    return [PathPose(float(x), float(y), None if none else float(w))
+            for x, y, w, none in zip(pos[:, 0], pos[:, 1], yaw, unset)]
+
+
+def check_plan(poses: Sequence[PathPose], start_xy: tuple[float, float] | None = None
+               ) -> None:
+    """
+    Raise :class:`PlanError` unless ``poses`` are a plan within the bounds (module docstring).
+
+    ``start_xy``: the C point of the reference the plan joins [m] (``None``: none).  Cheap
+    (vectorised), and first: nothing is allocated in proportion to the coordinates.
+    """
+    check_plan_size(len(poses))
+    try:
+        xy = np.array([(p.x, p.y) for p in poses], dtype=float)
+        yaws = np.array([math.nan if p.yaw is None else p.yaw for p in poses], dtype=float)
+    except (TypeError, ValueError, OverflowError) as err:
+        raise PlanError('nonfinite', f'path: poses are not numbers: {err}') from err
+    has_yaw = np.array([p.yaw is not None for p in poses])
+    bad = ~np.all(np.isfinite(xy), axis=1)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise PlanError('nonfinite', f'path: pose {i}: position {xy[i].tolist()} not finite')
+    bad = has_yaw & ~np.isfinite(yaws)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise PlanError('nonfinite', f'path: pose {i}: yaw {yaws[i]} not finite')
+    distance = np.hypot(xy[:, 0], xy[:, 1])
+    if np.max(distance) > MAX_PLAN_EXTENT_M:
+        i = int(np.argmax(distance))
+        raise PlanError('extent', f'path: pose {i} lies {distance[i]:.6g} m from the origin, '
+                        f'at most {MAX_PLAN_EXTENT_M:g} m')
+    length = float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
+    leg = 0.0
+    if start_xy is not None:
+        leg = float(np.min(np.hypot(xy[:, 0] - start_xy[0], xy[:, 1] - start_xy[1])))
+        if leg > MAX_PLAN_LENGTH_M:
+            raise PlanError('far_from_the_chair', f'path: {leg:.6g} m from the reference, at '
+                            f'most {MAX_PLAN_LENGTH_M:g} m')
+    if length + leg > MAX_PLAN_LENGTH_M:
+        raise PlanError('too_long', f'path: {length:.6g} m long, {leg:.3g} m from the '
+                        f'reference: at most {MAX_PLAN_LENGTH_M:g} m together')
 
 
 def load_waypoints(path: str | Path) -> list[PathPose]:
@@ -410,8 +533,7 @@ class PathReference:
     def __init__(self, poses: Sequence[PathPose], a_m: float, limits: PathLimits,
                  start: Reference | None = None, min_spacing_m: float = 0.25,
                  allow_reverse: bool = True) -> None:
-        if len(poses) < 2:
-            raise TrajectoryError('a path needs at least 2 poses')
+        check_plan(poses, None if start is None else (float(start.x_c), float(start.y_c)))
         if not min_spacing_m > 0.0:
             raise TrajectoryError('path: min_spacing_m must be > 0')
         self.a_m = float(a_m)
@@ -419,8 +541,6 @@ class PathReference:
         self.name = 'path'
         self.poses = tuple(poses)
         pts = np.array([(p.x, p.y) for p in poses], dtype=float)
-        if not np.all(np.isfinite(pts)):
-            raise TrajectoryError('path: points must be finite')
         self.points_xy = pts
         yaws: list[float | None] = [p.yaw for p in poses]
         state, pieces, pts, yaws = self._join(pts, yaws, start, allow_reverse)
@@ -598,6 +718,8 @@ def limits_from_values(values: Any) -> PathLimits:
         centripetal_mps2=values['path.max_centripetal_acceleration'])
 
 
-__all__ = ['JOIN_MIN_M', 'JOIN_TIME_S', 'PathLimits', 'PathPose', 'PathReference',
-           'join_distance_m', 'limits_from_values', 'load_waypoints', 'polyline_distance',
+__all__ = ['JOIN_MIN_M', 'JOIN_TIME_S', 'MAX_PLAN_EXTENT_M', 'MAX_PLAN_LENGTH_M',
+           'MAX_PLAN_POSES', 'PathLimits', 'PathPose', 'PathReference', 'PlanError',
+           'check_plan', 'check_plan_size', 'join_distance_m', 'limits_from_values',
+           'load_waypoints', 'polyline_distance', 'poses_from_orientations',
            'poses_from_points']

@@ -49,19 +49,30 @@ A path of C (:class:`~.path_reference.PathPose` s) in ``frame_id`` (an empty fra
 current reference (position, heading, v and omega continuous), at once; while waiting or
 stopped it replaces the trajectory there; after the end it starts from where the reference
 stands.  While paused it is kept until ``start``, which starts it from where the reference
-stands (the pause does not end by a plan).  A refused plan leaves the trajectory as it was.
+stands (the pause does not end by a plan).  A plan in another frame, with fewer than 2 or more
+than :data:`~.path_reference.MAX_PLAN_POSES` poses, a pose that is not finite, a point further
+than :data:`~.path_reference.MAX_PLAN_EXTENT_M` from the origin, or longer (with its distance
+from the reference) than :data:`~.path_reference.MAX_PLAN_LENGTH_M`, or one no reference can be
+built along, is refused with the reason (``Outcome.message``, logged as a warning,
+:attr:`~ReferencePublisherCore.last_refusal`) and counted
+(:meth:`~ReferencePublisherCore.counters`); the trajectory stays as it was.  A node checks the
+frame and the count (:meth:`~ReferencePublisherCore.admit_plan`) before it converts a
+message, then hands the poses to :meth:`~ReferencePublisherCore.follow_plan`.
 """
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass
 import enum
 from typing import Any, Mapping, Sequence
 
 from wheelchair_control.core.config import make_trajectory
 from wheelchair_control.core.errors import ConfigError, TrajectoryError
-from wheelchair_control.core.path_reference import (limits_from_values, load_waypoints,
-                                                    PathPose, PathReference)
+from wheelchair_control.core.path_reference import (check_plan, check_plan_size,
+                                                    limits_from_values,
+                                                    load_waypoints, PathPose, PathReference,
+                                                    PlanError)
 from wheelchair_control.core.trajectories import Reference, Trajectory
 from wheelchair_control.core.trajectory_clock import TrajectoryClock
 
@@ -179,6 +190,31 @@ class ReferencePublisherCore:
         self._clock = TrajectoryClock(self._values['pause.ramp_s'])
         self._pending_plan: list[PathPose] | None = None
         self._held_t = 0.0
+        self._counts: Counter[str] = Counter()
+        #: Why the last plan was refused (``''``: none was).
+        self.last_refusal = ''
+
+    def counters(self) -> dict[str, int]:
+        """
+        Return the plan counters: received, refused (and by reason), followed.
+
+        Keys: ``plans_received``, ``plans_refused``, ``plans_refused.<reason>`` (the
+        :class:`~.path_reference.PlanError` reasons, ``'frame'``, ``'unfollowable'``: the path
+        passed the checks but no reference could be built along it), ``plans_followed``.
+        """
+        return {'plans_received': 0, 'plans_refused': 0, **self._counts,
+                'plans_followed': self.plans}
+
+    def _refuse(self, reason: str, message: str) -> Outcome:
+        """Count a refused plan and return the refusal, logged as a warning."""
+        self._counts['plans_refused'] += 1
+        self._counts[f'plans_refused.{reason}'] += 1
+        self.last_refusal = message
+        return Outcome(False, message, logs=_warn(message))
+
+    def _refuse_error(self, err: TrajectoryError, prefix: str = 'plan refused') -> Outcome:
+        reason = err.reason if isinstance(err, PlanError) else 'unfollowable'
+        return self._refuse(reason, f'{prefix}: {err}')
 
     @property
     def values(self) -> dict[str, Any]:
@@ -235,8 +271,9 @@ class ReferencePublisherCore:
                 self.trajectory = path_trajectory(poses, here, self._values)
             except TrajectoryError as err:
                 self._clock.resume(trajectory_ns)
+                refused = self._refuse_error(err, 'plan kept while paused refused')
                 return Outcome(True, 'resuming (the plan kept while paused was refused)',
-                               logs=_warn(f'plan kept while paused refused: {err}'))
+                               logs=refused.logs)
             self.plans += 1
             self._clock.start(trajectory_ns, 0.0)
             return Outcome(True, f'resuming on plan {self.plans}', path_changed=True)
@@ -280,18 +317,26 @@ class ReferencePublisherCore:
 
     def on_plan(self, poses: Sequence[PathPose], trajectory_ns: int,
                 frame_id: str = '') -> Outcome:
-        """Take a plan in ``frame_id`` received at ``trajectory_ns`` (module docstring)."""
-        frame = self._values['frame_id']
-        if frame_id and frame_id.lstrip('/') != frame.lstrip('/'):
-            return Outcome(False, f'plan in frame {frame_id!r} refused: the reference is in '
-                                  f'{frame!r} (no transform here)',
-                           logs=_warn(f'plan in frame {frame_id!r} refused: the reference is '
-                                      f'in {frame!r} (no transform here)'))
-        if len(poses) < 2:
-            message = f'plan with {len(poses)} pose(s) refused: need 2'
-            return Outcome(False, message, logs=_warn(message))
+        """
+        Take a plan in ``frame_id`` received at ``trajectory_ns`` (module docstring).
+
+        A plan out of the bounds of :mod:`.path_reference` (not finite, too many poses, too
+        far, too long) or that cannot be followed is refused with the reason, counted
+        (:meth:`counters`), and the trajectory stays as it was.
+        """
+        refused = self.admit_plan(len(poses), frame_id)
+        if refused is not None:
+            return refused
+        return self.follow_plan(poses, trajectory_ns)
+
+    def follow_plan(self, poses: Sequence[PathPose], trajectory_ns: int) -> Outcome:
+        """Follow a plan that :meth:`admit_plan` admitted, received at ``trajectory_ns``."""
         if self.state is State.PAUSED:
             # the occupant or an operator paused: a plan does not start the chair again
+            try:
+                check_plan(poses)
+            except PlanError as err:
+                return self._refuse_error(err)
             self._pending_plan = list(poses)
             message = f'plan with {len(poses)} poses kept until ~/start (paused)'
             return Outcome(True, message, logs=_info(message))
@@ -306,7 +351,7 @@ class ReferencePublisherCore:
         try:
             trajectory = path_trajectory(poses, start, self._values)
         except TrajectoryError as err:
-            return Outcome(False, f'plan refused: {err}', logs=_warn(f'plan refused: {err}'))
+            return self._refuse_error(err)
         self.trajectory = trajectory
         self.plans += 1
         self._held_t = 0.0
@@ -321,6 +366,28 @@ class ReferencePublisherCore:
                    f'{trajectory.duration_s:.2f} s ({self.state.value})')
         return Outcome(True, message, logs=_info(message), path_changed=True,
                        finished=finished)
+
+    def admit_plan(self, count: int, frame_id: str = '') -> Outcome | None:
+        """
+        Count a plan of ``count`` poses in ``frame_id`` received; return its refusal or ``None``.
+
+        The checks that need neither the poses nor the state: the frame and the number of
+        poses (so that a node can refuse a plan before it converts its message).
+        """
+        self._counts['plans_received'] += 1
+        frame = self._values['frame_id']
+        if frame_id and frame_id.lstrip('/') != frame.lstrip('/'):
+            return self._refuse('frame', f'plan in frame {frame_id!r} refused: the reference '
+                                         f'is in {frame!r} (no transform here)')
+        try:
+            check_plan_size(count)
+        except PlanError as err:
+            return self._refuse_error(err)
+        return None
+
+    def refuse_plan(self, err: TrajectoryError) -> Outcome:
+        """Count a plan the node could not turn into poses (``err``) as refused."""
+        return self._refuse_error(err)
 
     # -- the reference -------------------------------------------------------------------------
 

@@ -19,7 +19,10 @@ in ``plan`` (``nav_msgs/Path``, as Nav2's planner publishes it; RViz): a path of
     warning).  It becomes the trajectory (``core.path_reference``, limits ``path.*``): while
     running, joined from the current reference (position, heading, v and omega continuous),
     at once; while waiting or stopped it replaces the trajectory there; after the end it
-    starts from where the reference stands.  ``reference_path`` is published again.
+    starts from where the reference stands.  ``reference_path`` is published again.  A plan
+    out of the bounds of ``core.path_reference`` (a pose not finite, a quaternion that is no
+    rotation, too many poses, too far, too long) is refused with a warning naming the pose
+    and the bound, counted (``core.counters()``), and the trajectory stays as it was.
 
 ``path.waypoints_file`` (a YAML list of ``[x, y]`` or ``[x, y, yaw]``) is followed instead
 of ``trajectory.type`` from start-up.
@@ -54,20 +57,23 @@ import math
 import time
 from typing import Any
 
+import numpy as np
+
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
+from wheelchair_control.core.errors import TrajectoryError
 from wheelchair_control.core.param_specs import TRAJECTORY_PUBLISHER
+from wheelchair_control.core.path_reference import PathPose, poses_from_orientations
 from wheelchair_control.core.reference_publisher import (at_rest, LogLevel, Outcome,
                                                          ReferencePublisherCore, State)
 from wheelchair_control.core.trajectories import Reference, Trajectory
 from wheelchair_control.nodes.common import latched, reliable, run_node
-from wheelchair_control.nodes.conversions import (ns_to_stamp, path_to_poses,
-                                                  reference_to_odometry, reference_to_pose,
-                                                  s_to_stamp)
+from wheelchair_control.nodes.conversions import (ns_to_stamp, reference_to_odometry,
+                                                  reference_to_pose, s_to_stamp)
 from wheelchair_control.nodes.ros_params import SpecParameters
 
 NODE_NAME = TRAJECTORY_PUBLISHER.node_name
@@ -75,7 +81,7 @@ NODE_NAME = TRAJECTORY_PUBLISHER.node_name
 REPUBLISH_PERIOD_S = 0.5
 
 __all__ = ['NODE_NAME', 'REPUBLISH_PERIOD_S', 'State', 'TrajectoryPublisher', 'at_rest',
-           'main']
+           'main', 'plan_poses']
 
 
 class TrajectoryPublisher(Node):
@@ -197,8 +203,14 @@ class TrajectoryPublisher(Node):
     # -- plans -----------------------------------------------------------------------------
 
     def _on_plan(self, msg: Path) -> None:
-        outcome = self.core.on_plan(path_to_poses(msg), self._trajectory_ns(),
-                                    msg.header.frame_id)
+        outcome = self.core.admit_plan(len(msg.poses), msg.header.frame_id)
+        if outcome is None:
+            try:
+                poses = plan_poses(msg)
+            except TrajectoryError as err:
+                outcome = self.core.refuse_plan(err)
+            else:
+                outcome = self.core.follow_plan(poses, self._trajectory_ns())
         self._apply(outcome, self._now_ns())
 
     # -- publishing ----------------------------------------------------------------------------
@@ -260,6 +272,24 @@ class TrajectoryPublisher(Node):
         msg.poses = [reference_to_pose(trajectory.sample(t), s_to_stamp(t), values['frame_id'])
                      for t in times]
         self._path_pub.publish(msg)
+
+
+def plan_poses(msg: Path) -> list[PathPose]:
+    """
+    Return the poses of C of a ``nav_msgs/Path`` (Nav2's ``plan``, RViz).
+
+    :func:`~wheelchair_control.core.path_reference.poses_from_orientations` decides: a
+    quaternion all zeros gives no yaw; a pose that is not finite or whose quaternion is no
+    rotation raises :class:`~wheelchair_control.core.path_reference.PlanError`.
+    """
+    n = len(msg.poses)
+    positions = np.empty((n, 3))
+    quaternions = np.empty((n, 4))
+    for i, stamped in enumerate(msg.poses):
+        p, q = stamped.pose.position, stamped.pose.orientation
+        positions[i] = (p.x, p.y, p.z)
+        quaternions[i] = (q.x, q.y, q.z, q.w)
+    return poses_from_orientations(positions, quaternions)
 
 
 def main(args: list[str] | None = None) -> int:
