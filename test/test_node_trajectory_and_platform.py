@@ -209,3 +209,29 @@ def test_lockstep_platform_waits_for_commands_and_times_out_reporting(context):
         executor.shutdown()
         platform.destroy_node()
         listener.destroy_node()
+
+
+@pytest.mark.realtime
+def test_a_failing_platform_callback_is_contained_and_the_platform_goes_on(context):
+    platform = SimPlatform(context=context, parameter_overrides=[
+        Parameter('rate_hz', value=50.0)])
+    listener = Listener(context=context)
+    executor = executor_for(context)
+    executor.add_node(platform)
+    executor.add_node(listener)
+    try:
+        spin_until(executor, lambda: len(listener.truth) > 3, DISCOVERY_TIMEOUT_S, 'states')
+        platform.guard.fail_next('realtime_tick', RuntimeError('injected into the step'))
+        platform.guard.fail_next('on_command', ValueError('injected into a command'))
+        listener.accel_pub.publish(AccelStamped())
+        # before the guard, the exception left spin_once here
+        spin_until(executor, lambda: platform.guard.total >= 2, DISCOVERY_TIMEOUT_S,
+                   'the failures')
+        heard = len(listener.truth)
+        spin_until(executor, lambda: len(listener.truth) > heard + 5, DISCOVERY_TIMEOUT_S,
+                   'states after the failures')
+        assert platform.guard.failures() == {'realtime_tick': 1, 'on_command': 1}
+    finally:
+        executor.shutdown()
+        platform.destroy_node()
+        listener.destroy_node()

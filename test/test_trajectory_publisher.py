@@ -9,6 +9,7 @@ from nav_msgs.msg import Odometry, Path
 import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
 from test_node_support import DISCOVERY_TIMEOUT_S, executor_for, fresh_domain, ros_context, \
     spin_until
 
@@ -60,6 +61,8 @@ def bad_plan(case: str) -> Path:
     elif case == 'huge_coordinates':
         points = [(0.0, 0.0), (1e12, 0.0), (1e12, 1e12)]
         quaternions = quaternions[:3]
+    else:
+        assert case == 'none', case  # a plan that can be followed
     return path_msg(points, quaternions)
 
 
@@ -94,6 +97,60 @@ def test_a_plan_that_is_no_path_is_refused_and_the_reference_goes_on(context, ca
         assert node.trajectory is trajectory and node.plans == 0
         assert node.state is State.RUNNING
         assert planner.refs[-1].twist.twist.linear.x == pytest.approx(0.5)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        planner.destroy_node()
+
+
+def running_node(context, **overrides):
+    params = {'trajectory.type': 'line', 'trajectory.speed_mps': 0.5,
+              'trajectory.length_m': 50.0, 'publish_rate_hz': RATE_HZ, 'pause.ramp_s': 0.5,
+              **overrides}
+    node = TrajectoryPublisher(context=context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in params.items()])
+    planner = Planner(context=context)
+    executor = executor_for(context)
+    executor.add_node(node)
+    executor.add_node(planner)
+    return node, planner, executor
+
+
+def test_a_failing_reference_timer_slows_the_reference_to_a_stop_and_start_resumes(context):
+    node, planner, executor = running_node(context)
+    try:
+        spin_until(executor, lambda: len(planner.refs) > 3, DISCOVERY_TIMEOUT_S, 'references')
+        node.guard.fail_next('tick', RuntimeError('injected'))
+        spin_until(executor, lambda: node.guard.total >= 1, DISCOVERY_TIMEOUT_S, 'the failure')
+        assert node.state is State.PAUSED and node.core.counters()['faults'] == 1
+        first = len(planner.refs)
+        spin_until(executor, lambda: planner.refs[-1].twist.twist.linear.x == 0.0,
+                   DISCOVERY_TIMEOUT_S, 'the reference at rest')
+        speeds = [r.twist.twist.linear.x for r in planner.refs[first:]]
+        assert speeds == sorted(speeds, reverse=True) and len(speeds) > 5  # slowed, no step
+        start = planner.create_client(Trigger, 'trajectory_publisher/start')
+        assert start.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT_S)
+        future = start.call_async(Trigger.Request())
+        spin_until(executor, future.done, DISCOVERY_TIMEOUT_S, '~/start')
+        assert future.result().success and node.state is State.RUNNING
+        assert node.guard.failures() == {'tick': 1}
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        planner.destroy_node()
+
+
+def test_a_failing_service_answers_false_and_changes_nothing(context):
+    node, planner, executor = running_node(context, wait_for_start=True)
+    try:
+        start = planner.create_client(Trigger, 'trajectory_publisher/start')
+        assert start.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT_S)
+        node.guard.fail_next('start_srv', RuntimeError('injected'))
+        future = start.call_async(Trigger.Request())
+        spin_until(executor, future.done, DISCOVERY_TIMEOUT_S, '~/start')
+        assert not future.result().success
+        assert future.result().message == 'failed: RuntimeError: injected'
+        assert node.state is State.WAITING and planner.refs == []
     finally:
         executor.shutdown()
         node.destroy_node()

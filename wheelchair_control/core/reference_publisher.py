@@ -200,9 +200,10 @@ class ReferencePublisherCore:
 
         Keys: ``plans_received``, ``plans_refused``, ``plans_refused.<reason>`` (the
         :class:`~.path_reference.PlanError` reasons, ``'frame'``, ``'unfollowable'``: the path
-        passed the checks but no reference could be built along it), ``plans_followed``.
+        passed the checks but no reference could be built along it, ``'error'``: the node
+        failed to take it), ``plans_followed``; ``faults`` (:meth:`fault`).
         """
-        return {'plans_received': 0, 'plans_refused': 0, **self._counts,
+        return {'plans_received': 0, 'plans_refused': 0, 'faults': 0, **self._counts,
                 'plans_followed': self.plans}
 
     def _refuse(self, reason: str, message: str) -> Outcome:
@@ -385,9 +386,35 @@ class ReferencePublisherCore:
             return self._refuse_error(err)
         return None
 
-    def refuse_plan(self, err: TrajectoryError) -> Outcome:
-        """Count a plan the node could not turn into poses (``err``) as refused."""
-        return self._refuse_error(err)
+    def refuse_plan(self, err: Exception) -> Outcome:
+        """
+        Count a plan the node could not take as refused, with the reason ``err``.
+
+        A :class:`TrajectoryError` (poses out of bounds) counts by its reason; any other
+        exception (the node's plan callback failed) as ``'error'``.
+        """
+        if isinstance(err, TrajectoryError):
+            return self._refuse_error(err)
+        return self._refuse('error', f'plan refused: {type(err).__name__}: {err}')
+
+    # -- failures ------------------------------------------------------------------------------
+
+    def fault(self, reason: str, trajectory_ns: int) -> Outcome:
+        """
+        React to a failure of the node (an exception in its reference timer): stop gently.
+
+        Running, the reference slows to a stop along the path as on :meth:`pause` (if the
+        trajectory itself fails, nothing is published and the controller brakes for a stale
+        reference); ``start`` resumes.  In any other state the reference holds already (or
+        nothing is published yet): nothing changes.  Counted as ``faults``.
+        """
+        self._counts['faults'] += 1
+        if self.state is not State.RUNNING:
+            return Outcome(True, f'failure while {self.state.value}: {reason}')
+        self._clock.pause(trajectory_ns)
+        self.state = State.PAUSED
+        message = f'pausing after a failure: {reason}; ~/start resumes'
+        return Outcome(True, message, logs=_warn(message))
 
     # -- the reference -------------------------------------------------------------------------
 

@@ -1,5 +1,5 @@
 """
-What every node executable shares: the Jazzy-safe ``main()`` and QoS profiles.
+What every node executable shares: the Jazzy-safe ``main()``, QoS profiles, the callback guard.
 
 ``run_node(NodeClass, args)`` is the body of each executable's ``main()``: ``rclpy.init``; the
 node built inside ``try``; ``KeyboardInterrupt`` and ``ExternalShutdownException`` end it
@@ -8,14 +8,23 @@ with status 2; ``finally`` destroys the node and calls ``rclpy.try_shutdown()``.
 on :func:`make_executor`'s executor: :class:`~.lean_executor.LeanExecutor` (a small cost per
 wake), or rclpy's ``SingleThreadedExecutor`` with ``WHEELCHAIR_CONTROL_EXECUTOR=rclpy`` in the
 environment.
+
+:class:`CallbackGuard` is the callback boundary of a node: every subscription, timer, service,
+guard-condition and parameter callback runs inside it, so that no exception reaches the
+executor, which in ``chair_stack`` runs the controller, the bridge and the trajectory
+publisher alike.  :func:`service_guard` makes a service callback of any such guard answer
+``success = false`` when it failed.
 """
 
 from __future__ import annotations
 
+from collections import Counter
+import functools
 import os
 import sys
+import threading
 import time
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Sequence, TypeVar
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
@@ -32,6 +41,10 @@ EXIT_CONFIG_ERROR = 2
 EXECUTOR_ENV = 'WHEELCHAIR_CONTROL_EXECUTOR'
 #: Its values.
 EXECUTORS = ('lean', 'rclpy')
+#: Least wall time between two error lines of one failing callback [s].
+CALLBACK_ERROR_THROTTLE_S = 5.0
+
+_Callback = TypeVar('_Callback', bound=Callable[..., Any])
 
 
 def make_executor(context: Any = None) -> Executor:
@@ -134,3 +147,162 @@ def spin_nodes(argv: Sequence[str], build: Callable[[], Sequence[Node]]) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return status
+
+
+class CallbackGuard:
+    """
+    The callback boundary of ``node``: an exception of a guarded callback never escapes it.
+
+    ``guard(callback)`` returns the callback to give rclpy.  When the callback raises an
+    ``Exception``, the wrapper returns ``None`` and instead: counts it (:meth:`failures`, by
+    the callback's name), logs it with the node's logger at ERROR (the first failure of each
+    callback at once, then at most one line every ``throttle_s`` with the count meanwhile),
+    and calls ``on_failure(name, err)``, the node's safe reaction.  An exception of the
+    reaction is logged and counted too (as ``'<name>.reaction'``), never raised.
+    ``KeyboardInterrupt`` and ``SystemExit`` pass (they are not ``Exception`` s).
+
+    :meth:`fail_next` is the seam of tests and fault campaigns: the next call of a guarded
+    callback of that name raises the given exception inside the boundary.
+
+    Parameters
+    ----------
+    node:
+        Whose logger reports the failures.
+    on_failure:
+        The safe reaction: called with the callback's name and the exception.
+    throttle_s:
+        Least wall time between two log lines of one callback [s].
+
+    """
+
+    def __init__(self, node: Node, on_failure: Callable[[str, Exception], None] | None = None,
+                 throttle_s: float = CALLBACK_ERROR_THROTTLE_S) -> None:
+        self._node = node
+        self._on_failure = on_failure
+        self._throttle_s = throttle_s
+        self._lock = threading.Lock()
+        self._counts: Counter[str] = Counter()
+        self._logged: dict[str, tuple[float, int]] = {}
+        self._inject: dict[str, Exception] = {}
+
+    def __call__(self, callback: _Callback, name: str | None = None) -> _Callback:
+        """Return ``callback`` run inside the boundary (``name``: default its ``__name__``)."""
+        label = self._label(callback, name)
+
+        @functools.wraps(callback)
+        def guarded(*args: Any, **kwargs: Any) -> Any:
+            try:
+                self._raise_injected(label)
+                return callback(*args, **kwargs)
+            except Exception as err:  # noqa: B902 - the callback boundary, by design
+                self.contain(label, err)
+                return None
+        return guarded  # type: ignore[return-value]
+
+    def service(self, callback: Callable[[Any, Any], Any], name: str | None = None
+                ) -> Callable[[Any, Any], Any]:
+        """
+        Return the service ``callback`` inside the boundary; it always returns a response.
+
+        When it failed: the response rclpy passed in, with ``success = false`` and the error
+        in ``message`` where the service type has them (``std_srvs/Trigger``, ``SetBool``).
+        """
+        label = self._label(callback, name)
+
+        @functools.wraps(callback)
+        def serve(request: Any, response: Any) -> Any:
+            try:
+                self._raise_injected(label)
+                return callback(request, response)
+            except Exception as err:  # noqa: B902 - the callback boundary, by design
+                self.contain(label, err)
+                return failed_response(response, err)
+        return serve
+
+    @staticmethod
+    def _label(callback: Callable[..., Any], name: str | None) -> str:
+        return name or getattr(callback, '__name__', repr(callback)).lstrip('_')
+
+    def _raise_injected(self, label: str) -> None:
+        injected = self._inject.pop(label, None)
+        if injected is not None:
+            raise injected
+
+    def contain(self, name: str, err: Exception) -> None:
+        """Count, log (throttled) and react to ``err`` of callback ``name``."""
+        with self._lock:
+            self._counts[name] += 1
+            count = self._counts[name]
+            last, logged_count = self._logged.get(name, (-float('inf'), 0))
+            now = time.monotonic()
+            due = now - last >= self._throttle_s
+            if due:
+                self._logged[name] = (now, count)
+        if due:
+            since = count - logged_count - 1
+            more = f' ({since} more failure(s) since the last line)' if since > 0 else ''
+            self._node.get_logger().error(
+                f'callback {name} failed ({count} so far){more}: {type(err).__name__}: {err}')
+        if self._on_failure is None:
+            return
+        try:
+            self._on_failure(name, err)
+        except Exception as again:  # noqa: B902 - nothing left to try at the boundary
+            with self._lock:
+                self._counts[f'{name}.reaction'] += 1
+            self._node.get_logger().error(
+                f'the reaction to the failure of {name} failed too: '
+                f'{type(again).__name__}: {again}', throttle_duration_sec=self._throttle_s)
+
+    def failures(self) -> dict[str, int]:
+        """Return the failures so far by callback name (and ``'<name>.reaction'``)."""
+        with self._lock:
+            return dict(self._counts)
+
+    @property
+    def total(self) -> int:
+        """Return how many callbacks failed (their reactions not counted)."""
+        with self._lock:
+            return sum(v for k, v in self._counts.items() if not k.endswith('.reaction'))
+
+    def fail_next(self, name: str, err: Exception) -> None:
+        """Make the next call of the guarded callback ``name`` raise ``err`` (tests, faults)."""
+        self._inject[name] = err
+
+
+def service_guard(guard: Callable[[Callable[..., Any]], Callable[..., Any]],
+                  callback: Callable[[Any, Any], Any]) -> Callable[[Any, Any], Any]:
+    """
+    Return a service callback run through ``guard`` that always returns a response.
+
+    ``guard`` is a node's own wrapper that runs the callback and contains its exception (the
+    controller's, the bridge's); :meth:`CallbackGuard.service` is this for a
+    :class:`CallbackGuard`.  When ``callback`` failed, :func:`failed_response`.
+    """
+    @functools.wraps(callback)
+    def serve(request: Any, response: Any) -> Any:
+        answered: list[Any] = []
+        failure: list[Exception] = []
+
+        @functools.wraps(callback)
+        def run(request: Any, response: Any) -> None:
+            try:
+                answered.append(callback(request, response))
+            except Exception as err:  # noqa: B902 - noted for the response, then re-raised
+                failure.append(err)
+                raise
+        guard(run)(request, response)
+        if answered:
+            return answered[0]
+        return failed_response(response, failure[0] if failure else None)
+    return serve
+
+
+def failed_response(response: Any, err: Exception | None) -> Any:
+    """Return ``response`` saying ``success = false`` and why, where its type has the fields."""
+    if hasattr(response, 'success'):
+        response.success = False
+    if hasattr(response, 'message'):
+        why = f'{type(err).__name__}: {err}' if err is not None else 'see the log'
+        response.message = f'failed: {why}'
+    return response

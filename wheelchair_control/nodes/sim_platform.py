@@ -15,6 +15,10 @@ out ``bridge_state`` (``std_msgs/String``, transient local): ``'enabled'``, once
     ``accel_cmd``; the controller tracks only while the bridge state is ``'enabled'``.
 out ``/diagnostics``: steps, lockstep time-outs, ignored and timed-out commands.
 
+Every callback runs inside a :class:`~.common.CallbackGuard` (``guard``): an exception is
+logged at ERROR (throttled) and counted (``guard.failures()``), never raised into the
+executor; a step that failed is not published (the controller brakes for a stale pose).
+
 Parameters are read at start-up; only :data:`LIVE_PARAMETERS` may change while it runs
 (other changes are refused with a reason).
 
@@ -74,7 +78,7 @@ from wheelchair_control.core.geometry import Pose
 from wheelchair_control.core.lockstep import FinishWatch, Peers, StartupWatch
 from wheelchair_control.core.param_specs import SIM_PLATFORM
 from wheelchair_control.nodes import conversions as conv
-from wheelchair_control.nodes.common import latched, reliable, run_node
+from wheelchair_control.nodes.common import CallbackGuard, latched, reliable, run_node
 from wheelchair_control.nodes.ros_params import SpecParameters
 
 NODE_NAME = SIM_PLATFORM.node_name
@@ -109,6 +113,8 @@ class SimPlatform(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        #: Every callback runs inside it: an exception is logged and counted, never raised.
+        self.guard = CallbackGuard(self)
         self.params = SpecParameters(self, SIM_PLATFORM, validate=_check, live=LIVE_PARAMETERS)
         values = self.params.values
         if values['publish_clock'] and self.get_parameter('use_sim_time').value:
@@ -133,18 +139,20 @@ class SimPlatform(Node):
                            if values['publish_clock'] else None)
         self._bridge_state_pub = self.create_publisher(String, 'bridge_state', latched())
         self._bridge_state_pub.publish(String(data=BRIDGE_ENABLED))
-        command_sub = self.create_subscription(AccelStamped, 'accel_cmd', self._on_command, qos)
+        command_sub = self.create_subscription(AccelStamped, 'accel_cmd',
+                                               self.guard(self._on_command), qos)
         self._command_topic = command_sub.topic_name
         self._published_wall = -float('inf')
         self.startup_watch = StartupWatch(time.monotonic())
         self.finish_watch = FinishWatch()
         if values['lockstep']:
-            self.create_timer(LOCKSTEP_POLL_S, self._lockstep_poll)
+            self.create_timer(LOCKSTEP_POLL_S, self.guard(self._lockstep_poll))
             self.create_subscription(Bool, 'trajectory_publisher/finished',
-                                     self._on_trajectory_finished, latched())
+                                     self.guard(self._on_trajectory_finished), latched())
         else:
-            self._tick_timer = self.create_timer(self.period_ns / 1e9, self._realtime_tick)
-        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
+            self._tick_timer = self.create_timer(self.period_ns / 1e9,
+                                                 self.guard(self._realtime_tick))
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self.guard(self._publish_diagnostics))
 
     @property
     def sim_time_s(self) -> float:

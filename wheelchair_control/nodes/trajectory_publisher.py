@@ -43,6 +43,14 @@ yet) and the time base of the trajectory, ``/clock`` under ``use_sim_time``, els
 monotonic clock; with ``use_sim_time`` the first tick with a valid clock (time > 0) starts the
 trajectory (unless ``wait_for_start``), so in lockstep it starts at the platform's first state.
 
+Failures: every callback (timers, the ``plan`` subscription, the services, the parameter
+callback) runs inside a :class:`~.common.CallbackGuard` (``guard``): an exception never
+reaches the executor (in ``chair_stack`` it runs the controller and the bridge too); it is
+logged at ERROR (throttled) and counted (``guard.failures()``).  Then: the reference timer's
+failure slows a running reference to a stop along the path (``ReferencePublisherCore.fault``,
+as ``~/pause``; ``~/start`` resumes); a failed plan is refused (counted) and the trajectory
+kept; a failed service answers ``success = false`` with the error.
+
 Lockstep start-up: ``/clock`` stands still until the controller's first command, and the
 controller needs a reference for that; so ``~/start`` publishes the first reference at once
 under ``use_sim_time`` too, and while ``/clock`` has not moved since the last reference was
@@ -57,9 +65,8 @@ import math
 import time
 from typing import Any
 
-import numpy as np
-
 from nav_msgs.msg import Odometry, Path
+import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Bool
@@ -71,7 +78,7 @@ from wheelchair_control.core.path_reference import PathPose, poses_from_orientat
 from wheelchair_control.core.reference_publisher import (at_rest, LogLevel, Outcome,
                                                          ReferencePublisherCore, State)
 from wheelchair_control.core.trajectories import Reference, Trajectory
-from wheelchair_control.nodes.common import latched, reliable, run_node
+from wheelchair_control.nodes.common import CallbackGuard, latched, reliable, run_node
 from wheelchair_control.nodes.conversions import (ns_to_stamp, reference_to_odometry,
                                                   reference_to_pose, s_to_stamp)
 from wheelchair_control.nodes.ros_params import SpecParameters
@@ -89,7 +96,10 @@ class TrajectoryPublisher(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        self.params = SpecParameters(self, TRAJECTORY_PUBLISHER, on_change=self._on_change)
+        #: Every callback runs inside it (module docstring, Failures).
+        self.guard = CallbackGuard(self, on_failure=self._on_failure)
+        self.params = SpecParameters(self, TRAJECTORY_PUBLISHER,
+                                     on_change=self.guard(self._on_change))
         values = self.params.values
         depth = values['qos_depth']
         self.core = ReferencePublisherCore(values)
@@ -97,17 +107,17 @@ class TrajectoryPublisher(Node):
         self._reference_pub = self.create_publisher(Odometry, 'reference', reliable(depth))
         self._path_pub = self.create_publisher(Path, 'reference_path', latched())
         self._finished_pub = self.create_publisher(Bool, '~/finished', latched())
-        self.create_service(Trigger, '~/start', self._start_srv)
-        self.create_service(Trigger, '~/stop', self._stop_srv)
-        self.create_service(Trigger, '~/pause', self._pause_srv)
-        self.create_service(Trigger, '~/reset', self._reset_srv)
-        self.create_subscription(Path, 'plan', self._on_plan, reliable(depth))
+        self.create_service(Trigger, '~/start', self.guard.service(self._start_srv))
+        self.create_service(Trigger, '~/stop', self.guard.service(self._stop_srv))
+        self.create_service(Trigger, '~/pause', self.guard.service(self._pause_srv))
+        self.create_service(Trigger, '~/reset', self.guard.service(self._reset_srv))
+        self.create_subscription(Path, 'plan', self.guard(self._on_plan), reliable(depth))
         self._last_reference: Odometry | None = None
         self._last_reference_ns = 0
         self._last_sent_wall = -float('inf')
-        self.create_timer(REPUBLISH_PERIOD_S, self._republish,
+        self.create_timer(REPUBLISH_PERIOD_S, self.guard(self._republish),
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self._timer = self.create_timer(1.0 / values['publish_rate_hz'], self._tick)
+        self._timer = self.create_timer(1.0 / values['publish_rate_hz'], self.guard(self._tick))
         self._publish_path()
         self._finished_pub.publish(Bool(data=False))
 
@@ -148,7 +158,16 @@ class TrajectoryPublisher(Node):
 
     def _restart_timer(self) -> None:
         self.destroy_timer(self._timer)
-        self._timer = self.create_timer(1.0 / self.params.values['publish_rate_hz'], self._tick)
+        self._timer = self.create_timer(1.0 / self.params.values['publish_rate_hz'],
+                                        self.guard(self._tick))
+
+    def _on_failure(self, name: str, err: Exception) -> None:
+        """React to an exception of callback ``name`` (module docstring, Failures)."""
+        reason = f'{type(err).__name__}: {err}'
+        if name == 'tick':
+            self._apply(self.core.fault(reason, self._trajectory_ns()), self._now_ns())
+        elif name == 'on_plan':
+            self._apply(self.core.refuse_plan(err), self._now_ns())
 
     # -- clocks --------------------------------------------------------------------------------
 
