@@ -48,7 +48,7 @@ from wheelchair_control.nodes.can_msgs_util import (bridge_diagnostics, BusLoad,
                                                     declare_from_spec, joint_state_msg,
                                                     odometry_msg, parameter_values,
                                                     tf_message_type, transform_msg)
-from wheelchair_control.nodes.common import latched, make_executor
+from wheelchair_control.nodes.common import latched, make_executor, service_guard
 from wheelchair_control.nodes.conversions import s_to_stamp, stamp_to_s
 
 #: Longest wait of the feedback thread for an event, which bounds its stop time [s].
@@ -92,9 +92,10 @@ class CanBridge(Node):
                 self.tf_pub = self.create_publisher(self._tf_type, '/tf', TF_QOS_DEPTH)
         self._publish_state(force=True)
         for name in ('enable', 'disable', 'halt', 'recover'):
-            self.create_service(Trigger, f'~/{name}', self._service(name))
+            self.create_service(Trigger, f'~/{name}', service_guard(self._guarded,
+                                                                   self._service(name)))
         self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
+        self.add_post_set_parameters_callback(self._guarded(self._apply_parameters))
         period = 1.0 / float(self.get_parameter('diagnostics_rate_hz').value)
         self._diag_timer = self.create_timer(period, self._guarded(self.publish_diagnostics))
         if self.get_parameter('autostart').value:
@@ -121,7 +122,7 @@ class CanBridge(Node):
         values.update({p.name: p.value for p in params})
         try:
             bridge_config(values)
-        except ConfigError as err:
+        except Exception as err:  # noqa: B902 - a refusal, never an exception out of here
             return SetParametersResult(successful=False, reason=str(err))
         return SetParametersResult(successful=True)
 
@@ -342,15 +343,17 @@ class CanBridge(Node):
         return handler
 
     def _guarded(self, callback: Callable[..., Any]) -> Callable[..., Any]:
-        """Run ``callback`` under the lock; an exception latches FAULT and stops the drives."""
+        """Run ``callback`` under the lock; an exception latches FAULT (unconfigured: logged)."""
         @functools.wraps(callback)
         def wrapper(*args: Any) -> Any:
             with self._lock:
                 try:
                     return callback(*args)
                 except Exception as err:  # noqa: B902 - the callback boundary, by design
-                    if self.core is None:
-                        raise
+                    if self.core is None:  # not configured: nothing to stop, say so
+                        self.get_logger().error(f'{callback.__name__} failed: {err!r}',
+                                                throttle_duration_sec=5.0)
+                        return None
                     self.core.callback_failed(callback.__name__, err)
                     return None
         return wrapper

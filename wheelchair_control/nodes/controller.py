@@ -52,7 +52,7 @@ from std_srvs.srv import SetBool, Trigger
 from wheelchair_control.core.control_loop import ControlLoop, ForwardClock, Level, StepOutput
 from wheelchair_control.core.param_specs import CONTROLLER
 from wheelchair_control.nodes import conversions as conv
-from wheelchair_control.nodes.common import latched, reliable, run_node
+from wheelchair_control.nodes.common import latched, reliable, run_node, service_guard
 from wheelchair_control.nodes.ros_params import SpecParameters
 
 NODE_NAME = CONTROLLER.node_name
@@ -65,7 +65,7 @@ class Controller(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        self.params = SpecParameters(self, CONTROLLER, on_change=self._on_change)
+        self.params = SpecParameters(self, CONTROLLER, on_change=self._guard(self._on_change))
         values = self.params.values
         self.loop = ControlLoop(values)
         self._forward_clock = ForwardClock()
@@ -86,12 +86,12 @@ class Controller(Node):
         self.create_subscription(Odometry, 'pose', self._guard(self._on_pose), qos)
         self.create_subscription(String, 'bridge_state', self._guard(self._on_bridge_state),
                                  latched())
-        self.create_service(SetBool, '~/enable', self._enable_srv)
-        self.create_service(Trigger, '~/reset', self._reset_srv)
+        self.create_service(SetBool, '~/enable', service_guard(self._guard, self._enable_srv))
+        self.create_service(Trigger, '~/reset', service_guard(self._guard, self._reset_srv))
         self._control_timer = self.create_timer(values['control_period_s'],
                                                 self._guard(self._on_timer))
         self._diag_timer = self.create_timer(values['diagnostics_period_s'],
-                                             self._publish_diagnostics)
+                                             self._guard(self._publish_diagnostics))
 
     # -- callbacks -----------------------------------------------------------------------------
 
@@ -107,10 +107,10 @@ class Controller(Node):
                 try:
                     self._publish(self.loop.fault(f'{type(err).__name__}: {err}',
                                                   *self._times()))
+                    self._publish_diagnostics()
                 except Exception as again:  # noqa: B902 - nothing left to try here
                     self.get_logger().error(f'braking command failed too: {again!r}',
                                             throttle_duration_sec=1.0)
-                self._publish_diagnostics()
         return guarded
 
     def _on_pose(self, msg: Odometry) -> None:
@@ -165,7 +165,7 @@ class Controller(Node):
         if self._diag_timer.timer_period_ns != period_ns:
             self.destroy_timer(self._diag_timer)
             self._diag_timer = self.create_timer(values['diagnostics_period_s'],
-                                                 self._publish_diagnostics)
+                                                 self._guard(self._publish_diagnostics))
 
     def _enable_srv(self, request: SetBool.Request, response: SetBool.Response
                     ) -> SetBool.Response:
