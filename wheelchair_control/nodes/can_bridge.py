@@ -92,8 +92,8 @@ class CanBridge(Node):
                 self.tf_pub = self.create_publisher(self._tf_type, '/tf', TF_QOS_DEPTH)
         self._publish_state(force=True)
         for name in ('enable', 'disable', 'halt', 'recover'):
-            self.create_service(Trigger, f'~/{name}', service_guard(self._guarded,
-                                                                   self._service(name)))
+            self.create_service(Trigger, f'~/{name}',
+                                service_guard(self._guarded, self._service(name)))
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._guarded(self._apply_parameters))
         period = 1.0 / float(self.get_parameter('diagnostics_rate_hz').value)
