@@ -295,3 +295,23 @@ def test_a_plan_at_the_bounds_is_followed_and_one_past_them_refused():
         PathReference(poses_from_points([[1.0, 0.0], [MAX_PLAN_LENGTH_M + 0.5, 0.0]]), A_M,
                       LIMITS, start=start)
     assert err.value.reason == 'too_long'
+
+
+def test_sample_many_is_sample_to_rounding():
+    points = sine_path()
+    start = Reference(0.0, 0.3, 0.1, 0.4, 0.3, 0.2, x_c=0.05, y_c=0.0)
+    for ref in (PathReference(poses_from_points(points), A_M, LIMITS),
+                PathReference(poses_from_points([[0.0, 0.0], [0.0, 2.0], [-1.0, 3.0]]), A_M,
+                              LIMITS),   # a turn in place first
+                PathReference(poses_from_points(points), A_M, LIMITS, start=start)):
+        times = np.linspace(-1.0, ref.duration_s + 1.0, 257)
+        many = ref.sample_many(times)
+        assert len(many) == len(times)
+        for t, got in zip(times, many):
+            want = ref.sample(float(t))
+            assert got.t == want.t
+            np.testing.assert_allclose([got.x, got.y, got.x_c, got.y_c, got.v, got.omega,
+                                        got.v_dot, got.omega_dot],
+                                       [want.x, want.y, want.x_c, want.y_c, want.v, want.omega,
+                                        want.v_dot, want.omega_dot], rtol=0, atol=1e-12)
+            assert abs(math.remainder(got.theta - want.theta, 2 * math.pi)) < 1e-12

@@ -53,7 +53,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from wheelchair_control.core.errors import TrajectoryError
-from wheelchair_control.core.geometry import g_from_c, QUATERNION_NORM_TOLERANCE, wrap_angle
+from wheelchair_control.core.geometry import (g_from_c, QUATERNION_NORM_TOLERANCE, TWO_PI,
+                                              wrap_angle)
 from wheelchair_control.core.trajectories import Reference
 
 #: Arc-length step of the speed profile [m].
@@ -85,7 +86,7 @@ class PlanError(TrajectoryError):
 
     ``reason`` names the check, a key for counters: ``'too_many_poses'``, ``'too_few_poses'``,
     ``'nonfinite'``, ``'not_a_rotation'``, ``'extent'``, ``'far_from_the_chair'``,
-    ``'too_long'``.
+    ``'too_long'``; ``'malformed'`` for a message that cannot be read (the node layer).
     """
 
     def __init__(self, reason: str, message: str) -> None:
@@ -338,6 +339,11 @@ class _TurnPiece:
         s = self.sign
         return self.x, self.y, self.theta0 + s * angle, 0.0, s * omega, 0.0, s * alpha
 
+    def at_many(self, taus: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Return :meth:`at` of each of ``taus``, as 7 arrays."""
+        values = np.array([self.at(float(tau)) for tau in taus], dtype=float).reshape(-1, 7)
+        return tuple(values.T)
+
 
 class _SegmentPiece:
     """
@@ -467,40 +473,72 @@ class _SegmentPiece:
         omega_dot = dkappa * speed * speed + kappa * a
         return x, y, theta, self.sign * speed, omega, self.sign * a, omega_dot
 
+    def at_many(self, taus: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Return :meth:`at` of each of ``taus`` (shape (N,)), as 7 arrays, vectorised."""
+        tau = np.minimum(np.maximum(np.asarray(taus, dtype=float), 0.0), self.duration_s)
+        i = np.minimum(np.searchsorted(self._t, tau, side='right') - 1, len(self._a) - 1)
+        i = np.maximum(i, 0)
+        dt = tau - self._t[i]
+        a = self._a[i]
+        v0 = self._v[i]
+        speed = np.maximum(v0 + a * dt, 0.0)
+        s = np.minimum(self._s[i] + v0 * dt + 0.5 * a * dt * dt, self.length_m)
+        x, y, phi, kappa, dkappa = self._geometry_many(s)
+        theta = phi if self.sign > 0 else phi + math.pi
+        omega = kappa * speed
+        omega_dot = dkappa * speed * speed + kappa * a
+        return x, y, theta, self.sign * speed, omega, self.sign * a, omega_dot
+
 
 _Piece = _TurnPiece | _SegmentPiece
 
 
 def _chord_signs(pts: np.ndarray, yaws: Sequence[float | None], allow_reverse: bool
                  ) -> list[float]:
-    """Return the direction (+1 forwards, -1 backwards) of each chord (module docstring)."""
-    signs: list[float] = []
-    sign = 1.0
-    for i in range(len(pts) - 1):
-        chord = pts[i + 1] - pts[i]
-        direction = math.atan2(chord[1], chord[0])
-        yaw = yaws[i] if yaws[i] is not None else yaws[i + 1]
-        if yaw is not None:
-            sign = 1.0 if math.cos(yaw - direction) >= 0.0 else -1.0
-        elif i > 0:
-            prev = pts[i] - pts[i - 1]
-            if float(np.dot(prev, chord)) < math.cos(CUSP_ANGLE_RAD) * \
-                    float(np.hypot(*prev) * np.hypot(*chord)):
-                sign = -sign   # a cusp without yaws: the heading stays, the direction flips
-        if sign < 0.0 and not allow_reverse:
-            raise TrajectoryError(f'path: chord {i} is driven backwards and reversing is off')
-        signs.append(sign)
-    return signs
+    """
+    Return the direction (+1 forwards, -1 backwards) of each chord (module docstring).
+
+    A chord whose start pose (else its end pose) has a yaw goes the way that yaw faces; one
+    without takes the direction of the chord before, flipped at a cusp.  Vectorised: the
+    sign of chord i is that of the last chord j <= i with a yaw (+1 before any), times -1 per
+    cusp after j.
+    """
+    chords = np.diff(pts, axis=0)
+    n = len(chords)
+    direction = np.arctan2(chords[:, 1], chords[:, 0])
+    given = np.array([math.nan if y is None else y for y in yaws], dtype=float)
+    yaw = np.where(np.isnan(given[:-1]), given[1:], given[:-1])
+    has_yaw = ~np.isnan(yaw)
+    by_yaw = np.where(np.cos(yaw - direction) >= 0.0, 1.0, -1.0)
+    cusp = np.zeros(n, dtype=bool)
+    if n > 1:
+        prev, chord = chords[:-1], chords[1:]
+        dot = prev[:, 0] * chord[:, 0] + prev[:, 1] * chord[:, 1]
+        norms = np.hypot(prev[:, 0], prev[:, 1]) * np.hypot(chord[:, 0], chord[:, 1])
+        cusp[1:] = dot < math.cos(CUSP_ANGLE_RAD) * norms
+    cusp &= ~has_yaw
+    flips = np.cumsum(cusp)
+    last = np.maximum.accumulate(np.where(has_yaw, np.arange(n), -1))
+    base = np.where(last >= 0, by_yaw[np.maximum(last, 0)], 1.0)
+    flips_before = np.where(last >= 0, flips[np.maximum(last, 0)], 0)
+    signs = base * np.where((flips - flips_before) % 2 == 1, -1.0, 1.0)
+    if not allow_reverse and np.any(signs < 0.0):
+        i = int(np.argmax(signs < 0.0))
+        raise TrajectoryError(f'path: chord {i} is driven backwards and reversing is off')
+    return signs.tolist()
 
 
 def _thin(points: np.ndarray, min_spacing_m: float) -> np.ndarray:
     """Keep the first and last point and those at least ``min_spacing_m`` from the last kept."""
-    kept = [points[0]]
-    for p in points[1:-1]:
-        if math.hypot(*(p - kept[-1])) >= min_spacing_m:
-            kept.append(p)
-    last = points[-1]
-    if len(kept) > 1 and math.hypot(*(last - kept[-1])) < 0.5 * min_spacing_m:
+    xy = points.tolist()  # plain floats: the same arithmetic, without numpy's cost per point
+    kept = [xy[0]]
+    kx, ky = xy[0]
+    for x, y in xy[1:-1]:
+        if math.hypot(x - kx, y - ky) >= min_spacing_m:
+            kept.append([x, y])
+            kx, ky = x, y
+    last = xy[-1]
+    if len(kept) > 1 and math.hypot(last[0] - kx, last[1] - ky) < 0.5 * min_spacing_m:
         kept[-1] = last
     else:
         kept.append(last)
@@ -571,10 +609,14 @@ class PathReference:
     @staticmethod
     def _drop_duplicates(pts: np.ndarray, yaws: list[float | None]
                          ) -> tuple[np.ndarray, list[float | None]]:
+        xy = pts.tolist()  # plain floats: the same arithmetic, faster
         keep = [0]
-        for i in range(1, len(pts)):
-            if math.hypot(*(pts[i] - pts[keep[-1]])) > 1e-6:
+        kx, ky = xy[0]
+        for i in range(1, len(xy)):
+            x, y = xy[i]
+            if math.hypot(x - kx, y - ky) > 1e-6:
                 keep.append(i)
+                kx, ky = x, y
         return pts[keep], [yaws[i] for i in keep]
 
     @staticmethod
@@ -706,6 +748,34 @@ class PathReference:
         x_c, y_c, theta, v, w, v_dot, w_dot = self.pieces[i].at(tc - self.start_times[i])
         x, y = g_from_c(x_c, y_c, theta, self.a_m)
         return Reference(t, x, y, wrap_angle(theta), v, w, v_dot, w_dot, x_c, y_c)
+
+    def sample_many(self, times: Sequence[float]) -> list[Reference]:
+        """
+        Return :meth:`sample` at each of ``times`` [s], vectorised piece by piece.
+
+        Equal to :meth:`sample` to rounding (the C point and the heading to within 1e-12);
+        for many samples at once (``reference_path``), some hundred times as fast.
+        """
+        t = np.asarray(times, dtype=float).reshape(-1)
+        out: list[Reference | None] = [None] * len(t)
+        moving = t < self.duration_s
+        tc = np.maximum(t, 0.0)
+        index = np.searchsorted(self.start_times, tc, side='right') - 1
+        for k in np.unique(index[moving]):
+            chosen = np.nonzero(moving & (index == k))[0]
+            x_c, y_c, theta, v, w, v_dot, w_dot = self.pieces[int(k)].at_many(
+                tc[chosen] - self.start_times[int(k)])
+            x = x_c + self.a_m * np.cos(theta)
+            y = y_c + self.a_m * np.sin(theta)
+            heading = (theta + math.pi) % TWO_PI - math.pi
+            for j, row in zip(chosen.tolist(), zip(x.tolist(), y.tolist(), heading.tolist(),
+                                                   v.tolist(), w.tolist(), v_dot.tolist(),
+                                                   w_dot.tolist(), x_c.tolist(),
+                                                   y_c.tolist())):
+                out[j] = Reference(float(t[j]), *row)
+        for j in np.nonzero(~moving)[0].tolist():
+            out[j] = self.sample(float(t[j]))
+        return [ref for ref in out if ref is not None]
 
 
 def limits_from_values(values: Any) -> PathLimits:
