@@ -9,8 +9,10 @@ import pytest
 from wheelchair_control.core.errors import ConfigError
 from wheelchair_control.core.param_specs import TRAJECTORY_PUBLISHER
 from wheelchair_control.core.path_reference import PathPose, PathReference
-from wheelchair_control.core.reference_publisher import (LogLevel, ReferencePublisherCore,
-                                                         State)
+from wheelchair_control.core.reference_publisher import (build_plan, LogLevel,
+                                                         MAX_REFERENCE_PATH_POSES, path_times,
+                                                         PLAN_JOIN_ATTEMPTS, plan_lookahead_ns,
+                                                         ReferencePublisherCore, State)
 
 S = 1_000_000_000  # one second [ns]
 #: The clocks of the tests: the node clock (stamps) and the trajectory's time base [ns].
@@ -220,3 +222,174 @@ def test_a_plan_that_is_not_a_bounded_path_is_refused_and_the_trajectory_kept(ca
         if state == 'running':
             assert c.state is State.RUNNING
             assert c.tick(*at(1.1)).references[-1].v == pytest.approx(0.5)
+
+
+# -- plans built elsewhere (issue 15, item 7: off the executor) ---------------------------------
+
+TICK_S = 0.1
+
+
+def async_core(**overrides) -> ReferencePublisherCore:
+    return ReferencePublisherCore(values(**{'trajectory.length_m': 20.0, **overrides}),
+                                  build_inline=False)
+
+
+def ticks(c: ReferencePublisherCore, t0: float, t1: float) -> list:
+    """Tick every TICK_S from t0 up to t1 (excluded); return the references."""
+    refs = []
+    k = 0
+    while t0 + k * TICK_S < t1 - 1e-9:
+        refs.extend(c.tick(*at(t0 + k * TICK_S)).references)
+        k += 1
+    return refs
+
+
+def bend(x0: float = 0.0) -> list[PathPose]:
+    """Return a path along x that bends left after 2 m (so that a wrong join shows)."""
+    return [PathPose(x0 + 0.25 * i, 0.0 if i < 8 else 0.05 * (i - 8) ** 2) for i in range(40)]
+
+
+def running_pair():
+    """Return an async core and an inline twin, both running the same line since t = 0."""
+    a, b = async_core(), core(**{'trajectory.length_m': 20.0})
+    for c in (a, b):
+        c.start(*at(0.0))
+    return a, b
+
+
+def test_a_plan_built_before_its_switch_time_takes_over_there_as_a_join_at_once_would():
+    a, b = running_pair()
+    ticks(a, 0.1, 2.05)
+    requested = a.follow_plan(bend(), at(2.0)[1]).plan_request
+    assert requested is not None and requested.switch_ns == at(2.0)[1] + plan_lookahead_ns(40)
+    ticks(a, 2.1, 2.25)
+    staged = a.accept_plan(build_plan(requested), at(2.2)[1])
+    assert staged.success and 'takes over' in staged.message and a.plans == 0
+    switch_s = (requested.switch_ns - BASE0_NS) / S
+    # the twin gets the same plan, inline, exactly at the switch time
+    b.follow_plan(bend(), requested.switch_ns)
+    after = [switch_s + TICK_S * k for k in range(1, 30)]
+    old = ticks(a, 2.3, switch_s)
+    assert a.plans == 0 and all(r.y == pytest.approx(0.0) for r in old)
+    refs_a = [a.tick(*at(t)).references[-1] for t in after]
+    refs_b = [b.tick(*at(t)).references[-1] for t in after]
+    assert a.plans == 1 and refs_a == refs_b
+    assert max(r.y for r in refs_a) > 0.01  # it took the bend
+
+
+def test_a_plan_built_after_its_switch_time_still_switches_there_if_nothing_later_went_out():
+    a, b = running_pair()
+    requested = a.follow_plan(bend(), at(1.0)[1]).plan_request
+    switch_ns = requested.switch_ns
+    # the publisher was held up: no tick between the request and now, past the switch
+    late_s = (switch_ns - BASE0_NS) / S + 0.3
+    assert a.accept_plan(build_plan(requested), at(late_s)[1]).path_changed and a.plans == 1
+    b.follow_plan(bend(), switch_ns)
+    assert a.tick(*at(late_s)).references == b.tick(*at(late_s)).references
+
+
+def test_a_plan_too_late_for_its_switch_is_built_again_with_more_lookahead_then_refused():
+    a, _ = running_pair()
+    trajectory = a.trajectory
+    requested = a.follow_plan(bend(), at(1.0)[1]).plan_request
+    t = 1.0
+    for attempt in range(1, PLAN_JOIN_ATTEMPTS + 1):
+        t = (requested.switch_ns - BASE0_NS) / S + 0.5
+        ticks(a, t - 0.2, t)   # references past the switch went out meanwhile
+        out = a.accept_plan(build_plan(requested), at(t)[1])
+        if attempt == PLAN_JOIN_ATTEMPTS:
+            break
+        again = out.plan_request
+        assert again is not None and again.attempt == attempt and again.seq == requested.seq
+        assert again.switch_ns - again.requested_ns > requested.switch_ns - requested.requested_ns
+        requested = again
+    assert not out.success and a.trajectory is trajectory
+    counts = a.counters()
+    assert counts['plans_refused.late'] == 1
+    assert counts['plans_rebuilt'] == PLAN_JOIN_ATTEMPTS - 1
+
+
+def test_a_newer_plan_supersedes_one_being_built():
+    a, _ = running_pair()
+    first = a.follow_plan(bend(), at(1.0)[1]).plan_request
+    second = a.follow_plan(bend(1.0), at(1.1)[1]).plan_request
+    dropped = a.accept_plan(build_plan(first), at(1.2)[1])
+    assert not dropped.success and a.counters()['plans_superseded'] == 1
+    a.accept_plan(build_plan(second), at(1.3)[1])
+    ticks(a, 1.3, (second.switch_ns - BASE0_NS) / S + 0.2)
+    assert a.plans == 1 and a.trajectory.poses[0].x == 1.0
+
+
+def test_a_plan_waiting_for_its_switch_still_switches_and_a_newer_one_is_joined_after_it():
+    a, _ = running_pair()
+    first = a.follow_plan(bend(), at(1.0)[1]).plan_request
+    a.accept_plan(build_plan(first), at(1.1)[1])            # waits for its switch
+    second = a.follow_plan(bend(1.0), at(1.2)[1]).plan_request
+    ticks(a, 1.2, (first.switch_ns - BASE0_NS) / S + 0.15)
+    assert a.plans == 1                                      # the first took over
+    out = a.accept_plan(build_plan(second), at(2.0)[1])      # its join no longer holds
+    assert out.plan_request is not None and a.counters()['plans_rebuilt'] == 1
+    assert out.plan_request.generation != second.generation
+
+
+def test_stop_drops_a_plan_being_built_and_pause_keeps_it_until_start():
+    a, _ = running_pair()
+    requested = a.follow_plan(bend(), at(1.0)[1]).plan_request
+    a.stop(at(1.1)[1])
+    trajectory = a.trajectory
+    assert not a.accept_plan(build_plan(requested), at(1.2)[1]).success
+    assert a.trajectory is trajectory and a.state is State.STOPPED
+
+    a, _ = running_pair()
+    requested = a.follow_plan(bend(), at(1.0)[1]).plan_request
+    a.pause(at(1.1)[1])
+    kept = a.accept_plan(build_plan(requested), at(1.2)[1])
+    assert 'kept until ~/start' in kept.message and a.plans == 0
+    ticks(a, 1.2, 2.0)  # at rest after pause.ramp_s
+    out = a.start(*at(2.0))
+    assert out.success and out.plan_request is not None and a.state is State.PAUSED
+    assert a.tick(*at(2.1)).references[-1].v == 0.0          # still at rest meanwhile
+    adopted = a.accept_plan(build_plan(out.plan_request), at(2.2)[1])
+    assert adopted.path_changed and a.plans == 1 and a.state is State.RUNNING
+    resumed = ticks(a, 2.2, 3.5)
+    assert resumed[0].v == pytest.approx(0.0, abs=1e-9) and resumed[-1].v > 0.1
+
+
+def test_while_waiting_a_plan_replaces_the_trajectory_when_built_and_its_path_comes_with_it():
+    a = async_core()
+    requested = a.follow_plan(bend(), at(0.0)[1]).plan_request
+    assert requested.switch_ns is None and requested.start is None and a.building
+    built = build_plan(requested)
+    out = a.accept_plan(built, at(5.0)[1])
+    assert out.path_changed and a.plans == 1 and not a.building
+    assert a.reference_path() is built.path and built.path[0].t == 0.0
+
+
+def test_a_plan_whose_switch_comes_after_the_old_end_starts_from_the_end_without_finishing():
+    a = async_core(**{'trajectory.length_m': 1.0})       # ends at t = 2 s
+    a.start(*at(0.0))
+    ticks(a, 0.1, 1.95)
+    requested = a.follow_plan(bend(0.5), at(1.9)[1]).plan_request
+    assert requested.rest and requested.start.v == 0.0
+    a.accept_plan(build_plan(requested), at(1.95)[1])
+    outs = [a.tick(*at(1.95 + 0.05 * k)) for k in range(1, 5)]
+    assert all(out.finished is not True for out in outs) and a.plans == 1
+    assert a.state is State.RUNNING
+
+
+def test_a_plan_that_cannot_be_followed_comes_back_refused_and_the_trajectory_stays():
+    a, _ = running_pair()
+    trajectory = a.trajectory
+    requested = a.request_plan(3, at(1.0)[1]).plan_request
+    assert requested.poses is None
+    far = [PathPose(0.0, 0.0), PathPose(600.0, 0.0), PathPose(600.0, 600.0)]
+    out = a.accept_plan(build_plan(requested, far), at(1.1)[1])
+    assert not out.success and a.counters()['plans_refused.too_long'] == 1
+    assert a.trajectory is trajectory and a.state is State.RUNNING
+
+
+def test_reference_path_has_at_most_its_bound_of_poses_and_ends_at_the_end():
+    assert path_times(1.0, 0.1)[-1] == 1.0 and len(path_times(1.0, 0.1)) == 11
+    times = path_times(10_000.0, 0.1)
+    assert len(times) <= MAX_REFERENCE_PATH_POSES and times[-1] == 10_000.0
+    assert times == sorted(times)
