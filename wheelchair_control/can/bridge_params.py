@@ -12,11 +12,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Mapping
 
+from wheelchair_control.can import units
 from wheelchair_control.can.cia402 import Mode
 from wheelchair_control.can.drive import DriveConfig
 from wheelchair_control.can.joystick import JoystickConfig
 from wheelchair_control.can.limiter import AxisLimits, BodyLimits
 from wheelchair_control.can.odometry import OdometryNoise
+from wheelchair_control.can.torque_loop import check_params as check_torque_params
 from wheelchair_control.can.units import DriveGeometry, TorqueModel
 from wheelchair_control.core.errors import ConfigError
 from wheelchair_control.core.params import NodeSpec, ParamSpec
@@ -27,6 +29,14 @@ INTERFACES = ('socketcan', 'virtual', 'pcan', 'kvaser', 'slcan', 'ixxat', 'vecto
 #: Shortest RPDO deadline, in SYNC periods: a setpoint late by a period or one lost frame is
 #: ridden through.
 RPDO_TIMEOUT_MIN_PERIODS = 3
+#: Floors of the deceleration limits (the watchdog's, ~/halt's and ~/disable's ramps), linear
+#: [m/s^2] and angular [rad/s^2]: no value a user can set makes a ramped stop longer than the
+#: bound these give (issue 15: 0.001 made a stop from 0.99 m/s take 120 s and 112 m).
+MIN_DECELERATION = {'linear.x': 0.5, 'angular.z': 1.0}
+#: Floors of the jerk limits, linear [m/s^3] and angular [rad/s^3] (0.001: 58 s and 31 m).
+MIN_JERK = {'linear.x': 1.0, 'angular.z': 2.0}
+#: Longest command timeout [s]: the watchdog's detection time, in every stop distance.
+MAX_CMD_TIMEOUT_S = 1.0
 
 MODES = {'profile_velocity': Mode.PROFILE_VELOCITY,
          'cyclic_sync_velocity': Mode.CYCLIC_SYNC_VELOCITY,
@@ -36,6 +46,7 @@ MODES = {'profile_velocity': Mode.PROFILE_VELOCITY,
 def _axis(prefix: str, unit: str, vmax: float, vmin: float, amax: float, dmax: float,
           jmax: float) -> tuple[ParamSpec, ...]:
     what = 'linear velocity' if unit == 'm' else 'angular velocity'
+    axis = prefix.removeprefix('limits.')
     return (
         ParamSpec(f'{prefix}.max_velocity', 'double', vmax, f'highest {what}', f'{unit}/s',
                   min_value=1e-3, max_value=10.0),
@@ -46,10 +57,12 @@ def _axis(prefix: str, unit: str, vmax: float, vmin: float, amax: float, dmax: f
                   f'highest rate of increase of |{what}|', f'{unit}/s^2',
                   min_value=1e-3, max_value=50.0),
         ParamSpec(f'{prefix}.max_deceleration', 'double', dmax,
-                  f'highest rate of decrease of |{what}|, also the watchdog ramp',
-                  f'{unit}/s^2', min_value=1e-3, max_value=50.0),
-        ParamSpec(f'{prefix}.max_jerk', 'double', jmax, f'highest jerk of the {what}',
-                  f'{unit}/s^3', min_value=1e-3, max_value=1000.0),
+                  f'highest rate of decrease of |{what}|, also the ramp of every stop (its '
+                  'floor bounds the stop)', f'{unit}/s^2', min_value=MIN_DECELERATION[axis],
+                  max_value=50.0),
+        ParamSpec(f'{prefix}.max_jerk', 'double', jmax, f'highest jerk of the {what} (its '
+                  'floor bounds a stop)', f'{unit}/s^3', min_value=MIN_JERK[axis],
+                  max_value=1000.0),
     )
 
 
@@ -80,8 +93,10 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('drives.right.inverted', 'bool', False,
               'the right drive counts backwards when its wheel turns forward', read_only=True),
     ParamSpec('drives.mode', 'string', 'cyclic_sync_velocity',
-              'CiA 402 mode of operation; profile_torque maps acceleration to torque with the '
-              'nominal torque.* model (an approximation)', choices=tuple(MODES), read_only=True),
+              'CiA 402 mode of operation; profile_torque: the bridge closes a speed loop on '
+              'the measured wheel speeds around the nominal torque.* model (torque.speed_*), '
+              'holds the chair at rest and brakes an over-speed wheel', choices=tuple(MODES),
+              read_only=True),
     ParamSpec('drives.heartbeat_period_ms', 'int', 50, 'heartbeat period of each drive (0x1017)',
               'ms', min_value=10, max_value=1000, read_only=True),
     ParamSpec('drives.heartbeat_timeout_s', 'double', 0.3,
@@ -130,15 +145,40 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('torque.motor_rated_torque', 'double', 2.0,
               'motor rated torque, the 1000 per mille of 0x6071 (mode 4 only)', 'N m',
               min_value=0.01, max_value=1000.0, read_only=True),
+    ParamSpec('torque.speed_kp', 'double', units.SPEED_KP_PER_S,
+              'mode 4 speed loop: body acceleration per speed error, linear and angular; at '
+              'most 0.25 * can.sync_rate_hz', '1/s', min_value=1.0, max_value=100.0,
+              read_only=True),
+    ParamSpec('torque.speed_ki', 'double', units.SPEED_KI_PER_S2,
+              'mode 4 speed loop: acceleration per integrated speed error; on a slope theta '
+              'the chair is held g sin(theta) / speed_ki down from where the loop took it '
+              'over (1.1 cm at 4 degrees); at most speed_kp^2 / 2', '1/s^2', min_value=1.0,
+              max_value=1000.0, read_only=True),
+    ParamSpec('torque.max_torque', 'int', units.MAX_TORQUE_PERMILLE,
+              'mode 4 torque limit of the speed loop and of the over-speed braking',
+              'per mille of rated torque', min_value=1, max_value=1000, read_only=True),
+    ParamSpec('torque.overspeed_margin', 'double', units.OVERSPEED_MARGIN_RAD_S,
+              'mode 4: a wheel faster than limits.wheel.max_velocity plus this gets full '
+              'braking torque; a wheel this far off its setpoint at the torque limit is '
+              'lagging', 'rad/s', min_value=0.1, max_value=50.0, read_only=True),
+    ParamSpec('torque.overspeed_fault_margin', 'double', units.OVERSPEED_FAULT_MARGIN_RAD_S,
+              'mode 4: a wheel faster than limits.wheel.max_velocity plus this latches FAULT '
+              '(more than torque.overspeed_margin)', 'rad/s', min_value=0.2, max_value=100.0,
+              read_only=True),
+    ParamSpec('torque.overspeed_fault_time_s', 'double', units.OVERSPEED_FAULT_TIME_S,
+              'mode 4: a wheel over the braking bound, or lagging at the torque limit, for '
+              'longer than this latches FAULT', 's',
+              min_value=0.01, max_value=5.0, read_only=True),
     *_axis('limits.linear.x', 'm', 1.2, -0.4, 0.8, 1.5, 5.0),
     *_axis('limits.angular.z', 'rad', 1.5, -1.5, 2.0, 3.0, 20.0),
     ParamSpec('limits.wheel.max_velocity', 'double', 8.0,
               'highest wheel speed; both wheels are scaled together above it', 'rad/s',
               min_value=0.1, max_value=200.0, read_only=True),
     ParamSpec('cmd_timeout_s', 'double', 0.25,
-              'a command is fresh for this long from its stamp; none fresh: ramp to zero at the '
-              'deceleration limits, then quick stop (cannot be disabled)', 's', min_value=0.01,
-              max_value=5.0),
+              'a command is fresh for this long from its stamp; none fresh while moving: '
+              'stopped at once (latched), ramp to zero at the deceleration limits, then quick '
+              'stop (cannot be disabled)', 's', min_value=0.01, max_value=MAX_CMD_TIMEOUT_S,
+              read_only=True),
     ParamSpec('cmd_max_age_s', 'double', 0.5,
               'commands stamped longer ago than this are refused and counted', 's',
               min_value=0.001, max_value=10.0),
@@ -176,6 +216,9 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('joystick.max_angular_velocity', 'double', 0.8,
               "the user's maximum turn rate at full deflection (then the limits.* apply)",
               'rad/s', min_value=0.01, max_value=10.0),
+    ParamSpec('joystick.deadman_button', 'int', -1,
+              'index in Joy.buttons of a button that must be held for the stick to drive '
+              '(released: neutral); -1: none', min_value=-1, max_value=127),
     ParamSpec('frames.odom', 'string', 'odom',
               'frame id of the odometry, the parent of the odom -> base TF (REP 105)'),
     ParamSpec('frames.base', 'string', 'base_link',
@@ -229,7 +272,7 @@ def _check_cross(values: Mapping[str, Any]) -> None:
                           'not stop the chair')
 
 
-CAN_BRIDGE = NodeSpec(NODE_NAME, PARAMS, cross_checks=(_check_cross,))
+CAN_BRIDGE = NodeSpec(NODE_NAME, PARAMS, cross_checks=(_check_cross, check_torque_params))
 
 
 @dataclass(frozen=True)
@@ -329,7 +372,10 @@ def bridge_config(values: Mapping[str, Any]) -> BridgeConfig:
         master_node_id=v['can.master_node_id'], sync_period_s=1.0 / v['can.sync_rate_hz'],
         heartbeat_period_s=v['can.heartbeat_period_s'], geometry=geometry, limits=limits,
         torque=TorqueModel(v['torque.mass'], v['torque.yaw_inertia'],
-                           v['torque.motor_rated_torque']),
+                           v['torque.motor_rated_torque'], v['torque.speed_kp'],
+                           v['torque.speed_ki'], v['torque.max_torque'],
+                           v['torque.overspeed_margin'], v['torque.overspeed_fault_margin'],
+                           v['torque.overspeed_fault_time_s']),
         left=drive('left'), right=drive('right'),
         drive_heartbeat_timeout_s=v['drives.heartbeat_timeout_s'],
         boot_timeout_s=v['drives.boot_timeout_s'], enable_timeout_s=v['drives.enable_timeout_s'],
@@ -340,7 +386,7 @@ def bridge_config(values: Mapping[str, Any]) -> BridgeConfig:
         joystick_enabled=v['joystick.enabled'], joystick=JoystickConfig(
             axis_linear=v['joystick.axis_linear'], axis_angular=v['joystick.axis_angular'],
             scale_linear=v['joystick.scale_linear'], scale_angular=v['joystick.scale_angular'],
-            deadband=v['joystick.deadband'],
+            deadband=v['joystick.deadband'], deadman_button=v['joystick.deadman_button'],
             max_linear_velocity_m_s=v['joystick.max_linear_velocity'],
             max_angular_velocity_rad_s=v['joystick.max_angular_velocity']),
         odom_frame=v['frames.odom'], base_frame=v['frames.base'], tf_publish=v['tf.publish'],
