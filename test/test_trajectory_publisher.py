@@ -24,6 +24,8 @@ from wheelchair_control.nodes.trajectory_publisher import (plan_arrays, plan_hea
 pytestmark = [pytest.mark.ros, pytest.mark.realtime]
 
 RATE_HZ = 50.0
+#: Share of the reference rate that must go on while a plan is built (its test).
+RATE_SHARE = 0.25
 
 
 class Planner(Node):
@@ -206,8 +208,10 @@ def test_the_reference_keeps_its_rate_while_the_largest_plan_is_built(context):
             assert time.monotonic() - sent < 4 * DISCOVERY_TIMEOUT_S, counts()
         during = sum(1 for t in planner.arrivals if sent <= t <= built)
         window_s = built - sent
-        # the references kept coming at half the rate at least while the worker built it
-        assert window_s > 0.2 and during >= 0.5 * RATE_HZ * window_s, (during, window_s)
+        # the references kept coming while the worker built it: at a quarter of the rate at
+        # least (the worker shares the GIL with the executor; 49 to 97 % of the rate were
+        # measured with 4 other sessions on 2 cores, load 5 to 9); before the fix, none
+        assert window_s > 0.2 and during >= RATE_SHARE * RATE_HZ * window_s, (during, window_s)
         # followed, at its switch time; on a machine so loaded that every build came after
         # its switch time it is refused as late (core.reference_publisher, the join)
         assert counts()['plans_followed'] + counts().get('plans_refused.late', 0) == 1, counts()
@@ -269,7 +273,7 @@ def test_a_plan_of_100000_poses_is_refused_from_its_header(context):
                    DISCOVERY_TIMEOUT_S, 'the refusal')
         refused = time.monotonic()
         during = sum(1 for t in planner.arrivals if sent <= t <= refused)
-        assert during >= 0.5 * RATE_HZ * (refused - sent) - 2, (during, refused - sent)
+        assert during >= RATE_SHARE * RATE_HZ * (refused - sent) - 2, (during, refused - sent)
         assert node.core.counters()['plans_refused.too_many_poses'] == 1
         assert node.worker.built == 0           # it never reached the worker
         assert 'at most 20000' in node.core.last_refusal
