@@ -122,11 +122,11 @@ class CanBridge(Node):
         values.update({p.name: p.value for p in params})
         try:
             config = bridge_config(values)
+            with self._lock:
+                reason = (self.core.refuse_update(config, self._now_s(), time.monotonic())
+                          if self.core is not None else None)
         except Exception as err:  # noqa: B902 - a refusal, never an exception out of here
             return SetParametersResult(successful=False, reason=str(err))
-        with self._lock:
-            reason = (self.core.refuse_update(config, self._now_s(), time.monotonic())
-                      if self.core is not None else None)
         if reason:
             return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
