@@ -681,3 +681,15 @@ def test_where_tf2_msgs_is_missing_the_bridge_says_tf_is_off(bench):
     node = bench.start()
     assert node.tf_pub is None
     assert wait_until(lambda: len(bench.odom) > 3)
+
+
+def test_the_bridge_logs_its_events_through_its_node_logger(bench):
+    """Issue 17, 4: the CAN layer's records reach the node's logger (so /rosout), once."""
+    import logging
+
+    from wheelchair_control.nodes.common import NodeLogHandler
+
+    bench.start()
+    can_logger = logging.getLogger('wheelchair_control.can')
+    assert [h for h in can_logger.handlers if isinstance(h, NodeLogHandler)]
+    assert not can_logger.propagate  # not printed twice

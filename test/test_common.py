@@ -199,3 +199,35 @@ def test_a_failing_callback_does_not_end_the_chair_stacks_executor():
                 stack.destroy()
     finally:
         drives.stop()
+
+
+def test_the_algorithm_layers_log_records_reach_rosout_under_the_node(context, node):
+    """Issue 17, 4: the bridge's FAULT and watchdog stops were bare stderr lines."""
+    import logging
+
+    from rcl_interfaces.msg import Log
+
+    from wheelchair_control.nodes.common import forward_logging
+
+    probe = Node('rosout_probe', context=context)
+    seen = []
+    probe.create_subscription(Log, '/rosout', seen.append, 100)
+    executor = make_executor(context)
+    executor.add_node(node)
+    executor.add_node(probe)
+    undo = forward_logging(node, 'wheelchair_control.can')
+    logger = logging.getLogger('wheelchair_control.can.bridge_core')
+    marker = uuid.uuid4().hex
+    try:
+        def logged():
+            logger.error('FAULT, stopping both drives: %s', marker)
+            return any(marker in m.msg for m in seen)
+        spin_until(executor, logged, DISCOVERY_TIMEOUT_S, 'the record on /rosout')
+        record = next(m for m in seen if marker in m.msg)
+        assert record.name == node.get_name() and record.level == Log.ERROR
+        assert record.msg == f'FAULT, stopping both drives: {marker}'
+    finally:
+        undo()
+        executor.shutdown()
+        probe.destroy_node()
+    assert logging.getLogger('wheelchair_control.can').propagate  # undone

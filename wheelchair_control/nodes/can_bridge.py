@@ -48,7 +48,8 @@ from wheelchair_control.nodes.can_msgs_util import (bridge_diagnostics, BusLoad,
                                                     declare_from_spec, joint_state_msg,
                                                     odometry_msg, parameter_values,
                                                     tf_message_type, transform_msg)
-from wheelchair_control.nodes.common import latched, make_executor, service_guard
+from wheelchair_control.nodes.common import forward_logging, latched, make_executor, \
+    service_guard
 from wheelchair_control.nodes.conversions import s_to_stamp, stamp_to_s
 
 #: Longest wait of the feedback thread for an event, which bounds its stop time [s].
@@ -64,6 +65,8 @@ class CanBridge(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(CAN_BRIDGE.node_name, **kwargs)
+        # the CAN layer's events (FAULT, watchdog stops, joystick takeovers) on /rosout
+        self._unforward_logging = forward_logging(self, 'wheelchair_control.can')
         declare_from_spec(self, CAN_BRIDGE)
         self.config: BridgeConfig | None = None
         self.master: CanMaster | None = None
@@ -205,6 +208,7 @@ class CanBridge(Node):
     def destroy_node(self) -> None:
         """Stop and disable the drives, close the bus, then destroy the node."""
         self._teardown()
+        self._unforward_logging()
         super().destroy_node()
 
     def _start_thread(self, name: str, target: Callable[[threading.Event], None]) -> None:

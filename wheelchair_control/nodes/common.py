@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections import Counter
 import functools
+import logging
 import os
 import sys
 import threading
@@ -147,6 +148,62 @@ def spin_nodes(argv: Sequence[str], build: Callable[[], Sequence[Node]]) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return status
+
+
+class NodeLogHandler(logging.Handler):
+    """
+    Hand the algorithm layer's Python log records to a node's logger (so to ``/rosout``).
+
+    The ROS-free classes log with :mod:`logging` (the bridge's FAULT, watchdog stops and
+    joystick takeovers among them); without this they are bare stderr lines that rqt_console
+    and bags never see.  The record's level maps onto the node logger's severities, and the
+    node logger's own level decides what is shown.
+    """
+
+    def __init__(self, node_logger: Any) -> None:
+        super().__init__(logging.DEBUG)
+        self._log = node_logger
+
+    def emit(self, record: logging.LogRecord) -> None:
+        """Forward one record (never raises: logging must not break a control loop)."""
+        try:
+            message = record.getMessage()
+            level = record.levelno
+            if level >= logging.ERROR:
+                self._log.error(message)
+            elif level >= logging.WARNING:
+                self._log.warning(message)
+            elif level >= logging.INFO:
+                self._log.info(message)
+            else:
+                self._log.debug(message)
+        except Exception:  # noqa: B902 - a log line lost, never an exception in a callback
+            self.handleError(record)
+
+
+def forward_logging(node: Node, *names: str) -> Callable[[], None]:
+    """
+    Route the Python loggers ``names`` (and their children) to ``node``'s logger.
+
+    Their records then reach ``/rosout`` under the node's name instead of stderr only (they no
+    longer propagate to the root logger, which would print them twice).  Returns the function
+    that undoes it (call it when the node is destroyed).
+    """
+    handler = NodeLogHandler(node.get_logger())
+    saved = []
+    for name in names:
+        logger = logging.getLogger(name)
+        saved.append((logger, logger.level, logger.propagate))
+        logger.addHandler(handler)
+        logger.setLevel(logging.DEBUG)
+        logger.propagate = False
+
+    def undo() -> None:
+        for logger, level, propagate in saved:
+            logger.removeHandler(handler)
+            logger.setLevel(level)
+            logger.propagate = propagate
+    return undo
 
 
 class CallbackGuard:
