@@ -90,11 +90,16 @@ class FakeMaster:
         self.syncs += 1
 
     def tick_heartbeat(self, now_monotonic_s):
+        if not self.heartbeat_running:
+            return False
         self.heartbeats += 1
         return True
 
     def stop_heartbeat(self):
         self.heartbeat_running = False
+
+    def arm_heartbeat(self, period_s):
+        self.heartbeat_running = True
 
 
 class Rig:

@@ -121,9 +121,10 @@ def test_a_deflection_cancels_autonomy_within_one_sync_period():
         reference.accel(0.5)
         reference.tick()
         accels.append(rig.core.setpoint.accel_m_s2)
-    # The first step after the deflection already brakes at the jerk limit (ENABLED would keep
-    # accelerating at 0.5 m/s^2, as the reference does).
-    assert accels[0] == pytest.approx(0.5 - MAX_JERK * PERIOD_S, abs=1e-6)
+    # The first step after the deflection already brakes: the acceleration away from the
+    # stick's target is dropped at once, then the jerk limit (ENABLED would keep accelerating
+    # at 0.5 m/s^2, as the reference does; issue 15: no speed-up after a release or a stop).
+    assert accels[0] == pytest.approx(-MAX_JERK * PERIOD_S, abs=1e-6)
     assert reference.core.setpoint.accel_m_s2 == pytest.approx(0.5)
     assert rig.v < reference.v - 0.1
     assert rig.core.setpoint.omega_rad_s > 0.3

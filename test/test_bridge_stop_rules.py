@@ -389,3 +389,92 @@ def test_two_pairs_of_one_sync_publish_once_and_keep_the_displacement():
     assert rig.odom[-1].state.x_m > x_one
     assert rig.odom[-1].stamp_s > published[0].stamp_s
     assert rig.odom[-1].state.x_m == pytest.approx(travel, abs=0.01)
+
+
+@pytest.mark.parametrize('stop', ['halt', 'release'])
+def test_a_stop_while_accelerating_does_not_speed_the_chair_up(stop):
+    """
+    The search's halt_while_accelerating_speeds_up and joystick_release_while_accelerating.
+
+    Before: the ramp to zero was jerk-limited from the current acceleration, so the chair went
+    on accelerating for a / j = 0.16 s and gained a^2 / 2j = 0.064 m/s after the request.
+    """
+    rig = JoyRig()
+    rig.tick(3)
+    if stop == 'halt':
+        for _ in range(50):
+            rig.accel(0.8)
+            rig.tick()
+        v_stop = rig.v
+        rig.core.request_halt()
+    else:
+        rig.centre()
+        for _ in range(50):
+            rig.tick()
+            rig.joy(forward=1.0)
+        assert rig.core.setpoint.accel_m_s2 == pytest.approx(0.8)
+        v_stop = rig.v
+        rig.tick()
+        rig.joy()  # let go
+    speeds = []
+    for _ in range(100):
+        rig.tick()
+        if stop == 'release':
+            rig.joy()
+        speeds.append(rig.v)
+    assert max(speeds) <= v_stop + 0.01  # one SYNC period at the acceleration at most
+    assert speeds[-1] == 0.0
+
+
+def test_a_joy_axis_beyond_full_deflection_is_absurd_not_full_speed():
+    """The search's absurd_joystick_axis_is_full_deflection: axes of 1e6 drove at full speed."""
+    rig = JoyRig()
+    rig.cruise(1.0)
+    for _ in range(30):
+        assert not rig.core.on_joy_axes(rig.now_s, [0.0, 1e6], rig.now_s, rig.mono_s)
+        rig.accel(0.0)
+        rig.tick()
+    assert rig.core.run_state is RunState.ENABLED
+    assert rig.core.counter_values()['joy.absurd'] == 30
+
+
+def test_a_recovery_that_ends_with_the_stick_deflected_ends_in_manual():
+    """The search's stick_held_through_recover: enabled for 11 ms with the stick deflected."""
+    rig = JoyRig()
+    rig.tick(3)
+    rig.core.latch_fault('test: a drive EMCY')
+    rig.tick(20)
+    assert rig.core.request_recover(rig.mono_s, rig.now_s)[0]  # the stick silent: accepted
+    states = []
+    for _ in range(100):
+        rig.joy(forward=0.5)  # grabbed during the recovery
+        rig.tick()
+        states.append(rig.core.run_state)
+    assert RunState.ENABLED not in states and states[-1] is RunState.MANUAL
+    assert rig.v == 0.0
+
+
+def test_without_feedback_the_bridge_withholds_its_heartbeat_until_recover():
+    """
+    The search's sync_lost_drives_keep_their_targets: only the SYNC frames lost.
+
+    The drives apply no RPDO without SYNC, so the bridge's quick-stop controlwords never act;
+    it saw the lost TPDOs and latched FAULT, but its heartbeat went on and the chair drove on.
+    Now the heartbeat is withheld, so the drives' consumers stop them by themselves.
+    """
+    rig = Rig()
+    cruise(rig, 0.6)
+    rig.tick(round(0.3 / PERIOD_S) + 2, feedback=False)
+    assert rig.core.run_state is RunState.FAULT and 'no TPDO' in rig.core.fault_reason
+    assert not rig.master.heartbeat_running
+    heartbeats = rig.master.heartbeats
+    rig.tick(2, feedback=False)
+    assert rig.master.heartbeats == heartbeats  # none sent while withheld
+    assert rig.core.counter_values()['heartbeat_withheld'] == 1
+    rig.tick(5)  # the TPDOs are back; the drives stopped on their own
+    ok, message = rig.core.request_recover(rig.mono_s, rig.now_s)
+    assert ok, message
+    assert rig.master.heartbeat_running
+    rig.tick(10)
+    assert rig.master.heartbeats > heartbeats
+    assert rig.core.run_state is RunState.ENABLED

@@ -182,7 +182,7 @@ def test_drive_stops_by_itself_when_the_master_heartbeat_stops(rig):
     rig.master.stop_heartbeat()  # the computer 'crashes': no heartbeat, no SYNC, no RPDO
     assert wait_until(lambda: all(s.heartbeat_lost for s in sims.values()))
     assert wait_until(lambda: all(abs(s.velocity_inc_s) < 1.0 for s in sims.values()))
-    assert all(s.state is State.QUICK_STOP_ACTIVE for s in sims.values())
+    assert all(s.state in (State.FAULT_REACTION_ACTIVE, State.FAULT) for s in sims.values())
     assert wait_until(lambda: any(isinstance(e, EmcyEvent) and e.code == EMCY_HEARTBEAT_LOST
                                   for e in rig.drain()))
 

@@ -155,6 +155,8 @@ RAMP_BOUND_SLACK_PERIODS = 3
 #: A wheel faster than ``limits.wheel.max_velocity`` times this is not what the wheels can do:
 #: its TPDO pair is dropped (``feedback_implausible``) and never taken as the chair's speed [-].
 PLAUSIBLE_WHEEL_SPEED_FACTOR = 1.5
+#: Largest plausible ``Joy`` axis value (a joystick reports [-1, 1]) [-].
+MAX_JOY_AXIS = 1.01
 #: The occupant's joystick sources, one gate each: ``sensor_msgs/Joy`` on ``joy`` and
 #: ``TwistStamped`` on ``joystick``.
 JOYSTICK_SOURCES = ('joy', 'joystick')
@@ -230,6 +232,8 @@ class MasterPort(Protocol):
     def tick_heartbeat(self, now_monotonic_s: float) -> bool: ...
 
     def stop_heartbeat(self) -> None: ...
+
+    def arm_heartbeat(self, period_s: float) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -308,6 +312,8 @@ class BridgeCore:
         self._ramp_elapsed_s = 0.0
         self._ramp_timed_out = False
         self._drives_wanted_enabled = False
+        #: The bridge stopped its own heartbeat for lack of feedback (:meth:`_blind_stop`).
+        self._heartbeat_withheld = False
         #: When the drives were last asked to enable (the first command may take a period).
         self._enabled_mono_s = -math.inf
         self._last_step_mono_s: float | None = None
@@ -337,8 +343,14 @@ class BridgeCore:
                           bounds=(MAX_LINEAR_COMMAND, MAX_ANGULAR_COMMAND))
         self.joystick_mapping = JoystickMapping(config.joystick)
         old = getattr(self, 'gates', None)
-        self.gates = {name: InputGate(name, gate)
-                      for name in ('accel_cmd', 'cmd_vel') + JOYSTICK_SOURCES}
+        # Joy's gate judges the axes themselves: a deflection beyond full (1e6 from a broken
+        # driver) is absurd, not clipped into a full-speed command
+        axes = GateConfig(max_age_s=gate.max_age_s, max_future_s=gate.max_future_s,
+                          bounds=(MAX_JOY_AXIS, MAX_JOY_AXIS))
+        self.gates = {'accel_cmd': InputGate('accel_cmd', gate),
+                      'cmd_vel': InputGate('cmd_vel', gate),
+                      'joy': InputGate('joy', axes),
+                      'joystick': InputGate('joystick', gate)}
         if old is not None:  # keep the counts and the order of the commands
             for name, g in old.items():
                 self.gates[name].dropped, self.gates[name].last = g.dropped, g.last
@@ -379,8 +391,12 @@ class BridgeCore:
         self._reset_motion()
         self._disarm_sticks()
         self.torque_loop.reset()
+        if self._heartbeat_withheld:
+            self._heartbeat_withheld = False
+            self.master.arm_heartbeat(self.config.heartbeat_period_s)
         if enable:
             self._enable(now_mono_s)
+            self._take_over_if_deflected(now_s, now_mono_s)
 
     def deactivate(self) -> None:
         """Deactivate (lifecycle; the node then runs :func:`stop_drives`)."""
@@ -415,17 +431,20 @@ class BridgeCore:
         return True
 
     def on_joystick(self, stamp_s: float, command: JoystickCommand, now_s: float,
-                    now_mono_s: float, source: str = 'joystick') -> bool:
+                    now_mono_s: float, source: str = 'joystick',
+                    raw: Sequence[float] | None = None) -> bool:
         """
         Take a joystick reading of ``source`` (``'joy'`` or ``'joystick'``); True if admitted.
 
         Each source has its own gate, so that one source's stamps cannot make the other's
-        messages look out of order.  Any admitted deflection takes over from autonomy
-        (``ENABLED`` -> ``MANUAL``); the wheels follow a source only once it was seen neutral
-        since the last activation or recovery (module docstring).
+        messages look out of order; ``raw`` (Joy's two axes) is what the gate judges, if
+        given.  Any admitted deflection takes over from autonomy (``ENABLED`` -> ``MANUAL``);
+        the wheels follow a source only once it was seen neutral since the last activation or
+        recovery (module docstring).
         """
         gate = self.gates[source]
-        if gate.admit(stamp_s, (command.v_m_s, command.omega_rad_s), now_s, now_mono_s) is None:
+        values = (command.v_m_s, command.omega_rad_s) if raw is None else raw
+        if gate.admit(stamp_s, values, now_s, now_mono_s) is None:
             if (command.deflected and gate.last_drop in TIMING_DROPS
                     and self.run_state is RunState.ENABLED):
                 # a deflection whose stamp is wrong (its driver's clock stepped, a backlog)
@@ -465,7 +484,9 @@ class BridgeCore:
         if command is None:
             self.counters['joystick_axes_missing'] += 1
             return False
-        return self.on_joystick(stamp_s, command, now_s, now_mono_s, source='joy')
+        cfg = self.joystick_mapping.config
+        raw = (float(axes[cfg.axis_linear]), float(axes[cfg.axis_angular]))
+        return self.on_joystick(stamp_s, command, now_s, now_mono_s, source='joy', raw=raw)
 
     def on_joystick_twist(self, stamp_s: float, v_m_s: float, omega_rad_s: float,
                           now_s: float, now_mono_s: float) -> bool:
@@ -511,6 +532,13 @@ class BridgeCore:
     def centred_sticks(self) -> list[str]:
         """Return the joystick sources seen neutral since the last activation or recovery."""
         return [source for source in JOYSTICK_SOURCES if self._stick_armed[source]]
+
+    def _take_over_if_deflected(self, now_s: float, now_mono_s: float) -> None:
+        """Leaving activation or recovery with a stick deflected: ``MANUAL`` (it holds) at once."""
+        if self._deflected_command(now_s, now_mono_s) is not None:
+            self.run_state = RunState.MANUAL
+            self.counters['joystick_takeovers'] += 1
+            logger.warning('the joystick is deflected: manual; it drives once centred')
 
     def _disarm_sticks(self, now_s: float | None = None, now_mono_s: float = 0.0) -> None:
         """Disarm every joystick source (with the times: only the stale ones)."""
@@ -592,10 +620,13 @@ class BridgeCore:
                   if d.heartbeat_age_s(now_mono_s) > timeout_s]
         if self.master.bus_off:
             causes.append('CAN bus-off')
-        if not self.master.heartbeat_running:
+        if not self.master.heartbeat_running and not self._heartbeat_withheld:
             causes.append('the bridge heartbeat stopped after a send error; reconfigure')
         if causes:
             return False, 'cannot recover: ' + '; '.join(causes)
+        if self._heartbeat_withheld:  # the TPDOs are back (else the fault would latch again)
+            self._heartbeat_withheld = False
+            self.master.arm_heartbeat(self.config.heartbeat_period_s)
         self.run_state = RunState.RECOVERING
         self._recover_attempt = 0
         self._reset_motion()
@@ -627,6 +658,23 @@ class BridgeCore:
         self.run_state = RunState.FAULT
         self._enable_deadline_mono_s = None
         self._reset_motion()
+
+    def _blind_stop(self) -> None:
+        """
+        Withhold the bridge heartbeat: the TPDOs are gone, so nothing shows the stop acting.
+
+        Without feedback the bridge cannot know that its quick-stop controlwords reach the
+        drives (issue 15's search: with only the SYNC frames lost the drives apply no RPDO and
+        keep their last target while the heartbeat goes on).  Without the heartbeat their
+        consumers stop them by themselves (``drives.master_heartbeat_timeout_ms``, 0x6007).
+        ``~/recover`` arms it again.
+        """
+        if self.master.heartbeat_running:
+            self.master.stop_heartbeat()
+            self._heartbeat_withheld = True
+            self.counters['heartbeat_withheld'] += 1
+            logger.error('no feedback from the drives: the bridge heartbeat is withheld, so '
+                         'they stop by themselves')
 
     def callback_failed(self, where: str, err: BaseException) -> None:
         """Handle an exception at a callback boundary: latch FAULT and send zero targets."""
@@ -690,6 +738,7 @@ class BridgeCore:
             if now_mono_s - since > timeout_s:
                 self.latch_fault(f'no TPDO from the {drive.config.name} drive for '
                                  f'{now_mono_s - since:.3f} s (> {timeout_s:g} s)')
+                self._blind_stop()
             if (drive.state in (State.FAULT, State.FAULT_REACTION_ACTIVE)
                     and self.run_state is not RunState.RECOVERING):
                 self.latch_fault(self._in_fault_reason(drive))
@@ -745,7 +794,7 @@ class BridgeCore:
         moving = False
         state = self.run_state
         if state is RunState.RECOVERING:
-            self._step_recovery(now_mono_s, self._recovered())
+            self._step_recovery(now_s, now_mono_s, self._recovered())
         elif state is RunState.ENABLED:
             if enabled:
                 self._enable_deadline_mono_s = None
@@ -935,10 +984,11 @@ class BridgeCore:
             if fresh_and_enabled else 0
         return self._recovery_confirmations >= RECOVERY_CONFIRM_PERIODS
 
-    def _step_recovery(self, now_mono_s: float, enabled: bool) -> None:
+    def _step_recovery(self, now_s: float, now_mono_s: float, enabled: bool) -> None:
         if enabled:
             logger.info('recovered after %d attempt(s)', self._recover_attempt)
             self.run_state = RunState.ENABLED
+            self._take_over_if_deflected(now_s, now_mono_s)
             self.fault_reason = ''
             self._reset_motion()
             self._disarm_sticks()
@@ -1123,7 +1173,8 @@ class BridgeCore:
         out: dict[str, int] = {}
         for gate in self.gates.values():
             out.update(gate.counters())
-        for name in ('send_errors', 'watchdog_stops', 'ramp_timeouts', 'recover_attempts',
+        for name in ('send_errors', 'watchdog_stops', 'ramp_timeouts', 'heartbeat_withheld',
+                     'recover_attempts',
                      'callback_exceptions', 'feedback_unpaired', 'feedback_stale',
                      'feedback_implausible', 'feedback_same_sync', 'rpdos_sent',
                      'joystick_takeovers', 'joystick_not_centred', 'joystick_axes_missing',

@@ -89,7 +89,10 @@ class DriveConfig:
         0x605A; 6 = stop on the quick-stop ramp and stay in Quick Stop Active.
     abort_connection_option:
         0x6007 on a lost connection (master heartbeat, RPDO deadline, NMT stop);
-        3 = quick stop, 1 = fault.
+        1 = fault (the default: the drive stops on its fault reaction and stays in Fault
+        until a fault reset, so late or stale RPDOs with Enable Operation cannot take it out
+        of its stop, as they could from Quick Stop Active with 0x605A 5-8: issue 15's search),
+        3 = quick stop.
 
     Raises
     ------
@@ -110,7 +113,7 @@ class DriveConfig:
     encoder_counts_per_rev: int
     rpdo_timeout_ms: int
     quick_stop_option: int = 6
-    abort_connection_option: int = 3
+    abort_connection_option: int = 1
 
     def __post_init__(self) -> None:
         if not 1 <= self.rpdo_timeout_ms <= RPDO_TIMEOUT_MAX_MS:

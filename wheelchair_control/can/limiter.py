@@ -106,7 +106,8 @@ class AxisLimiter:
             return -lim.max_acceleration, lim.max_deceleration
         return -lim.max_acceleration, lim.max_acceleration
 
-    def step(self, dt_s: float, wanted_acceleration: float) -> AxisState:
+    def step(self, dt_s: float, wanted_acceleration: float,
+             release: bool = False) -> AxisState:
         """
         Advance by ``dt_s`` towards ``wanted_acceleration`` and return the new state.
 
@@ -117,6 +118,10 @@ class AxisLimiter:
         wanted_acceleration:
             Commanded acceleration [unit/s^2]; NaN is treated as 0 (the caller drops and counts
             NaN commands before they get here), infinities are clipped.
+        release:
+            An acceleration of the other sign than the wanted one is dropped at once, not
+            unwound at the jerk limit (:meth:`step_towards`' targets: a stop or a released
+            stick never goes on accelerating, issue 15's search: +0.064 m/s after ``~/halt``).
 
         """
         if not (math.isfinite(dt_s) and dt_s > 0.0):
@@ -124,6 +129,8 @@ class AxisLimiter:
         lim = self.limits
         if math.isnan(wanted_acceleration):
             wanted_acceleration = 0.0
+        if release and self._jerk_accel * wanted_acceleration < 0.0:
+            self._jerk_accel = 0.0
         v0, a0 = self.state.velocity, self._jerk_accel
         da_max = lim.max_jerk * dt_s
         accel = _clip(wanted_acceleration, a0 - da_max, a0 + da_max)
@@ -265,15 +272,17 @@ class BodyLimiter:
         """Return an upper bound of the time a ramp of both axes to zero takes [s]."""
         return max(self.linear.stop_time_bound_s(), self.angular.stop_time_bound_s())
 
-    def step(self, dt_s: float, accel_m_s2: float, alpha_rad_s2: float) -> WheelSetpoint:
+    def step(self, dt_s: float, accel_m_s2: float, alpha_rad_s2: float,
+             release: bool = False) -> WheelSetpoint:
         """
         Integrate wanted accelerations over ``dt_s`` [s] and return the wheel setpoint.
 
         When the wheel-speed limit scales the wheels down, the axis states are set to what the
-        wheels will do, so that the integrators never wind up past the wheels.
+        wheels will do, so that the integrators never wind up past the wheels.  ``release``:
+        see :meth:`AxisLimiter.step`.
         """
-        lin = self.linear.step(dt_s, accel_m_s2)
-        ang = self.angular.step(dt_s, alpha_rad_s2)
+        lin = self.linear.step(dt_s, accel_m_s2, release)
+        ang = self.angular.step(dt_s, alpha_rad_s2, release)
         left, right = self.geometry.body_to_wheels(lin.velocity, ang.velocity)
         left_lim, right_lim = limit_wheel_speeds(left, right,
                                                  self.limits.max_wheel_velocity_rad_s)
@@ -286,7 +295,12 @@ class BodyLimiter:
 
     def step_towards(self, dt_s: float, v_m_s: float, omega_rad_s: float,
                      stop: bool = False) -> WheelSetpoint:
-        """Step towards target velocities (teleoperation, or a ramp to zero with ``stop``)."""
+        """
+        Step towards target velocities (teleoperation, or a ramp to zero with ``stop``).
+
+        An acceleration away from the target is dropped at once (``release``), so a stop or a
+        stick let go never goes on speeding the chair up for ``a / j``.
+        """
         accel = self.linear.acceleration_towards(dt_s, v_m_s, stop)
         alpha = self.angular.acceleration_towards(dt_s, omega_rad_s, stop)
-        return self.step(dt_s, accel, alpha)
+        return self.step(dt_s, accel, alpha, release=True)
