@@ -603,7 +603,7 @@ def test_braking_on_late_odometry_does_not_reverse_the_chair(delay_periods):
         out = loop.check_timeouts(*clock(t))
         if out is not None:
             v += out.command.v_dot * 0.1
-        history.append((t, v))
+        history.append((t + 0.1, v))  # the velocity at the end of the command's period
         lowest = min(lowest, v)
     assert lowest > -0.05 and abs(v) <= loop.values['standstill_velocity']
     assert loop.mode is Mode.IDLE

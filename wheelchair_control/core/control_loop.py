@@ -94,8 +94,10 @@ Step semantics
   ``input_timeout_s`` and the pose of C within ``resume_position_tolerance_m`` of the
   reference's.  A stale input (older than ``input_timeout_s``; the timeout cannot be
   disabled), ``set_enabled(False)`` or :meth:`~ControlLoop.fault` switches to ``BRAKING``:
-  :func:`braking_command` from the encoder velocity (or, when the odometry is stale too, from
-  the velocity the braking commands themselves imply) until the chair stands still
+  :func:`braking_command` on the predicted velocity: the recent encoder velocities moved to
+  now by the commands sent since they were sampled (when the odometry is stale too, that is
+  the velocity the commands imply; their median forgets one glitch), until the chair stands
+  still
   (``standstill_velocity`` for v and for ``a_m * omega``) or ``braking_timeout_s`` has passed,
   then ``IDLE``.  Braking commands come one per pose, or one per ``control_period_s`` from
   :meth:`~ControlLoop.check_timeouts` while the pose is stale (or, with a latched fault, while
@@ -107,9 +109,10 @@ Step semantics
   ``max_tracking_error_m`` from the reference's C point, or farther than
   ``max_pose_jump_m`` / ``max_pose_jump_rad`` from where the encoder velocities moved the
   previous pose (a localisation jump is never tracked; ``pose_stops`` counts them).
-- **Braking never starts from a glitch.**  During the open-loop stop the estimate is
-  bounded towards zero by every fresh encoder velocity (one that lags reads high while the
-  wheels slow, never low), so one odometry sample too high is forgotten at the next.
+- **Braking never starts from a glitch, nor brakes past zero on a lag.**  The chair never
+  slows more than it was told, so the prediction is at most the truth and the stop (``-v /
+  tau``, ``tau`` two periods) ends at rest, however late the encoder velocities are; one
+  sample too high is outvoted by the two before it.
 - **Faults latch.**  :meth:`~ControlLoop.fault` (an exception in a node callback) brakes at
   once and latches: later poses only brake (``braking_command``, never the tracking code) to a
   standstill, then ``IDLE``; the status stays ERROR.  Only ``set_enabled(True)`` or
@@ -162,9 +165,11 @@ MAX_POSITION_M = 1.0e5
 MAX_SPEED_MPS = 10.0
 #: Angular velocities beyond this are absurd and dropped [rad/s].
 MAX_RATE_RADPS = 20.0
-#: Time constant of the braking that follows the open-loop stop on the encoder velocity, in
-#: control periods: that velocity lags, and a dead-beat stop on it oscillates.
-BRAKING_TIME_CONSTANT_PERIODS = 5.0
+#: Time constant of a braking stop on the predicted velocity, in control periods (twice
+#: dead-beat: the drives' own velocity loop lags the bridge's setpoint a little).
+BRAKING_TIME_CONSTANT_PERIODS = 2.0
+#: Encoder velocities whose predictions the braking combines (their median forgets a glitch).
+BRAKING_SAMPLES = 3
 #: Inputs kept per topic for the stamp lookup.
 BUFFER_LENGTH = 64
 
@@ -315,13 +320,22 @@ class ForwardClock:
         return self._total
 
 
-def _towards_zero(estimate: float, measured: float) -> float:
-    """Return ``estimate`` bounded by ``measured`` towards zero (0 if the sign differs)."""
-    if estimate > 0.0:
-        return max(0.0, min(estimate, measured))
-    if estimate < 0.0:
-        return min(0.0, max(estimate, measured))
+def _towards_zero(value: float, bound: float) -> float:
+    """Return ``value`` bounded by ``bound`` towards zero (0 if their signs differ)."""
+    if value > 0.0:
+        return max(0.0, min(value, bound))
+    if value < 0.0:
+        return min(0.0, max(value, bound))
     return 0.0
+
+
+def _middle(values: list[float]) -> float:
+    """Return the median of an odd count, of an even count the middle value nearer zero."""
+    ordered = sorted(values)
+    n = len(ordered)
+    if n % 2:
+        return ordered[n // 2]
+    return min(ordered[n // 2 - 1], ordered[n // 2], key=abs)
 
 
 def _since(stamp_s: float, now_at_s: float, mono_at_s: float, now_s: float,
@@ -371,11 +385,8 @@ class ControlLoop:
         self._prev_tracked: tuple[float, float, float, float, float] | None = None
         self.clock_steps = 0
         self._braking_since: tuple[float, float, float] | None = None
-        self._v_est = 0.0
-        self._braking_open_loop = True
-        self._braking_commands = 0
-        self._open_loop_end_s = -math.inf
-        self._w_est = 0.0
+        #: The commands sent, (stamp [s], dt [s], v_dot, omega_dot), for the braking prediction.
+        self._sent: deque[tuple[float, float, float, float]] = deque(maxlen=BUFFER_LENGTH)
         self.latched_fault: str | None = None
         #: Why tracking stopped on a stale input, until an explicit request (enable, reset).
         self.latched_stop: str | None = None
@@ -811,6 +822,7 @@ class ControlLoop:
     def _output(self, out: StepOutput, now_s: float, now_mono_s: float) -> StepOutput:
         self.last_output = out
         self._last_output_at = (now_s, now_mono_s)
+        self._sent.append((out.stamp_s, out.dt_s, out.command.v_dot, out.command.omega_dot))
         return out
 
     def _start_braking(self, reason: str) -> None:
@@ -819,24 +831,21 @@ class ControlLoop:
         self._prev_tracked = None
         self._braking_since = None
         self._fresh_start = True
-        self._braking_open_loop = True
-        self._braking_commands = 0
-        if self._odom:
-            self._v_est, self._w_est = self._odom[-1][1], self._odom[-1][2]
 
     def _brake(self, stamp: float, dt: float, odom: tuple[float, float] | None, now_s: float,
                now_mono_s: float) -> StepOutput | None:
         """
         Return the next braking command, or ``None`` (and go idle) once stopped.
 
-        Two phases.  From the encoder velocity at its start, the stop runs open loop: the
-        velocity is what the braking commands themselves imply, so that encoder velocities that
-        lag (by a period or more: DDS, a lossy bus) cannot make a dead-beat stop over-brake,
-        reverse and oscillate.  When that estimate reaches standstill, ``odom`` (the fresh
-        encoder velocity, if any) decides: at a standstill the loop goes idle; else the rest
-        is braked on the encoder velocity with a time constant of
-        :data:`BRAKING_TIME_CONSTANT_PERIODS` periods (a chair that followed the commands more
-        slowly than they asked).
+        The velocity braked on is predicted (:meth:`_predicted_velocity`): each recent encoder
+        velocity moved to ``stamp`` by the commands sent since it was sampled, so a lag of the
+        encoders (DDS, a lossy bus) does not make the stop over-brake, reverse and oscillate;
+        the median of three predictions forgets one glitch.  The chair never decelerates more
+        than it was told (the bridge's limits only take from a command), so the prediction is
+        at most the truth, and the stop, ``-v / tau`` within the deceleration limits with
+        ``tau`` = :data:`BRAKING_TIME_CONSTANT_PERIODS` periods, never brakes past zero on it.
+        Idle once the prediction stands still and the newest encoder velocity (``odom``, if
+        fresh) does too, or after ``braking_timeout_s``.
         """
         if self._braking_since is None:
             self._braking_since = (stamp, now_s, now_mono_s)
@@ -846,44 +855,42 @@ class ControlLoop:
         def stopped(v: float, w: float) -> bool:
             return abs(v) <= still and a_m * abs(w) <= still
 
-        if self._braking_open_loop and odom is not None:
-            # An encoder velocity lags the wheels: while they slow it reads high, never low.
-            # So one below the estimate (or of the other sign) is the better bound; a glitch
-            # that started the estimate high is forgotten at the next sample, and the stop
-            # never brakes past zero on it.
-            self._v_est = _towards_zero(self._v_est, odom[0])
-            self._w_est = _towards_zero(self._w_est, odom[1])
-        if self._braking_open_loop and stopped(self._v_est, self._w_est):
-            self._braking_open_loop = False
-            # at a standstill from the start, the encoder velocity it came from says so
-            self._open_loop_end_s = stamp if self._braking_commands else -math.inf
-        # after the open-loop stop only an encoder velocity sampled after it tells anything;
-        # without a fresh one at all, the stop is what the braking commands imply (as before)
-        measured = odom is None or (bool(self._odom) and self._odom[-1][0]
-                                    >= self._open_loop_end_s - STAMP_TOLERANCE_S)
-        if not self._braking_open_loop and odom is not None and measured:
-            self._v_est, self._w_est = odom
+        v, w = self._predicted_velocity(stamp)
         braking_s = _since(*self._braking_since, now_s, now_mono_s)
         timed_out = braking_s > self._values['braking_timeout_s']
-        if (not self._braking_open_loop and measured
-                and stopped(self._v_est, self._w_est)) or timed_out:
+        if (stopped(v, w) and (odom is None or stopped(*odom))) or timed_out:
             self.mode = Mode.IDLE
             if timed_out:
                 self.reason += '; braking timed out before standstill'
             return None
-        if self._braking_open_loop:
-            cmd = braking_command(dt, self._v_est, self._w_est, self.controller.config.limits)
-        elif measured:
-            tau = BRAKING_TIME_CONSTANT_PERIODS * self._values['control_period_s']
-            cmd = braking_command(dt, self._v_est, self._w_est, self.controller.config.limits,
-                                  time_constant_s=tau)
-        else:  # hold what the open-loop stop reached until the encoders say more
-            cmd = Command(0.0, 0.0)
-        self._v_est += cmd.v_dot * dt
-        self._w_est += cmd.omega_dot * dt
-        self._braking_commands += 1
+        tau = BRAKING_TIME_CONSTANT_PERIODS * self._values['control_period_s']
+        cmd = braking_command(dt, v, w, self.controller.config.limits, time_constant_s=tau)
         self._prev_step_stamp = stamp
         return self._output(StepOutput(stamp, cmd, dt, Mode.BRAKING), now_s, now_mono_s)
+
+    def _predicted_velocity(self, stamp_s: float) -> tuple[float, float]:
+        """
+        Return the velocity (v [m/s], omega [rad/s]) at ``stamp_s`` the encoders and commands say.
+
+        Each of the last :data:`BRAKING_SAMPLES` encoder velocities plus the integral, from its
+        sample time to ``stamp_s``, of the commands sent (each acts for its ``dt_s`` from its
+        stamp); the median of these (of two: the one nearer zero), never farther from zero
+        than the newest one's (a sample too high is outvoted; one that says the chair
+        stopped ends the stop, which is safe).  None at all: rest.
+        """
+        samples = list(self._odom)[-BRAKING_SAMPLES:]
+        if not samples:
+            return 0.0, 0.0
+        vs, ws = [], []
+        for sampled_s, v, w in samples:
+            for sent_s, dt, v_dot, w_dot in self._sent:
+                overlap = min(sent_s + dt, stamp_s) - max(sent_s, sampled_s)
+                if overlap > 0.0:
+                    v += v_dot * overlap
+                    w += w_dot * overlap
+            vs.append(v)
+            ws.append(w)
+        return _towards_zero(_middle(vs), vs[-1]), _towards_zero(_middle(ws), ws[-1])
 
     # -- health ----------------------------------------------------------------------------
 
