@@ -32,6 +32,8 @@ def expected_v(accel, seconds):
 
 
 class FakeDrive:
+    """What the core sees of a CiA 402 drive (module docstring)."""
+
     def __init__(self, config, geometry, side):
         self.config = config
         self.geometry = geometry
@@ -79,6 +81,8 @@ class FakeDrive:
 
 
 class FakeMaster:
+    """Counts SYNCs and heartbeats; the bus state is set by the tests."""
+
     def __init__(self):
         self.syncs = 0
         self.heartbeats = 0

@@ -35,3 +35,12 @@ def test_setup_cfg_repeats_ament_flake8_configuration():
     assert codes(project.pop('extend-ignore')) == codes(ament.pop('extend-ignore'))
     project.pop('exclude')  # where a plain flake8 run in the repository should not look
     assert project == ament
+
+
+def test_the_ros_development_setups_flake8_plugins_are_installed():
+    """Issue 17, 8: ROS 2's development setup adds these; test_flake8 runs with them."""
+    proc = subprocess.run([sys.executable, '-m', 'flake8', '--version'], capture_output=True,
+                          text=True, timeout=60)
+    listed = ''.join(proc.stdout.split()).replace('-', '_')  # flake8 wraps its lines
+    for plugin in ('flake8_class_newline', 'flake8_blind_except', 'flake8_deprecated'):
+        assert plugin in listed, proc.stdout
