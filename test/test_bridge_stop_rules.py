@@ -478,3 +478,26 @@ def test_without_feedback_the_bridge_withholds_its_heartbeat_until_recover():
     rig.tick(10)
     assert rig.master.heartbeats > heartbeats
     assert rig.core.run_state is RunState.ENABLED
+
+
+def test_a_braking_command_never_acts_as_more_acceleration():
+    """
+    The search's controller_disable_brakes_past_d_max: no speed-up under braking commands.
+
+    The controller brakes while the limiter accelerates at 0.8 m/s^2; jerk-limited from there,
+    the chair accelerated 0.16 s more.
+    """
+    rig = Rig()
+    rig.tick(3)
+    for _ in range(60):
+        rig.accel(0.8)
+        rig.tick()
+    v_brake = rig.v
+    speeds = []
+    for _ in range(20):
+        rig.accel(-2.0)
+        rig.tick()
+        speeds.append(rig.v)
+    assert max(speeds) <= v_brake + 1e-9
+    # from zero at once, then at the jerk limit (5 m/s^3) towards the command
+    assert rig.core.setpoint.accel_m_s2 == pytest.approx(-5.0 * PERIOD_S * 20)

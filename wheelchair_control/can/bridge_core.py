@@ -842,7 +842,10 @@ class BridgeCore:
             gate = self.gates['accel_cmd']
             acting = (gate.last is not None and now_mono_s - gate.last.arrival_mono_s
                       <= self.config.accel_cmd_period_s)
-            self.setpoint = self.limiter.step(dt, *(self._accel if acting else (0.0, 0.0)))
+            # an acceleration of the other sign than the command's is dropped at once: a
+            # braking command never acts as more acceleration (the controller's stops)
+            self.setpoint = self.limiter.step(dt, *(self._accel if acting else (0.0, 0.0)),
+                                              release=True)
         elif self.config.cmd_vel_enabled and self._fresh('cmd_vel', now_s, now_mono_s):
             self.setpoint = self.limiter.step_towards(dt, *self._vel)
         elif self._moving_or_commanded():
