@@ -185,6 +185,23 @@ def nmt_state_name(code: int | None) -> str:
     return canopen.nmt.NMT_STATES.get(code, f'unknown ({code})')
 
 
+def controlword_towards(state: State, target: State, fault_reset_pending: bool,
+                        last_controlword: int) -> tuple[int, bool]:
+    """
+    Return the next controlword of a master towards ``target``, and whether a reset is pending.
+
+    A pending fault reset, while the drive reports Fault (or nothing yet), sends the rising
+    edge of bit 7 (:attr:`Controlword.FAULT_RESET`), then, the period after it, Disable Voltage
+    (the edge falls) and the request is consumed; otherwise :func:`next_controlword` walks the
+    state machine and the request is dropped.
+    """
+    if fault_reset_pending and state in (State.FAULT, State.UNKNOWN):
+        if last_controlword & Controlword.FAULT_RESET:
+            return Controlword.DISABLE_VOLTAGE, False
+        return Controlword.FAULT_RESET, True
+    return next_controlword(state, target), False
+
+
 class Cia402Drive:
     """
     One CiA 402 drive on a canopen network.
@@ -426,13 +443,9 @@ class Cia402Drive:
         """Return the controlword that the next RPDO carries (consumes a fault-reset request)."""
         with self._lock:
             state = self._feedback.state if self._feedback else State.UNKNOWN
-            if self._fault_reset_pending and state in (State.FAULT, State.UNKNOWN):
-                if self.last_controlword & Controlword.FAULT_RESET:
-                    self._fault_reset_pending = False
-                    return Controlword.DISABLE_VOLTAGE
-                return Controlword.FAULT_RESET
-            self._fault_reset_pending = False
-            return next_controlword(state, self._target_state)
+            controlword, self._fault_reset_pending = controlword_towards(
+                state, self._target_state, self._fault_reset_pending, self.last_controlword)
+            return controlword
 
     def send_setpoint(self, target: int) -> int:
         """
