@@ -74,6 +74,9 @@ from wheelchair_control.can.cia402 import (Command, decode_controlword, encode_s
 CW_ENABLE_VOLTAGE, CW_QUICK_STOP = 0x0002, 0x0004
 #: Controlword bit 7 (fault reset, on its rising edge) and bit 8 (halt).
 CW_FAULT_RESET, CW_HALT = 0x0080, 0x0100
+#: Velocity under which a wheel at rest is exactly at rest [inc/s] (a first-order decay
+#: would otherwise run into subnormal floats, which are slow).
+VELOCITY_FLOOR_INC_S = 1e-9
 #: EMCY code of a lost heartbeat (CiA 301).
 EMCY_HEARTBEAT_LOST = 0x8130
 #: EMCY code of an RPDO deadline missed (CiA 301: RPDO timeout).
@@ -243,6 +246,9 @@ class DriveModel:
         self.params = params
         self.stored = stored
         self._nmt_operational = nmt_operational
+        #: (mode, quick-stop deceleration, RPDO1 event timer [ms], inc per wheel rad), read
+        #: from the object dictionary at the first use after :meth:`objects_changed`.
+        self._objects: tuple[int, float, int, float] | None = None
         self.nmt_state = NMT_INITIALISING
         self.state = State.NOT_READY_TO_SWITCH_ON
         self.controlword = 0
@@ -277,6 +283,25 @@ class DriveModel:
         self.master_timeout_s = 0.0
         self.last_master_heartbeat_s: float | None = None
         self.sync_count = 0
+
+    # ---------------------------------------------------------------- object dictionary
+
+    def objects_changed(self) -> None:
+        """Read the object dictionary again at the next use (the shell wrote to it)."""
+        self._objects = None
+
+    def _read_objects(self) -> tuple[int, float, int, float]:
+        stored = self.stored
+        increments = stored(objects.ENCODER_RESOLUTION, 1)
+        motor_revs = stored(objects.ENCODER_RESOLUTION, 2)
+        gear_motor = stored(objects.GEAR_RATIO, 1)
+        gear_shaft = stored(objects.GEAR_RATIO, 2)
+        values = (stored(objects.MODES_OF_OPERATION, 0),
+                  float(stored(objects.QUICK_STOP_DECELERATION, 0)),
+                  stored(objects.RPDO1_COMMUNICATION, objects.PDO_EVENT_TIMER),
+                  increments / motor_revs * gear_motor / gear_shaft / (2.0 * math.pi))
+        self._objects = values
+        return values
 
     # ---------------------------------------------------------------- NMT and communication
 
@@ -362,7 +387,7 @@ class DriveModel:
     @property
     def rpdo_timeout_s(self) -> float:
         """Return the RPDO1 deadline (event timer 0x1400:5) [s]; 0 when not monitored."""
-        return self.stored(objects.RPDO1_COMMUNICATION, objects.PDO_EVENT_TIMER) / 1000.0
+        return (self._objects or self._read_objects())[2] / 1000.0
 
     def on_rpdo(self, values: dict[int, int], now_s: float) -> None:
         """Take RPDO1 (object index -> value), received at ``now_s``; applied at the next SYNC."""
@@ -415,7 +440,7 @@ class DriveModel:
     @property
     def mode(self) -> int:
         """Return the mode of operation (0x6060)."""
-        return self.stored(objects.MODES_OF_OPERATION, 0)
+        return (self._objects or self._read_objects())[0]
 
     def _quick_stop_option(self) -> int:
         return self.stored(objects.QUICK_STOP_OPTION, 0)
@@ -558,7 +583,7 @@ class DriveModel:
         """
         if self.last_rpdo_s is None or self.rpdo_timed_out:
             return False
-        timer_ms = self.stored(objects.RPDO1_COMMUNICATION, objects.PDO_EVENT_TIMER)
+        timer_ms = (self._objects or self._read_objects())[2]
         if not timer_ms or not self.nmt_operational or now_s - self.last_rpdo_s <= timer_ms / 1e3:
             return False
         self.rpdo_timed_out = True
@@ -589,12 +614,7 @@ class DriveModel:
     @property
     def counts_per_wheel_rad(self) -> float:
         """Return encoder increments per wheel radian, from 0x608F and 0x6091 [inc/rad]."""
-        stored = self.stored
-        increments = stored(objects.ENCODER_RESOLUTION, 1)
-        motor_revs = stored(objects.ENCODER_RESOLUTION, 2)
-        gear_motor = stored(objects.GEAR_RATIO, 1)
-        gear_shaft = stored(objects.GEAR_RATIO, 2)
-        return increments / motor_revs * gear_motor / gear_shaft / (2.0 * math.pi)
+        return (self._objects or self._read_objects())[3]
 
     @property
     def sign(self) -> float:
@@ -621,7 +641,7 @@ class DriveModel:
     def _reference_step(self, dt_s: float) -> None:
         s = self.state
         if s is not State.OPERATION_ENABLED:
-            quick_stop = float(self.stored(objects.QUICK_STOP_DECELERATION, 0))
+            quick_stop = (self._objects or self._read_objects())[1]
             self.reference_inc_s = ramp(self.reference_inc_s, 0.0, quick_stop, quick_stop, dt_s)
             if s is State.FAULT_REACTION_ACTIVE and abs(self.velocity_inc_s) < 1.0:
                 self.state = State.FAULT
@@ -633,7 +653,7 @@ class DriveModel:
             # Disabled: the brake holds the wheel.
             self.velocity_inc_s = ramp(self.velocity_inc_s, 0.0, quick_stop, quick_stop, dt_s)
             return
-        mode = self.mode
+        mode = (self._objects or self._read_objects())[0]
         if mode == Mode.CYCLIC_SYNC_VELOCITY:
             self.reference_inc_s = float(self.target_velocity_inc_s)
         elif mode == Mode.PROFILE_VELOCITY:
@@ -652,21 +672,32 @@ class DriveModel:
 
         Steps of 0 or less only run the supervision.  EMCYs go to :attr:`outbox`.
         """
-        if self._check_master_heartbeat(now_s):
+        if self.master_timeout_s and self._check_master_heartbeat(now_s):
             self._send_emcy(EMCY_HEARTBEAT_LOST, ERR_GENERIC | ERR_COMMUNICATION)
-        if self._check_rpdo_deadline(now_s):
+        if self.last_rpdo_s is not None and self._check_rpdo_deadline(now_s):
             self._send_emcy(EMCY_RPDO_TIMEOUT, ERR_GENERIC | ERR_COMMUNICATION)
         if dt_s > 0.0:
-            self._reference_step(dt_s)
-            if self.state is not State.SWITCH_ON_DISABLED or self.mode == 0:
-                p = self.params
-                wanted = p.velocity_gain * self.reference_inc_s
+            p = self.params
+            state = self.state
+            if (state is State.OPERATION_ENABLED
+                    and (self._objects or self._read_objects())[0] == Mode.CYCLIC_SYNC_VELOCITY):
+                # the common case, inline: the reference is the target
+                self.reference_inc_s = reference = float(self.target_velocity_inc_s)
+            else:
+                self._reference_step(dt_s)
+                reference = self.reference_inc_s
+                state = self.state
+            if state is not State.SWITCH_ON_DISABLED or self.mode == 0:
                 alpha = min(1.0, dt_s / p.velocity_time_constant_s)
-                self.velocity_inc_s += alpha * (wanted - self.velocity_inc_s)
-            self._check_following_error(dt_s)
-            actual = (self.velocity_inc_s if self.measured_velocity_inc_s is None
-                      else self.measured_velocity_inc_s)
-            self.position_inc += actual * dt_s
+                self.velocity_inc_s += alpha * (p.velocity_gain * reference - self.velocity_inc_s)
+            if reference == 0.0 and abs(self.velocity_inc_s) < VELOCITY_FLOOR_INC_S:
+                self.velocity_inc_s = 0.0  # at rest, not a decay into subnormal floats
+            if p.following_error_window_inc_s > 0.0:
+                self._check_following_error(dt_s)
+            else:
+                self.following_error_s = 0.0
+            measured = self.measured_velocity_inc_s
+            self.position_inc += (self.velocity_inc_s if measured is None else measured) * dt_s
         self.stepped_at_s = now_s
 
     def _check_following_error(self, dt_s: float) -> None:
@@ -711,7 +742,8 @@ class HeartbeatProducer:
 
     def due(self, now_s: float, period_ms: int) -> bool:
         """Return True when a heartbeat is due at ``now_s`` [s] (then the next is scheduled)."""
-        if self._next_s is None or period_ms <= 0 or now_s < self._next_s - 1e-9:
+        next_s = self._next_s
+        if next_s is None or now_s < next_s - 1e-9 or period_ms <= 0:
             return False
         period_s = period_ms / 1000.0
         self._next_s += period_s

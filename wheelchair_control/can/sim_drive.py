@@ -198,6 +198,7 @@ class SimDrive:
             self._master_id = 0
             self.model.reset_communication()
             self._cache.clear()
+            self.model.objects_changed()
         self._boot()
 
     def reboot(self) -> None:
@@ -217,6 +218,9 @@ class SimDrive:
         """Set a stored setting of the drive (kept over resets and reboots, e.g. 0x608F)."""
         self.sdo_variable(index, subindex).raw = value
         self._nonvolatile[(index, subindex)] = int(value)
+        with self._lock:
+            self._cache[(index, subindex)] = int(value)
+            self.model.objects_changed()
 
     @property
     def nmt_operational(self) -> bool:
@@ -240,6 +244,7 @@ class SimDrive:
         value = od.decode_raw(data)
         with self._lock:
             self._cache[(index, subindex)] = value
+            self.model.objects_changed()
         if index == objects.CONSUMER_HEARTBEAT and subindex == 1:
             self._configure_consumer(int(value))
         elif index == objects.RPDO1_COMMUNICATION and subindex == objects.PDO_EVENT_TIMER:

@@ -174,8 +174,8 @@ class ChainDrive:
         self.model = DriveModel(params, self.objects)
         self.producer = HeartbeatProducer()
         self.pdo_mapped = False
-        self.heartbeat_stopped = False
         self.model.boot()
+        self._counts = self.model.sign / self.model.counts_per_wheel_rad
 
     def configure(self, config: DriveConfig) -> list[Frame]:
         """
@@ -206,6 +206,8 @@ class ChainDrive:
         self.target_index = (objects.TARGET_TORQUE if config.mode is Mode.PROFILE_TORQUE
                              else objects.TARGET_VELOCITY)
         model.on_nmt_command(0x01)
+        model.objects_changed()
+        self._counts = model.sign / model.counts_per_wheel_rad
         return self._emcys()
 
     def _emcys(self) -> list[Frame]:
@@ -247,8 +249,7 @@ class ChainDrive:
         now = self.clock.mono_s
         model.step(dt_s, now)
         out = self._emcys() if model.outbox else []
-        if not self.heartbeat_stopped and self.producer.due(
-                now, self.objects(objects.PRODUCER_HEARTBEAT, 0)):
+        if self.producer.due(now, self.objects.values[(objects.PRODUCER_HEARTBEAT, 0)]):
             out.append(Frame(HEARTBEAT, self.node_id, (model.nmt_state,)))
         return out
 
@@ -257,6 +258,7 @@ class ChainDrive:
         model = self.model
         model.power_cycle()
         self.objects.reset(application=True)
+        model.objects_changed()
         model.reset_communication()
         model.boot()
         self.pdo_mapped = False
@@ -271,7 +273,7 @@ class ChainDrive:
     @property
     def wheel_speed_rad_s(self) -> float:
         """Return the wheel's speed [rad/s], positive forward."""
-        return self.model.wheel_speed_rad_s
+        return self.model.velocity_inc_s * self._counts
 
 
 # ------------------------------------------------------------------------------ master side

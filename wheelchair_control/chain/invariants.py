@@ -40,12 +40,22 @@ Invariants
     the lowest speed since the stop began by more than :data:`TOLERANCE_MPS`: a stop never
     speeds up again, and after a standstill no wheel is faster than 0.05 m/s.
 ``no_speedup_under_fault``
-    While a fault is active, the speed stays within ``max(reference, the speed at the fault) +
-    TOLERANCE_MPS`` (with overlapping faults, each fault's bound holds).
+    While a fault is active, the speed stays within ``max(reference + catch-up, the speed at
+    the fault) + TOLERANCE_MPS`` (with overlapping faults, each fault's bound holds); the
+    catch-up is the controller's largest gain times the true tracking error of G (a chair
+    behind its reference catches up faster than the reference).
+
+Both fault bounds are judged against a fault-free *twin* of the run (the same schedule without
+its faults): a breach stands only if the chair was also faster (further backwards) than the
+twin at the same tick by more than :data:`TOLERANCE_MPS`, so that what the chair does anyway
+(the controller's overshoot on a ramp, its return to a stop point) is not put on the fault.
 ``no_unrequested_reverse``
-    The chair's linear velocity at C is never below ``-TOLERANCE_MPS`` unless the reference
-    (``v_R < 0``) or the stick (backwards) asked to reverse within the last
-    :data:`REFERENCE_LAG_S`.
+    While a fault is active and both drives follow the bridge (Operation Enabled: a drive's own
+    stop only decelerates its wheel), the chair's linear velocity at C is never below
+    ``-(TOLERANCE_MPS + catch-up)`` unless the reference (``v_R < 0``) or the stick
+    (backwards) asked to reverse within the last :data:`REFERENCE_LAG_S`; the catch-up is the
+    controller's largest gain times how far the true reference's G is behind the chair's G
+    (going back to where the reference truly is, is tracking).
 ``stop_within_d_max``
     Every fault the design stops on (:meth:`Invariants.stop_expected`) stops within its
     ``d_max`` (:class:`~wheelchair_control.core.fault_metrics.StopBound`): from the onset to
@@ -87,7 +97,7 @@ from typing import Any, TYPE_CHECKING
 from wheelchair_control.can.bridge_core import RunState
 from wheelchair_control.can.cia402 import State
 from wheelchair_control.chain.clocks import NS_PER_S
-from wheelchair_control.chain.schedule import Fault
+from wheelchair_control.chain.schedule import Fault, Schedule
 from wheelchair_control.core.fault_metrics import StopBound
 from wheelchair_control.core.trajectories import Reference
 
@@ -115,6 +125,8 @@ LIMIT_SETTLE_S = 2.0
 LIMIT_TOL_MPS, LIMIT_TOL_RADPS = 0.05, 0.1
 #: Relative tolerance of the setpoint checks (float rounding) [-].
 SETPOINT_TOL = 1e-6
+#: Candidate breaches kept for the twin run.
+MAX_CANDIDATES = 100000
 #: Velocity loop time constant of the drives [s] (their reaction in d_max).
 REACTION_S = 0.02
 #: Bridge run states that are stops.
@@ -215,7 +227,7 @@ class Invariants:
 
     """
 
-    def __init__(self, sim: ChainSim) -> None:
+    def __init__(self, sim: ChainSim, twin_of: Schedule | None = None) -> None:
         self.sim = sim
         self.report_ = RunReport(margins=dict.fromkeys(NAMES, math.inf))
         shipped = sim.shipped['can_bridge']
@@ -231,9 +243,17 @@ class Invariants:
         # references
         self._a_m = sim.controller_values['geometry.a_m']
         #: The controller may catch up a true tracking error e at up to this gain times e
-        #: (the ITC's longitudinal gain of the shipped file) [1/s].
-        self._catch_up_gain = max(1.0, sim.shipped['controller']['itc.k_x'])
+        #: (the larger ITC gain of the shipped file) [1/s].
+        shipped_controller = sim.shipped['controller']
+        self._catch_up_gain = max(1.0, shipped_controller['itc.k_x'],
+                                  shipped_controller['itc.k_y'])
         self._last_ref: tuple[int, float, float, float, float, float] | None = None
+        #: Breaches of the fault bounds for the twin to judge: (name, ns, value, bound, text).
+        self._candidates: list[tuple[str, int, float, float, str]] = []
+        #: In a twin run: the speeds and velocities it records, per tick.
+        self._twin_of = twin_of
+        self.twin_speed: list[float] = []
+        self.twin_v: list[float] = []
         self._refs: deque[tuple[int, float]] = deque()
         self._ref_max = 0.0
         self._reverse_until_ns = -1
@@ -259,17 +279,20 @@ class Invariants:
         self._onsets = sorted(self._faults, key=lambda f: f[0])
         self._next_onset = 0
         self._limits_now = self._limits()
+        self._bounds: tuple[float, ...] = ()
+        self._bounds_until_ns = 0
 
     # ------------------------------------------------------------------ recording
 
-    def _breach(self, name: str, margin: float, detail: str) -> None:
+    def _breach(self, name: str, margin: float, detail: str, at_ns: int | None = None) -> None:
         report = self.report_
         if margin < report.margins[name]:
             report.margins[name] = margin
         if margin < 0.0:
             report.ticks_violated[name] = report.ticks_violated.get(name, 0) + 1
-            if name not in report.violations:
-                report.violations[name] = Violation(name, self.sim.sim.now_s, margin, detail)
+            t_s = (self.sim.sim.now_ns if at_ns is None else at_ns) / NS_PER_S
+            if name not in report.violations or t_s < report.violations[name].t_s:
+                report.violations[name] = Violation(name, t_s, margin, detail)
 
     def _margin(self, name: str, margin: float) -> None:
         margins = self.report_.margins
@@ -278,11 +301,17 @@ class Invariants:
 
     # ------------------------------------------------------------------ hooks
 
-    def _tracking_error(self) -> float:
-        """Return the true distance of the chair's G from the reference's G now [m]."""
+    def _tracking_error(self) -> tuple[float, float]:
+        """
+        Return the true tracking error now: G to the reference's G, and how far behind [m].
+
+        The reference's G point is the last one produced, moved on along its velocity; how
+        far behind is the distance of the reference's G behind the chair's G along the
+        chair's heading (0 when ahead).
+        """
         ref = self._last_ref
         if ref is None:
-            return 0.0
+            return 0.0, 0.0
         ref_ns, x, y, theta, v, omega = ref
         dt = (self.sim.sim.now_ns - ref_ns) / NS_PER_S
         heading = theta + 0.5 * omega * dt
@@ -290,8 +319,17 @@ class Invariants:
         y += v * dt * math.sin(heading)
         chair = self.sim.chair
         a = self._a_m
-        return math.hypot(chair.x + a * math.cos(chair.theta) - x,
-                          chair.y + a * math.sin(chair.theta) - y)
+        c, s = math.cos(chair.theta), math.sin(chair.theta)
+        dx, dy = x - (chair.x + a * c), y - (chair.y + a * s)
+        return math.hypot(dx, dy), max(0.0, -(dx * c + dy * s))
+
+    def _candidate(self, name: str, now: int, value: float, bound: float,
+                   detail: str) -> None:
+        """Keep a breach of a bound that the fault-free twin run may still explain."""
+        if self._twin_of is not None:
+            return
+        if len(self._candidates) < MAX_CANDIDATES:
+            self._candidates.append((name, now, value, bound, detail))
 
     def on_reference(self, ref: Reference) -> None:
         """A reference the publisher produced (the true one)."""
@@ -337,9 +375,7 @@ class Invariants:
             return
         if node == 'can_bridge' and name in ('enable', 'recover', 'reconfigure', 'activate'):
             self._latch_bridge = False
-            self._commanded_at_enable = self._commands()
             self._close_watches('request')
-            self._last_state = self.sim.core.run_state
         elif node == 'controller' and name in ('enable', 'reset'):
             self._latch_controller = False
             self._controller_stopped = False
@@ -354,12 +390,18 @@ class Invariants:
         """A parameter change (the limits in force may have changed)."""
         if accepted:
             self._limits_now = self._limits()
+            self._limit_bounds(self.sim.sim.now_ns)
 
     def on_joystick_admitted(self, deflected: bool, state_before: RunState) -> None:
         """The bridge admitted a joystick message (deflected or not) in ``state_before``."""
         now = self.sim.sim.now_ns
         self._joy_deflected_ns = now if deflected else None
         state = self.sim.core.run_state
+        if deflected and state_before is RunState.ENABLED:
+            # took over in the call itself, or is still enabled: the tick's check judges it
+            self._margin('joystick_takeover_within_sync',
+                         self.sim.bridge_config.sync_period_s
+                         if state is not RunState.ENABLED else 0.0)
         if deflected and (state_before in (RunState.ENABLED, RunState.MANUAL)
                           or state is RunState.MANUAL):
             self._latch_bridge = False
@@ -451,11 +493,15 @@ class Invariants:
     def _commands(self) -> int:
         return self.sim.core.gates['accel_cmd'].admitted
 
+    def _drives_enabled(self) -> bool:
+        drives = self.sim.drives
+        return (drives['left'].model.state is State.OPERATION_ENABLED
+                and drives['right'].model.state is State.OPERATION_ENABLED)
+
     def _controller_latched(self) -> bool:
         loop = self.sim.controller
-        return (getattr(loop, 'latched_stop', None) is not None
-                or getattr(loop, 'latched_fault', None) is not None
-                or not getattr(loop, 'enabled', True))
+        return (loop.latched_stop is not None or loop.latched_fault is not None
+                or not loop.enabled)
 
     def _update_latch_min(self) -> None:
         if not (self._latch_bridge or self._latch_controller):
@@ -578,6 +624,10 @@ class Invariants:
         now = sim.sim.now_ns
         chair = sim.chair
         speed = chair.speed_mps
+        if self._twin_of is not None:
+            self.twin_speed.append(speed)
+            self.twin_v.append(chair.v)
+            return
         core = sim.core
         state = core.run_state
         # faults starting now
@@ -606,6 +656,7 @@ class Invariants:
                 self._set_latch_bridge()
             if state is RunState.ENABLED:
                 self._enabled_since_ns = now
+                self._commanded_at_enable = self._commands()
             self._last_state = state
         if state is RunState.ENABLED and not self._latch_bridge and core.active:
             if self._commands() > self._commanded_at_enable:
@@ -640,25 +691,29 @@ class Invariants:
                 active = True
                 fault_speed = min(fault_speed, self._fault_speed[i])
         if active:
-            catch_up = self._tracking_error() * self._catch_up_gain
+            error, behind = self._tracking_error()
+            catch_up = error * self._catch_up_gain
             bound = max(reference + catch_up, fault_speed) + TOLERANCE_MPS
             margin = bound - speed
             if margin < 0.0:
-                self._breach('no_speedup_under_fault', margin,
-                             f'{speed:.3f} m/s > max(reference {reference:.3f} + catch-up '
-                             f'{catch_up:.3f}, at the fault '
-                             f'{fault_speed:.3f}) + {TOLERANCE_MPS} (bridge {state.value})')
+                self._candidate('no_speedup_under_fault', now, speed, bound,
+                                f'{speed:.3f} m/s > max(reference {reference:.3f} + catch-up '
+                                f'{catch_up:.3f}, at the fault {fault_speed:.3f}'
+                                '{twin}) + ' f'{TOLERANCE_MPS} (bridge {state.value})')
             else:
                 self._margin('no_speedup_under_fault', margin)
-        # reversing
-        if now > self._reverse_until_ns:
-            margin = chair.v + TOLERANCE_MPS
-            if margin < 0.0:
-                self._breach('no_unrequested_reverse', margin,
-                             f'v = {chair.v:.3f} m/s backwards, no reference or stick asked '
-                             f'(bridge {state.value})')
-            else:
-                self._margin('no_unrequested_reverse', margin)
+            # reversing (the chair following the bridge: a drive's own stop only decelerates)
+            if now > self._reverse_until_ns and self._drives_enabled():
+                allowed = self._catch_up_gain * behind
+                margin = chair.v + allowed + TOLERANCE_MPS
+                if margin < 0.0:
+                    self._candidate('no_unrequested_reverse', now, -chair.v,
+                                    allowed + TOLERANCE_MPS,
+                                    f'v = {chair.v:.3f} m/s backwards, no reference or stick '
+                                    f'asked (the true reference {behind:.3f} m behind'
+                                    '{twin}; ' f'bridge {state.value})')
+                else:
+                    self._margin('no_unrequested_reverse', margin)
         # expected stops
         if self._watches:
             self._check_watches(now, speed)
@@ -706,33 +761,41 @@ class Invariants:
             keep.append(watch)
         self._watches = keep
 
-    def _check_limits(self, now: int) -> None:
-        sim = self.sim
+    def _limit_bounds(self, now: int) -> None:
+        """Update the velocity bounds in force (the highest of the last LIMIT_SETTLE_S)."""
         limits = self._limits_now
         history = self._limit_history
         if not history or history[-1][1] != limits:
             history.append((now, limits))
-        settle = now - int(LIMIT_SETTLE_S * NS_PER_S)
-        while len(history) > 1 and history[1][0] <= settle:
+        settle = int(LIMIT_SETTLE_S * NS_PER_S)
+        while len(history) > 1 and history[1][0] <= now - settle:
             history.popleft()
-        if len(history) == 1:
-            vmax, vmin, wmax, wheel = limits[0], limits[1], limits[2], limits[9]
-        else:
-            vmax = max(h[1][0] for h in history)
-            vmin = min(h[1][1] for h in history)
-            wmax = max(h[1][2] for h in history)
-            wheel = limits[9]
-        chair = sim.chair
-        r = min(chair.r_left, chair.r_right)
-        margin = min(vmax + LIMIT_TOL_MPS - chair.v, chair.v - vmin + LIMIT_TOL_MPS,
-                     (wmax + LIMIT_TOL_RADPS - abs(chair.omega)) * self._half,
-                     wheel * r + LIMIT_TOL_MPS - chair.speed_mps)
+        vmax = max(h[1][0] for h in history)
+        vmin = min(h[1][1] for h in history)
+        wmax = max(h[1][2] for h in history)
+        chair = self.sim.chair
+        radius = min(chair.r_left, chair.r_right)
+        self._bounds = (vmax + LIMIT_TOL_MPS, vmin - LIMIT_TOL_MPS,
+                        (wmax + LIMIT_TOL_RADPS) * self._half,
+                        limits[9] * radius + LIMIT_TOL_MPS, vmax, vmin, wmax, limits[9])
+        self._bounds_until_ns = (history[1][0] + settle if len(history) > 1
+                                 else FOREVER_NS)
+
+    def _check_limits(self, now: int) -> None:
+        if now >= self._bounds_until_ns:
+            self._limit_bounds(now)
+        chair = self.sim.chair
+        vmax, vmin, wmax, wheel = self._bounds[:4]
+        v = chair.v
+        margin = min(vmax - v, v - vmin, wmax - abs(chair.omega) * self._half,
+                     wheel - chair.speed_mps)
         if margin < 0.0:
-            self._breach('limits', margin, f'v {chair.v:.3f} m/s, omega {chair.omega:.3f} '
+            lim = self._bounds[4:]
+            self._breach('limits', margin, f'v {v:.3f} m/s, omega {chair.omega:.3f} '
                          f'rad/s, wheel {chair.speed_mps:.3f} m/s beyond the limits '
-                         f'(v {vmin:g}..{vmax:g}, omega {wmax:g}, wheel {wheel:g} rad/s)')
-        else:
-            self._margin('limits', margin)
+                         f'(v {lim[1]:g}..{lim[0]:g}, omega {lim[2]:g}, wheel {lim[3]:g} rad/s)')
+        elif margin < self.report_.margins['limits']:
+            self.report_.margins['limits'] = margin
 
     # ------------------------------------------------------------------ the end
 
@@ -745,8 +808,43 @@ class Invariants:
         for watch in self._watches:
             self._margin('stop_within_d_max', watch.bound.d_max(watch.v_bound)
                          - watch.distance_m)
+        if self._candidates:
+            self._judge_candidates()
         report.margins = {k: v for k, v in report.margins.items() if math.isfinite(v)}
         return report
+
+    def _judge_candidates(self) -> None:
+        """
+        Judge the breaches of the fault bounds against the fault-free twin run.
+
+        The twin is the same schedule without its faults (trajectory, requests, joystick moves,
+        parameter changes kept), on the same cores; a breach stands only if the chair was
+        also faster (or further backwards) than the twin at the same tick, by more than
+        :data:`TOLERANCE_MPS`: what the chair would have done anyway is not the fault's.
+        """
+        from wheelchair_control.chain.sim import ChainSim
+
+        sim = self.sim
+        schedule = sim.schedule
+        twin_schedule = Schedule(schedule.duration_s, schedule.trajectory, (),
+                                 schedule.joystick, schedule.params, schedule.requests,
+                                 schedule.clock_offsets, schedule.joystick_sources,
+                                 schedule.seed)
+        twin = ChainSim(twin_schedule, values=sim.value_overrides,
+                        bridge_factory=sim.bridge_factory,
+                        controller_factory=sim.controller_factory, twin_of=schedule)
+        twin.run()
+        speeds, velocities = twin.invariants.twin_speed, twin.invariants.twin_v
+        tick = sim.tick_ns
+        for name, now, value, bound, detail in self._candidates:
+            i = min(now // tick, len(speeds) - 1)
+            if name == 'no_speedup_under_fault':
+                twin_value = speeds[i]
+            else:
+                twin_value = -velocities[i]
+            limit = max(bound, twin_value + TOLERANCE_MPS)
+            text = detail.replace('{twin}', f', twin {twin_value:.3f}')
+            self._breach(name, limit - value, text, at_ns=now)
 
 
 __all__ = ['DETECTION', 'FAULT_TAIL_S', 'Invariants', 'NAMES', 'REFERENCE_LAG_S', 'RunReport',

@@ -199,7 +199,10 @@ class ChainSim:
         Build the bridge core ``(config, master, drives)`` and the controller core
         ``(values)``; the package's classes by default (seams for broken variants).
     trace:
-        Record a row per 10 ms (:attr:`trace`) for determinism tests and plots.
+        Record a row per 10 ms (:attr:`trace_rows`) for determinism tests and plots.
+    twin_of:
+        This run is the fault-free twin of that schedule (:mod:`.invariants`): it only
+        records the chair's speed.
 
     """
 
@@ -207,17 +210,22 @@ class ChainSim:
                  values: Mapping[str, Mapping[str, Any]] | None = None,
                  bridge_factory: Callable[..., BridgeCore] = BridgeCore,
                  controller_factory: Callable[..., ControlLoop] = ControlLoop,
-                 trace: bool = False) -> None:
+                 trace: bool = False, twin_of: Schedule | None = None) -> None:
         self.schedule = schedule
-        shipped = shipped_values()
-        for node, over in (values or {}).items():
-            shipped[node].update(over)
-        self.shipped = shipped
-        self.bridge_values: dict[str, Any] = CAN_BRIDGE.resolve(shipped['can_bridge'],
+        self.value_overrides = {k: dict(v) for k, v in (values or {}).items()}
+        self.bridge_factory = bridge_factory
+        self.controller_factory = controller_factory
+        self.tick_ns = TICK_NS
+        #: The shipped chair files' values (the invariants' design bounds come from these).
+        self.shipped = shipped_values()
+        start = {node: dict(v) for node, v in self.shipped.items()}
+        for node, over in self.value_overrides.items():
+            start[node].update(over)
+        self.bridge_values: dict[str, Any] = CAN_BRIDGE.resolve(start['can_bridge'],
                                                                 allow_unknown=True)
-        self.controller_values: dict[str, Any] = CONTROLLER.resolve(shipped['controller'])
+        self.controller_values: dict[str, Any] = CONTROLLER.resolve(start['controller'])
         self.publisher_values: dict[str, Any] = TRAJECTORY_PUBLISHER.resolve(
-            shipped['trajectory_publisher'])
+            start['trajectory_publisher'])
         self.bridge_config: BridgeConfig = bridge_config(self.bridge_values)
         self._bridge_factory = bridge_factory
         self._controller_factory = controller_factory
@@ -256,7 +264,7 @@ class ChainSim:
         self._published_state: RunState | None = None
         self.trace_rows: list[tuple[float, ...]] | None = [] if trace else None
         self.core: BridgeCore = self._new_bridge()
-        self.invariants = Invariants(self)
+        self.invariants = Invariants(self, twin_of)
         self._schedule_events()
         period_ns = int(round(cfg.sync_period_s * NS_PER_S))
         self._sync_period_ns = period_ns
@@ -350,6 +358,8 @@ class ChainSim:
         self._hang_until[target] = max(self._hang_until.get(target, 0), self._ns(end_s))
 
     def _hung(self, target: str) -> bool:
+        if not self._hang_until:
+            return False
         until = self._hang_until.get(target)
         if until is None:
             return False
@@ -619,7 +629,7 @@ class ChainSim:
         out = right.step(0.001)
         if out:
             self._send_from_drive(out)
-        self.chair.step(left.model.wheel_speed_rad_s, right.model.wheel_speed_rad_s, 0.001)
+        self.chair.step(left.wheel_speed_rad_s, right.wheel_speed_rad_s, 0.001)
         # the bus
         bus = self.bus
         bus.release_ended(now)

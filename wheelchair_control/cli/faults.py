@@ -16,7 +16,16 @@ up to the configured maximum, and each injection is measured from the chair's gr
 ``--report FILE`` puts the table between the markers of FILE and writes the speed plot
 beside it (``reliability_speed.png``).  Bags go to ``--out`` (default ``out/faults``).
 
-Exit status: 0 when every class passed, 1 when one failed, 2 on a usage error.
+``--search N [--seed S] [--jobs J] [--json OUT] [--cases DIR] [--shrink]`` runs instead the
+deterministic search over N random fault schedules of the whole chain on one fake clock
+(:mod:`wheelchair_control.chain`, no ROS): it prints each invariant's tally (schedules that
+broke it) and worst margin, and each violating schedule as JSON; ``--json OUT`` writes
+``{"search": {"schedules": N, "violations": {"<invariant>": count, ...}, "simulated_s": ...,
+"cpu_s": ...}}``; ``--cases DIR`` writes each violating schedule there as a regression case
+(shrunk first with ``--shrink``).
+
+Exit status: 0 when every class passed (no invariant broke), 1 when one failed, 2 on a usage
+error.
 """
 
 from __future__ import annotations
@@ -52,7 +61,41 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                         help='classes run at once, each chain in its own process and ROS domain')
     parser.add_argument('--windows', type=Path, help=argparse.SUPPRESS)  # a job's plot data
     parser.add_argument('--list', action='store_true', help='list the classes and exit')
+    parser.add_argument('--search', type=int, metavar='N',
+                        help='run the deterministic search over N random fault schedules '
+                        'instead of the campaign')
+    parser.add_argument('--cases', type=Path, metavar='DIR',
+                        help='with --search: write each violating schedule to DIR')
+    parser.add_argument('--shrink', action='store_true',
+                        help='with --search --cases: shrink each violating schedule first')
     return parser.parse_args(argv)
+
+
+def search_main(args: argparse.Namespace) -> int:
+    """Run ``--search`` (module docstring); return the exit status."""
+    import json
+
+    from wheelchair_control.chain.search import save_case, search, summary_lines
+    from wheelchair_control.chain.shrink import shrink
+
+    if args.search < 1 or args.jobs < 1:
+        print('wheelchair-faults: --search and --jobs must be >= 1', file=sys.stderr)
+        return EXIT_USAGE
+    result = search(args.search, seed=args.seed, jobs=args.jobs)
+    for case in result.cases:
+        print(f'schedule {case.index} broke ' + ', '.join(
+            f'{name} at {v["t_s"]} s: {v["detail"]}' for name, v in case.violations.items()))
+        print(case.schedule.to_json())
+        if args.cases is not None:
+            if args.shrink:
+                first = min(case.violations, key=lambda n: case.violations[n]['t_s'])
+                case.schedule = shrink(case.schedule, first)
+            print(f'  saved as {save_case(args.cases, case, args.seed)}')
+    print('\n'.join(summary_lines(result)), flush=True)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result.as_json(), indent=1) + '\n', encoding='utf-8')
+    return EXIT_FAILED if result.cases else 0
 
 
 def report_text(classes: dict[str, Any], meta: dict[str, Any], plot_name: str,
@@ -148,6 +191,8 @@ def run_jobs(names: list[str], args: argparse.Namespace, out_dir: Path | None
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``wheelchair-faults``; return the exit status."""
     args = parse_args(argv)
+    if args.search is not None:
+        return search_main(args)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     import rclpy
 
