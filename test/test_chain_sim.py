@@ -1,6 +1,8 @@
 """
-The deterministic chain simulator: determinism, fault-free runs, what each fault does, and
-that no invariant is vacuous (each catches a deliberately broken variant of the chain).
+The deterministic chain simulator: determinism, fault-free runs, faults, vacuity.
+
+Each fault kind does what it should, and no invariant is vacuous (each catches a deliberately
+broken variant of the chain).
 
 Every run is ROS-free and on one fake clock (``wheelchair_control.chain``); the chain runs the
 shipped chair files.  The broken variants come in through the simulator's public seams

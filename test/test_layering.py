@@ -16,7 +16,7 @@ import textwrap
 
 import wheelchair_control
 
-ROS_FREE_LAYERS = ('core', 'can', 'offline', 'cli')
+ROS_FREE_LAYERS = ('core', 'can', 'offline', 'cli', 'chain')
 
 BLOCKER = r"""
 import importlib.abc, sys

@@ -78,8 +78,12 @@ twin at the same tick by more than :data:`TOLERANCE_MPS`, so that what the chair
     change their acceleration within ``max_jerk dt`` (except where the limiter stops a
     decelerating axis at zero or at a velocity bound: documented saturations).
 ``joystick_takeover_within_sync``
-    While the latest joystick message the bridge admitted is deflected and younger than
-    ``cmd_timeout_s``, the bridge is never ``enabled`` for longer than one SYNC period.
+    A deflection takes over within one SYNC period: the bridge is not ``enabled`` one SYNC
+    period after a valid deflected joystick message reached it (finite, in range, stamped
+    within the gate's window: only its order relative to another message could make the gate
+    drop it), nor for longer than one SYNC period while the latest joystick message it
+    admitted is deflected and younger than ``cmd_timeout_s`` (a stick held through a
+    recovery).
 ``no_exception``
     No exception reaches a callback boundary of the bridge or the controller.
 
@@ -92,7 +96,7 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass, field
 import math
-from typing import Any, TYPE_CHECKING
+from typing import Any, Callable
 
 from wheelchair_control.can.bridge_core import RunState
 from wheelchair_control.can.cia402 import State
@@ -101,8 +105,8 @@ from wheelchair_control.chain.schedule import Fault, Schedule
 from wheelchair_control.core.fault_metrics import StopBound
 from wheelchair_control.core.trajectories import Reference
 
-if TYPE_CHECKING:  # pragma: no cover
-    from wheelchair_control.chain.sim import ChainSim
+#: Runs the fault-free twin of a schedule: returns its (speeds, velocities) per tick.
+TwinRunner = Callable[[Schedule], tuple[list[float], list[float]]]
 
 #: The invariants, in report order.
 NAMES = ('no_motion_without_request', 'no_speedup_under_fault', 'no_unrequested_reverse',
@@ -223,12 +227,18 @@ class Invariants:
     Parameters
     ----------
     sim:
-        The run.
+        The run (a :class:`~wheelchair_control.chain.sim.ChainSim`).
+    twin_of:
+        This run is the fault-free twin of that schedule: only record the speeds.
+    run_twin:
+        Runs the fault-free twin of the run's schedule (the simulator's).
 
     """
 
-    def __init__(self, sim: ChainSim, twin_of: Schedule | None = None) -> None:
+    def __init__(self, sim: Any, twin_of: Schedule | None = None,
+                 run_twin: TwinRunner | None = None) -> None:
         self.sim = sim
+        self._run_twin = run_twin
         self.report_ = RunReport(margins=dict.fromkeys(NAMES, math.inf))
         shipped = sim.shipped['can_bridge']
         self._shipped_bridge = dict(sim.bridge_values, **{
@@ -270,6 +280,7 @@ class Invariants:
         self._manual_neutral = False
         # joystick
         self._joy_deflected_ns: int | None = None
+        self._valid_deflection_ns: int | None = None
         self._enabled_since_ns: int | None = None
         # limits
         self._limit_history: deque[tuple[int, tuple[float, ...]]] = deque()
@@ -332,7 +343,7 @@ class Invariants:
             self._candidates.append((name, now, value, bound, detail))
 
     def on_reference(self, ref: Reference) -> None:
-        """A reference the publisher produced (the true one)."""
+        """Take a reference the publisher produced (the true one)."""
         now = self.sim.sim.now_ns
         self._last_ref = (now, ref.x, ref.y, ref.theta, ref.v, ref.omega)
         speed = abs(ref.v) + abs(ref.omega) * self._half
@@ -343,7 +354,7 @@ class Invariants:
             self._reverse_until_ns = now + int(REFERENCE_LAG_S * NS_PER_S)
 
     def on_stick(self, sticks: dict[str, tuple[float, float]]) -> None:
-        """The occupant moved a stick (deflections of each source)."""
+        """Take the sticks the occupant moved (deflections by source)."""
         mapping = self.sim.core.joystick_mapping
         now = self.sim.sim.now_ns
         speed = 0.0
@@ -370,7 +381,7 @@ class Invariants:
             self._reverse_until_ns = lag
 
     def on_request(self, node: str, name: str, accepted: bool) -> None:
-        """A service request (or the activation) and whether it was accepted."""
+        """Take a service request (or the activation) and whether it was accepted."""
         if not accepted:
             return
         if node == 'can_bridge' and name in ('enable', 'recover', 'reconfigure', 'activate'):
@@ -387,13 +398,13 @@ class Invariants:
         self._update_latch_min()
 
     def on_param(self, node: str, name: str, accepted: bool) -> None:
-        """A parameter change (the limits in force may have changed)."""
+        """Take a parameter change (the limits in force may have changed)."""
         if accepted:
             self._limits_now = self._limits()
             self._limit_bounds(self.sim.sim.now_ns)
 
     def on_joystick_admitted(self, deflected: bool, state_before: RunState) -> None:
-        """The bridge admitted a joystick message (deflected or not) in ``state_before``."""
+        """Take a joystick message the bridge admitted (deflected or not) in ``state_before``."""
         now = self.sim.sim.now_ns
         self._joy_deflected_ns = now if deflected else None
         state = self.sim.core.run_state
@@ -414,12 +425,27 @@ class Invariants:
             self._expect_stop('joystick released in manual', 'immediate_ramped')
             self._set_latch_bridge()
 
+    def on_joystick_delivered(self, deflected: bool, valid: bool) -> None:
+        """
+        Take a joystick message that reached the bridge: deflected, and valid.
+
+        Valid: finite, in range, stamped within the gate's window (nothing but its order could
+        drop it), and no fault of the joystick stream active.
+        """
+        now = self.sim.sim.now_ns
+        if not (deflected and valid) or self._valid_deflection_ns is not None:
+            return
+        for start, end, fault in self._faults:
+            if start <= now < end and fault.kind == 'stream' and fault.target == 'joystick':
+                return  # the stream itself is faulty: its order and stamps prove nothing
+        self._valid_deflection_ns = now
+
     def on_exception(self, component: str, where: str, text: str) -> None:
-        """An exception reached a callback boundary."""
+        """Take an exception that reached a callback boundary."""
         self._breach('no_exception', -1.0, f'{component} {where}: {text}')
 
     def on_setpoint(self) -> None:
-        """The bridge may have computed a setpoint (after step, on_accel_cmd)."""
+        """Check the setpoint, if the bridge computed one (after step, on_accel_cmd)."""
         sim = self.sim
         core = sim.core
         sp = core.setpoint
@@ -719,7 +745,20 @@ class Invariants:
             self._check_watches(now, speed)
         # limits on the ground truth
         self._check_limits(now)
-        # joystick takeover
+        # joystick takeover: a valid deflection delivered while enabled
+        valid = self._valid_deflection_ns
+        if valid is not None:
+            if state is not RunState.ENABLED:
+                self._valid_deflection_ns = None
+            else:
+                since = now - max(valid, self._enabled_since_ns or 0)
+                margin = (core.config.sync_period_s - since / NS_PER_S) + 1e-9
+                if margin < 0.0:
+                    self._breach('joystick_takeover_within_sync', margin,
+                                 f'enabled {since / 1e6:.0f} ms after a valid deflected '
+                                 'joystick message reached the bridge')
+                    self._valid_deflection_ns = None
+        # joystick takeover: the stick held (the last admitted message deflected and fresh)
         if self._joy_deflected_ns is not None:
             age = now - self._joy_deflected_ns
             if age > int(core.config.cmd_timeout_s * NS_PER_S):
@@ -800,7 +839,7 @@ class Invariants:
     # ------------------------------------------------------------------ the end
 
     def report(self, simulated_s: float, cpu_s: float) -> RunReport:
-        """Return the run's report (open stops that should have ended are checked)."""
+        """Return what the run found (the open stops judged too)."""
         report = self.report_
         report.simulated_s = simulated_s
         report.cpu_s = cpu_s
@@ -822,19 +861,15 @@ class Invariants:
         also faster (or further backwards) than the twin at the same tick, by more than
         :data:`TOLERANCE_MPS`: what the chair would have done anyway is not the fault's.
         """
-        from wheelchair_control.chain.sim import ChainSim
-
         sim = self.sim
+        if self._run_twin is None:
+            raise RuntimeError('breaches of the fault bounds need a twin runner')
         schedule = sim.schedule
         twin_schedule = Schedule(schedule.duration_s, schedule.trajectory, (),
                                  schedule.joystick, schedule.params, schedule.requests,
                                  schedule.clock_offsets, schedule.joystick_sources,
                                  schedule.seed)
-        twin = ChainSim(twin_schedule, values=sim.value_overrides,
-                        bridge_factory=sim.bridge_factory,
-                        controller_factory=sim.controller_factory, twin_of=schedule)
-        twin.run()
-        speeds, velocities = twin.invariants.twin_speed, twin.invariants.twin_v
+        speeds, velocities = self._run_twin(twin_schedule)
         tick = sim.tick_ns
         for name, now, value, bound, detail in self._candidates:
             i = min(now // tick, len(speeds) - 1)

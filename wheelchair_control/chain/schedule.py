@@ -332,7 +332,7 @@ def _uniform(rng: random.Random, low: float, high: float, digits: int = 3) -> fl
 
 
 def _duration(rng: random.Random) -> float:
-    """A fault duration, log-uniform from 10 ms to 3 s."""
+    """Draw a fault duration, log-uniform from 10 ms to 3 s."""
     return round(math.exp(rng.uniform(math.log(MIN_FAULT_S), math.log(MAX_FAULT_S))), 3)
 
 
@@ -411,8 +411,8 @@ def random_fault(rng: random.Random, horizon_s: float) -> Fault:
     if kind in ('bus_off', 'send_errors'):
         return Fault(kind, 'bridge', onset, duration)
     target = rng.choice(CLOCK_TARGETS + ('all',))
-    step = round(rng.choice((-1.0, 1.0)) * math.exp(rng.uniform(math.log(0.01),
-                                                                  math.log(10.0))), 3)
+    magnitude = math.exp(rng.uniform(math.log(0.01), math.log(10.0)))
+    step = round(rng.choice((-1.0, 1.0)) * magnitude, 3)
     return Fault('clock_step', target, onset, max(duration, 1.0), value=step)
 
 
@@ -432,8 +432,9 @@ def random_param(rng: random.Random, horizon_s: float) -> ParamChange:
 
 def random_schedule(rng: random.Random, duration_s: float | None = None) -> Schedule:
     """
-    Draw a schedule: a trajectory, 1 to 4 faults, maybe joystick moves, parameter changes,
-    requests after the faults and clock offsets.
+    Draw a schedule: a trajectory and 1 to 4 faults.
+
+    Maybe joystick moves, parameter changes, requests after the faults, clock offsets.
     """
     duration = duration_s if duration_s is not None else _uniform(rng, 3.0, 8.0, 1)
     trajectory = random_trajectory(rng)

@@ -264,7 +264,7 @@ class ChainSim:
         self._published_state: RunState | None = None
         self.trace_rows: list[tuple[float, ...]] | None = [] if trace else None
         self.core: BridgeCore = self._new_bridge()
-        self.invariants = Invariants(self, twin_of)
+        self.invariants = Invariants(self, twin_of, self._run_twin)
         self._schedule_events()
         period_ns = int(round(cfg.sync_period_s * NS_PER_S))
         self._sync_period_ns = period_ns
@@ -443,7 +443,7 @@ class ChainSim:
         return outcome.success
 
     def _reconfigure(self) -> None:
-        """The bridge's lifecycle reconfigure: deactivate, configure the drives, activate."""
+        """Reconfigure the bridge (lifecycle): deactivate, configure the drives, activate."""
         self.core.deactivate()
         for drive in self.drives.values():
             model = drive.model
@@ -561,6 +561,7 @@ class ChainSim:
         elif name == 'joystick':
             first, second, source = msg.values
             before = core.run_state
+            self._judge_joystick(msg, now_s)
             if source == 0.0:
                 axes = [0.0] * (max(core.config.joystick.axis_linear,
                                     core.config.joystick.axis_angular) + 1)
@@ -576,6 +577,30 @@ class ChainSim:
             if admitted and command is not None:
                 self.invariants.on_joystick_admitted(command.deflected, before)
         self._publish_state()
+
+    def _judge_joystick(self, msg: Msg, now_s: float) -> None:
+        """Tell the invariants whether a delivered joystick message is a valid deflection."""
+        first, second, source = msg.values
+        core = self.core
+        mapping = core.joystick_mapping
+        cfg = core.config
+        if not (math.isfinite(first) and math.isfinite(second)):
+            return
+        if source == 0.0:
+            if abs(first) > 1.0 or abs(second) > 1.0:
+                return  # not an axis value: garbage, whatever the mapping makes of it
+            axes = [0.0] * (max(cfg.joystick.axis_linear, cfg.joystick.axis_angular) + 1)
+            axes[cfg.joystick.axis_linear] = first
+            axes[cfg.joystick.axis_angular] = second
+            command = mapping.from_axes(axes)
+        else:
+            if abs(first) > 20.0 or abs(second) > 50.0:
+                return
+            command = mapping.from_twist(first, second)
+        age = now_s - msg.stamp_s
+        valid = -cfg.cmd_max_future_s <= age <= min(cfg.cmd_max_age_s, cfg.cmd_timeout_s)
+        if command is not None:
+            self.invariants.on_joystick_delivered(command.deflected, valid)
 
     def _controller_message(self, name: str, msg: Any) -> None:
         loop = self.controller
@@ -730,6 +755,14 @@ class ChainSim:
                 msg = Msg(stamp, (lin * mapping.max_linear_velocity_m_s,
                                   ang * mapping.max_angular_velocity_rad_s, 1.0))
             self.streams['joystick'].send(msg, now)
+
+    def _run_twin(self, schedule: Schedule) -> tuple[list[float], list[float]]:
+        """Run the fault-free twin of this run (same seams); return its speeds and v."""
+        twin = ChainSim(schedule, values=self.value_overrides,
+                        bridge_factory=self.bridge_factory,
+                        controller_factory=self.controller_factory, twin_of=self.schedule)
+        twin.run()
+        return twin.invariants.twin_speed, twin.invariants.twin_v
 
     def run(self) -> RunReport:
         """Run the schedule to its end; return the invariants' report."""

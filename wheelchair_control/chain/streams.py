@@ -183,8 +183,8 @@ class Stream:
     def release_ended(self, now_ns: int) -> None:
         """Deliver what filters that ended by ``now_ns`` still hold."""
         for flt in self.filters:
-            if flt.held and not flt.active(now_ns) and (now_ns >= flt.end_ns
-                                                         or flt.mode == 'hold'):
+            ended = now_ns >= flt.end_ns or flt.mode == 'hold'
+            if flt.held and ended and not flt.active(now_ns):
                 for item in flt.release():
                     self._push(now_ns + self.latency_ns, item)
 

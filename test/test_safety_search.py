@@ -1,0 +1,56 @@
+"""
+The search over fault schedules, as tests: hypothesis over schedules, and the regression cases.
+
+``test_no_schedule_breaks_an_invariant`` draws schedules with hypothesis (derandomized: the same
+examples every run, a budget of about a minute in all) and runs each through the whole chain
+(:mod:`wheelchair_control.chain`); a schedule that breaks an invariant shrinks to a minimal one,
+which hypothesis prints (save it under ``test/data/search_regressions/`` to keep it).
+``test_regression_case`` replays every case kept there: each is a schedule a search found to
+break an invariant, and must not any more.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from hypothesis import given, HealthCheck, settings
+import pytest
+
+from wheelchair_control.chain.search import load_case, quiet
+from wheelchair_control.chain.sim import ChainSim
+from wheelchair_control.chain.strategies import schedules
+
+quiet()
+
+CASES_DIR = Path(__file__).parent / 'data' / 'search_regressions'
+CASES = sorted(CASES_DIR.glob('*.json'))
+#: Schedules the hypothesis test draws (about 0.5 s of CPU each).
+EXAMPLES = 60
+
+
+def _describe(report) -> str:
+    return '; '.join(f'{v.invariant} at {v.t_s:.3f} s: {v.detail}'
+                     for v in report.violations.values())
+
+
+@settings(max_examples=EXAMPLES, derandomize=True, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+          print_blob=True)
+@given(schedule=schedules(max_faults=3, duration_s=4.0))
+def test_no_schedule_breaks_an_invariant(schedule):
+    report = ChainSim(schedule).run()
+    assert report.ok, f'{_describe(report)}\nschedule: {schedule.to_json()}'
+
+
+@pytest.mark.parametrize('path', CASES, ids=[p.stem for p in CASES])
+def test_regression_case(path):
+    schedule, recorded = load_case(path)
+    report = ChainSim(schedule).run()
+    assert report.ok, (f'{path.name} ({recorded.get("finding", "")}): {_describe(report)}')
+
+
+def test_the_regression_cases_parse():
+    for path in CASES:
+        schedule, recorded = load_case(path)
+        assert schedule.faults or schedule.joystick or schedule.requests or schedule.params
+        assert recorded['violations']
