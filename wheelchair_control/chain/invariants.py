@@ -62,8 +62,8 @@ twin at the same tick by more than :data:`TOLERANCE_MPS`, so that what the chair
     the standstill (or to the first request after the onset) the distance on the faster
     wheel's path stays within ``d_max(v)``; and the chair stands still within the detection
     bound plus the stopping time plus :data:`STOP_LATE_S`.  ``v`` is the speed at the fault,
-    or for the stops the controller or the bridge's watchdog detects (the chair may follow the
-    reference until then) the highest reference speed up to the detection bound.  The terms:
+    and for a fault detected after a timeout (the chair goes on as before until then) the
+    highest reference speed up to the detection bound if higher.  The terms:
     the detection bound is the timeout *in force* that detects the fault (the table
     :data:`DETECTION`); the deceleration is the *shipped* chair file's (``config/
     can_bridge.yaml``): the drives' quick stop, or for ramped stops the limiter's wheel-level
@@ -98,7 +98,7 @@ from dataclasses import dataclass, field
 import math
 from typing import Any, Callable
 
-from wheelchair_control.can.bridge_core import RunState
+from wheelchair_control.can.bridge_core import MAX_STEP_PERIODS, RunState
 from wheelchair_control.can.cia402 import State
 from wheelchair_control.chain.clocks import NS_PER_S
 from wheelchair_control.chain.schedule import Fault, Schedule
@@ -205,6 +205,7 @@ class _StopWatch:
     distance_m: float = 0.0
     v_bound: float = 0.0
     late_ns: int = 0
+    crossed_ns: int | None = None
 
 
 def wheel_bound(bridge: dict[str, Any], ramped: bool) -> tuple[float, float]:
@@ -465,7 +466,8 @@ class Invariants:
         if last is None or last[5] is not state:
             self._setpoint_accel = None
             return
-        dt = mono - last[0]
+        # the limiter steps at most MAX_STEP_PERIODS after a stalled loop (BridgeCore)
+        dt = min(mono - last[0], MAX_STEP_PERIODS * sim.bridge_config.sync_period_s)
         if dt <= 1e-9:
             return
         limits = self._limits_now
@@ -545,8 +547,7 @@ class Invariants:
 
     def _close_watches(self, why: str) -> None:
         for watch in self._watches:
-            self._margin('stop_within_d_max', watch.bound.d_max(watch.v_bound)
-                         - watch.distance_m)
+            self._finish_watch(watch, why)
         self._watches = []
 
     def _autonomous(self) -> bool:
@@ -567,7 +568,7 @@ class Invariants:
                           decel_mps2=decel, jerk_mps3=jerk)
         now = sim.sim.now_ns
         speed = sim.chair.speed_mps
-        follows = key in ('input', 'cmd')
+        follows = detect > 0.0  # until detection the chair goes on as it did
         stop_s = detect + bound.sync_period_s + REACTION_S + max(speed, self._ref_max) / decel
         if math.isfinite(jerk):
             stop_s += decel / jerk
@@ -772,6 +773,19 @@ class Invariants:
                 else:
                     self._margin('joystick_takeover_within_sync', margin)
 
+    def _finish_watch(self, watch: _StopWatch, why: str) -> None:
+        """Judge a watched stop that ended (standstill, a request, the end of the run)."""
+        d_max = watch.bound.d_max(watch.v_bound)
+        margin = d_max - watch.distance_m
+        if watch.crossed_ns is None:
+            self._margin('stop_within_d_max', margin)
+            return
+        self._breach('stop_within_d_max', margin,
+                     f'{watch.what}: {watch.distance_m:.3f} m > d_max {d_max:.3f} m by the '
+                     f'{why} (d_max passed at {watch.crossed_ns / NS_PER_S:.3f} s; from '
+                     f'{watch.v_bound:.3f} m/s, detection {watch.bound.detect_bound_name} '
+                     f'{watch.bound.detect_bound_s:g} s)', at_ns=watch.crossed_ns)
+
     def _check_watches(self, now: int, speed: float) -> None:
         keep = []
         dt = 0.001
@@ -779,23 +793,18 @@ class Invariants:
             watch.distance_m += speed * dt
             if watch.follows_reference and now <= watch.detect_ns:
                 watch.v_bound = max(watch.v_bound, self._ref_max)
-            d_max = watch.bound.d_max(watch.v_bound)
-            margin = d_max - watch.distance_m
-            if margin < 0.0:
-                self._breach('stop_within_d_max', margin,
-                             f'{watch.what}: {watch.distance_m:.3f} m > d_max {d_max:.3f} m '
-                             f'(from {watch.v_bound:.3f} m/s, detection '
-                             f'{watch.bound.detect_bound_name} '
-                             f'{watch.bound.detect_bound_s:g} s)')
-                continue
+            if watch.crossed_ns is None and watch.distance_m > watch.bound.d_max(watch.v_bound):
+                watch.crossed_ns = now
             if speed < STANDSTILL_MPS:
-                self._margin('stop_within_d_max', margin)
+                self._finish_watch(watch, 'standstill')
                 continue
             if now > watch.late_ns:
+                self._finish_watch(watch, 'deadline')
                 self._breach('stop_within_d_max', -speed,
                              f'{watch.what}: still at {speed:.3f} m/s '
                              f'{(now - watch.onset_ns) / NS_PER_S:.2f} s after the onset '
-                             f'({watch.distance_m:.3f} m of d_max {d_max:.3f} m)')
+                             f'({watch.distance_m:.3f} m of d_max '
+                             f'{watch.bound.d_max(watch.v_bound):.3f} m)')
                 continue
             keep.append(watch)
         self._watches = keep
@@ -845,8 +854,8 @@ class Invariants:
         report.cpu_s = cpu_s
         report.counters = dict(self.sim.counters)
         for watch in self._watches:
-            self._margin('stop_within_d_max', watch.bound.d_max(watch.v_bound)
-                         - watch.distance_m)
+            self._finish_watch(watch, 'end of the run')
+        self._watches = []
         if self._candidates:
             self._judge_candidates()
         report.margins = {k: v for k, v in report.margins.items() if math.isfinite(v)}
