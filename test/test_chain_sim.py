@@ -124,16 +124,15 @@ def _ended_still(sim) -> bool:
     (Fault('stream', 'accel_cmd', 2.0, 2.0, 'drop'),
      lambda sim: sim.core.run_state is RunState.STOPPED
      and sim.core.counter_values()['watchdog_stops'] == 1),
-    (Fault('stream', 'pose', 2.0, 2.0, 'drop'),
-     lambda sim: sim.core.run_state is RunState.STOPPED
-     and sim.controller.latched_stop is not None),
+    (Fault('stream', 'pose', 2.0, 2.0, 'drop'),  # no step, no command: the watchdog stops
+     lambda sim: sim.core.run_state is RunState.STOPPED),
     (Fault('stream', 'odom', 2.0, 1.0, 'nan'),
      lambda sim: sim.controller.counters()['odom.nonfinite'] > 50),
     (Fault('stream', 'reference', 2.0, 1.0, 'restamp', 1.0),
      lambda sim: sim.controller.counters()['reference.future'] >= 9
      and sim.controller.latched_stop is not None),
     (Fault('stream', 'joystick', 2.0, 1.0, 'nan'),
-     lambda sim: sim.core.counter_values()['joystick.nonfinite'] >= 19
+     lambda sim: sim.core.counter_values()['joy.nonfinite'] >= 19
      and sim.core.run_state is RunState.ENABLED),
     (Fault('hang', 'controller', 2.0, 1.0),
      lambda sim: sim.core.run_state is RunState.STOPPED),
@@ -188,31 +187,31 @@ def test_parameter_changes_go_through_the_node_specs():
     schedule = Schedule(2.0, LINE, params=(
         ParamChange(1.0, 'can_bridge', 'limits.linear.x.max_velocity', 0.5),     # applied
         ParamChange(1.1, 'can_bridge', 'geometry.wheel_separation', 0.6),       # read-only
-        ParamChange(1.2, 'can_bridge', 'cmd_timeout_s', 0.001),                 # out of range
-        ParamChange(1.3, 'controller', 'input_timeout_s', 0.4),                 # applied
+        ParamChange(1.2, 'can_bridge', 'limits.linear.x.max_jerk', 1e4),        # out of range
+        ParamChange(1.3, 'controller', 'resume_position_tolerance_m', 0.4),     # applied
         ParamChange(1.4, 'controller', 'no_such_parameter', 1.0)))              # unknown
     sim, _ = run(schedule)
     assert sim.counters['params_accepted'] == 2
     assert sim.counters['params_refused'] == 3
     assert sim.core.config.limits.linear.max_velocity == 0.5
-    assert sim.controller.values['input_timeout_s'] == 0.4
+    assert sim.controller.values['resume_position_tolerance_m'] == 0.4
 
 
 def test_d_max_uses_the_shipped_decelerations_not_the_ones_in_force():
     sim = ChainSim(Schedule(1.0, LINE), values={'can_bridge': {
-        'limits.linear.x.max_deceleration': 0.1}})
-    assert sim.bridge_values['limits.linear.x.max_deceleration'] == 0.1
+        'limits.linear.x.max_deceleration': 0.5}})
+    assert sim.bridge_values['limits.linear.x.max_deceleration'] == 0.5
     assert sim.invariants._shipped_bridge['limits.linear.x.max_deceleration'] == 1.5
 
 
 # ------------------------------------------------------------------------------ vacuity
 
 class AutoEnableBridge(BridgeCore):
-    """Broken: re-enables itself after a watchdog stop (motion without a request)."""
+    """Broken: re-enables itself at rest after a watchdog stop (motion without a request)."""
 
     def step(self, now_s: float, now_mono_s: float) -> None:
         super().step(now_s, now_mono_s)
-        if self.run_state is RunState.STOPPED:
+        if self.run_state is RunState.STOPPED and self.wheels_at_rest():
             self.request_enable(now_mono_s, now_s)
 
 
@@ -220,9 +219,9 @@ class NoTakeoverBridge(BridgeCore):
     """Broken: a deflected joystick never takes over."""
 
     def on_joystick(self, stamp_s: float, command: JoystickCommand, now_s: float,
-                    now_mono_s: float) -> bool:
+                    now_mono_s: float, **kwargs) -> bool:
         return super().on_joystick(stamp_s, replace(command, deflected=False), now_s,
-                                   now_mono_s)
+                                   now_mono_s, **kwargs)
 
 
 class NoLimitsBridge(BridgeCore):
@@ -291,8 +290,8 @@ SLOW_LINE = TrajectorySpec('line', 0.08, 0.0, 8.0, 0.5, start_s=0.3)
     ('no_unrequested_reverse', Schedule(3.5, SLOW_LINE, (ODOM_GAP,)),
      {'controller_factory': ReversingLoop}),
     ('stop_within_d_max', Schedule(4.5, LINE, (Fault('stream', 'accel_cmd', 2.0, 2.0, 'drop'),)),
-     {'values': {'can_bridge': {'limits.linear.x.max_deceleration': 0.2,
-                                'limits.angular.z.max_deceleration': 0.5}}}),
+     {'values': {'can_bridge': {'limits.linear.x.max_deceleration': 0.5,
+                                'limits.angular.z.max_deceleration': 1.0}}}),
     ('limits', Schedule(3.0, LINE), {'bridge_factory': NoLimitsBridge}),
     ('joystick_takeover_within_sync',
      Schedule(3.0, LINE, joystick=(JoystickMove(2.0, 0.5, 0.5, 0.0),)),

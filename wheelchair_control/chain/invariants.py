@@ -24,8 +24,10 @@ the speed at the fault
 a stop
     Of the bridge: it enters ``stopped``, ``halted``, ``fault`` or ``disabled``; or, in
     ``enabled`` after a command since the last enable, no accel_cmd is fresh (its gate's own
-    freshness, ``cmd_timeout_s``): the command watchdog's ramp has begun; or, in ``manual``,
-    the latest admitted joystick message is neutral or none is fresh.  Of the controller: it
+    freshness, ``cmd_timeout_s``) while the chair or the setpoint moves or the last command
+    asked for motion: the command watchdog must stop the chair (a stale stream at rest with
+    zero commanded is no stop); or, in ``manual``, the latest admitted joystick message is
+    neutral or none is fresh.  Of the controller: it
     latches a stop or a fault (``ControlLoop.latched_stop``, ``latched_fault``) or is disabled.
 a request
     For the bridge: an accepted ``~/enable``, ``~/recover``, a reconfigure (activation with
@@ -133,6 +135,11 @@ SETPOINT_TOL = 1e-6
 MAX_CANDIDATES = 100000
 #: Velocity loop time constant of the drives [s] (their reaction in d_max).
 REACTION_S = 0.02
+#: The bridge's joystick gates (one per source; ``joystick`` alone before per-source gates).
+JOYSTICK_GATES = ('joy', 'joystick')
+#: Speed of a chair that moves, for the command watchdog [m/s] (the bridge's
+#: ``MOVING_WHEEL_MPS``: a stale command stream at rest, zero commanded, is no stop).
+MOVING_MPS = 0.1
 #: Bridge run states that are stops.
 STOP_STATES = frozenset({RunState.STOPPED, RunState.HALTED, RunState.FAULT, RunState.DISABLED})
 #: Detection bounds: name -> function of (controller values, bridge values) [s].
@@ -276,6 +283,7 @@ class Invariants:
         self._latch_min = math.inf
         self._last_state: RunState | None = None
         self._commanded_at_enable = 0
+        self._last_command_moves = False
         self._controller_stopped = False
         self._watches: list[_StopWatch] = []
         self._manual_neutral = False
@@ -440,6 +448,10 @@ class Invariants:
             if start <= now < end and fault.kind == 'stream' and fault.target == 'joystick':
                 return  # the stream itself is faulty: its order and stamps prove nothing
         self._valid_deflection_ns = now
+
+    def on_command_admitted(self, values: tuple[float, ...]) -> None:
+        """Take an accel_cmd the bridge admitted (whether it asks for motion)."""
+        self._last_command_moves = any(abs(v) > 1e-9 for v in values)
 
     def on_exception(self, component: str, where: str, text: str) -> None:
         """Take an exception that reached a callback boundary."""
@@ -689,11 +701,15 @@ class Invariants:
             if self._commands() > self._commanded_at_enable:
                 now_s, mono = sim.clocks['bridge'].times()
                 gate = core.gates['accel_cmd']
-                if not gate.fresh(core.config.cmd_timeout_s, now_s, mono):
+                if not gate.fresh(core.config.cmd_timeout_s, now_s, mono) and (
+                        self._last_command_moves or speed > MOVING_MPS
+                        or core.setpoint.v_m_s != 0.0 or core.setpoint.omega_rad_s != 0.0):
                     self._set_latch_bridge()
         elif state is RunState.MANUAL and not self._latch_bridge:
             now_s, mono = sim.clocks['bridge'].times()
-            if not core.gates['joystick'].fresh(core.config.cmd_timeout_s, now_s, mono):
+            timeout = core.config.cmd_timeout_s
+            if not any(core.gates[name].fresh(timeout, now_s, mono)
+                       for name in JOYSTICK_GATES if name in core.gates):
                 self._set_latch_bridge()
         latched = self._controller_latched()
         if latched and not self._controller_stopped:

@@ -308,6 +308,8 @@ PARAM_RANGES: dict[str, dict[str, tuple[float, float]]] = {
         'accel_cmd.period_s': (0.001, 0.5),
         'joystick.deadband': (0.0, 0.9),
         'joystick.max_linear_velocity': (0.01, 1.5),
+        'joystick.scale_linear': (-1.0, 1.0),
+        'drives.enable_timeout_s': (0.05, 2.0),
         'drives.heartbeat_timeout_s': (0.02, 1.0),
         'recover.max_attempts': (1, 5),
     },
@@ -321,6 +323,9 @@ PARAM_RANGES: dict[str, dict[str, tuple[float, float]]] = {
         'itc.k_x': (0.0, 5.0),
         'itc.k_y': (0.0, 10.0),
         'resume_position_tolerance_m': (0.01, 2.0),
+        'limits.angular.max_velocity': (0.05, 2.0),
+        'mrac.linear.gamma': (0.0, 20.0),
+        'controller_type': (0, 1),
         'standstill_velocity': (0.0, 0.2),
         'max_step_s': (0.001, 1.0),
     },
@@ -421,8 +426,10 @@ def random_param(rng: random.Random, horizon_s: float) -> ParamChange:
     node = rng.choice(tuple(PARAM_RANGES))
     name = rng.choice(tuple(PARAM_RANGES[node]))
     low, high = PARAM_RANGES[node][name]
-    if isinstance(low, int) and isinstance(high, int):
-        value: Any = rng.randint(low, high)
+    if name == 'controller_type':
+        value: Any = rng.choice(('itc', 'ktc'))
+    elif isinstance(low, int) and isinstance(high, int):
+        value = rng.randint(low, high)
     else:
         value = _uniform(rng, low, high, 4)
         if rng.random() < 0.1:

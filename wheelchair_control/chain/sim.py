@@ -384,6 +384,11 @@ class ChainSim:
                     config = bridge_config(values)
                 except ConfigError:
                     config = None
+                refuse = getattr(self.core, 'refuse_update', None)
+                if config is not None and refuse is not None:
+                    now_s, mono = self.clocks['bridge'].times()
+                    if self._guard_bridge('refuse_update', lambda: refuse(config, now_s, mono)):
+                        config = None  # the node's on-set check refused it
                 if config is not None:
                     self.bridge_values = CAN_BRIDGE.resolve(values, allow_unknown=True)
                     self.bridge_config = config
@@ -555,8 +560,9 @@ class ChainSim:
         now_s, mono = self.clocks['bridge'].times()
         if name == 'accel_cmd':
             a, alpha = msg.values
-            self._guard_bridge('on_accel_cmd', lambda: core.on_accel_cmd(
-                msg.stamp_s, a, alpha, now_s, mono))
+            if self._guard_bridge('on_accel_cmd', lambda: core.on_accel_cmd(
+                    msg.stamp_s, a, alpha, now_s, mono)):
+                self.invariants.on_command_admitted(msg.values)
             self.invariants.on_setpoint()
         elif name == 'joystick':
             first, second, source = msg.values

@@ -142,7 +142,9 @@ def param_changes(draw: Any, horizon_s: float = 6.0) -> ParamChange:
     name = draw(st.sampled_from(tuple(PARAM_RANGES[node])))
     low, high = PARAM_RANGES[node][name]
     value: Any
-    if isinstance(low, int) and isinstance(high, int):
+    if name == 'controller_type':
+        value = draw(st.sampled_from(('itc', 'ktc')))
+    elif isinstance(low, int) and isinstance(high, int):
         value = draw(st.integers(low, high))
     else:
         value = draw(_num(low, high, 4))
