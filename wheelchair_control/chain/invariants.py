@@ -290,6 +290,8 @@ class Invariants:
         # joystick
         self._joy_deflected_ns: int | None = None
         self._valid_deflection_ns: int | None = None
+        #: The latest admitted message of each joystick source was deflected.
+        self._sources_deflected: dict[str, bool] = {}
         self._enabled_since_ns: int | None = None
         # limits
         self._limit_history: deque[tuple[int, tuple[float, ...]]] = deque()
@@ -412,10 +414,14 @@ class Invariants:
             self._limits_now = self._limits()
             self._limit_bounds(self.sim.sim.now_ns)
 
-    def on_joystick_admitted(self, deflected: bool, state_before: RunState) -> None:
+    def on_joystick_admitted(self, deflected: bool, state_before: RunState,
+                             source: str = 'joy') -> None:
         """Take a joystick message the bridge admitted (deflected or not) in ``state_before``."""
         now = self.sim.sim.now_ns
-        self._joy_deflected_ns = now if deflected else None
+        self._sources_deflected[source] = deflected
+        deflected_any = any(self._sources_deflected.values())
+        self._joy_deflected_ns = now if deflected else (
+            self._joy_deflected_ns if deflected_any else None)
         state = self.sim.core.run_state
         if deflected and state_before is RunState.ENABLED:
             # took over in the call itself, or is still enabled: the tick's check judges it
@@ -429,7 +435,7 @@ class Invariants:
             self._controller_stopped = self._controller_latched()
             self._manual_neutral = False
             self._close_watches('joystick')
-        elif not deflected and state is RunState.MANUAL and not self._manual_neutral:
+        elif not deflected_any and state is RunState.MANUAL and not self._manual_neutral:
             self._manual_neutral = True
             self._expect_stop('joystick released in manual', 'immediate_ramped')
             self._set_latch_bridge()

@@ -581,7 +581,8 @@ class ChainSim:
                     msg.stamp_s, first, second, now_s, mono))
                 command = core.joystick_mapping.from_twist(first, second)
             if admitted and command is not None:
-                self.invariants.on_joystick_admitted(command.deflected, before)
+                self.invariants.on_joystick_admitted(command.deflected, before,
+                                                     'joy' if source == 0.0 else 'joystick')
         self._publish_state()
 
     def _judge_joystick(self, msg: Msg, now_s: float) -> None:
