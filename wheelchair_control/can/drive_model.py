@@ -35,6 +35,8 @@ Motion, in drive units (encoder increments [inc] of the motor)
   quick-stop deceleration in Quick Stop Active, Fault Reaction Active and every disabled state
   (a disabled chair drive holds its brake);
 - a first-order velocity loop ``dv/dt = (gain * v_ref - v) / time_constant`` (Euler step);
+  in profile torque mode (the torque is the command) plus the acceleration a load puts on the
+  motor (:attr:`DriveModel.load_acceleration_inc_s2`, a slope);
 - the encoder position, the integral of the velocity (or of a velocity imposed by a platform
   model, :attr:`DriveModel.measured_velocity_inc_s`);
 - a following-error check (``following_error_window_inc_s``, off by default).
@@ -259,6 +261,11 @@ class DriveModel:
         self.position_inc = 0.0
         self.stepped_at_s: float | None = None
         self.measured_velocity_inc_s: float | None = None
+        #: Acceleration a load puts on the motor (a slope) in profile torque mode, where
+        #: the torque is the command [inc/s^2]; the velocity loop of the other modes and of
+        #: every stop (a PI loop on a real drive) holds against it, a disabled drive's brake
+        #: holds the wheel.
+        self.load_acceleration_inc_s2 = 0.0
         self.error_code = 0
         self.error_register = 0
         self.active_fault: FaultKind | None = None
@@ -690,6 +697,9 @@ class DriveModel:
             if state is not State.SWITCH_ON_DISABLED or self.mode == 0:
                 alpha = min(1.0, dt_s / p.velocity_time_constant_s)
                 self.velocity_inc_s += alpha * (p.velocity_gain * reference - self.velocity_inc_s)
+                if (self.load_acceleration_inc_s2 and state is State.OPERATION_ENABLED
+                        and self.mode == Mode.PROFILE_TORQUE):
+                    self.velocity_inc_s += self.load_acceleration_inc_s2 * dt_s
             if reference == 0.0 and abs(self.velocity_inc_s) < VELOCITY_FLOOR_INC_S:
                 self.velocity_inc_s = 0.0  # at rest, not a decay into subnormal floats
             if p.following_error_window_inc_s > 0.0:

@@ -103,6 +103,8 @@ class CanBus:
         self.streams = {name: Stream(name) for name in names}
         #: One stream for delivery order; the per-stream filters act on it by name.
         self._wire = Stream('wire')
+        #: The wire's delivery queue (the loop peeks at it before asking for frames).
+        self.wire_heap = self._wire._heap
         self._filters: dict[str, list[StreamFilter]] = {}
         self.error_frames = 0
         self.frames = 0

@@ -254,9 +254,10 @@ class Invariants:
         geometry = sim.bridge_config.geometry
         self._half = 0.5 * geometry.wheel_separation_m
         # faults
-        self._faults = [(int(round(f.onset_s * NS_PER_S)),
-                         int(round((f.end_s + FAULT_TAIL_S) * NS_PER_S)), f)
-                        for f in sim.schedule.faults]
+        #: (onset, end of the active window [ns], fault), by onset.
+        self._faults = sorted(((int(round(f.onset_s * NS_PER_S)),
+                                int(round((f.end_s + FAULT_TAIL_S) * NS_PER_S)), f)
+                               for f in sim.schedule.faults), key=lambda item: item[0])
         self._fault_speed: dict[int, float] = {}
         # references
         self._a_m = sim.controller_values['geometry.a_m']
@@ -298,7 +299,7 @@ class Invariants:
         self._last_setpoint: tuple[float, float, float, float, float, RunState] | None = None
         self._setpoint_accel: tuple[float, float] | None = None
         self._last_setpoint_object: object = None
-        self._onsets = sorted(self._faults, key=lambda f: f[0])
+        self._onsets = self._faults
         self._next_onset = 0
         self._limits_now = self._limits()
         self._bounds: tuple[float, ...] = ()

@@ -240,6 +240,12 @@ class Schedule:
         The joystick drivers that publish (``joy``, ``twist``), neutral when not moved.
     seed:
         Seed of the random decisions of ``lossy`` filters.
+    drive_mode:
+        ``drives.mode`` of the bridge (read-only: set at the start): ``cyclic_sync_velocity``
+        (the chair file's) or ``profile_torque``.
+    slope_deg:
+        The floor rises along +x by this angle [deg] (the chair starts facing +x): a load on
+        the wheels in profile torque mode.
 
     """
 
@@ -252,6 +258,8 @@ class Schedule:
     clock_offsets: tuple[tuple[str, float], ...] = ()
     joystick_sources: tuple[str, ...] = ('joy',)
     seed: int = 0
+    drive_mode: str = 'cyclic_sync_velocity'
+    slope_deg: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """Return a JSON-ready dict."""
@@ -275,7 +283,9 @@ class Schedule:
             requests=tuple(Request(**r) for r in data.get('requests', ())),
             clock_offsets=tuple((str(c), float(o)) for c, o in data.get('clock_offsets', ())),
             joystick_sources=tuple(data.get('joystick_sources', ('joy',))),
-            seed=int(data.get('seed', 0)))
+            seed=int(data.get('seed', 0)),
+            drive_mode=str(data.get('drive_mode', 'cyclic_sync_velocity')),
+            slope_deg=float(data.get('slope_deg', 0.0)))
 
     @classmethod
     def from_json(cls, text: str) -> Schedule:
@@ -477,10 +487,12 @@ def random_schedule(rng: random.Random, duration_s: float | None = None) -> Sche
     if rng.random() < 0.2:
         component = rng.choice(CLOCK_TARGETS)
         offsets.append((component, _uniform(rng, -0.3, 0.3)))
+    mode = 'profile_torque' if rng.random() < 0.15 else 'cyclic_sync_velocity'
+    slope = round(rng.uniform(-6.0, 6.0), 1) if rng.random() < 0.25 else 0.0
     return Schedule(duration, trajectory, faults, tuple(sorted(joystick, key=lambda j: j.onset_s)),
                     tuple(sorted(params, key=lambda p: p.at_s)),
                     tuple(sorted(requests, key=lambda r: r.at_s)), tuple(offsets), sources,
-                    rng.randrange(1 << 30))
+                    rng.randrange(1 << 30), mode, slope)
 
 
 __all__ = ['CAN_MODES', 'CAN_STREAMS', 'CLOCK_TARGETS', 'FAULT_KINDS', 'Fault', 'HANG_TARGETS',

@@ -18,7 +18,9 @@ the adapters here only move values between them):
 - the bus (:mod:`~wheelchair_control.chain.bus`) between the bridge's drive ports and two
   :class:`~wheelchair_control.can.drive_model.DriveModel` s (CiA 402 states, velocity loop,
   heartbeat producer and consumer, RPDO deadline), stepped every tick;
-- the chair: the two wheel speeds move C on its exact arc every tick;
+- the chair: the two wheel speeds move C on its exact arc every tick; on a slope
+  (``Schedule.slope_deg``, rising along +x) gravity pulls each wheel along the heading, a load
+  on the drives' motors in profile torque mode (the velocity loops hold against it);
 - the occupant's joystick drivers (``joy`` axes, ``joystick`` twist) every
   :data:`JOY_PERIOD_S`, neutral unless the schedule moves the stick.
 
@@ -86,6 +88,8 @@ MONO_EPOCHS_S = {'publisher': 1000.0, 'controller': 2000.0, 'bridge': 3000.0,
                  'localisation': 4000.0, 'joystick': 5000.0, 'left': 6000.0, 'right': 7000.0}
 #: When the bridge activates after the start [s] (autostart: configure, activate, enable).
 ACTIVATE_S = 0.01
+#: Acceleration of gravity [m/s^2].
+GRAVITY_MPS2 = 9.81
 #: Bridge states by index on the bridge_state stream.
 STATES = tuple(RunState)
 
@@ -219,6 +223,7 @@ class ChainSim:
         #: The shipped chair files' values (the invariants' design bounds come from these).
         self.shipped = shipped_values()
         start = {node: dict(v) for node, v in self.shipped.items()}
+        start['can_bridge']['drives.mode'] = schedule.drive_mode
         for node, over in self.value_overrides.items():
             start[node].update(over)
         self.bridge_values: dict[str, Any] = CAN_BRIDGE.resolve(start['can_bridge'],
@@ -246,6 +251,12 @@ class ChainSim:
                                 self.clocks['right'], geometry)}
         self.chair = Chair(geometry.left_wheel_radius_m, geometry.right_wheel_radius_m,
                            geometry.wheel_separation_m)
+        #: The slope's pull along +x [m/s^2], and per drive [inc/s^2 per m/s^2 at the rim].
+        self._slope_mps2 = GRAVITY_MPS2 * math.sin(math.radians(schedule.slope_deg))
+        self._load_left = (geometry.counts_per_wheel_rad / geometry.left_wheel_radius_m
+                           * (-1.0 if geometry.left_inverted else 1.0))
+        self._load_right = (geometry.counts_per_wheel_rad / geometry.right_wheel_radius_m
+                            * (-1.0 if geometry.right_inverted else 1.0))
         self.streams = {name: Stream(name) for name in
                         ('reference', 'pose', 'odom', 'accel_cmd', 'bridge_state', 'joystick')}
         self.trajectory = build_trajectory(schedule.trajectory, self.publisher_values)
@@ -661,11 +672,17 @@ class ChainSim:
         out = right.step(0.001)
         if out:
             self._send_from_drive(out)
-        self.chair.step(left.wheel_speed_rad_s, right.wheel_speed_rad_s, 0.001)
+        chair = self.chair
+        chair.step(left.wheel_speed_rad_s, right.wheel_speed_rad_s, 0.001)
+        if self._slope_mps2:
+            load = -self._slope_mps2 * math.cos(chair.theta)  # along the heading [m/s^2]
+            left.model.load_acceleration_inc_s2 = load * self._load_left
+            right.model.load_acceleration_inc_s2 = load * self._load_right
         # the bus
         bus = self.bus
         bus.release_ended(now)
-        frames = bus.due(now)
+        heap = bus.wire_heap
+        frames = bus.due(now) if heap and heap[0][0] <= now else None
         if frames:
             bridge_hung = self._hung('bridge')
             master_id = self.master.master_node_id
@@ -720,6 +737,9 @@ class ChainSim:
             stream = streams[name]
             if stream.filters:
                 stream.release_ended(now)
+            heap = stream._heap
+            if not heap or heap[0][0] > now:
+                continue
             for msg in stream.due(now):
                 if controller_hung:
                     self._queue('controller', (name, msg))
@@ -729,6 +749,9 @@ class ChainSim:
             stream = streams[name]
             if stream.filters:
                 stream.release_ended(now)
+            heap = stream._heap
+            if not heap or heap[0][0] > now:
+                continue
             for msg in stream.due(now):
                 if bridge_hung:
                     self._queue('bridge', (name, msg))

@@ -166,7 +166,9 @@ def schedules(draw: Any, max_faults: int = 4, duration_s: float | None = None) -
         clock_offsets=tuple(draw(st.lists(st.tuples(st.sampled_from(CLOCK_TARGETS),
                                                     _num(-0.3, 0.3)), max_size=1))),
         joystick_sources=draw(st.sampled_from((('joy',), ('twist',), ('joy', 'twist')))),
-        seed=draw(st.integers(0, 1 << 30)))
+        seed=draw(st.integers(0, 1 << 30)),
+        drive_mode=draw(st.sampled_from(('cyclic_sync_velocity', 'profile_torque'))),
+        slope_deg=draw(st.sampled_from((0.0, 3.0, -3.0, 6.0, -6.0))))
 
 
 __all__ = ['faults', 'joystick_moves', 'param_changes', 'requests', 'schedules',
