@@ -756,9 +756,10 @@ class HeartbeatProducer:
         if next_s is None or now_s < next_s - 1e-9 or period_ms <= 0:
             return False
         period_s = period_ms / 1000.0
-        self._next_s += period_s
-        if self._next_s <= now_s:  # after a stall: one frame, the grid restarts from it
-            self._next_s = now_s + period_s
+        next_s += period_s
+        if next_s <= now_s:  # after a stall: one frame, the grid restarts from it
+            next_s = now_s + period_s
+        self._next_s = next_s
         return True
 
 

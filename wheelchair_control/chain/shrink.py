@@ -42,7 +42,8 @@ def _candidates(schedule: Schedule, t_violation: float) -> Iterator[Schedule]:
     for name in ('faults', 'requests', 'params', 'joystick', 'clock_offsets'):
         items = getattr(schedule, name)
         for i in range(len(items)):
-            yield replace(schedule, **{name: _without(items, i)})
+            changes: dict[str, Any] = {name: _without(items, i)}
+            yield replace(schedule, **changes)
     if len(schedule.joystick_sources) > 1:
         for source in schedule.joystick_sources:
             yield replace(schedule, joystick_sources=(source,))

@@ -46,6 +46,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, field
+import functools
 import heapq
 import math
 import time
@@ -283,7 +284,7 @@ class ChainSim:
                       'pose': 0,
                       'publisher': 0,
                       'joystick': 0,
-                      'controller': self._ns(self.controller_values['control_period_s'])}
+                      'controller': self._ns(self._control_period_s())}
         self.cpu_s = 0.0
 
     # ------------------------------------------------------------------ building
@@ -317,12 +318,14 @@ class ChainSim:
         for i, fault in enumerate(sched.faults):
             self._schedule_fault(fault, sched.seed * 1000 + i)
         for move in sched.joystick:
-            self._at(move.onset_s, lambda m=move: self._move_stick(m, True))
-            self._at(move.onset_s + move.duration_s, lambda m=move: self._move_stick(m, False))
+            self._at(move.onset_s, functools.partial(self._move_stick, move, True))
+            self._at(move.onset_s + move.duration_s,
+                     functools.partial(self._move_stick, move, False))
         for change in sched.params:
-            self._at(change.at_s, lambda c=change: self._change_param(c.node, c.name, c.value))
+            self._at(change.at_s, functools.partial(self._change_param, change.node,
+                                                    change.name, change.value))
         for req in sched.requests:
-            self._at(req.at_s, lambda r=req: self._request(r.node, r.name))
+            self._at(req.at_s, functools.partial(self._request, req.node, req.name))
 
     def _schedule_fault(self, fault: Fault, seed: int) -> None:
         kind, target = fault.kind, fault.target
@@ -353,11 +356,19 @@ class ChainSim:
             self._at(fault.end_s, lambda: setattr(self.master, attr, False))
         elif kind == 'clock_step':
             names = CLOCK_TARGETS if target == 'all' else (target,)
-            self._at(fault.onset_s, lambda: [self.clocks[n].step(fault.value) for n in names])
+            self._at(fault.onset_s, functools.partial(self._step_clocks, names, fault.value))
         else:
             raise ValueError(f'unknown fault kind {kind!r}')
 
     # ------------------------------------------------------------------ schedule actions
+
+    def _control_period_s(self) -> float:
+        period: float = self.controller_values['control_period_s']
+        return period
+
+    def _step_clocks(self, names: tuple[str, ...], delta_s: float) -> None:
+        for name in names:
+            self.clocks[name].step(delta_s)
 
     def _activate(self) -> None:
         now_s, mono = self.clocks['bridge'].times()
