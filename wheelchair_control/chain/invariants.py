@@ -396,6 +396,9 @@ class Invariants:
         """Take a service request (or the activation) and whether it was accepted."""
         if not accepted:
             return
+        if node == 'can_bridge':  # a request may restart the limiter (from the measured speed)
+            self._last_setpoint = None
+            self._setpoint_accel = None
         if node == 'can_bridge' and name in ('enable', 'recover', 'reconfigure', 'activate'):
             self._latch_bridge = False
             self._close_watches('request')
