@@ -155,12 +155,17 @@ RAMP_BOUND_SLACK_PERIODS = 3
 #: A wheel faster than ``limits.wheel.max_velocity`` times this is not what the wheels can do:
 #: its TPDO pair is dropped (``feedback_implausible``) and never taken as the chair's speed [-].
 PLAUSIBLE_WHEEL_SPEED_FACTOR = 1.5
+#: Largest plausible ``Joy`` axis value (a joystick reports [-1, 1]) [-].
+MAX_JOY_AXIS = 1.01
 #: The occupant's joystick sources, one gate each: ``sensor_msgs/Joy`` on ``joy`` and
 #: ``TwistStamped`` on ``joystick``.
 JOYSTICK_SOURCES = ('joy', 'joystick')
 #: Rim speed of a wheel that moves, for the watchdog [m/s]: above a wheel held against a
 #: slope (torque mode: 0.05 m/s at most on 10 %), below any motion a person notices.
 MOVING_WHEEL_MPS = 0.1
+#: Setpoint speeds within these of zero are at rest for the watchdog [m/s, rad/s] (an enable
+#: starts the limiter from a measured velocity that is rarely exactly zero).
+REST_SETPOINT = (1e-3, 1e-3)
 #: A command whose values are all within this of zero asks for no motion [SI].
 ZERO_COMMAND = 1e-9
 
@@ -227,6 +232,8 @@ class MasterPort(Protocol):
     def tick_heartbeat(self, now_monotonic_s: float) -> bool: ...
 
     def stop_heartbeat(self) -> None: ...
+
+    def arm_heartbeat(self, period_s: float) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -300,9 +307,15 @@ class BridgeCore:
         #: axis at start-up, never drives it).
         self._stick_armed = dict.fromkeys(JOYSTICK_SOURCES, False)
         self._last_command_moves = False
-        self._ramp_deadline_mono_s: float | None = None
+        #: Time bound of the ramp under way and the ramp's time so far [s] (its own steps).
+        self._ramp_bound_s: float | None = None
+        self._ramp_elapsed_s = 0.0
         self._ramp_timed_out = False
         self._drives_wanted_enabled = False
+        #: The bridge stopped its own heartbeat for lack of feedback (:meth:`_blind_stop`).
+        self._heartbeat_withheld = False
+        #: When the drives were last asked to enable (the first command may take a period).
+        self._enabled_mono_s = -math.inf
         self._last_step_mono_s: float | None = None
         self._last_step_s = 0.0
         self._rpdo_sent_between_syncs = False
@@ -330,8 +343,14 @@ class BridgeCore:
                           bounds=(MAX_LINEAR_COMMAND, MAX_ANGULAR_COMMAND))
         self.joystick_mapping = JoystickMapping(config.joystick)
         old = getattr(self, 'gates', None)
-        self.gates = {name: InputGate(name, gate)
-                      for name in ('accel_cmd', 'cmd_vel') + JOYSTICK_SOURCES}
+        # Joy's gate judges the axes themselves: a deflection beyond full (1e6 from a broken
+        # driver) is absurd, not clipped into a full-speed command
+        axes = GateConfig(max_age_s=gate.max_age_s, max_future_s=gate.max_future_s,
+                          bounds=(MAX_JOY_AXIS, MAX_JOY_AXIS))
+        self.gates = {'accel_cmd': InputGate('accel_cmd', gate),
+                      'cmd_vel': InputGate('cmd_vel', gate),
+                      'joy': InputGate('joy', axes),
+                      'joystick': InputGate('joystick', gate)}
         if old is not None:  # keep the counts and the order of the commands
             for name, g in old.items():
                 self.gates[name].dropped, self.gates[name].last = g.dropped, g.last
@@ -372,8 +391,12 @@ class BridgeCore:
         self._reset_motion()
         self._disarm_sticks()
         self.torque_loop.reset()
+        if self._heartbeat_withheld:
+            self._heartbeat_withheld = False
+            self.master.arm_heartbeat(self.config.heartbeat_period_s)
         if enable:
             self._enable(now_mono_s)
+            self._take_over_if_deflected(now_s, now_mono_s)
 
     def deactivate(self) -> None:
         """Deactivate (lifecycle; the node then runs :func:`stop_drives`)."""
@@ -408,17 +431,20 @@ class BridgeCore:
         return True
 
     def on_joystick(self, stamp_s: float, command: JoystickCommand, now_s: float,
-                    now_mono_s: float, source: str = 'joystick') -> bool:
+                    now_mono_s: float, source: str = 'joystick',
+                    raw: Sequence[float] | None = None) -> bool:
         """
         Take a joystick reading of ``source`` (``'joy'`` or ``'joystick'``); True if admitted.
 
         Each source has its own gate, so that one source's stamps cannot make the other's
-        messages look out of order.  Any admitted deflection takes over from autonomy
-        (``ENABLED`` -> ``MANUAL``); the wheels follow a source only once it was seen neutral
-        since the last activation or recovery (module docstring).
+        messages look out of order; ``raw`` (Joy's two axes) is what the gate judges, if
+        given.  Any admitted deflection takes over from autonomy (``ENABLED`` -> ``MANUAL``);
+        the wheels follow a source only once it was seen neutral since the last activation or
+        recovery (module docstring).
         """
         gate = self.gates[source]
-        if gate.admit(stamp_s, (command.v_m_s, command.omega_rad_s), now_s, now_mono_s) is None:
+        values = (command.v_m_s, command.omega_rad_s) if raw is None else raw
+        if gate.admit(stamp_s, values, now_s, now_mono_s) is None:
             if (command.deflected and gate.last_drop in TIMING_DROPS
                     and self.run_state is RunState.ENABLED):
                 # a deflection whose stamp is wrong (its driver's clock stepped, a backlog)
@@ -458,7 +484,9 @@ class BridgeCore:
         if command is None:
             self.counters['joystick_axes_missing'] += 1
             return False
-        return self.on_joystick(stamp_s, command, now_s, now_mono_s, source='joy')
+        cfg = self.joystick_mapping.config
+        raw = (float(axes[cfg.axis_linear]), float(axes[cfg.axis_angular]))
+        return self.on_joystick(stamp_s, command, now_s, now_mono_s, source='joy', raw=raw)
 
     def on_joystick_twist(self, stamp_s: float, v_m_s: float, omega_rad_s: float,
                           now_s: float, now_mono_s: float) -> bool:
@@ -504,6 +532,13 @@ class BridgeCore:
     def centred_sticks(self) -> list[str]:
         """Return the joystick sources seen neutral since the last activation or recovery."""
         return [source for source in JOYSTICK_SOURCES if self._stick_armed[source]]
+
+    def _take_over_if_deflected(self, now_s: float, now_mono_s: float) -> None:
+        """Leaving activation or recovery with a stick deflected: ``MANUAL`` (it holds) at once."""
+        if self._deflected_command(now_s, now_mono_s) is not None:
+            self.run_state = RunState.MANUAL
+            self.counters['joystick_takeovers'] += 1
+            logger.warning('the joystick is deflected: manual; it drives once centred')
 
     def _disarm_sticks(self, now_s: float | None = None, now_mono_s: float = 0.0) -> None:
         """Disarm every joystick source (with the times: only the stale ones)."""
@@ -585,10 +620,13 @@ class BridgeCore:
                   if d.heartbeat_age_s(now_mono_s) > timeout_s]
         if self.master.bus_off:
             causes.append('CAN bus-off')
-        if not self.master.heartbeat_running:
+        if not self.master.heartbeat_running and not self._heartbeat_withheld:
             causes.append('the bridge heartbeat stopped after a send error; reconfigure')
         if causes:
             return False, 'cannot recover: ' + '; '.join(causes)
+        if self._heartbeat_withheld:  # the TPDOs are back (else the fault would latch again)
+            self._heartbeat_withheld = False
+            self.master.arm_heartbeat(self.config.heartbeat_period_s)
         self.run_state = RunState.RECOVERING
         self._recover_attempt = 0
         self._reset_motion()
@@ -620,6 +658,23 @@ class BridgeCore:
         self.run_state = RunState.FAULT
         self._enable_deadline_mono_s = None
         self._reset_motion()
+
+    def _blind_stop(self) -> None:
+        """
+        Withhold the bridge heartbeat: the TPDOs are gone, so nothing shows the stop acting.
+
+        Without feedback the bridge cannot know that its quick-stop controlwords reach the
+        drives (issue 15's search: with only the SYNC frames lost the drives apply no RPDO and
+        keep their last target while the heartbeat goes on).  Without the heartbeat their
+        consumers stop them by themselves (``drives.master_heartbeat_timeout_ms``, 0x6007).
+        ``~/recover`` arms it again.
+        """
+        if self.master.heartbeat_running:
+            self.master.stop_heartbeat()
+            self._heartbeat_withheld = True
+            self.counters['heartbeat_withheld'] += 1
+            logger.error('no feedback from the drives: the bridge heartbeat is withheld, so '
+                         'they stop by themselves')
 
     def callback_failed(self, where: str, err: BaseException) -> None:
         """Handle an exception at a callback boundary: latch FAULT and send zero targets."""
@@ -683,6 +738,7 @@ class BridgeCore:
             if now_mono_s - since > timeout_s:
                 self.latch_fault(f'no TPDO from the {drive.config.name} drive for '
                                  f'{now_mono_s - since:.3f} s (> {timeout_s:g} s)')
+                self._blind_stop()
             if (drive.state in (State.FAULT, State.FAULT_REACTION_ACTIVE)
                     and self.run_state is not RunState.RECOVERING):
                 self.latch_fault(self._in_fault_reason(drive))
@@ -738,7 +794,7 @@ class BridgeCore:
         moving = False
         state = self.run_state
         if state is RunState.RECOVERING:
-            self._step_recovery(now_mono_s, self._recovered())
+            self._step_recovery(now_s, now_mono_s, self._recovered())
         elif state is RunState.ENABLED:
             if enabled:
                 self._enable_deadline_mono_s = None
@@ -790,15 +846,25 @@ class BridgeCore:
         elif self.config.cmd_vel_enabled and self._fresh('cmd_vel', now_s, now_mono_s):
             self.setpoint = self.limiter.step_towards(dt, *self._vel)
         elif self._moving_or_commanded():
-            self._begin_stop(RunState.STOPPED, 'no fresh command for cmd_timeout_s')
-            self._step_ramp(dt, now_mono_s)
+            if self._awaiting_first_command(now_mono_s):  # an enable while rolling
+                self.setpoint = self.limiter.step_towards(dt, 0.0, 0.0, stop=True)
+            else:
+                self._begin_stop(RunState.STOPPED, 'no fresh command for cmd_timeout_s')
+                self._step_ramp(dt, now_mono_s)
         else:  # at rest with no motion commanded (Nav2 between goals): hold, stay enabled
             self.limiter.reset()
             self.setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
+    def _awaiting_first_command(self, now_mono_s: float) -> bool:
+        """Return True within ``cmd_timeout_s`` of an enable before its first command."""
+        return (self.gates['accel_cmd'].last is None and self.gates['cmd_vel'].last is None
+                and now_mono_s - self._enabled_mono_s <= self.config.cmd_timeout_s)
+
     def _moving_or_commanded(self) -> bool:
         """Return True while the setpoint or a wheel moves, or the last command asks for motion."""
-        if not self.limiter.at_rest or self._last_command_moves:
+        if self._last_command_moves or (
+                abs(self.limiter.linear.state.velocity) > REST_SETPOINT[0]
+                or abs(self.limiter.angular.state.velocity) > REST_SETPOINT[1]):
             return True
         geometry = self.config.geometry
         for side, radius, drive in zip(('left', 'right'), (geometry.left_wheel_radius_m,
@@ -824,7 +890,7 @@ class BridgeCore:
                            'move again', why)
         self.run_state = state
         self._enable_deadline_mono_s = None
-        self._ramp_deadline_mono_s = None
+        self._ramp_bound_s = None
         self._ramp_timed_out = False
 
     def _step_ramp(self, dt: float, now_mono_s: float) -> None:
@@ -833,13 +899,18 @@ class BridgeCore:
 
         The bound is set at the ramp's first step from the state and limits then
         (:meth:`BodyLimiter.stop_time_bound_s`, plus :data:`RAMP_BOUND_SLACK_PERIODS`): a limit
-        lowered during the ramp cannot stretch it.  Past the bound the drives quick-stop on
-        their own ramp (0x6085).  At rest: Quick Stop Active (``DISABLED``: Switch On Disabled).
+        lowered during the ramp cannot stretch it.  It is judged on the ramp's own time (the
+        limiter's steps): a stalled SYNC loop slows the ramp down with it, and the drives' own
+        supervision (heartbeat, RPDO deadline) covers a stall.  Past the bound the drives
+        quick-stop on their own ramp (0x6085).  At rest: Quick Stop Active (``DISABLED``:
+        Switch On Disabled).
         """
-        if self._ramp_deadline_mono_s is None:
-            self._ramp_deadline_mono_s = (now_mono_s + self.limiter.stop_time_bound_s()
-                                          + RAMP_BOUND_SLACK_PERIODS * self.config.sync_period_s)
-        if not self.limiter.at_rest and now_mono_s > self._ramp_deadline_mono_s:
+        if self._ramp_bound_s is None:
+            self._ramp_elapsed_s = 0.0
+            self._ramp_bound_s = (self.limiter.stop_time_bound_s()
+                                  + RAMP_BOUND_SLACK_PERIODS * self.config.sync_period_s)
+        self._ramp_elapsed_s += dt
+        if not self.limiter.at_rest and self._ramp_elapsed_s > self._ramp_bound_s:
             if not self._ramp_timed_out:
                 self._ramp_timed_out = True
                 self.counters['ramp_timeouts'] += 1
@@ -880,8 +951,9 @@ class BridgeCore:
 
     def _enable(self, now_mono_s: float) -> None:
         self._enable_deadline_mono_s = now_mono_s + self.config.enable_timeout_s
+        self._enabled_mono_s = now_mono_s
         self._last_command_moves = False
-        self._ramp_deadline_mono_s = None
+        self._ramp_bound_s = None
         self._ramp_timed_out = False
         self._were_enabled = False
         for name, gate in self.gates.items():
@@ -912,14 +984,16 @@ class BridgeCore:
             if fresh_and_enabled else 0
         return self._recovery_confirmations >= RECOVERY_CONFIRM_PERIODS
 
-    def _step_recovery(self, now_mono_s: float, enabled: bool) -> None:
+    def _step_recovery(self, now_s: float, now_mono_s: float, enabled: bool) -> None:
         if enabled:
             logger.info('recovered after %d attempt(s)', self._recover_attempt)
             self.run_state = RunState.ENABLED
+            self._take_over_if_deflected(now_s, now_mono_s)
             self.fault_reason = ''
             self._reset_motion()
             self._disarm_sticks()
             self._last_command_moves = False
+            self._enabled_mono_s = now_mono_s
             self._were_enabled = False
             for name, gate in self.gates.items():
                 if name not in JOYSTICK_SOURCES:
@@ -1057,15 +1131,29 @@ class BridgeCore:
             right.position_inc, base[right.node_id].position_inc))
         rates = (geometry.drive_to_wheel_velocity('left', left.velocity_inc_s),
                  geometry.drive_to_wheel_velocity('right', right.velocity_inc_s))
-        if dt <= 0.0 or not all(self._plausible_wheel_rate(r) for r in (
-                *rates, d_left / dt, d_right / dt)):
-            # beyond what the wheels can do (a corrupted TPDO, a position reset): not odometry;
-            # the next pair starts from this one
+        reach_rad = (PLAUSIBLE_WHEEL_SPEED_FACTOR * self.config.limits.max_wheel_velocity_rad_s
+                     * (max(dt, 0.0) + FEEDBACK_MAX_AGE_S))
+        # (two pairs can share a SYNC's time: a TPDO late past the next SYNC is paired with it)
+        if max(abs(d_left), abs(d_right)) > reach_rad:
+            # farther than the wheels can turn in the time, with the sampling's slack (a
+            # position reset, a corrupted TPDO): not a displacement; the next pair starts here
             self.counters['feedback_implausible'] += 1
             return None
+        if not all(self._plausible_wheel_rate(r) for r in rates):
+            # a velocity actual beyond what the wheels can do is never published as the
+            # chair's: the displacement over the period says it instead
+            self.counters['feedback_implausible'] += 1
+            top = PLAUSIBLE_WHEEL_SPEED_FACTOR * self.config.limits.max_wheel_velocity_rad_s
+            rates = ((max(-top, min(top, d_left / dt)), max(-top, min(top, d_right / dt)))
+                     if dt > 0.0 else (0.0, 0.0))
         self._wheel_angle_rad[0] += d_left
         self._wheel_angle_rad[1] += d_right
         state = self.odometry.update(d_left, d_right, dt, rates)
+        if dt <= 0.0:
+            # a TPDO late past the next SYNC made two pairs of one SYNC: the displacement is
+            # kept, but one odometry message per SYNC stamp (stamps stay strictly increasing)
+            self.counters['feedback_same_sync'] += 1
+            return None
         torque = self.config.torque
         efforts = tuple(fb.torque_permille / 1000.0 * torque.motor_rated_torque_nm
                         * geometry.gear_ratio for fb in (left, right))
@@ -1085,10 +1173,11 @@ class BridgeCore:
         out: dict[str, int] = {}
         for gate in self.gates.values():
             out.update(gate.counters())
-        for name in ('send_errors', 'watchdog_stops', 'ramp_timeouts', 'recover_attempts',
+        for name in ('send_errors', 'watchdog_stops', 'ramp_timeouts', 'heartbeat_withheld',
+                     'recover_attempts',
                      'callback_exceptions', 'feedback_unpaired', 'feedback_stale',
-                     'feedback_implausible', 'rpdos_sent', 'joystick_takeovers',
-                     'joystick_not_centred', 'joystick_axes_missing',
+                     'feedback_implausible', 'feedback_same_sync', 'rpdos_sent',
+                     'joystick_takeovers', 'joystick_not_centred', 'joystick_axes_missing',
                      'joystick_buttons_missing'):
             out[name] = self.counters[name]
         return out
