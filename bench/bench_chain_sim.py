@@ -46,7 +46,7 @@ def profile_shares() -> tuple[float, dict[str, float]]:
     for (filename, _, name), (_, _, _, cumtime, _) in stats.stats.items():  # type: ignore
         if filename.endswith('chain/sim.py') and name in ('_guard_bridge', '_guard_controller'):
             parts['bridge core' if 'bridge' in name else 'controller core'] = cumtime
-        elif filename.endswith('chain/publisher.py') and name == 'tick':
+        elif filename.endswith('core/reference_publisher.py') and name == 'tick':
             parts['trajectory publisher'] = cumtime
         elif filename.endswith('chain/bus.py') and name in ('step', 'on_frame'):
             parts['drives (physics, frames)'] = parts.get('drives (physics, frames)', 0.0) \

@@ -78,7 +78,8 @@ twin at the same tick by more than :data:`TOLERANCE_MPS`, so that what the chair
     the setpoints the bridge sends, while both drives are in Operation Enabled and the run
     state does not change, accelerate within the acceleration / deceleration limits and
     change their acceleration within ``max_jerk dt`` (except where the limiter stops a
-    decelerating axis at zero or at a velocity bound: documented saturations).
+    decelerating axis at zero or at a velocity bound, and where a stop or a released stick
+    cuts an acceleration away from its target at once: documented saturations).
 ``joystick_takeover_within_sync``
     A deflection takes over within one SYNC period: the bridge is not ``enabled`` one SYNC
     period after a valid deflected joystick message reached it (finite, in range, stamped
@@ -140,6 +141,9 @@ JOYSTICK_GATES = ('joy', 'joystick')
 #: Speed of a chair that moves, for the command watchdog [m/s] (the bridge's
 #: ``MOVING_WHEEL_MPS``: a stale command stream at rest, zero commanded, is no stop).
 MOVING_MPS = 0.1
+#: Run states in which the bridge cuts an acceleration away from its target at once (a stop,
+#: the stick released in manual): the jerk limit bounds its build-up there, not its cut.
+CUT_STATES = frozenset({RunState.STOPPED, RunState.HALTED, RunState.DISABLED, RunState.MANUAL})
 #: Bridge run states that are stops.
 STOP_STATES = frozenset({RunState.STOPPED, RunState.HALTED, RunState.FAULT, RunState.DISABLED})
 #: Detection bounds: name -> function of (controller values, bridge values) [s].
@@ -149,6 +153,11 @@ DETECTION = {
     'drive_heartbeat': lambda c, b: (b['drives.heartbeat_timeout_s']
                                      + b['drives.heartbeat_period_ms'] / 1000.0),
     'master_heartbeat': lambda c, b: b['drives.master_heartbeat_timeout_ms'] / 1000.0,
+    # SYNC lost: no TPDO, the bridge latches FAULT and withholds its heartbeat (its quick-stop
+    # controlwords cannot act without SYNC); the drives' consumers stop them
+    'sync': lambda c, b: (b['drives.heartbeat_timeout_s']
+                          + b['drives.heartbeat_period_ms'] / 1000.0
+                          + b['drives.master_heartbeat_timeout_ms'] / 1000.0),
     'rpdo': lambda c, b: b['drives.rpdo_timeout_ms'] / 1000.0,
     'immediate': lambda c, b: 0.0,
 }
@@ -521,7 +530,12 @@ class Invariants:
                  -limits[2])):
             saturated = (v1 == 0.0 or v0 == 0.0 or v1 >= vmax - 1e-9 or v1 <= vmin + 1e-9
                          or v0 >= vmax - 1e-9 or v0 <= vmin + 1e-9)
-            if saturated:
+            # a stop (or a released stick) cuts an acceleration away from its target at once
+            # (to zero, then at most a jerk-limited build-up of the other sign)
+            cut = state in CUT_STATES and (
+                (abs(a) < abs(a0) and a * a0 >= 0.0)
+                or (a * a0 < 0.0 and abs(a) <= jerk * dt * (1.0 + SETPOINT_TOL) + SETPOINT_TOL))
+            if saturated or cut:
                 continue
             margin = jerk * dt * (1.0 + SETPOINT_TOL) + SETPOINT_TOL - abs(a - a0)
             if margin < 0.0:
@@ -643,8 +657,9 @@ class Invariants:
                 return None
             if target in ('rpdo.left', 'rpdo.right', 'bus'):
                 return ('rpdo', False) if long_enough('rpdo') else None
-            if target in ('sync', 'tpdo.left', 'tpdo.right', 'heartbeat.left',
-                          'heartbeat.right'):
+            if target == 'sync':
+                return ('sync', False) if long_enough('sync') else None
+            if target in ('tpdo.left', 'tpdo.right', 'heartbeat.left', 'heartbeat.right'):
                 return ('drive_heartbeat', False) if long_enough('drive_heartbeat') else None
             if target == 'master_heartbeat':
                 return ('master_heartbeat', False) if long_enough('master_heartbeat') else None

@@ -5,8 +5,9 @@ What runs (every piece the package's own, with the shipped chair files ``config/
 controller_chair.yaml``, ``config/can_bridge.yaml``, ``config/trajectory_publisher_chair.yaml``;
 the adapters here only move values between them):
 
-- the trajectory publisher's core (:mod:`~wheelchair_control.chain.publisher`) at
-  ``publish_rate_hz`` on its node clock, its trajectory on its monotonic clock;
+- the trajectory publisher's core (:class:`~wheelchair_control.core.reference_publisher
+  .ReferencePublisherCore`) at ``publish_rate_hz`` on its node clock, its trajectory on its
+  monotonic clock;
 - the localisation: the chair's true pose of C, stamped with its node clock, every
   :data:`POSE_PERIOD_S`;
 - :class:`~wheelchair_control.core.control_loop.ControlLoop` (the controller node's core):
@@ -61,7 +62,6 @@ from wheelchair_control.chain.bus import (CanBus, ChainDrive, ChainDrivePort, Ch
                                           NMT, RPDO, SYNC)
 from wheelchair_control.chain.clocks import ComponentClock, NS_PER_S, SimClock
 from wheelchair_control.chain.invariants import Invariants, RunReport
-from wheelchair_control.chain.publisher import ReferencePublisherCore
 from wheelchair_control.chain.schedule import (CLOCK_TARGETS, Fault, JoystickMove, Schedule,
                                                TrajectorySpec)
 from wheelchair_control.chain.streams import Msg, Stream, StreamFilter, TICK_NS
@@ -73,6 +73,7 @@ from wheelchair_control.core.errors import ConfigError
 from wheelchair_control.core.param_specs import CONTROLLER, TRAJECTORY_PUBLISHER
 from wheelchair_control.core.params import params_for_node
 from wheelchair_control.core.path_reference import limits_from_values, PathPose, PathReference
+from wheelchair_control.core.reference_publisher import ReferencePublisherCore
 
 #: Period of the localisation's pose [s] (``config/sim_platform_chair.yaml``: 10 Hz).
 POSE_PERIOD_S = 0.1
