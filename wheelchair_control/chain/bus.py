@@ -339,8 +339,10 @@ class ChainMaster:
         """Send SYNC."""
         self.send(Frame(SYNC, 0, ()))
 
-    def arm_heartbeat(self) -> None:
-        """Arm the heartbeat again (a reconfigure)."""
+    def arm_heartbeat(self, period_s: float | None = None) -> None:
+        """Arm the heartbeat again (``period_s`` [s]: the bridge's; a reconfigure, a recovery)."""
+        if period_s is not None:
+            self._period_s = float(period_s)
         self._armed = True
         self._due_s = None
 
