@@ -139,6 +139,8 @@ def build_trajectory(spec: TrajectorySpec, values: Mapping[str, Any]) -> tr.Traj
 
 @dataclass(order=True)
 class _Event:
+    """A schedule event: what to do at a sim time [ns] (``seq`` keeps the schedule's order)."""
+
     at_ns: int
     seq: int
     what: Callable[[], None] = field(compare=False)
