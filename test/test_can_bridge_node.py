@@ -462,7 +462,9 @@ def test_a_drive_leaving_nmt_operational_stops_both(bench):
     assert wait_until(lambda: node.run_state is RunState.FAULT)
     assert ('left drive left NMT operational' in node.fault_reason
             or 'no TPDO from the left drive' in node.fault_reason)
-    assert wait_until(lambda: bench.all_in(State.QUICK_STOP_ACTIVE))
+    # the left drive lost its connection (0x6007 = 1: Fault), the bridge quick-stopped the other
+    assert wait_until(lambda: all(s in (State.QUICK_STOP_ACTIVE, State.FAULT)
+                                  for s in bench.drive_states()))
     assert wait_until(lambda: all(abs(s) < 1e-3 for s in bench.wheel_speeds()))
 
 
@@ -474,7 +476,7 @@ def test_send_error_stops_the_drives(bench):
     # Nothing reaches the drives any more: they stop by their heartbeat consumer.
     assert wait_until(lambda: all(d.heartbeat_lost for d in bench.sim.drives.values()))
     assert wait_until(lambda: all(abs(s) < 1e-3 for s in bench.wheel_speeds()))
-    assert bench.all_in(State.QUICK_STOP_ACTIVE)
+    assert wait_until(lambda: bench.all_in(State.FAULT))  # 0x6007 = 1: a lost connection
 
 
 def test_bus_off_stops_the_drives(bench):

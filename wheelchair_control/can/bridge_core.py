@@ -113,7 +113,7 @@ from wheelchair_control.can.drive import (DriveConfig, DriveEvent, Feedback, Hea
 from wheelchair_control.can.emcy import EmcyEvent
 from wheelchair_control.can.errors import CanLayerError
 from wheelchair_control.can.joystick import JoystickCommand, JoystickMapping
-from wheelchair_control.can.limiter import BodyLimiter, WheelSetpoint
+from wheelchair_control.can.limiter import AxisLimiter, BodyLimiter, WheelSetpoint
 from wheelchair_control.can.odometry import EncoderOdometry, OdometryState
 from wheelchair_control.can.torque_loop import TorqueLoop, wheel_speeds
 from wheelchair_control.can.units import position_delta_inc
@@ -307,6 +307,9 @@ class BridgeCore:
         #: axis at start-up, never drives it).
         self._stick_armed = dict.fromkeys(JOYSTICK_SOURCES, False)
         self._last_command_moves = False
+        #: (linear, angular): the last command step was a full braking command, which drops an
+        #: acceleration of the other sign at once (:meth:`_step_commands`).
+        self.braking_cut = (False, False)
         #: Time bound of the ramp under way and the ramp's time so far [s] (its own steps).
         self._ramp_bound_s: float | None = None
         self._ramp_elapsed_s = 0.0
@@ -838,14 +841,18 @@ class BridgeCore:
 
     def _step_commands(self, dt: float, now_s: float, now_mono_s: float) -> None:
         """Limiter step from the fresh command, or (stale while moving) STOPPED at once."""
+        self.braking_cut = (False, False)
         if self._fresh('accel_cmd', now_s, now_mono_s):
             gate = self.gates['accel_cmd']
             acting = (gate.last is not None and now_mono_s - gate.last.arrival_mono_s
                       <= self.config.accel_cmd_period_s)
-            # an acceleration of the other sign than the command's is dropped at once: a
-            # braking command never acts as more acceleration (the controller's stops)
-            self.setpoint = self.limiter.step(dt, *(self._accel if acting else (0.0, 0.0)),
-                                              release=True)
+            accel = self._accel if acting else (0.0, 0.0)
+            # a full braking command (towards rest at the deceleration limit: the controller's
+            # stops) drops an acceleration of the other sign at once, so it never acts as more
+            # acceleration; within the limits the jerk limit applies (tracking)
+            self.braking_cut = (self._full_braking(self.limiter.linear, accel[0]),
+                                self._full_braking(self.limiter.angular, accel[1]))
+            self.setpoint = self.limiter.step(dt, *accel, release=self.braking_cut)
         elif self.config.cmd_vel_enabled and self._fresh('cmd_vel', now_s, now_mono_s):
             self.setpoint = self.limiter.step_towards(dt, *self._vel)
         elif self._moving_or_commanded():
@@ -857,6 +864,12 @@ class BridgeCore:
         else:  # at rest with no motion commanded (Nav2 between goals): hold, stay enabled
             self.limiter.reset()
             self.setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+    @staticmethod
+    def _full_braking(axis: AxisLimiter, accel: float) -> bool:
+        """Return True for an acceleration towards rest at (or past) the deceleration limit."""
+        v = axis.state.velocity
+        return v * accel < 0.0 and abs(accel) >= axis.limits.max_deceleration * (1.0 - 1e-9)
 
     def _awaiting_first_command(self, now_mono_s: float) -> bool:
         """Return True within ``cmd_timeout_s`` of an enable before its first command."""

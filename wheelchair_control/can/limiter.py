@@ -273,16 +273,17 @@ class BodyLimiter:
         return max(self.linear.stop_time_bound_s(), self.angular.stop_time_bound_s())
 
     def step(self, dt_s: float, accel_m_s2: float, alpha_rad_s2: float,
-             release: bool = False) -> WheelSetpoint:
+             release: bool | tuple[bool, bool] = False) -> WheelSetpoint:
         """
         Integrate wanted accelerations over ``dt_s`` [s] and return the wheel setpoint.
 
         When the wheel-speed limit scales the wheels down, the axis states are set to what the
-        wheels will do, so that the integrators never wind up past the wheels.  ``release``:
-        see :meth:`AxisLimiter.step`.
+        wheels will do, so that the integrators never wind up past the wheels.  ``release``
+        (both axes, or (linear, angular)): see :meth:`AxisLimiter.step`.
         """
-        lin = self.linear.step(dt_s, accel_m_s2, release)
-        ang = self.angular.step(dt_s, alpha_rad_s2, release)
+        lin_release, ang_release = (release, release) if isinstance(release, bool) else release
+        lin = self.linear.step(dt_s, accel_m_s2, lin_release)
+        ang = self.angular.step(dt_s, alpha_rad_s2, ang_release)
         left, right = self.geometry.body_to_wheels(lin.velocity, ang.velocity)
         left_lim, right_lim = limit_wheel_speeds(left, right,
                                                  self.limits.max_wheel_velocity_rad_s)
