@@ -3,8 +3,9 @@ Issue 15's defects in the controller, in closed loop on a fake clock (no ROS).
 
 The chair here is the bridge's own limiter (:class:`~wheelchair_control.can.limiter.BodyLimiter`
 with the chair file's limits: it integrates each ``accel_cmd`` for its period, and stops at
-zero within a step) moving C on the exact arc; the pose is the chair's true pose, the
-odometry its velocity.  One odometry glitch before a stop reversed the chair, and a pose jump
+zero within a step; with no command for ``cmd_timeout_s`` it ramps to zero, as the bridge's
+watchdog does) moving C on the exact arc; the pose is the chair's true pose, the odometry its
+velocity.  One odometry glitch before a stop reversed the chair, and a pose jump
 was tracked; both are caught now, and the limits a braking stop depends on have floors.
 """
 
@@ -52,6 +53,8 @@ class Chair:
         self.loop.on_bridge_state('enabled', now_s=T0, now_mono_s=MONO0)
         self.trajectory = make_trajectory(publisher)
         self.limiter = BodyLimiter(bridge.limits, bridge.geometry)
+        self.cmd_timeout_s = bridge.cmd_timeout_s
+        self.last_command_s = 0.0
         self.x = self.y = self.theta = 0.0
         self.t = 0.0
         self.speeds: list[float] = []
@@ -76,8 +79,12 @@ class Chair:
         timed = self.loop.check_timeouts(T0 + self.t, MONO0 + self.t)
         out = out or timed
         accel = (out.command.v_dot, out.command.omega_dot) if out is not None else (0.0, 0.0)
+        if out is not None:
+            self.last_command_s = self.t
+        stale = self.t - self.last_command_s > self.cmd_timeout_s
         for _ in range(10):  # the bridge's SYNC steps over one accel_cmd period
-            sp = self.limiter.step(PERIOD_S / 10, *accel)
+            sp = (self.limiter.step_towards(PERIOD_S / 10, 0.0, 0.0, stop=True) if stale
+                  else self.limiter.step(PERIOD_S / 10, *accel))
             self.x, self.y, self.theta = integrate_arc(self.x, self.y, self.theta, sp.v_m_s,
                                                        sp.omega_rad_s, PERIOD_S / 10)
             self.speeds.append(sp.v_m_s)

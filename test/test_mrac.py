@@ -113,7 +113,9 @@ def test_robust_mrac_stays_bounded_where_the_papers_law_diverges():
         paper_theta = np.abs(p.series[:, theta_cols]).max()
         robust_theta = np.abs(r.series[:, theta_cols]).max()
         # the unnormalised law drifts to tens of times theta* (1/k, lambda/k <= 1.5) ...
-        assert paper_theta > 50.0
+        # (about 22 in this horizon since the targets never drive against the reference's
+        # direction: issue 15; 50 and more before)
+        assert paper_theta > 10.0 * 1.5
         # ... the normalised, projected one stays near it
         assert robust_theta < 5.0
         assert r.metrics.mse_x + r.metrics.mse_y < 0.5 * (p.metrics.mse_x + p.metrics.mse_y)

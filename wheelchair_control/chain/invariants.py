@@ -70,11 +70,16 @@ twin at the same tick by more than :data:`TOLERANCE_MPS`, so that what the chair
     :data:`DETECTION`); the deceleration is the *shipped* chair file's (``config/
     can_bridge.yaml``): the drives' quick stop, or for ramped stops the limiter's wheel-level
     deceleration and jerk (``min(linear, angular * b / 2)``), so that a runtime parameter
-    change that lowers a deceleration cannot widen the bound.
+    change that lowers a deceleration cannot widen the bound.  A second fault the design stops
+    on, begun before the stop ended, may take it as far as the distance at its onset plus its
+    own ``d_max`` (each fault stops within its bound from its own onset).
 ``limits``
-    Outside a quick stop: the velocity (linear, angular) and each wheel's speed stay within
-    the limits in force (the highest of the last :data:`LIMIT_SETTLE_S`, since a lowered limit
-    is reached at the deceleration limit) plus a tolerance, on the ground truth every tick;
+    Outside a quick stop (while both drives follow the bridge, and
+    :data:`OWN_STOP_SETTLE_S` after a drive's own stop: one wheel braked while the other runs
+    turns the chair faster than any limit): the velocity (linear, angular) and each wheel's
+    speed stay within the limits in force (the highest of the last :data:`LIMIT_SETTLE_S`,
+    since a lowered limit is reached at the deceleration limit) plus a tolerance, on the
+    ground truth every tick;
     the setpoints the bridge sends, while both drives are in Operation Enabled and the run
     state does not change, accelerate within the acceleration / deceleration limits and
     change their acceleration within ``max_jerk dt`` (except where the limiter stops a
@@ -128,6 +133,9 @@ STOP_MARGIN_S = 0.1
 STOP_LATE_S = 1.0
 #: How long a lowered velocity limit is not yet in force [s].
 LIMIT_SETTLE_S = 2.0
+#: After a drive's own stop, the time for the chair's motion to come back under the bridge's
+#: limiter (the limiter restarts from the measured speed, clipped to the limits) [s].
+OWN_STOP_SETTLE_S = 0.5
 #: Tolerances of the limits on the ground truth: linear [m/s], angular [rad/s].
 LIMIT_TOL_MPS, LIMIT_TOL_RADPS = 0.05, 0.1
 #: Relative tolerance of the setpoint checks (float rounding) [-].
@@ -222,6 +230,13 @@ class _StopWatch:
     v_bound: float = 0.0
     late_ns: int = 0
     crossed_ns: int | None = None
+    #: A later fault that the design stops on too, begun before this stop ended, may take the
+    #: stop as far as its own bound from its onset (the distance then plus its d_max) [m].
+    allowance_m: float = 0.0
+
+    def limit_m(self) -> float:
+        """Return the distance this stop may take: its d_max, or a later fault's reach."""
+        return max(self.bound.d_max(self.v_bound), self.allowance_m)
 
 
 def wheel_bound(bridge: dict[str, Any], ramped: bool) -> tuple[float, float]:
@@ -313,6 +328,7 @@ class Invariants:
         self._limits_now = self._limits()
         self._bounds: tuple[float, ...] = ()
         self._bounds_until_ns = 0
+        self._own_stop_until_ns = 0
 
     # ------------------------------------------------------------------ recording
 
@@ -613,6 +629,10 @@ class Invariants:
         watch = _StopWatch(what, now, bound, speed, now + int(detect * NS_PER_S), follows,
                            v_bound=max(speed, self._ref_max) if follows else speed,
                            late_ns=now + int((stop_s + STOP_LATE_S) * NS_PER_S))
+        for earlier in self._watches:  # a second fault during a stop: its bound from its onset
+            earlier.allowance_m = max(earlier.allowance_m,
+                                      earlier.distance_m + bound.d_max(watch.v_bound))
+            earlier.late_ns = max(earlier.late_ns, watch.late_ns)
         self._watches.append(watch)
         self.report_.stops_checked += 1
 
@@ -818,7 +838,7 @@ class Invariants:
 
     def _finish_watch(self, watch: _StopWatch, why: str) -> None:
         """Judge a watched stop that ended (standstill, a request, the end of the run)."""
-        d_max = watch.bound.d_max(watch.v_bound)
+        d_max = watch.limit_m()
         margin = d_max - watch.distance_m
         if watch.crossed_ns is None:
             self._margin('stop_within_d_max', margin)
@@ -836,7 +856,7 @@ class Invariants:
             watch.distance_m += speed * dt
             if watch.follows_reference and now <= watch.detect_ns:
                 watch.v_bound = max(watch.v_bound, self._ref_max)
-            if watch.crossed_ns is None and watch.distance_m > watch.bound.d_max(watch.v_bound):
+            if watch.crossed_ns is None and watch.distance_m > watch.limit_m():
                 watch.crossed_ns = now
             if speed < STANDSTILL_MPS:
                 self._finish_watch(watch, 'standstill')
@@ -847,7 +867,7 @@ class Invariants:
                              f'{watch.what}: still at {speed:.3f} m/s '
                              f'{(now - watch.onset_ns) / NS_PER_S:.2f} s after the onset '
                              f'({watch.distance_m:.3f} m of d_max '
-                             f'{watch.bound.d_max(watch.v_bound):.3f} m)')
+                             f'{watch.limit_m():.3f} m)')
                 continue
             keep.append(watch)
         self._watches = keep
@@ -875,6 +895,14 @@ class Invariants:
     def _check_limits(self, now: int) -> None:
         if now >= self._bounds_until_ns:
             self._limit_bounds(now)
+        if not self._drives_enabled():
+            # a drive's own stop (quick stop, fault reaction, a reboot's brake) is outside the
+            # bridge's limiter: one wheel braked while the other runs turns the chair faster
+            # than any limit; judged again once both follow the bridge and the motion settled
+            self._own_stop_until_ns = now + int(OWN_STOP_SETTLE_S * NS_PER_S)
+            return
+        if now < self._own_stop_until_ns:
+            return
         chair = self.sim.chair
         vmax, vmin, wmax, wheel = self._bounds[:4]
         v = chair.v
