@@ -494,7 +494,7 @@ def test_exception_in_a_callback_stops_the_drives(bench, monkeypatch):
     node = bench.start()
     _get_moving(bench)
 
-    def broken(*args: Any) -> None:
+    def broken(*args: Any, **kwargs: Any) -> None:
         raise ZeroDivisionError('injected')
 
     monkeypatch.setattr(node.core.limiter, 'step', broken)

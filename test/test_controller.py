@@ -88,21 +88,3 @@ def test_the_papers_law_turns_round_when_reversing():
     result = reversing_run(0.5, reverse_m=2.0)
     assert np.max(np.abs(result.column('theta'))) > 1.5
     assert np.max(np.abs(reversing_run(0.02, reverse_m=2.0).column('theta'))) < 0.15
-
-
-@settings(max_examples=200, deadline=None)
-@given(kind=st.sampled_from(list(ControllerType)), ahead=st.floats(0.0, 0.5),
-       v=st.floats(0.0, 1.0), rv=st.floats(0.0, 0.5), dt=st.floats(0.02, 0.2))
-def test_the_targets_never_back_up_to_a_reference_behind(kind, ahead, v, rv, dt):
-    """
-    Issue 15's search: the chair resumed 6 cm past its reference and backed up at -0.165 m/s.
-
-    Forward (and at rest) the chair waits for a reference behind it; no command takes the next
-    velocity below zero.
-    """
-    ctrl = TrackingController(ControllerConfig(controller_type=kind, limits=LIMITS,
-                                               itc_gains=ItcGains(5.0, 5.0)))
-    ref = Reference(0.0, 0.25, 0.0, 0.0, rv, 0.0, x_c=0.0, y_c=0.0)
-    cmd, diag = ctrl.step(dt, Measurement(ahead, 0.0, 0.0, v, 0.0), ref)
-    assert diag.v_target >= 0.0
-    assert v + cmd.v_dot * dt >= -1e-9

@@ -6,11 +6,13 @@ examples every run, a budget of about a minute in all) and runs each through the
 (:mod:`wheelchair_control.chain`); a schedule that breaks an invariant shrinks to a minimal one,
 which hypothesis prints (save it under ``test/data/search_regressions/`` to keep it).
 ``test_regression_case`` replays every case kept there: each is a schedule a search found to
-break an invariant, and must not any more.
+break an invariant, and must not any more; a case still open (its ``"open"`` says why) is a
+strict xfail: it fails the suite the day it passes, so that the mark goes.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from hypothesis import given, HealthCheck, settings
@@ -24,6 +26,16 @@ quiet()
 
 CASES_DIR = Path(__file__).parent / 'data' / 'search_regressions'
 CASES = sorted(CASES_DIR.glob('*.json'))
+
+
+def _case(path: Path):
+    """Return the parameter of one case: an open one (``"open"``: why) is a strict xfail."""
+    reason = json.loads(path.read_text()).get('open')
+    marks = [pytest.mark.xfail(strict=True, reason=f'open: {reason}')] if reason else []
+    return pytest.param(path, marks=marks, id=path.stem)
+
+
+
 #: Schedules the hypothesis test draws (about 0.5 s of CPU each).
 EXAMPLES = 60
 
@@ -42,7 +54,7 @@ def test_no_schedule_breaks_an_invariant(schedule):
     assert report.ok, f'{_describe(report)}\nschedule: {schedule.to_json()}'
 
 
-@pytest.mark.parametrize('path', CASES, ids=[p.stem for p in CASES])
+@pytest.mark.parametrize('path', [_case(p) for p in CASES])
 def test_regression_case(path):
     schedule, recorded = load_case(path)
     report = ChainSim(schedule).run()

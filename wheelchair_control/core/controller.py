@@ -147,12 +147,6 @@ class TrackingController:
         else:
             err = ktc_error(meas.x, meas.y, meas.theta, ref, cfg.a_m)
             v_t, w_t = ktc_law(err, ref, cfg.ktc_gains)
-        # The chair never drives against the reference's direction: forward (and at rest) it
-        # does not back up to a reference behind it, it waits for it (a reversing reference,
-        # ITC's reversing mode, the other way round); issue 15's search: -0.16 m/s backwards
-        # after a resume 6 cm past the reference.
-        backwards = self.itc.reversing if self._is_itc else ref.v < 0.0
-        v_t = min(v_t, 0.0) if backwards else max(v_t, 0.0)
         # velocity limits on the targets
         v_t = min(max(v_t, lim.min_velocity_mps), lim.max_velocity_mps)
         w_t = min(max(w_t, -lim.max_omega_radps), lim.max_omega_radps)
@@ -166,11 +160,6 @@ class TrackingController:
             v_lo, v_hi = -lim.max_accel_mps2, lim.max_accel_mps2
         v_hi = min(v_hi, max((lim.max_velocity_mps - v) / dt_s, 0.0))
         v_lo = max(v_lo, min((lim.min_velocity_mps - v) / dt_s, 0.0))
-        # ... nor a command that takes the next velocity through zero against it
-        if backwards:
-            v_hi = min(v_hi, max(-v / dt_s, 0.0))
-        else:
-            v_lo = max(v_lo, min(-v / dt_s, 0.0))
         w = meas.omega
         w_hi = min(lim.max_alpha_radps2, max((lim.max_omega_radps - w) / dt_s, 0.0))
         w_lo = max(-lim.max_alpha_radps2, min((-lim.max_omega_radps - w) / dt_s, 0.0))
