@@ -533,7 +533,8 @@ class DriveModel:
 
     # ---------------------------------------------------------------- faults
 
-    def _send_emcy(self, code: int, register: int) -> None:
+    def send_emcy(self, code: int, register: int) -> None:
+        """Queue an EMCY (``code``, error ``register``); the state does not change."""
         self.emcy_sent.append(code)
         self.outbox.append(EmcyOut(code, register))
 
@@ -548,7 +549,7 @@ class DriveModel:
         self.error_code = kind.code
         self.error_register = kind.register
         self.state = State.FAULT_REACTION_ACTIVE
-        self._send_emcy(kind.code, kind.register)
+        self.send_emcy(kind.code, kind.register)
 
     def clear_fault(self) -> None:
         """Let the next fault reset succeed."""
@@ -680,9 +681,9 @@ class DriveModel:
         Steps of 0 or less only run the supervision.  EMCYs go to :attr:`outbox`.
         """
         if self.master_timeout_s and self._check_master_heartbeat(now_s):
-            self._send_emcy(EMCY_HEARTBEAT_LOST, ERR_GENERIC | ERR_COMMUNICATION)
+            self.send_emcy(EMCY_HEARTBEAT_LOST, ERR_GENERIC | ERR_COMMUNICATION)
         if self.last_rpdo_s is not None and self._check_rpdo_deadline(now_s):
-            self._send_emcy(EMCY_RPDO_TIMEOUT, ERR_GENERIC | ERR_COMMUNICATION)
+            self.send_emcy(EMCY_RPDO_TIMEOUT, ERR_GENERIC | ERR_COMMUNICATION)
         if dt_s > 0.0:
             p = self.params
             state = self.state
@@ -728,7 +729,7 @@ class DriveModel:
         self.error_code, self.error_register = kind.code, kind.register
         self.state = State.FAULT_REACTION_ACTIVE
         self.following_error_s = 0.0
-        self._send_emcy(kind.code, kind.register)
+        self.send_emcy(kind.code, kind.register)
 
 
 class HeartbeatProducer:

@@ -346,6 +346,12 @@ class SimDrive:
             self.model.inject_fault(kind, persistent)
         self._flush()
 
+    def send_emcy(self, code: int, register: int) -> None:
+        """Send an EMCY (``code``, error ``register``) and carry on as before (no state change)."""
+        with self._lock:
+            self.model.send_emcy(code, register)
+        self._flush()
+
     def clear_fault(self) -> None:
         """Let the next fault reset succeed."""
         with self._lock:

@@ -846,7 +846,7 @@ class Emcy(Injector):
     """One drive sends an EMCY (DC link over-voltage) and carries on; EMCY reset at the end."""
 
     def start(self, chain: FaultChain) -> None:
-        _left_drive(chain)._send_emcy(0x3210, 0x05)
+        _left_drive(chain).send_emcy(0x3210, 0x05)
 
     def stop(self, chain: FaultChain) -> None:
         _left_drive(chain).node.emcy.reset()
