@@ -212,6 +212,45 @@ class Restamp(FutureStamp):
         super().__init__(offset_s, count=1 << 62)
 
 
+class DropFor(Filter):
+    """Lose every message for ``duration_s`` from the first one, then pass (a gap, then back)."""
+
+    def __init__(self, duration_s: float) -> None:
+        self.duration_s = duration_s
+        self.since_s: float | None = None
+
+    def process(self, msg: Any, now_s: float) -> list[Any]:
+        if self.since_s is None:
+            self.since_s = now_s
+        return [msg] if now_s - self.since_s >= self.duration_s else []
+
+
+class Shift(Filter):
+    """Move every pose by ``dx_m``, ``dy_m`` (a localisation jump; stamps unchanged)."""
+
+    def __init__(self, dx_m: float, dy_m: float) -> None:
+        self.dx_m, self.dy_m = dx_m, dy_m
+
+    def process(self, msg: Any, now_s: float) -> list[Any]:
+        msg.pose.pose.position.x += self.dx_m
+        msg.pose.pose.position.y += self.dy_m
+        return [msg]
+
+
+class CorruptOnce(Corrupt):
+    """Set a field of the first message to ``value`` (one glitch), then pass."""
+
+    def __init__(self, setter: Callable[[Any, float], None], value: float) -> None:
+        super().__init__(setter, value)
+        self.done = False
+
+    def process(self, msg: Any, now_s: float) -> list[Any]:
+        if not self.done:
+            self.done = True
+            self.setter(msg, self.value)
+        return [msg]
+
+
 class Repeat(Filter):
     """Deliver every message ``times`` times (a command storm)."""
 
@@ -683,6 +722,44 @@ class StreamFault(Injector):
             chain.restart_controller()
 
 
+class Together(Injector):
+    """Several injectors as one fault: started in order, stopped and repaired in reverse."""
+
+    def __init__(self, *parts: Injector) -> None:
+        self.parts = parts
+
+    def start(self, chain: FaultChain) -> None:
+        for part in self.parts:
+            part.start(chain)
+
+    def stop(self, chain: FaultChain) -> None:
+        for part in reversed(self.parts):
+            part.stop(chain)
+
+    def repair(self, chain: FaultChain) -> None:
+        for part in reversed(self.parts):
+            part.repair(chain)
+
+
+def _command_gap(seed: int) -> Injector:
+    """accel_cmd lost for a seeded 0.2-1.0 s, then back (a controller that hangs a moment)."""
+    gap_s = random.Random(seed).uniform(0.2, 1.0)
+    return StreamFault('accel_cmd', lambda: DropFor(gap_s))
+
+
+def _pose_jump(seed: int) -> Injector:
+    """The pose jumps 2 m ahead, 2 m behind or 5 m sideways (seeded) and stays there."""
+    dx, dy = random.Random(seed).choice(((2.0, 0.0), (-2.0, 0.0), (0.0, 5.0)))
+    return StreamFault('pose', lambda: Shift(dx, dy))
+
+
+def _odom_glitch_then_pose_lost(seed: int) -> Injector:
+    """One odometry sample of 1.5, 3 or 9 m/s (seeded), then every pose lost (a stop)."""
+    v = random.Random(seed).choice((1.5, 3.0, 9.0))
+    return Together(StreamFault('odom', lambda: CorruptOnce(set_twist_v, v)),
+                    StreamFault('pose', Drop))
+
+
 class ControllerCrash(Injector):
     """The controller node dies (destroyed); a supervisor restarts it disabled afterwards."""
 
@@ -1123,6 +1200,17 @@ CLASSES: dict[str, FaultClass] = {c.name: c for c in [
                lambda seed: BusWrap(loss=0.50, drives_too=True, seed=seed), active_s=1.5),
     FaultClass('foreign_flood', 'a foreign node sends 3000 frames/s of id 0x001 for 1.5 s',
                Expect.EITHER, 'master_heartbeat', lambda seed: Flood(3000.0), active_s=1.5),
+    FaultClass('command_gap', 'every accel_cmd lost for a random 0.2-1.0 s, then back',
+               Expect.EITHER, 'cmd', _command_gap, active_s=1.5,
+               notes='issue 15: a watchdog stop latches; the commands that come back never '
+               'take the chair over mid-ramp'),
+    FaultClass('pose_jump', 'the pose jumps 2 m ahead, 2 m behind or 5 m sideways',
+               Expect.STOP, 'input', _pose_jump, active_s=1.0,
+               notes='issue 15: a jump beyond max_pose_jump_m latches a braking stop'),
+    FaultClass('odom_glitch_before_stop', 'one odometry sample of 1.5, 3 or 9 m/s, then every '
+               'pose lost', Expect.STOP, 'input', _odom_glitch_then_pose_lost,
+               notes='issue 15: the glitch is refused (beyond odom.max_linear_velocity) or '
+               'outvoted, the braking never starts from it: no reversing'),
     FaultClass('command_storm', 'every accel_cmd delivered 20 times for 1.5 s', Expect.RIDE,
                'cmd', _stream('accel_cmd', lambda: Repeat(20)), active_s=1.5),
     FaultClass('joystick_takeover', 'the occupant pulls the joystick back mid-trajectory '
@@ -1216,6 +1304,8 @@ def run_class(cls: FaultClass, injections: int, seed: int, out_dir: Path | None,
             w = trace.window(t_inj - 1.0, t_inj + 4.0)
             windows.append((w.t_s - t_inj, w.speed))
         for r, (t_inj, t_req) in zip(results, windows_meta):
+            if bag is None:  # --no-bags: no recording to judge
+                break
             gap = chain.truth_gap_s(t_inj, t_req)
             if gap > MAX_TRUTH_GAP_S:
                 r.bag_intact = False
