@@ -28,7 +28,7 @@ from nav_msgs.msg import Odometry
 from polling import wait_until
 import pytest
 import rclpy
-from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState, Joy
 from std_msgs.msg import String
@@ -71,7 +71,7 @@ class Bench:
     channel: str
     sim: SimDrivesHandle
     context: Any
-    executor: MultiThreadedExecutor
+    executor: SingleThreadedExecutor
     probe: Any
     recorder: RpdoRecorder
     spy_bus: can.BusABC
@@ -162,7 +162,7 @@ def bench():
     notifier = can.Notifier(spy_bus, [recorder], timeout=0.1)
     context = rclpy.Context()
     rclpy.init(context=context)
-    executor = MultiThreadedExecutor(context=context)
+    executor = SingleThreadedExecutor(context=context)
     probe = rclpy.create_node(f'probe_{uuid.uuid4().hex[:8]}', context=context)
     made = Bench(channel, sim, context, executor, probe, recorder, spy_bus, notifier)
     made.accel_pub = probe.create_publisher(AccelStamped, 'accel_cmd', 10)
@@ -595,7 +595,7 @@ def test_limits_are_tuned_at_run_time(bench):
 
 
 def test_profile_torque_mode_maps_acceleration_to_torque(bench):
-    node = bench.start(**{'drives.mode': 'profile_torque'})
+    node = bench.start(**{'drives.mode': 'profile_torque', 'drives.allow_profile_torque': True})
     assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
     assert wait_until(lambda: bench.sim.drives[1].target_torque_permille > 0,
                       tick=lambda: bench.accel(0.5), period_s=0.02)

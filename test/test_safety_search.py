@@ -35,7 +35,6 @@ def _case(path: Path):
     return pytest.param(path, marks=marks, id=path.stem)
 
 
-
 #: Schedules the hypothesis test draws (about 0.5 s of CPU each).
 EXAMPLES = 60
 

@@ -134,6 +134,7 @@ class SlopeRig:
     def __init__(self, chair: ChairParams | None = None, feedback_delay_periods: int = 1,
                  **overrides):
         values = CAN_BRIDGE.resolve({'can.interface': 'virtual', 'drives.mode': 'profile_torque',
+                                     'drives.allow_profile_torque': True,
                                      **overrides})
         self.config = bridge_config(values)
         geometry = self.config.geometry
@@ -445,7 +446,8 @@ def test_nan_feedback_gives_the_feed_forward_alone():
 
 
 def _loop(**model_changes):
-    config = bridge_config(CAN_BRIDGE.resolve({'drives.mode': 'profile_torque'}))
+    config = bridge_config(CAN_BRIDGE.resolve({'drives.mode': 'profile_torque',
+                                               'drives.allow_profile_torque': True}))
     model = replace(config.torque, **model_changes)
     return TorqueLoop(model, config.geometry, config.limits, config.sync_period_s), config
 
@@ -508,7 +510,8 @@ def test_a_step_response_settles_without_sustained_oscillation(delay, mass):
 
 
 def test_the_gain_checks_refuse_a_loop_that_would_oscillate():
-    base = {'can.interface': 'virtual', 'drives.mode': 'profile_torque'}
+    base = {'can.interface': 'virtual', 'drives.mode': 'profile_torque',
+            'drives.allow_profile_torque': True}
     CAN_BRIDGE.resolve(base)
     with pytest.raises(ConfigError, match='torque.speed_kp'):
         CAN_BRIDGE.resolve({**base, 'can.sync_rate_hz': 20.0,  # kp T = 0.75
@@ -555,3 +558,12 @@ def test_leaving_operation_enabled_forgets_the_integral():
     rig.run(3.0)
     assert rig.core.run_state is RunState.ENABLED
     assert abs(rig.chair.v) < 1e-3
+
+
+def test_profile_torque_is_refused_unless_allowed():
+    """Mode 4 on a chair: a drive's own stop only cuts its torque (the search's figures)."""
+    with pytest.raises(ConfigError, match='drives.allow_profile_torque'):
+        CAN_BRIDGE.resolve({'can.interface': 'virtual', 'drives.mode': 'profile_torque'})
+    values = CAN_BRIDGE.resolve({'can.interface': 'virtual', 'drives.mode': 'profile_torque',
+                                 'drives.allow_profile_torque': True})
+    assert values['drives.mode'] == 'profile_torque'

@@ -95,7 +95,12 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('drives.mode', 'string', 'cyclic_sync_velocity',
               'CiA 402 mode of operation; profile_torque: the bridge closes a speed loop on '
               'the measured wheel speeds around the nominal torque.* model (torque.speed_*), '
-              'holds the chair at rest and brakes an over-speed wheel', choices=tuple(MODES),
+              'holds the chair at rest and brakes an over-speed wheel (refused unless '
+              'drives.allow_profile_torque)', choices=tuple(MODES), read_only=True),
+    ParamSpec('drives.allow_profile_torque', 'bool', False,
+              'accept drives.mode profile_torque: in mode 4 a drive stops by itself (bridge '
+              'heartbeat lost, bus-off) by cutting its torque, so the chair coasts unless its '
+              'brakes engage; for a test stand, not for a chair with an occupant',
               read_only=True),
     ParamSpec('drives.heartbeat_period_ms', 'int', 50, 'heartbeat period of each drive (0x1017)',
               'ms', min_value=10, max_value=1000, read_only=True),
@@ -253,6 +258,12 @@ def _check_cross(values: Mapping[str, Any]) -> None:
         if values[name] == 0.0:
             raise ConfigError(f'parameter {name} must not be 0 (the axis would never move the '
                               'chair)')
+    if values['drives.mode'] == 'profile_torque' and not values['drives.allow_profile_torque']:
+        raise ConfigError('parameter drives.mode profile_torque is refused unless '
+                          'drives.allow_profile_torque is true: a drive that stops by itself '
+                          'in mode 4 (the bridge heartbeat lost, bus-off) only cuts its torque '
+                          'and the chair coasts (the search over fault schedules: 18 of 400 '
+                          'schedules broke a stop invariant in this mode, see RELIABILITY.md)')
     period_s = 1.0 / values['can.sync_rate_hz']
     if values['cmd_timeout_s'] < 2.0 * period_s:
         raise ConfigError(f'parameter cmd_timeout_s ({values["cmd_timeout_s"]:g} s) must be at '

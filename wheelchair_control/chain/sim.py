@@ -228,6 +228,9 @@ class ChainSim:
         self.shipped = shipped_values()
         start = {node: dict(v) for node, v in self.shipped.items()}
         start['can_bridge']['drives.mode'] = schedule.drive_mode
+        # mode 4 is refused on a chair by default; the search runs it to say why
+        start['can_bridge']['drives.allow_profile_torque'] = (schedule.drive_mode
+                                                              == 'profile_torque')
         for node, over in self.value_overrides.items():
             start[node].update(over)
         self.bridge_values: dict[str, Any] = CAN_BRIDGE.resolve(start['can_bridge'],

@@ -748,7 +748,7 @@ def _command_gap(seed: int) -> Injector:
 
 
 def _pose_jump(seed: int) -> Injector:
-    """The pose jumps 2 m ahead, 2 m behind or 5 m sideways (seeded) and stays there."""
+    """Shift the pose 2 m ahead, 2 m behind or 5 m sideways (seeded) for the fault."""
     dx, dy = random.Random(seed).choice(((2.0, 0.0), (-2.0, 0.0), (0.0, 5.0)))
     return StreamFault('pose', lambda: Shift(dx, dy))
 
