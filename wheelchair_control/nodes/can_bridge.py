@@ -49,7 +49,7 @@ from wheelchair_control.nodes.can_msgs_util import (bridge_diagnostics, BusLoad,
                                                     odometry_msg, parameter_values,
                                                     tf_message_type, transform_msg)
 from wheelchair_control.nodes.common import forward_logging, latched, make_executor, \
-    service_guard
+    service_guard, signals_deferred
 from wheelchair_control.nodes.conversions import s_to_stamp, stamp_to_s
 
 #: Longest wait of the feedback thread for an event, which bounds its stop time [s].
@@ -391,11 +391,12 @@ def main(args: list[str] | None = None) -> None:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        with signals_deferred():  # the controlled stop is not cut short by the next signal
+            if executor is not None:
+                executor.shutdown()
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
 
 
 if __name__ == '__main__':

@@ -19,13 +19,15 @@ publisher alike.  :func:`service_guard` makes a service callback of any such gua
 from __future__ import annotations
 
 from collections import Counter
+import contextlib
 import functools
 import logging
 import os
+import signal
 import sys
 import threading
 import time
-from typing import Any, Callable, Sequence, TypeVar
+from typing import Any, Callable, Iterator, Sequence, TypeVar
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
@@ -118,6 +120,40 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None,
     return spin_nodes(argv, lambda: [factory()])
 
 
+#: The signals held off while a node stops (a terminal's group SIGINT, then launch's own).
+DEFERRED_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def signals_deferred() -> Iterator[list[int]]:
+    """
+    Hold SIGINT and SIGTERM off while the nodes stop; yield the signals that came meanwhile.
+
+    The stop a node makes at shutdown (the bridge: ramp down, quick stop, disable; each phase
+    bounded in time) must not be cut short by the next signal: ``ros2 launch`` forwards a
+    second SIGINT after the terminal's, which used to raise ``KeyboardInterrupt`` inside the
+    ramp and leave the last moving set-point on the bus.  A signal that comes now is noted on
+    stderr and otherwise waits: the stop is bounded, so it ends anyway.  Only the main thread
+    can set handlers; elsewhere this does nothing.
+    """
+    came: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield came
+        return
+
+    def note(signum: int, frame: Any) -> None:
+        came.append(signum)
+        print(f'{signal.Signals(signum).name}: stopping the drives first (bounded in time)',
+              file=sys.stderr)
+
+    previous = {sig: signal.signal(sig, note) for sig in DEFERRED_SIGNALS}
+    try:
+        yield came
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def spin_nodes(argv: Sequence[str], build: Callable[[], Sequence[Node]]) -> int:
     """
     Initialise rclpy with ``argv``, spin the nodes ``build`` returns until shut down.
@@ -142,11 +178,12 @@ def spin_nodes(argv: Sequence[str], build: Callable[[], Sequence[Node]]) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if executor is not None:
-            executor.shutdown()
-        for node in reversed(nodes):
-            node.destroy_node()
-        rclpy.try_shutdown()
+        with signals_deferred():
+            if executor is not None:
+                executor.shutdown()
+            for node in reversed(nodes):
+                node.destroy_node()
+            rclpy.try_shutdown()
     return status
 
 
