@@ -2,6 +2,8 @@
 # (params files: config/controller_chair.yaml, config/trajectory_publisher_chair.yaml, config/sim_platform_chair.yaml, bags/arc.yaml).
 controller:
   ros__parameters:
+    # recorded before the hold at a reference that stands still (issue 15): the paper's law
+    hold_at_rest: false
     geometry: {a_m: 0.25}
     controller_type: itc
     control_period_s: 0.1

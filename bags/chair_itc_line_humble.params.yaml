@@ -2,6 +2,8 @@
 # Made by python -m wheelchair_control.offline.sample_bags.
 controller:
   ros__parameters:
+    # recorded before the hold at a reference that stands still (issue 15): the paper's law
+    hold_at_rest: false
     geometry: {a_m: 0.25}
     controller_type: itc
     control_period_s: 0.1

@@ -17,6 +17,9 @@ can_bridge:
       # Most chairs mount the right motor mirrored: set true if it counts backwards going forward.
       right: {node_id: 2, inverted: false}
       mode: cyclic_sync_velocity
+      # profile_torque is refused unless this is true: in mode 4 a drive that stops by itself
+      # only cuts its torque, and the chair coasts (RELIABILITY.md)
+      allow_profile_torque: false
       heartbeat_period_ms: 50
       heartbeat_timeout_s: 0.3
       master_heartbeat_timeout_ms: 300

@@ -16,6 +16,9 @@ can_bridge:
       left: {node_id: 1, inverted: false}
       right: {node_id: 2, inverted: true}  # sim_drives --invert-right
       mode: cyclic_sync_velocity
+      # profile_torque is refused unless this is true: in mode 4 a drive that stops by itself
+      # only cuts its torque, and the chair coasts (RELIABILITY.md)
+      allow_profile_torque: false
       heartbeat_period_ms: 50
       # 1 s, not the chair's 0.3 s (and 0.1 s of RPDO deadline): the simulated drives run in the
       # bridge's process, so a stall of that process stops both heartbeats and the setpoints at

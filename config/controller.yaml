@@ -33,6 +33,8 @@ controller:
     input_max_future_s: 0.2
     braking_timeout_s: 5.0
     standstill_velocity: 0.01
+    # zero, not the law, while the reference stands still and the chair is at rest
+    hold_at_rest: true
     max_step_s: 0.5
     resume_position_tolerance_m: 0.3
     # a localisation jump or a chair that cannot follow latches a braking stop (issue 15)

@@ -23,7 +23,7 @@ from wheelchair_control.nodes.common import signals_deferred
 
 pytestmark = [pytest.mark.ros]
 
-NODE = textwrap.dedent('''
+NODE = textwrap.dedent("""
     import sys, time
     from rclpy.node import Node
     from wheelchair_control.nodes.common import run_node
@@ -48,7 +48,7 @@ NODE = textwrap.dedent('''
             super().destroy_node()
 
     sys.exit(run_node(Slow, sys.argv))
-''')
+""")
 
 
 def test_signals_during_the_stop_wait_for_it():

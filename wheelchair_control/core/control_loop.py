@@ -394,6 +394,8 @@ class ControlLoop:
         self.faults = 0
         #: Stops latched by :meth:`_implausible_pose` (tracking error, pose jump).
         self.pose_stops = 0
+        #: Steps that held the chair at zero at a reference that stands still.
+        self.holds = 0
 
     # -- configuration ---------------------------------------------------------------------
 
@@ -802,14 +804,22 @@ class ControlLoop:
                odom: tuple[float, float], found: tuple[Reference, float], restart: bool,
                now_s: float, now_mono_s: float, dt_s: float | None = None) -> StepOutput:
         v, w = odom
+        ref, ref_stamp = found
         if restart:
             self.controller.reset(v, w)
             dt = self._values['control_period_s']
             self._fresh_start = False
         else:
             dt = stamp - self._prev_step_stamp if dt_s is None else dt_s
-        ref, ref_stamp = found
-        cmd, diag = self.controller.step(dt, Measurement(x, y, theta, v, w), ref)
+        if self._holds(ref, v, w):
+            # a reference that stands still with the chair at rest: zero, never a creep
+            # towards it (ITC's -v_b, the last centimetres); the controller starts afresh
+            # when the reference moves
+            cmd, diag = self.controller.hold(Measurement(x, y, theta, v, w), ref)
+            self._fresh_start = True
+            self.holds += 1
+        else:
+            cmd, diag = self.controller.step(dt, Measurement(x, y, theta, v, w), ref)
         self._prev_tracked = (x, y, theta, v, w)
         self.mode = Mode.TRACKING
         self.reason = 'tracking'
@@ -818,6 +828,14 @@ class ControlLoop:
         self._prev_step_mono_s = now_mono_s
         return self._output(StepOutput(stamp, cmd, dt, Mode.TRACKING, diag, ref, ref_stamp),
                             now_s, now_mono_s)
+
+    def _holds(self, ref: Reference, v: float, w: float) -> bool:
+        """Return True if the reference stands still and the chair is at rest (hold at zero)."""
+        if not self._values['hold_at_rest']:
+            return False
+        still = self._values['standstill_velocity']
+        standing = ref.v == 0.0 and ref.omega == 0.0 and ref.v_dot == 0.0 and ref.omega_dot == 0.0
+        return standing and abs(v) <= still and self._values['geometry.a_m'] * abs(w) <= still
 
     def _output(self, out: StepOutput, now_s: float, now_mono_s: float) -> StepOutput:
         self.last_output = out

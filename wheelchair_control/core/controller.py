@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import enum
 import math
 
-from wheelchair_control.core.kinematic import (BiasEstimatorConfig, ItcGains, ItcLaw,
+from wheelchair_control.core.kinematic import (BiasEstimatorConfig, itc_error, ItcGains, ItcLaw,
                                                ktc_error, ktc_law, KtcGains, TrackingError)
 from wheelchair_control.core.mrac import MracAxis, MracAxisConfig
 from wheelchair_control.core.trajectories import Reference
@@ -172,6 +172,24 @@ class TrackingController:
                            mv.model, mw.model, self.itc.v_b_hat, self.itc.omega_b_hat,
                            saturated, self.itc.reversing)
         return Command(u_v, u_w), diag
+
+    def hold(self, meas: Measurement, ref: Reference) -> tuple[Command, Diagnostics]:
+        """
+        Return a zero command and this instant's diagnostics, without stepping any state.
+
+        What :class:`~wheelchair_control.core.control_loop.ControlLoop` sends while a reference
+        that stands still holds the chair at rest (``hold_at_rest``).
+        """
+        cfg = self.config
+        if self._is_itc:
+            err = itc_error(meas.x, meas.y, meas.theta, ref, self.itc.offset_m, cfg.a_m)
+        else:
+            err = ktc_error(meas.x, meas.y, meas.theta, ref, cfg.a_m)
+        mv, mw = self.mrac_v, self.mrac_omega
+        diag = Diagnostics(err, 0.0, 0.0, (mv.theta1, mv.theta2), (mw.theta1, mw.theta2),
+                           mv.model, mw.model, self.itc.v_b_hat, self.itc.omega_b_hat, False,
+                           self.itc.reversing)
+        return Command(0.0, 0.0), diag
 
 
 def braking_command(dt_s: float, v_mps: float, omega_radps: float, limits: Limits,

@@ -36,7 +36,9 @@ in ``plan`` (``nav_msgs/Path``, as Nav2's planner publishes it; RViz): a path of
     hands the result back to the executor, where the core takes it
     (``core.reference_publisher``, Plans built elsewhere: a moving reference switches at the
     join's switch time, up to a few seconds after the plan for the largest ones, so the old
-    reference is published until then and the switch is continuous).
+    reference is published until then and the switch is continuous).  Under ``use_sim_time``
+    (lockstep) the plan is built on the executor instead: simulated time would not wait for
+    the worker, and a run must give the same result every time.
 
 ``path.waypoints_file`` (a YAML list of ``[x, y]`` or ``[x, y, yaw]``) is followed instead
 of ``trajectory.type`` from start-up.
@@ -389,6 +391,7 @@ class TrajectoryPublisher(Node):
         return self.get_clock().now().nanoseconds
 
     def _sim_time(self) -> bool:
+        """Return True under ``use_sim_time`` (lockstep: plans are built on the executor)."""
         return bool(self.get_parameter('use_sim_time').value)
 
     def _trajectory_ns(self) -> int:
@@ -473,11 +476,14 @@ class TrajectoryPublisher(Node):
             if result.dropped:
                 self.core.drop_plan(result.built.request)
                 continue
-            self.last_build_s = result.build_s
-            if result.path is not None and result.built.trajectory is not None:
-                self._keep_path(result.built.trajectory, result.path)
-            self._apply(self.core.accept_plan(result.built, self._trajectory_ns()),
-                        self._now_ns())
+            self._take_built(result)
+
+    def _take_built(self, result: PlanResult) -> None:
+        """Give one built plan to the core (on the executor)."""
+        self.last_build_s = result.build_s
+        if result.path is not None and result.built.trajectory is not None:
+            self._keep_path(result.built.trajectory, result.path)
+        self._apply(self.core.accept_plan(result.built, self._trajectory_ns()), self._now_ns())
 
     def _keep_path(self, trajectory: Trajectory, msg: Path) -> None:
         """Keep the worker's ``reference_path`` of ``trajectory`` until it is followed."""
@@ -513,8 +519,16 @@ class TrajectoryPublisher(Node):
         for ref in outcome.references:
             self._publish_reference(ref, clock_ns)
         request = outcome.plan_request
-        if request is not None:
-            self.worker.submit(PlanJob(request, raw if request.poses is None else None))
+        if request is None:
+            return
+        job = PlanJob(request, raw if request.poses is None else None)
+        if self._sim_time():
+            # on simulated time the world waits for nobody: a worker's build would land
+            # whole seconds of simulated time late (a lockstep run races through a path in
+            # half a second), so the plan is built here, deterministically
+            self._take_built(self._build(job))
+        else:
+            self.worker.submit(job)
 
     def _publish_reference(self, ref: Reference, stamp_ns: int) -> None:
         msg = reference_to_odometry(ref, ns_to_stamp(stamp_ns), self.params.values['frame_id'])
