@@ -24,6 +24,7 @@ from wheelchair_control.core.errors import ConfigError
 from wheelchair_control.core.geometry import integrate_arc
 from wheelchair_control.core.param_specs import CONTROLLER, TRAJECTORY_PUBLISHER
 from wheelchair_control.core.params import params_for_node
+from wheelchair_control.core.trajectories import Reference
 
 PERIOD_S = 0.1
 T0, MONO0 = 1000.0, 37.0
@@ -47,9 +48,9 @@ def chair_values():
 class Chair:
     """ControlLoop, a line reference and the bridge's limiter as the chair (module docstring)."""
 
-    def __init__(self):
+    def __init__(self, **controller_values):
         controller, publisher, bridge = chair_values()
-        self.loop = ControlLoop(controller)
+        self.loop = ControlLoop({**controller, **controller_values})
         self.loop.on_bridge_state('enabled', now_s=T0, now_mono_s=MONO0)
         self.trajectory = make_trajectory(publisher)
         self.limiter = BodyLimiter(bridge.limits, bridge.geometry)
@@ -180,3 +181,34 @@ def test_the_worst_braking_stop_the_parameters_allow_is_bounded():
     top_mps = 8.0 * 0.17  # limits.wheel.max_velocity x the chair's wheel radius
     assert top_mps / decel < spec['braking_timeout_s'].max_value
     assert math.isfinite(spec['input_timeout_s'].max_value)
+
+
+class _Standing:
+    """A reference that stands still (before a start, after an end, a held plan)."""
+
+    def __init__(self, ref: Reference) -> None:
+        self.ref = ref
+
+    def sample(self, t: float) -> Reference:
+        return self.ref
+
+
+@pytest.mark.parametrize('past_m', [0.0, 0.03, 0.06])
+def test_at_rest_at_a_reference_that_stands_still_the_chair_stays(past_m):
+    """
+    Issue 15's search: at a held reference the paper's law (its -v_b, the last centimetres)
+    backed the chair up; with hold_at_rest the loop sends zero and the chair stays.
+    """
+    held, law = Chair(), Chair(hold_at_rest=False)
+    for chair in (held, law):
+        a_m = chair.loop.controller.config.a_m
+        # the reference's C point past_m behind the chair's C (at 0)
+        chair.trajectory = _Standing(Reference(0.0, a_m - past_m, 0.0, 0.0, 0.0, 0.0,
+                                               x_c=-past_m, y_c=0.0))
+        for _ in range(50):
+            chair.step()
+    assert held.loop.mode is Mode.TRACKING and held.loop.holds > 0
+    assert max(abs(v) for v in held.speeds) == 0.0
+    assert math.hypot(held.x, held.y) == 0.0
+    # without it, the law moves the chair (the bias compensation alone: -v_b)
+    assert max(abs(v) for v in law.speeds) > 0.005
