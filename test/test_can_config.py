@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from wheelchair_control.can.bridge_params import bridge_config, CAN_BRIDGE
+from wheelchair_control.core.errors import ConfigError
 from wheelchair_control.core.params import flatten, params_for_node
 import yaml
 
@@ -55,3 +56,15 @@ def test_chair_rpdo_deadline():
     # ten SYNC periods: late or lost setpoints are ridden through, a stopped loop is not
     assert chair.left.rpdo_timeout_ms == chair.right.rpdo_timeout_ms == 100
     assert chair.left.rpdo_timeout_ms >= 3000 * chair.sync_period_s
+
+
+@pytest.mark.parametrize('values, words', [
+    ({'frames.base': ''}, 'frames.base must not be empty'),
+    ({'frames.odom': ' '}, 'frames.odom must not be empty'),
+    ({'frames.odom': 'base_link'}, 'frames.odom and frames.base must differ'),
+    ({'joints.right': 'left_wheel_joint'}, 'joints.left and joints.right must differ'),
+])
+def test_frames_and_joints_that_cannot_work_are_refused(values, words):
+    """Issue 17 item 5: an empty base frame, odom = base, one joint name for both wheels."""
+    with pytest.raises(ConfigError, match=words):
+        CAN_BRIDGE.resolve({'can.interface': 'virtual', **values})

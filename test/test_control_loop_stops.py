@@ -196,8 +196,9 @@ class _Standing:
 @pytest.mark.parametrize('past_m', [0.0, 0.03, 0.06])
 def test_at_rest_at_a_reference_that_stands_still_the_chair_stays(past_m):
     """
-    Issue 15's search: at a held reference the paper's law (its -v_b, the last centimetres)
-    backed the chair up; with hold_at_rest the loop sends zero and the chair stays.
+    At a held reference the chair stays (hold_at_rest); the paper's law backs it up.
+
+    Issue 15's search: the law's -v_b and its last-centimetre corrections backed the chair up.
     """
     held, law = Chair(), Chair(hold_at_rest=False)
     for chair in (held, law):

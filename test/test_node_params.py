@@ -203,3 +203,32 @@ def test_platform_refuses_runtime_changes_of_its_model(context):
         executor.shutdown()
         platform.destroy_node()
         probe.destroy_node()
+
+
+def test_a_typo_of_a_parameter_stops_the_node_naming_both(context):
+    """Issue 17 item 5: ``-p itc.kx:=5.0`` was ignored without a word."""
+    from rclpy.parameter import Parameter
+    from wheelchair_control.core.errors import ConfigError
+    with pytest.raises(ConfigError, match="'itc.kx'.*did you mean 'itc.k_x'"):
+        Controller(context=context, parameter_overrides=[Parameter('itc.kx', value=5.0)])
+
+
+def test_an_unknown_parameter_far_from_any_is_only_warned(context):
+    from rclpy.parameter import Parameter
+    from wheelchair_control.nodes.ros_params import check_overrides
+    node = Controller(context=context,
+                      parameter_overrides=[Parameter('some_other_nodes_setting', value=1)])
+    try:
+        # the rclpy internal the check reads (no public accessor in rclpy 7.1)
+        assert 'some_other_nodes_setting' in node._parameter_overrides
+        assert check_overrides(node, CONTROLLER) == ['some_other_nodes_setting']
+    finally:
+        node.destroy_node()
+
+
+def test_can_bridge_help_prints_usage_and_starts_nothing(capsys):
+    from wheelchair_control.nodes.can_bridge import main
+    main(['can_bridge', '--help'])
+    out = capsys.readouterr().out
+    assert out.startswith('usage: can_bridge') and 'cmd_timeout_s' in out
+    assert not rclpy.ok()

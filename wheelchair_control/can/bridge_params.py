@@ -251,6 +251,15 @@ def _check_cross(values: Mapping[str, Any]) -> None:
     if len(set(ids.values())) != 3:
         raise ConfigError('parameters drives.left.node_id, drives.right.node_id and '
                           f'can.master_node_id must differ, got {ids}')
+    for name in ('frames.odom', 'frames.base', 'joints.left', 'joints.right'):
+        if not values[name].strip():
+            raise ConfigError(f'parameter {name} must not be empty')
+    if values['frames.odom'] == values['frames.base']:
+        raise ConfigError('parameters frames.odom and frames.base must differ, both are '
+                          f'{values["frames.odom"]!r} (odom -> base would be a loop)')
+    if values['joints.left'] == values['joints.right']:
+        raise ConfigError('parameters joints.left and joints.right must differ, both are '
+                          f'{values["joints.left"]!r}')
     if values['joystick.axis_linear'] == values['joystick.axis_angular']:
         raise ConfigError('parameters joystick.axis_linear and joystick.axis_angular must differ, '
                           f'both are {values["joystick.axis_linear"]}')

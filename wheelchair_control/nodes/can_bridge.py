@@ -18,6 +18,7 @@ whether the wheels follow its commands.  One lock around every call into the cor
 from __future__ import annotations
 
 import functools
+import sys
 import threading
 import time
 from typing import Any, Callable
@@ -49,8 +50,9 @@ from wheelchair_control.nodes.can_msgs_util import (bridge_diagnostics, BusLoad,
                                                     odometry_msg, parameter_values,
                                                     tf_message_type, transform_msg)
 from wheelchair_control.nodes.common import forward_logging, latched, make_executor, \
-    service_guard, signals_deferred
+    service_guard, signals_deferred, usage
 from wheelchair_control.nodes.conversions import s_to_stamp, stamp_to_s
+from wheelchair_control.nodes.ros_params import check_overrides
 
 #: Longest wait of the feedback thread for an event, which bounds its stop time [s].
 FEEDBACK_POLL_S = 0.1
@@ -68,6 +70,14 @@ class CanBridge(Node):
         # the CAN layer's events (FAULT, watchdog stops, joystick takeovers) on /rosout
         self._unforward_logging = forward_logging(self, 'wheelchair_control.can')
         declare_from_spec(self, CAN_BRIDGE)
+        #: A typo among the given parameters fails the configure transition (names both).
+        self._typo = ''
+        try:
+            for name in check_overrides(self, CAN_BRIDGE):
+                self.get_logger().warning(f'parameter {name!r} is not a parameter of node '
+                                          f'{CAN_BRIDGE.node_name!r}: ignored')
+        except ConfigError as err:
+            self._typo = str(err)
         self.config: BridgeConfig | None = None
         self.master: CanMaster | None = None
         self.drives: list[Cia402Drive] = []
@@ -145,6 +155,8 @@ class CanBridge(Node):
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         try:
+            if self._typo:
+                raise ConfigError(self._typo)
             config = bridge_config(parameter_values(self, CAN_BRIDGE))
             kwargs = {'receive_own_messages': False} if config.interface == 'virtual' else {}
             self.master = CanMaster(config.interface, config.channel, config.bitrate,
@@ -378,8 +390,18 @@ class CanBridge(Node):
             self._bus_load, self._config_error, extra))
 
 
+#: What ``can_bridge --help`` says before the parameters.
+SUMMARY = ('The CAN bridge of a CiA 402 wheelchair: accel_cmd (and cmd_vel, joy) in, SYNC and '
+           'RPDOs to both drives, odom and joint_states out; a lifecycle node (autostart).')
+
+
 def main(args: list[str] | None = None) -> None:
     """Run the bridge on :func:`~.common.make_executor`'s executor until SIGINT or shutdown."""
+    argv = list(sys.argv if args is None else args)
+    own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
+    if '--help' in own or '-h' in own:
+        print(usage(CAN_BRIDGE, SUMMARY))
+        return
     rclpy.init(args=args)
     node = None
     executor = None

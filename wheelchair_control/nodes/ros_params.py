@@ -12,6 +12,7 @@ hands the resolved values to the node.
 
 from __future__ import annotations
 
+import difflib
 from typing import Any, Callable
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -65,6 +66,34 @@ def _plain(value: Any) -> ParamValue:
     return list(value)
 
 
+#: How close an unknown parameter name must be to a known one to count as its typo (difflib).
+TYPO_CUTOFF = 0.8
+
+
+def check_overrides(node: Node, spec: NodeSpec) -> list[str]:
+    """
+    Refuse a parameter given to ``node`` (``-p``, a params file) that is a typo of a known one.
+
+    Call after the parameters are declared.  A name close to one of ``spec`` (``itc.kx`` for
+    ``itc.k_x``) raises :class:`ConfigError` naming both; any other unknown name is returned
+    (the caller warns: a shared params file may hold names for other nodes).  The overrides
+    are rclpy's ``Node._parameter_overrides`` (no public accessor in rclpy 7.1;
+    ``test_node_params`` fails if it goes).
+    """
+    overrides = getattr(node, '_parameter_overrides', None) or {}
+    known = [p.name for p in spec.params]
+    unknown = []
+    for name in sorted(overrides):
+        if node.has_parameter(name):
+            continue
+        close = difflib.get_close_matches(name, known, n=1, cutoff=TYPO_CUTOFF)
+        if close:
+            raise ConfigError(f'parameter {name!r} is not a parameter of node '
+                              f'{spec.node_name!r}; did you mean {close[0]!r}?')
+        unknown.append(name)
+    return unknown
+
+
 class SpecParameters:
     """
     The parameters of ``node`` declared from ``spec``; :attr:`values` holds the resolved map.
@@ -113,6 +142,9 @@ class SpecParameters:
         self.values: dict[str, Any] = spec.resolve(raw)
         if validate is not None:
             validate(self.values)
+        for name in check_overrides(node, spec):
+            node.get_logger().warning(f'parameter {name!r} is not a parameter of node '
+                                      f'{spec.node_name!r}: ignored')
         node.add_on_set_parameters_callback(self._check)
         node.add_post_set_parameters_callback(self._apply)
 
