@@ -50,7 +50,7 @@ can_bridge:
     cmd_max_age_s: 0.5
     cmd_max_future_s: 0.05
     accel_cmd: {period_s: 0.1}
-    cmd_vel: {enabled: true}
+    cmd_vel: {enabled: true, stamped: true}  # false: plain Twist (Nav2 Jazzy default)
     # The occupant's joystick (sensor_msgs/Joy on joy, TwistStamped on joystick) always wins:
     # a deflection takes over from autonomy (bridge_state 'manual') until ~/enable, neutral.
     # Its driver must republish faster than cmd_timeout_s (joy_node: autorepeat_rate 20 Hz).

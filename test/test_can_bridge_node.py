@@ -119,6 +119,8 @@ class Bench:
         msg.header.stamp = self.probe.get_clock().now().to_msg()
         msg.twist.linear.x = v
         msg.twist.angular.z = omega
+        if getattr(self, 'twist_pub', None) is None:  # made on first use: a test of plain
+            self.twist_pub = self.probe.create_publisher(TwistStamped, 'cmd_vel', 10)  # Twist
         self.twist_pub.publish(msg)
 
     def joy(self, forward: float = 0.0, turn: float = 0.0) -> None:
@@ -166,7 +168,6 @@ def bench():
     probe = rclpy.create_node(f'probe_{uuid.uuid4().hex[:8]}', context=context)
     made = Bench(channel, sim, context, executor, probe, recorder, spy_bus, notifier)
     made.accel_pub = probe.create_publisher(AccelStamped, 'accel_cmd', 10)
-    made.twist_pub = probe.create_publisher(TwistStamped, 'cmd_vel', 10)
     made.joy_pub = probe.create_publisher(Joy, 'joy', 10)
     probe.create_subscription(Odometry, 'odom', made.odom.append, 10)
     probe.create_subscription(JointState, 'joint_states', made.joints.append, 10)
@@ -695,3 +696,29 @@ def test_the_bridge_logs_its_events_through_its_node_logger(bench):
     can_logger = logging.getLogger('wheelchair_control.can')
     assert [h for h in can_logger.handlers if isinstance(h, NodeLogHandler)]
     assert not can_logger.propagate  # not printed twice
+
+
+def test_cmd_vel_as_plain_twist_for_nav2(bench):
+    """Issue 17 item 3: Nav2 Jazzy publishes Twist; a Twist publisher never matched before."""
+    from geometry_msgs.msg import Twist
+    node = bench.start(**{'cmd_vel.stamped': False})
+    assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
+    # Nav2 in a participant of its own (the probe's TwistStamped publisher on cmd_vel and a
+    # Twist one cannot share a DDS participant)
+    nav2 = rclpy.Context()
+    rclpy.init(context=nav2)
+    try:
+        planner = rclpy.create_node('controller_server', context=nav2)
+        pub = planner.create_publisher(Twist, 'cmd_vel', 10)
+
+        def send() -> None:
+            msg = Twist()
+            msg.linear.x = 0.4
+            pub.publish(msg)
+
+        assert wait_until(lambda: bench.wheel_speeds()[0] * 0.17 > 0.3, tick=send,
+                          period_s=0.02), (node.run_state, node.counters)
+        assert node.run_state is RunState.ENABLED
+        planner.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=nav2)

@@ -197,6 +197,10 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('cmd_vel.enabled', 'bool', True,
               'accept velocity commands on cmd_vel (accel_cmd wins while fresh; a deflected '
               'joystick wins over both)', read_only=True),
+    ParamSpec('cmd_vel.stamped', 'bool', True,
+              'cmd_vel is geometry_msgs/TwistStamped (its stamp judged); false: plain Twist, as '
+              'Nav2 Jazzy publishes it by default (its enable_stamped_cmd_vel false), stamped '
+              'on arrival, so only the arrival timeout judges it', read_only=True),
     ParamSpec('joystick.enabled', 'bool', True,
               "take the occupant's joystick (sensor_msgs/Joy on joy, TwistStamped on "
               'joystick): a deflection beyond the deadband takes over from autonomy (run state '
@@ -317,6 +321,7 @@ class BridgeConfig:
     cmd_max_age_s: float
     cmd_max_future_s: float
     cmd_vel_enabled: bool
+    cmd_vel_stamped: bool
     accel_cmd_period_s: float
     odom_noise: OdometryNoise
     joystick_enabled: bool
@@ -401,6 +406,7 @@ def bridge_config(values: Mapping[str, Any]) -> BridgeConfig:
         boot_timeout_s=v['drives.boot_timeout_s'], enable_timeout_s=v['drives.enable_timeout_s'],
         cmd_timeout_s=v['cmd_timeout_s'], cmd_max_age_s=v['cmd_max_age_s'],
         cmd_max_future_s=v['cmd_max_future_s'], cmd_vel_enabled=v['cmd_vel.enabled'],
+        cmd_vel_stamped=v['cmd_vel.stamped'],
         accel_cmd_period_s=v['accel_cmd.period_s'],
         odom_noise=OdometryNoise(k_wheel_m=v['odom.wheel_variance_per_m']),
         joystick_enabled=v['joystick.enabled'], joystick=JoystickConfig(

@@ -24,7 +24,7 @@ import time
 from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import AccelStamped, TwistStamped
+from geometry_msgs.msg import AccelStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
@@ -177,7 +177,9 @@ class CanBridge(Node):
             AccelStamped, 'accel_cmd', self._guarded(self._on_accel_cmd), 10)]
         if config.cmd_vel_enabled:
             self._subscriptions_made.append(self.create_subscription(
-                TwistStamped, 'cmd_vel', self._guarded(self._on_cmd_vel), 10))
+                TwistStamped if config.cmd_vel_stamped else Twist, 'cmd_vel',
+                self._guarded(self._on_cmd_vel if config.cmd_vel_stamped
+                              else self._on_cmd_vel_twist), 10))
         if config.joystick_enabled:
             self._subscriptions_made += [
                 self.create_subscription(Joy, 'joy', self._guarded(self._on_joy), 10),
@@ -306,6 +308,12 @@ class CanBridge(Node):
     def _on_cmd_vel(self, msg: TwistStamped) -> None:
         self.core.on_cmd_vel(stamp_to_s(msg.header.stamp), msg.twist.linear.x,  # type: ignore
                              msg.twist.angular.z, self._now_s(), time.monotonic())
+
+    def _on_cmd_vel_twist(self, msg: Twist) -> None:
+        """Take an unstamped ``Twist`` (Nav2's default), stamped on arrival by the node clock."""
+        now = self._now_s()
+        self.core.on_cmd_vel(now, msg.linear.x, msg.angular.z, now,  # type: ignore
+                             time.monotonic())
 
     def _on_joy(self, msg: Joy) -> None:
         self.core.on_joy_axes(stamp_to_s(msg.header.stamp), msg.axes,  # type: ignore
