@@ -4,6 +4,8 @@
 # Geometry and the node ids are read-only: they are hardware identity.
 can_bridge:
   ros__parameters:
+    # SCHED_FIFO for the SYNC thread (0: off); needs rtprio (README, On the chair)
+    realtime: {priority: 0, cpu: -1}
     autostart: true
     can:
       interface: virtual

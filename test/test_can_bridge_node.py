@@ -722,3 +722,15 @@ def test_cmd_vel_as_plain_twist_for_nav2(bench):
         planner.destroy_node()
     finally:
         rclpy.try_shutdown(context=nav2)
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason='SCHED_FIFO needs the right (root here)')
+def test_realtime_priority_puts_the_sync_thread_under_fifo(bench):
+    """Issue 16: realtime.priority runs the SYNC thread (and only it) under SCHED_FIFO."""
+    node = bench.start(**{'realtime.priority': 20})
+    assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
+    sync = next(t for t in threading.enumerate() if t.name == 'can_bridge-sync')
+    assert wait_until(lambda: os.sched_getscheduler(sync.native_id) == os.SCHED_FIFO)
+    assert os.sched_getparam(sync.native_id).sched_priority == 20
+    assert os.sched_getscheduler(threading.main_thread().native_id) == os.SCHED_OTHER
+    assert node.run_state is RunState.ENABLED

@@ -82,6 +82,12 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('can.sync_rate_hz', 'double', 100.0,
               'SYNC and setpoint rate (the control period of the drives)', 'Hz',
               min_value=10.0, max_value=1000.0, read_only=True),
+    ParamSpec('realtime.priority', 'int', 0,
+              'SCHED_FIFO priority of the SYNC thread (1-98; 0: normal scheduling); without '
+              'the right (limits.conf rtprio, systemd LimitRTPRIO) a warning, never a crash',
+              min_value=0, max_value=98, read_only=True),
+    ParamSpec('realtime.cpu', 'int', -1, 'CPU the SYNC thread is pinned to (-1: any)',
+              min_value=-1, max_value=1023, read_only=True),
     ParamSpec('can.heartbeat_period_s', 'double', 0.05, 'period of the bridge heartbeat', 's',
               min_value=0.01, max_value=1.0, read_only=True),
     ParamSpec('drives.left.node_id', 'int', 1, 'CANopen node id of the left drive',
@@ -308,6 +314,8 @@ class BridgeConfig:
     bitrate: int
     master_node_id: int
     sync_period_s: float
+    realtime_priority: int
+    realtime_cpus: tuple[int, ...]
     heartbeat_period_s: float
     geometry: DriveGeometry
     limits: BodyLimits
@@ -395,6 +403,8 @@ def bridge_config(values: Mapping[str, Any]) -> BridgeConfig:
     return BridgeConfig(
         interface=v['can.interface'], channel=v['can.channel'], bitrate=v['can.bitrate'],
         master_node_id=v['can.master_node_id'], sync_period_s=1.0 / v['can.sync_rate_hz'],
+        realtime_priority=v['realtime.priority'],
+        realtime_cpus=(() if v['realtime.cpu'] < 0 else (v['realtime.cpu'],)),
         heartbeat_period_s=v['can.heartbeat_period_s'], geometry=geometry, limits=limits,
         torque=TorqueModel(v['torque.mass'], v['torque.yaw_inertia'],
                            v['torque.motor_rated_torque'], v['torque.speed_kp'],

@@ -44,6 +44,7 @@ from wheelchair_control.can.drive import Cia402Drive, DriveEvent
 from wheelchair_control.can.errors import CanLayerError
 from wheelchair_control.can.frames import odom_to_base
 from wheelchair_control.can.master import CanMaster
+from wheelchair_control.can.realtime import apply_realtime
 from wheelchair_control.core.errors import ConfigError
 from wheelchair_control.nodes.can_msgs_util import (bridge_diagnostics, BusLoad,
                                                     declare_from_spec, joint_state_msg,
@@ -276,7 +277,17 @@ class CanBridge(Node):
         self.master, self.drives, self.core = None, [], None
 
     def _sync_loop(self, stop: threading.Event) -> None:
-        run_every(self.config.sync_period_s, stop, self._guarded(self._step))  # type: ignore
+        config = self.config
+        assert config is not None
+        if config.realtime_priority or config.realtime_cpus:
+            warnings = apply_realtime(config.realtime_priority, config.realtime_cpus)
+            for text in warnings:
+                self.get_logger().warning(text)
+            if not warnings:
+                self.get_logger().info(
+                    f'SYNC thread: SCHED_FIFO priority {config.realtime_priority}'
+                    + (f', CPUs {list(config.realtime_cpus)}' if config.realtime_cpus else ''))
+        run_every(config.sync_period_s, stop, self._guarded(self._step))
 
     def _step(self) -> None:
         assert self.core is not None

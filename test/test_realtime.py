@@ -1,0 +1,68 @@
+"""The SYNC thread's real-time scheduling (``can.realtime``): applied per thread, never a crash."""
+
+from __future__ import annotations
+
+import os
+import threading
+
+import pytest
+
+from wheelchair_control.can.realtime import apply_realtime, current_policy
+
+
+def _in_thread(fn):
+    out = {}
+    thread = threading.Thread(target=lambda: out.update(result=fn()))
+    thread.start()
+    thread.join()
+    return out['result']
+
+
+def test_off_changes_nothing():
+    before = current_policy()
+    assert apply_realtime(0) == []
+    assert current_policy() == before
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason='SCHED_FIFO needs the right (root here)')
+def test_fifo_applies_to_the_calling_thread_only():
+    main_before = current_policy()
+
+    def run():
+        warnings = apply_realtime(10, (0,))
+        return warnings, current_policy(), os.sched_getaffinity(0)
+
+    warnings, policy, cpus = _in_thread(run)
+    assert warnings == []
+    assert policy == (os.SCHED_FIFO, 10)
+    assert cpus == {0}
+    assert current_policy() == main_before  # the rest of the process is not touched
+
+
+def test_what_cannot_be_applied_is_a_warning_not_a_crash():
+    def run():
+        return apply_realtime(0, (4096,))  # no such CPU
+
+    warnings = _in_thread(run)
+    assert len(warnings) == 1 and 'realtime.cpus' in warnings[0]
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason='drops to an unprivileged user (root here)')
+def test_without_the_right_the_warning_says_what_to_grant():
+    """A process without rtprio (a child that became user nobody) gets the warning, runs on."""
+    read_fd, write_fd = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: no imports, no threads of its own; only os calls, then _exit
+        try:
+            os.setgid(65534)
+            os.setuid(65534)
+            text = repr((apply_realtime(50), current_policy()))
+            os.write(write_fd, text.encode())
+        finally:
+            os._exit(0)
+    os.close(write_fd)
+    with os.fdopen(read_fd) as pipe:
+        text = pipe.read()
+    os.waitpid(pid, 0)
+    assert 'may not use SCHED_FIFO' in text and 'LimitRTPRIO' in text, text
+    assert text.endswith(f'({os.SCHED_OTHER}, 0))'), text
