@@ -734,3 +734,24 @@ def test_realtime_priority_puts_the_sync_thread_under_fifo(bench):
     assert os.sched_getparam(sync.native_id).sched_priority == 20
     assert os.sched_getscheduler(threading.main_thread().native_id) == os.SCHED_OTHER
     assert node.run_state is RunState.ENABLED
+
+
+def test_a_deactivate_activate_cycle_comes_back_enabled(bench):
+    """
+    Issue 17 item 2: deactivate, wait, activate ends in enabled, not in a fault.
+
+    Deactivated the drives' heartbeat consumer fired (0x8130) 1 s later; activate then met an
+    RPDO deadline counted from before the deactivate (0x8250).
+    """
+    node = bench.start()
+    _get_moving(bench)
+    node.trigger_deactivate()
+    assert bench.all_in(State.SWITCH_ON_DISABLED)
+    time.sleep(2.5)  # more than the bench's 1 s heartbeat and RPDO deadlines
+    assert node.run_state is RunState.DISABLED, node.fault_reason
+    node.trigger_activate()
+    assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
+    assert node.run_state is RunState.ENABLED, node.fault_reason
+    time.sleep(0.5)
+    assert node.run_state is RunState.ENABLED, node.fault_reason
+    _get_moving(bench)

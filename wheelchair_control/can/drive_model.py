@@ -361,6 +361,8 @@ class DriveModel:
         Leaving Operational ends the RPDOs: the drive stops as on a lost connection.
         """
         if command == 0x01:
+            if self.nmt_state != NMT_OPERATIONAL:
+                self.restart_rpdo_deadline()
             self.nmt_state = NMT_OPERATIONAL
         elif command in (0x02, 0x80):
             self.nmt_state = NMT_STOPPED if command == 0x02 else NMT_PRE_OPERATIONAL
@@ -385,6 +387,15 @@ class DriveModel:
         self.last_master_heartbeat_s = None
         self.heartbeat_lost = False
         return master_id, self.master_timeout_s
+
+    def restart_rpdo_deadline(self) -> None:
+        """
+        Watch the RPDO deadline again from the next RPDO1 (entering NMT Operational).
+
+        An RPDO1 from before a stop or pre-operational is not a missed one.
+        """
+        self.last_rpdo_s = None
+        self.rpdo_timed_out = False
 
     def event_timer_written(self) -> None:
         """0x1400:5 was written: the deadline monitoring starts again with the next RPDO1."""

@@ -173,6 +173,8 @@ class SimDrive:
             with self._lock:  # leaving Operational ends the RPDOs: stop as on a lost connection
                 self.model.abort_connection()
         elif command == _NMT_START:
+            with self._lock:  # the RPDO deadline starts again with the next RPDO1
+                self.model.restart_rpdo_deadline()
             # The master wrote the PDO mapping by SDO in pre-operational: take it now.
             self.node.tpdo.read()
             self.node.rpdo.read()

@@ -193,6 +193,7 @@ class CanBridge(Node):
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         assert self.core is not None
+        self._join_thread('keepalive')
         try:
             for drive in self.drives:
                 drive.start()  # NMT Operational again after a deactivate
@@ -207,7 +208,23 @@ class CanBridge(Node):
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._stop_drives()
+        # the drives are disabled and pre-operational; their consumer of the bridge
+        # heartbeat still watches it (CiA 301): keep it alive until activate or cleanup
+        self._start_thread('keepalive', self._keepalive_loop)
         return TransitionCallbackReturn.SUCCESS
+
+    def _keepalive_loop(self, stop: threading.Event) -> None:
+        """Send only the bridge heartbeat while inactive (no SYNC, no set-points)."""
+        master = self.master
+        config = self.config
+        if master is None or config is None:
+            return
+
+        def tick() -> None:
+            with self._lock:
+                master.tick_heartbeat(time.monotonic())
+
+        run_every(config.heartbeat_period_s / 2.0, stop, self._guarded(tick))
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._teardown()
@@ -261,6 +278,7 @@ class CanBridge(Node):
         self._publish_state()
 
     def _teardown(self) -> None:
+        self._join_thread('keepalive')
         self._stop_drives()
         self._join_thread('feedback')
         with self._lock:
