@@ -639,3 +639,18 @@ def test_a_clock_step_forward_while_tracking_steps_on_without_a_restart():
     # a real gap (the poses were lost for 5 s, on both clocks) still restarts
     out = _prime(loop, t + 5.0, v=0.3, now_s=t + 5.0, mono_s=stamp + 5.1 + MONO0)
     assert out is not None and loop.restarts == restarts + 1 and loop.clock_steps == 1
+
+
+def test_one_dropped_message_warns_for_a_while_not_for_the_whole_run():
+    """Issue 17 item 4: one dropped reference at the start kept the controller WARN all run."""
+    from wheelchair_control.core.control_loop import DROP_WARN_S
+    loop = _loop()
+    stamp = _track_for(loop, 5.0, 5)
+    loop.on_reference(stamp, math.nan, 0.0, 0.0, 0.4, 0.0, **at(stamp))  # dropped
+    assert loop.counters()['reference.nonfinite'] == 1
+    stamp = _track_for(loop, stamp + 0.1, 5)
+    assert loop.status(*clock(stamp)).level is Level.WARN
+    stamp = _track_for(loop, stamp, round(DROP_WARN_S / 0.1) + 5)
+    status = loop.status(*clock(stamp))
+    assert status.level is Level.OK, status.message
+    assert status.values['dropped.reference.nonfinite'] == '1'  # the count stays

@@ -135,7 +135,7 @@ Health (:meth:`~ControlLoop.status`): ERROR while a fault is latched, while an i
 after tracking started (or while braking), while the last message of an input was dropped for
 a fault-class reason (:data:`~wheelchair_control.core.input_gate.FAULT_REASONS`) and the loop
 is not tracking, and while the bridge reports ``'fault'``; WARN while braking or idle for
-another reason, or when messages were dropped; OK while tracking.
+another reason, or for ``DROP_WARN_S`` after a message was dropped; OK while tracking.
 
 Drop counters are never reset (they describe the node's life); :meth:`~ControlLoop.reset`
 only restarts the controller and the modes.
@@ -182,6 +182,9 @@ INPUT_BOUNDS: dict[str, tuple[float, ...]] = {
     'odom': (MAX_SPEED_MPS, MAX_RATE_RADPS),
     'reference': (MAX_POSITION_M,) * 3 + (MAX_SPEED_MPS, MAX_RATE_RADPS),
 }
+#: A dropped input message keeps a tracking loop at WARN for this long [s] (one dropped
+#: reference at the start made the controller WARN for a whole run).
+DROP_WARN_S = 5.0
 #: The bridge state in which the wheels follow ``accel_cmd``.
 BRIDGE_ENABLED = 'enabled'
 #: The bridge states it publishes on ``bridge_state``.
@@ -396,6 +399,9 @@ class ControlLoop:
         self.pose_stops = 0
         #: Steps that held the chair at zero at a reference that stands still.
         self.holds = 0
+        # drops as last seen by the health, and when (monotonic) [s]
+        self._drops_seen = 0
+        self._drop_seen_mono_s = -math.inf
 
     # -- configuration ---------------------------------------------------------------------
 
@@ -936,8 +942,11 @@ class ControlLoop:
         if self.mode is Mode.IDLE:
             return Level.WARN, f'idle: {self.reason}', stale
         dropped = sum(gate.faults for gate in self._gates.values())
-        if dropped:
-            return Level.WARN, f'tracking; {dropped} input messages dropped', stale
+        if dropped != self._drops_seen:  # a drop since the last look: when it was seen
+            self._drops_seen, self._drop_seen_mono_s = dropped, now_mono_s
+        if dropped and now_mono_s - self._drop_seen_mono_s <= DROP_WARN_S:
+            return (Level.WARN, f'tracking; {dropped} input messages dropped (the last within '
+                    f'{DROP_WARN_S:g} s)', stale)
         return Level.OK, 'tracking', stale
 
     def status(self, now_s: float, now_mono_s: float) -> Status:
