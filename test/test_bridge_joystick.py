@@ -309,3 +309,15 @@ def test_joy_axes_and_joystick_twists_reach_the_core_through_its_mapping():
         rig.core.on_joystick_twist(rig.now_s, 0.0, -0.5, rig.now_s, rig.mono_s)
         rig.tick()
     assert rig.core.setpoint.omega_rad_s == pytest.approx(-0.5)
+
+
+def test_an_unstamped_joy_is_dropped_and_said_once(caplog):
+    """Issue 17 item 7: a Joy from `ros2 topic pub` without a stamp was dropped silently."""
+    rig = JoyRig()
+    rig.tick(3)
+    with caplog.at_level('WARNING', logger='wheelchair_control.can.bridge_core'):
+        for _ in range(5):
+            assert not rig.core.on_joy_axes(0.0, [0.0, 0.0], rig.now_s, rig.mono_s)
+    told = [r for r in caplog.records if 'without a stamp' in r.getMessage()]
+    assert len(told) == 1 and 'joy' in told[0].getMessage()
+    assert rig.core.counter_values()['joy.unstamped'] == 5

@@ -306,6 +306,8 @@ class BridgeCore:
         #: or recovery, and while it stays fresh (a stick held through a fault, or a stuck
         #: axis at start-up, never drives it).
         self._stick_armed = dict.fromkeys(JOYSTICK_SOURCES, False)
+        #: Joystick sources already told that their unstamped messages are dropped.
+        self._told_unstamped: set[str] = set()
         self._last_command_moves = False
         #: (linear, angular): the last command step was a full braking command, which drops an
         #: acceleration of the other sign at once (:meth:`_step_commands`).
@@ -448,6 +450,11 @@ class BridgeCore:
         gate = self.gates[source]
         values = (command.v_m_s, command.omega_rad_s) if raw is None else raw
         if gate.admit(stamp_s, values, now_s, now_mono_s) is None:
+            if gate.last_drop is DropReason.UNSTAMPED and source not in self._told_unstamped:
+                self._told_unstamped.add(source)
+                logger.warning('joystick %s: messages without a stamp (header.stamp 0) are '
+                               'dropped (counted as %s.unstamped); the driver must stamp them '
+                               "(ros2 topic pub: '{header: auto, ...}')", source, source)
             if (command.deflected and gate.last_drop in TIMING_DROPS
                     and self.run_state is RunState.ENABLED):
                 # a deflection whose stamp is wrong (its driver's clock stepped, a backlog)
