@@ -27,6 +27,7 @@ def test_quick_fault_subset_stops_within_d_max(tmp_path):
     classes = json.loads(out.read_text(encoding='utf-8'))['classes']
     assert set(classes) == set(QUICK_CLASSES)
     for name, c in classes.items():
+        assert 'error' not in c, (name, c['error'])  # a harness error, with its reason
         why = [r['notes'] for r in c['per_injection']]
         assert c['injections'] == 2, name
         assert c['runaways'] == 0, (name, why)

@@ -16,6 +16,10 @@ share one bus connection).
 The executable ``sim_drives`` runs two drives until SIGINT::
 
     sim_drives --interface virtual --channel wheelchair --node-ids 1 2
+
+``--serve PORT`` serves the bus to other processes on ``ws://127.0.0.1:PORT/`` (python-can's
+``virtual`` bus is in-process only, and this kernel has no vcan): the chair's launch file then
+runs against the simulated drives with ``can_interface:=remote can_channel:=ws://127.0.0.1:PORT/``.
 """
 
 from __future__ import annotations
@@ -327,8 +331,36 @@ def build_parser() -> argparse.ArgumentParser:
                         help='motor revolutions per wheel revolution (0x6091:1)')
     parser.add_argument('--invert-right', action='store_true',
                         help='the right drive counts backwards for a forward wheel')
+    parser.add_argument('--serve', type=int, default=None, metavar='PORT',
+                        help='serve a bus on ws://127.0.0.1:PORT/ (python-can-remote, '
+                        'localhost only) and put the drives on it: a bridge in another '
+                        'process takes can.interface:=remote can.channel:=ws://127.0.0.1:PORT/')
     parser.add_argument('--log-level', default='INFO', help='Python logging level')
     return parser
+
+
+#: The only address a served bus listens on (never another machine).
+SERVE_HOST = '127.0.0.1'
+
+
+def serve_bus(port: int) -> tuple[Any, str]:
+    """
+    Serve a python-can ``virtual`` bus on ``ws://127.0.0.1:port/`` in a thread.
+
+    Returns (the server, its URL); ``server.shutdown()`` ends it.  Raises :class:`BusError`
+    when python-can-remote is not installed or the port is taken.
+    """
+    try:
+        from can_remote.server import RemoteServer
+    except ImportError as err:
+        raise BusError(f'--serve needs python-can-remote (pip install python-can-remote): '
+                       f'{err}') from err
+    try:
+        server = RemoteServer(SERVE_HOST, port, bustype='virtual', channel=f'sim-drives-{port}')
+    except OSError as err:
+        raise BusError(f'cannot serve a bus on {SERVE_HOST}:{port}: {err}') from err
+    threading.Thread(target=server.serve_forever, name='sim-drives-bus', daemon=True).start()
+    return server, f'ws://{SERVE_HOST}:{server.server_address[1]}/'
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -344,7 +376,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):  # before the drives boot: a stop is never lost
         signal.signal(sig, lambda *_: stop.set())
+    server = None
     try:
+        if args.serve is not None:
+            server, url = serve_bus(args.serve)
+            args.interface, args.channel = 'remote', url
+            logger.info('bus served on %s: run the bridge with -p can.interface:=remote '
+                        '-p can.channel:=%s', url, url)
         handle = start_sim_drives(args.channel, args.node_ids, interface=args.interface,
                                   bitrate=args.bitrate, params=params,
                                   physics_rate_hz=args.physics_rate,
@@ -352,12 +390,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                                   gear_ratio=args.gear_ratio)
     except BusError as err:
         logger.error('%s', err)
+        if server is not None:
+            server.shutdown()
         return 1
     logger.info('simulated drives %s on %s/%s', args.node_ids, args.interface, args.channel)
     try:
         stop.wait()
     finally:
         handle.stop()
+        if server is not None:
+            server.shutdown()
     return 0
 
 

@@ -72,6 +72,12 @@ class BridgeProcessRig:
     """The bus server, the drives here, the bridge in its own process, a command source."""
 
     def __init__(self, context: Context) -> None:
+        try:
+            import can_remote  # noqa: F401 - the bus server below runs it as a module
+        except ImportError as err:
+            raise RuntimeError('the process class needs python-can-remote (pip install '
+                               'python-can-remote; requirements.txt pins it, rosdep has no '
+                               f'key for it): {err}') from err
         values = params_for_node([config_dir() / BRIDGE_FILE], CAN_BRIDGE.node_name)
         self.values = CAN_BRIDGE.resolve(values)
         self.port = _free_port()
