@@ -227,3 +227,26 @@ def test_an_orientation_that_is_no_rotation_is_refused_unless_allowed(tmp_path):
     bag = bag_reader.read_bag(path, ('odom',), allow_nonfinite=True)
     theta = bag['odom']['theta']
     assert math.isnan(theta[1]) and theta[0] == 0.0 and theta[2] == 0.0
+
+
+def test_big_endian_cdr_falls_back_to_the_full_deserialiser(tmp_path):
+    """Issue 17 item 7: big-endian CDR, which rosbags reads, was refused by the fast path."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    result, messages = sim_messages(seed=4)
+    messages = list(messages)
+    little = bag_writer.write_messages(tmp_path / 'little', messages)
+    store = bag_writer.typestore()
+    path = tmp_path / 'big'
+    connections = {}
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        for topic, msgtype, log_ns, msg in messages:
+            if topic not in connections:
+                connections[topic] = writer.add_connection(topic, msgtype, typestore=store)
+            raw = bytes(store.serialize_cdr(msg, msgtype, little_endian=False))
+            assert raw[:2] == b'\x00\x00'  # encapsulation: big-endian plain CDR
+            writer.write(connections[topic], int(log_ns), raw)
+    big = bag_reader.read_bag(path, bag_reader.CONTROLLER_INPUTS, ALL_ROLES)
+    ref = bag_reader.read_bag(little, bag_reader.CONTROLLER_INPUTS, ALL_ROLES)
+    for role, series in ref.series.items():
+        for name, values in series.fields.items():
+            np.testing.assert_array_equal(big[role][name], values)

@@ -406,6 +406,8 @@ def _decode_fast(bucket: _Collected, topic: str) -> tuple[np.ndarray, dict[str, 
         return _decode_slow(bucket, topic)
     try:
         return cdr_fields.decode(bucket.raw, layout)
+    except cdr_fields.CdrEncodingError:
+        return _decode_slow(bucket, topic)  # big-endian or parameter-list CDR: rosbags reads it
     except cdr_fields.CdrLayoutError as err:
         raise BagError(f'a message on {topic!r} is not a valid {bucket.msgtype}: {err}') \
             from err

@@ -21,12 +21,17 @@ import numpy as np
 
 #: Byte offset of the payload after the encapsulation header.
 _PAYLOAD = 4
-#: Encapsulation kinds of little-endian plain CDR (ROS 2 writes 0x0001).
-_CDR_LE = (0x0001, 0x0003)
+#: Encapsulation kind of little-endian plain CDR, what ROS 2 writes (0x0000 is big-endian
+#: CDR, 0x0002 / 0x0003 parameter-list CDR: not this fast path's layout).
+_CDR_LE = (0x0001,)
 
 
 class CdrLayoutError(ValueError):
     """A raw message is shorter than its layout or not little-endian CDR."""
+
+
+class CdrEncodingError(CdrLayoutError):
+    """A raw message is in another CDR encapsulation (a full deserialiser may read it)."""
 
 
 @dataclass(frozen=True)
@@ -86,7 +91,8 @@ def _decode_group(rows: np.ndarray, layout: HeaderDoublesLayout
         raise CdrLayoutError(f'{width}-byte message is too short for a header')
     kind = rows[:, 0].astype(np.uint16) << 8 | rows[:, 1]
     if not np.isin(kind, _CDR_LE).all():
-        raise CdrLayoutError('message is not little-endian CDR')
+        raise CdrEncodingError('message is not little-endian plain CDR (encapsulation '
+                               f'0x{int(kind[~np.isin(kind, _CDR_LE)][0]):04x})')
     head = np.ascontiguousarray(rows[:, _PAYLOAD:_PAYLOAD + 8]).view('<i4')
     sec = head[:, 0].astype(np.int64)
     nanosec = head[:, 1].astype(np.int64) & 0xFFFFFFFF
