@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 
 from nav_msgs.msg import Odometry
 import pytest
@@ -52,7 +53,8 @@ def test_new_classes_are_seeded_and_within_their_ranges():
         both = fh._odom_glitch_then_pose_lost(seed)
         assert [p.stream for p in both.parts] == ['odom', 'pose']
         assert both.parts[0].make().value in (1.5, 3.0, 9.0)
-    for name in ('command_gap', 'pose_jump', 'odom_glitch_before_stop'):
+        assert 1.0 <= fh._cpu_starvation(seed).duration_s <= 3.0
+    for name in ('command_gap', 'pose_jump', 'odom_glitch_before_stop', 'cpu_starvation'):
         assert name in fh.CLASSES
 
 
@@ -78,3 +80,15 @@ def test_together_starts_in_order_and_stops_in_reverse():
     both.stop(None)
     both.repair(None)
     assert log == ['start a', 'start b', 'stop b', 'stop a', 'repair b', 'repair a']
+
+
+def test_cpu_starvation_runs_a_busy_process_per_core_and_ends_them():
+    load = fh.CpuStarvation(5.0)
+    load.start(None)
+    try:
+        assert len(load._procs) == (os.cpu_count() or 1)
+        assert all(p.poll() is None for p in load._procs)
+    finally:
+        procs = list(load._procs)
+        load.stop(None)
+    assert all(p.returncode is not None for p in procs) and load._procs == []

@@ -36,10 +36,13 @@ from collections import deque
 from dataclasses import dataclass, field
 import gc
 import math
+import os
 from pathlib import Path
 import queue
 import random
 import shutil
+import subprocess
+import sys
 import threading
 import time
 from typing import Any, Callable
@@ -741,6 +744,37 @@ class Together(Injector):
             part.repair(chain)
 
 
+class CpuStarvation(Injector):
+    """
+    A competing load on every core at a higher priority (nice -10) for ``duration_s``.
+
+    One busy process per core (issue 16's CPU starvation: a chair's computer also runs
+    localisation and a planner); the chain's nodes keep their normal priority.
+    """
+
+    def __init__(self, duration_s: float) -> None:
+        self.duration_s = duration_s
+        self._procs: list[subprocess.Popen[bytes]] = []
+
+    def start(self, chain: FaultChain) -> None:
+        code = ('import os, time; os.nice(-10); end = time.monotonic() + %r\n'
+                'while time.monotonic() < end: pass') % self.duration_s
+        self._procs = [subprocess.Popen([sys.executable, '-c', code])
+                       for _ in range(os.cpu_count() or 1)]
+
+    def stop(self, chain: FaultChain) -> None:
+        for proc in self._procs:
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait(timeout=5.0)
+        self._procs = []
+
+
+def _cpu_starvation(seed: int) -> Injector:
+    """Busy processes at nice -10 on every core for a seeded 1-3 s."""
+    return CpuStarvation(random.Random(seed).uniform(1.0, 3.0))
+
+
 def _command_gap(seed: int) -> Injector:
     """accel_cmd lost for a seeded 0.2-1.0 s, then back (a controller that hangs a moment)."""
     gap_s = random.Random(seed).uniform(0.2, 1.0)
@@ -1211,6 +1245,10 @@ CLASSES: dict[str, FaultClass] = {c.name: c for c in [
                'pose lost', Expect.STOP, 'input', _odom_glitch_then_pose_lost,
                notes='issue 15: the glitch is refused (beyond odom.max_linear_velocity) or '
                'outvoted, the braking never starts from it: no reversing'),
+    FaultClass('cpu_starvation', 'a busy process per core at nice -10 for a random 1-3 s',
+               Expect.EITHER, 'cmd', _cpu_starvation, active_s=3.0,
+               notes='issue 16: the chain keeps normal priority; realtime.priority is off in '
+               'the sim-can files'),
     FaultClass('command_storm', 'every accel_cmd delivered 20 times for 1.5 s', Expect.RIDE,
                'cmd', _stream('accel_cmd', lambda: Repeat(20)), active_s=1.5),
     FaultClass('joystick_takeover', 'the occupant pulls the joystick back mid-trajectory '
