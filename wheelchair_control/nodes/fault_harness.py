@@ -1205,6 +1205,11 @@ CLASSES: dict[str, FaultClass] = {c.name: c for c in [
                lambda seed: Injector(), processes=True,
                notes='python-can-remote serves the virtual bus on 127.0.0.1; the chair '
                'parameters (can_bridge.yaml: heartbeat consumer 300 ms, RPDO deadline 100 ms)'),
+    FaultClass('bridge_process_hang', "the bridge's process is stopped (SIGSTOP, every lock "
+               'held) for a random 0.05-2 s, then continued (SIGCONT), the commands going on',
+               Expect.EITHER, 'master_heartbeat', lambda seed: Injector(), processes=True,
+               notes='issue 16: as bridge_process_crash, with the chair parameters; after '
+               'SIGCONT the chair must not drive on by itself'),
     FaultClass('drive_heartbeat_lost', 'the left drive stops its heartbeat (keeps driving)',
                Expect.STOP, 'drive_heartbeat', lambda seed: DriveHeartbeatLost()),
     FaultClass('emcy', 'the left drive sends an EMCY (0x3210) and keeps driving',

@@ -39,7 +39,7 @@ from wheelchair_control.can.cia402 import State
 from wheelchair_control.can.sim_drive import SimDriveParams
 from wheelchair_control.can.sim_drives import SimDrivesHandle, start_sim_drives
 from wheelchair_control.core.config_files import config_dir
-from wheelchair_control.core.fault_metrics import (Expect, InjectionResult, measure_injection,
+from wheelchair_control.core.fault_metrics import (InjectionResult, measure_injection,
                                                    StopBound, summarise_class, Trace)
 from wheelchair_control.core.params import params_for_node
 from wheelchair_control.nodes.common import poll_until
@@ -58,6 +58,14 @@ ACCEL_MPS2 = 0.8
 SPEED_RANGE_MPS = (0.3, 1.2)
 #: Cruise time before the injection [s].
 CRUISE_S = (0.2, 0.6)
+#: How long a started bridge must keep both drives enabled to count as started [s].
+SETTLE_S = 0.5
+#: Below this speed at the injection the chair was not moving: the injection is void [m/s].
+MOVING_MPS = 0.05
+#: The class whose bridge process hangs (SIGSTOP, then SIGCONT) instead of dying.
+HANG_CLASS = 'bridge_process_hang'
+#: How long the bridge's process hangs [s] (issue 16).
+HANG_S = (0.05, 2.0)
 #: Observation after the detection bound [s].
 OBSERVE_EXTRA_S = 2.5
 
@@ -135,7 +143,11 @@ class BridgeProcessRig:
                 if log_path is not None:
                     out.close()  # type: ignore[union-attr]
             if poll_until(self.drives_enabled, START_TIMEOUT_S, PERIOD_S):
-                return True
+                # and they stay so (a drive left in Fault by the previous bridge's death can
+                # trip the new bridge right after its start)
+                self.run_for(SETTLE_S, 0.0)
+                if self.drives_enabled():
+                    return True
             self.kill_bridge()
         return False
 
@@ -175,6 +187,19 @@ class BridgeProcessRig:
             self.tick(target_mps)
             next_s += PERIOD_S
             time.sleep(max(0.0, next_s - time.monotonic()))
+
+    def hang_bridge(self, seconds: float, target_mps: float) -> None:
+        """
+        Stop the bridge's process (SIGSTOP: every thread, every lock held) for ``seconds``.
+
+        The commands go on meanwhile (the controller does not know), and after SIGCONT.
+        """
+        if self.bridge is not None and self.bridge.poll() is None:
+            os.kill(self.bridge.pid, signal.SIGSTOP)
+            try:
+                self.run_for(seconds, target_mps)
+            finally:
+                os.kill(self.bridge.pid, signal.SIGCONT)
 
     def kill_bridge(self) -> None:
         if self.bridge is not None and self.bridge.poll() is None:
@@ -218,15 +243,25 @@ def run_bridge_crash(cls: Any, injections: int, seed: int, out_dir: Path | None,
             rig.run_for(v / ACCEL_MPS2 + 3.0, v,
                         until=lambda: abs(rig.body_velocity()[0] - v) < 0.03)
             rig.run_for(cruise_s, v)
+            if abs(rig.body_velocity()[0]) < MOVING_MPS:
+                notes.append('the chair was not moving at the injection: void')
             t_inject = time.monotonic()
-            rig.kill_bridge()
-            rig.run_for(bound.detect_bound_s + OBSERVE_EXTRA_S, v)
+            said = []  # what the injection was (not a failure)
+            if cls.name == HANG_CLASS:
+                hang_s = rng.uniform(*HANG_S)
+                said.append(f'hung {hang_s:.2f} s')
+                rig.hang_bridge(hang_s, v)
+                rig.run_for(bound.detect_bound_s + OBSERVE_EXTRA_S, v)
+                rig.kill_bridge()  # the next injection starts a fresh bridge
+            else:
+                rig.kill_bridge()
+                rig.run_for(bound.detect_bound_s + OBSERVE_EXTRA_S, v)
             t_request = time.monotonic()  # the next request: the bridge's restart
             trace = Trace.from_rows(rig.rows, rig.track_m)
-            r = measure_injection(trace, i, t_inject, t_request, bound, Expect.STOP,
+            r = measure_injection(trace, i, t_inject, t_request, bound, cls.expect,
                                   cls.tracking_bound_m)
-            r.notes = notes + r.notes + ['no bag: the drives and the bridge run in two '
-                                         'processes without a recorder']
+            r.notes = notes + said + r.notes + ['no bag: the drives and the bridge run in two '
+                                                'processes without a recorder']
             r.passed = r.passed and not notes
             results.append(r)
             marks.append((t_inject, t_request))
@@ -236,11 +271,11 @@ def run_bridge_crash(cls: Any, injections: int, seed: int, out_dir: Path | None,
                 f'{"-" if r.detection_s is None else f"{r.detection_s:.3f} s"}, still '
                 f'{"-" if r.time_to_standstill_s is None else f"{r.time_to_standstill_s:.3f} s"}'
                 f', {r.distance_m:.3f} m (d_max {r.d_max_m:.3f}), peak {r.peak_speed_mps:.2f}, '
-                f'{"PASS" if r.passed else "FAIL"}')
+                f'{"PASS" if r.passed else "FAIL"}{": " + "; ".join(r.notes[:-1]) if r.notes[:-1] else ""}')
     finally:
         rig.close()
         rclpy.try_shutdown(context=context)
-    summary = summarise_class(results, bound, Expect.STOP, cls.tracking_bound_m)
+    summary = summarise_class(results, bound, cls.expect, cls.tracking_bound_m)
     summary['description'] = cls.description
     summary['bags_intact'] = None  # nothing recorded: say so rather than "intact"
     return summary, results, windows, time.monotonic() - start_wall
