@@ -271,7 +271,8 @@ def run_bridge_crash(cls: Any, injections: int, seed: int, out_dir: Path | None,
                 f'{"-" if r.detection_s is None else f"{r.detection_s:.3f} s"}, still '
                 f'{"-" if r.time_to_standstill_s is None else f"{r.time_to_standstill_s:.3f} s"}'
                 f', {r.distance_m:.3f} m (d_max {r.d_max_m:.3f}), peak {r.peak_speed_mps:.2f}, '
-                f'{"PASS" if r.passed else "FAIL"}{": " + "; ".join(r.notes[:-1]) if r.notes[:-1] else ""}')
+                f'{"PASS" if r.passed else "FAIL"}'
+                f'{": " + "; ".join(r.notes[:-1]) if r.notes[:-1] else ""}')
     finally:
         rig.close()
         rclpy.try_shutdown(context=context)
