@@ -574,7 +574,9 @@ class ReferencePublisherCore:
         frame = self._values['frame_id']
         if frame_id and frame_id.lstrip('/') != frame.lstrip('/'):
             return self._refuse('frame', f'plan in frame {frame_id!r} refused: the reference '
-                                         f'is in {frame!r} (no transform here)')
+                                         f'is in {frame!r} and plans are not transformed; plan '
+                                         f'in {frame!r}, or set frame_id to {frame_id!r} and '
+                                         'give the controller a pose in that frame')
         try:
             check_plan_size(count)
         except PlanError as err:
