@@ -113,3 +113,31 @@ def test_tracking_method_needs_a_pose(tmp_path):
     bag = bag_reader.read_bag(BAGS / 'calibration_lifted', ('odom', 'accel_cmd'))
     with pytest.raises(IdentificationError, match='needs a pose topic'):
         identify.identify_bag(bag, method=identify.Method.TRACKING)
+
+
+def test_odometry_on_its_own_stamps_as_from_a_bus(tmp_path):
+    """
+    Issue 17 item 7: a sim-can bag (odometry at the SYNC rate, stamped by the SYNC) gave
+    "only 0 steps with a command and an encoder velocity": none shared a stamp.
+    """
+    params = resolve_scenario(get_scenario('paper-table1'), extra={
+        'sim_platform': CHAIR, 'trajectory_publisher': {'trajectory.circles': 2.0}})
+    core = run_once(params, 'itc', 2)
+    shift_ns = 5_000_000  # the odometry 5 ms after the pose and the command
+
+    def shifted():
+        for topic, msgtype, log_ns, msg in bag_writer.sim_run_messages(core, 0.1):
+            if topic == '/odom':
+                ns = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec + shift_ns
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 10**9)
+            yield topic, msgtype, log_ns, msg
+
+    path = bag_writer.write_messages(tmp_path / 'bag', shifted())
+    bag = bag_reader.read_bag(path, ('odom', 'accel_cmd'), ('pose',))
+    assert not np.intersect1d(bag['odom'].stamp_ns, bag['pose'].stamp_ns).size
+    found = identify.identify_bag(bag)
+    assert found.linear.steps > 100
+    assert within(found.linear.gain.value, CHAIR['paper.k_v'])
+    assert within(found.angular.gain.value, CHAIR['paper.k_w'])
+    assert within(found.v_b.value, CHAIR['bias.mean_v_mps'], 0.2)
+    assert within(found.omega_b.value, CHAIR['bias.mean_omega_radps'], 0.2)

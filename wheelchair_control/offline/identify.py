@@ -123,12 +123,21 @@ class Identification:
 
 
 def _aligned_commands(odom: TopicSeries, accel: TopicSeries) -> tuple[np.ndarray, np.ndarray]:
-    """Return the command (v_dot, omega_dot) stamped at each odometry stamp, and a mask."""
+    """
+    Return the command (v_dot, omega_dot) in force at each odometry stamp, and a mask.
+
+    In force: the latest command stamped at or before the odometry (within the stamp
+    tolerance), no older than 1.5 command periods (median), as the bridge holds it.  In
+    lockstep every odometry has a command of its own stamp; on the bus (``sim-can``, the
+    chair) the odometry comes at the SYNC rate between the commands.
+    """
     t_cmd = accel.stamp_s
     t_odom = odom.stamp_s
-    i = np.searchsorted(t_cmd, t_odom - STAMP_TOLERANCE_S)
-    i = np.minimum(i, len(t_cmd) - 1)
-    found = np.abs(t_cmd[i] - t_odom) <= STAMP_TOLERANCE_S
+    i = np.searchsorted(t_cmd, t_odom + STAMP_TOLERANCE_S, side='right') - 1
+    valid = i >= 0
+    i = np.maximum(i, 0)
+    period = float(np.median(np.diff(t_cmd))) if len(t_cmd) > 1 else 0.0
+    found = valid & (t_odom - t_cmd[i] <= max(1.5 * period, STAMP_TOLERANCE_S))
     u = np.column_stack([accel['v_dot'][i], accel['omega_dot'][i]])
     u[~found] = 0.0
     return u, found
@@ -199,6 +208,21 @@ def motion_from_poses(x: np.ndarray, y: np.ndarray, theta: np.ndarray, dt: np.nd
     return sign * chord * factor / dt, dtheta / dt
 
 
+def _interval_means(odom: TopicSeries, t_pose: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return the mean encoder (v, omega) over each pose step and which steps had a sample."""
+    t = odom.stamp_s
+    lo = np.searchsorted(t, t_pose[:-1], side='left')
+    hi = np.searchsorted(t, t_pose[1:], side='right')
+    count = hi - lo
+    cum_v = np.concatenate([[0.0], np.cumsum(odom['v'])])
+    cum_w = np.concatenate([[0.0], np.cumsum(odom['omega'])])
+    with np.errstate(divide='ignore', invalid='ignore'):
+        v_mean = (cum_v[hi] - cum_v[lo]) / count
+        w_mean = (cum_w[hi] - cum_w[lo]) / count
+    return v_mean, w_mean, count >= 1
+
+
 def _tracking_bias(bag: BagData, odom: TopicSeries
                    ) -> tuple[Estimate, Estimate, float, float, int]:
     pose = bag['pose']
@@ -217,6 +241,12 @@ def _tracking_bias(bag: BagData, odom: TopicSeries
     w_mean = 0.5 * (w_enc[:-1] + w_enc[1:])
     usable = ok[:-1] & ok[1:] & same[:-1] & same[1:] & (dt > 0)
     n = int(usable.sum())
+    if n < MIN_STEPS:
+        # no common stamps (on a bus the odometry comes at the SYNC rate, stamped by the
+        # SYNC): the mean of the encoder velocities sampled inside each pose step
+        v_mean, w_mean, usable = _interval_means(odom, t_pose)
+        usable &= dt > 0
+        n = int(usable.sum())
     if n < MIN_STEPS:
         raise IdentificationError(f'only {n} pose steps with encoder velocities at the same '
                                   f'stamps; need {MIN_STEPS}')
