@@ -117,6 +117,8 @@ def test_tracking_method_needs_a_pose(tmp_path):
 
 def test_odometry_on_its_own_stamps_as_from_a_bus(tmp_path):
     """
+    Identify from odometry on stamps of its own, as on a bus.
+
     Issue 17 item 7: a sim-can bag (odometry at the SYNC rate, stamped by the SYNC) gave
     "only 0 steps with a command and an encoder velocity": none shared a stamp.
     """
