@@ -178,3 +178,45 @@ def test_a_task_awaiting_a_service_call_completes_without_spinning_hot(rig):
     wakes = executor.wakes
     spin_for(executor, 0.5)  # nothing pending: the executor sleeps in its wait
     assert executor.wakes - wakes < 60
+
+
+def test_the_rclpy_internals_it_relies_on_are_there():
+    """
+    Fails when rclpy changes an internal the lean executor uses (issue 17 item 9).
+
+    The lean executor keeps rclpy's own names: the base class's guard conditions, task list
+    and lock, shutdown flag and context, ``_spin_once_impl`` as the one place ``spin`` and
+    ``spin_once`` come through, the pybind ``WaitSet``, the entities' ``handle`` methods, the
+    subscription's callback type and the future's ``_set_executor``.  On rclpy >= 7.7 the base
+    class's ``spin_until_future_complete`` goes through ``_spin_once_until_future_complete``
+    instead: this test names the version it was checked against.
+    """
+    import inspect
+
+    import rclpy
+    from rclpy.executors import Executor
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+    from rclpy.subscription import Subscription
+    from rclpy.task import Future
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        for name in ('_guard', '_sigint_gc', '_tasks', '_tasks_lock', '_is_shutdown',
+                     '_context'):
+            assert hasattr(executor, name), name
+        executor.shutdown()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert hasattr(_rclpy, 'WaitSet') and hasattr(_rclpy, 'InvalidHandle')
+    for name in ('add_subscription', 'add_timer', 'add_guard_condition', 'wait',
+                 'get_ready_entities', 'clear_entities'):
+        assert hasattr(_rclpy.WaitSet, name), name
+    assert hasattr(Subscription, 'CallbackType')
+    assert hasattr(Subscription.CallbackType, 'MessageOnly')
+    assert hasattr(Future, '_set_executor')
+    source = inspect.getsource(Executor.spin_until_future_complete)
+    assert '_spin_once_until_future_complete' not in source, (
+        'rclpy now spins futures through _spin_once_until_future_complete: the lean executor '
+        'must implement it (checked against rclpy 7.1)')
