@@ -68,6 +68,9 @@ class CanBridge(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(CAN_BRIDGE.node_name, **kwargs)
+        #: Added to every reading of the node clock [s]: the seam through which the fault
+        #: campaign steps this computer's clock (0 everywhere else; not a parameter).
+        self.clock_offset_s = 0.0
         # the CAN layer's events (FAULT, watchdog stops, joystick takeovers) on /rosout
         self._unforward_logging = forward_logging(self, 'wheelchair_control.can')
         declare_from_spec(self, CAN_BRIDGE)
@@ -328,7 +331,7 @@ class CanBridge(Node):
             self._publish_state()
 
     def _now_s(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return self.get_clock().now().nanoseconds * 1e-9 + self.clock_offset_s
 
     def _on_accel_cmd(self, msg: AccelStamped) -> None:
         self.core.on_accel_cmd(stamp_to_s(msg.header.stamp), msg.accel.linear.x,  # type: ignore

@@ -65,6 +65,12 @@ class Controller(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        #: Added to every reading of the node clock [s]: the seam through which the fault
+        #: campaign steps this computer's clock (0 everywhere else; not a parameter).
+        self.clock_offset_s = 0.0
+        #: While True the node publishes nothing (the fault campaign's hung controller, as
+        #: seen from outside; False everywhere else).
+        self.outputs_muted = False
         self.params = SpecParameters(self, CONTROLLER, on_change=self._guard(self._on_change))
         values = self.params.values
         self.loop = ControlLoop(values)
@@ -143,9 +149,8 @@ class Controller(Node):
         """Return the node clock and the monotonic clock [s] (module docstring)."""
         clock = self.get_clock()
         now_s = clock.now().nanoseconds * 1e-9
-        if clock.ros_time_is_active:
-            return now_s, self._forward_clock.read(now_s)
-        return now_s, time.monotonic()
+        mono_s = self._forward_clock.read(now_s) if clock.ros_time_is_active else time.monotonic()
+        return now_s + self.clock_offset_s, mono_s
 
     def _arrival(self, stamp_s: float) -> tuple[float, float]:
         """Return the arrival times of a message stamped ``stamp_s``: :meth:`_times`."""
@@ -185,7 +190,7 @@ class Controller(Node):
     # -- publishing ----------------------------------------------------------------------------
 
     def _publish(self, out: StepOutput | None) -> None:
-        if out is not None:
+        if out is not None and not self.outputs_muted:
             # the pose's own header stamp: float seconds of a wall-clock time lose nanoseconds
             stamp = self._pose_stamps.get(out.stamp_s) or conv.s_to_stamp(out.stamp_s)
             frame = self.params.values['base_frame_id']

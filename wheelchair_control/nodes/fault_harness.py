@@ -821,12 +821,12 @@ class ControllerHang(Injector):
     def start(self, chain: FaultChain) -> None:
         ctrl = chain.controller
         assert ctrl is not None
-        ctrl._publish = lambda out: None  # type: ignore[method-assign]
+        ctrl.outputs_muted = True  # the node's public seam
 
     def stop(self, chain: FaultChain) -> None:
         ctrl = chain.controller
-        if ctrl is not None and '_publish' in vars(ctrl):
-            del ctrl._publish
+        if ctrl is not None:
+            ctrl.outputs_muted = False
 
 
 class SyncThreadDeath(BaseException):
@@ -900,7 +900,7 @@ class ClockStep(Injector):
     The computer's clock steps by ``offset_s`` (an NTP/chrony step), through an injectable clock.
 
     The offset is added where the bridge, the controller and the trajectory publisher read
-    their node clock (``_now_s`` / ``_times`` / ``_now_ns``; the monotonic clock never steps),
+    their node clock (their public ``clock_offset_s``; the monotonic clock never steps),
     and the interposer adds it to the stamps of the pose (the localisation runs on the same
     computer; the bridge stamps the odometry with its own patched clock), so every node sees
     one stepped clock.  The rclpy timers keep their period (a
@@ -909,29 +909,21 @@ class ClockStep(Injector):
 
     def __init__(self, offset_s: float) -> None:
         self.offset_s = offset_s
-        self._patched: list[tuple[Any, str]] = []
+        self._stepped: list[Any] = []
 
     def start(self, chain: FaultChain) -> None:
-        offset_s, offset_ns = self.offset_s, int(self.offset_s * 1e9)
-        for node, name in ((chain.bridge, '_now_s'), (chain.controller, '_times'),
-                           (chain.trajectory, '_now_ns')):
-            real = getattr(type(node), name).__get__(node)
-            if name == '_now_ns':
-                setattr(node, name, lambda real=real: real() + offset_ns)
-            elif name == '_times':  # (node clock, monotonic clock): only the first steps
-                setattr(node, name, lambda real=real: (real()[0] + offset_s, real()[1]))
-            else:
-                setattr(node, name, lambda real=real: real() + offset_s)
-            self._patched.append((node, name))
+        offset_s = self.offset_s
+        self._stepped = [chain.bridge, chain.controller, chain.trajectory]
+        for node in self._stepped:
+            node.clock_offset_s = offset_s  # the nodes' public seam
         # the localisation is stamped by the same computer (the bridge stamps the odometry
-        # with its own, patched, clock)
+        # with its own, stepped, clock)
         chain.in_executor(lambda: chain.harness.set_filter('pose', Restamp(offset_s)))
 
     def stop(self, chain: FaultChain) -> None:
-        for node, name in self._patched:
-            if name in vars(node):
-                delattr(node, name)
-        self._patched = []
+        for node in self._stepped:
+            node.clock_offset_s = 0.0
+        self._stepped = []
         chain.in_executor(lambda: chain.harness.set_filter('pose', None))
 
     def repair(self, chain: FaultChain) -> None:

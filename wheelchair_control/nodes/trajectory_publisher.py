@@ -301,6 +301,9 @@ class TrajectoryPublisher(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        #: Added to every reading of the node clock [s]: the seam through which the fault
+        #: campaign steps this computer's clock (0 everywhere else; not a parameter).
+        self.clock_offset_s = 0.0
         #: Every callback runs inside it (module docstring, Failures).
         self.guard = CallbackGuard(self, on_failure=self._on_failure)
         self.params = SpecParameters(self, TRAJECTORY_PUBLISHER,
@@ -388,7 +391,7 @@ class TrajectoryPublisher(Node):
     # -- clocks --------------------------------------------------------------------------------
 
     def _now_ns(self) -> int:
-        return self.get_clock().now().nanoseconds
+        return self.get_clock().now().nanoseconds + int(self.clock_offset_s * 1e9)
 
     def _sim_time(self) -> bool:
         """Return True under ``use_sim_time`` (lockstep: plans are built on the executor)."""
