@@ -755,3 +755,23 @@ def test_a_deactivate_activate_cycle_comes_back_enabled(bench):
     time.sleep(0.5)
     assert node.run_state is RunState.ENABLED, node.fault_reason
     _get_moving(bench)
+
+
+def test_restart_sync_loop_restarts_only_a_dead_thread(bench, monkeypatch):
+    """The supervisor's seam (issue 16): no private names to restart a dead SYNC loop."""
+    class Death(BaseException):
+        pass
+
+    node = bench.start()
+    assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
+    assert node.restart_sync_loop() is False  # alive: left alone
+    thread, _ = node.sync_thread
+
+    def die(*args: Any) -> None:
+        raise Death('injected')
+
+    monkeypatch.setattr(node.core, 'step', die)
+    assert wait_until(lambda: not thread.is_alive())
+    monkeypatch.undo()
+    assert node.restart_sync_loop() is True
+    assert node.sync_thread[0] is not thread and node.sync_thread[0].is_alive()

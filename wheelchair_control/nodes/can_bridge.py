@@ -253,6 +253,26 @@ class CanBridge(Node):
         thread.start()  # before it is listed: the diagnostics take a listed, dead one for a fault
         self._threads[name] = (thread, stop)
 
+    @property
+    def sync_thread(self) -> tuple[threading.Thread, threading.Event] | None:
+        """Return the SYNC thread and the event that stops it, or ``None`` when inactive."""
+        return self._threads.get('sync')
+
+    def restart_sync_loop(self) -> bool:
+        """
+        Start the SYNC loop again if its thread died (a supervisor's restart); True if it did.
+
+        Only while active; a living loop is left alone.
+        """
+        with self._lock:
+            current = self._threads.get('sync')
+            if self.core is None or not self.core.active or (
+                    current is not None and current[0].is_alive()):
+                return False
+            self._threads.pop('sync', None)
+            self._start_thread('sync', self._sync_loop)
+            return True
+
     def _join_thread(self, name: str) -> None:
         thread, stop = self._threads.pop(name, (None, None))
         if thread is not None and stop is not None:

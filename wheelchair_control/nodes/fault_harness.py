@@ -60,12 +60,14 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import Joy
 from std_srvs.srv import SetBool, Trigger
 
+from wheelchair_control.can.bridge_params import CAN_BRIDGE
 from wheelchair_control.can.cia402 import State
 from wheelchair_control.can.sim_drive import DisableKind, FaultKind, SimDriveParams
 from wheelchair_control.core.control_loop import Mode
 from wheelchair_control.core.fault_metrics import (Expect, InjectionResult, measure_injection,
                                                    StopBound, summarise_class, Trace)
 from wheelchair_control.nodes import bringup as bu
+from wheelchair_control.nodes.can_msgs_util import parameter_values
 from wheelchair_control.nodes.common import poll_until, reliable
 from wheelchair_control.nodes.controller import Controller
 from wheelchair_control.nodes.trajectory_publisher import TrajectoryPublisher
@@ -408,8 +410,7 @@ class FaultChain:
         self.bridge, self.chair = backend[0], backend[1]
         for node in backend:
             self._add(node)
-        self.bridge_values = {p.name: p.value for p in
-                              self.bridge._parameters.values()}  # resolved, as in force
+        self.bridge_values = parameter_values(self.bridge, CAN_BRIDGE)  # as in force
         self.trajectory = TrajectoryPublisher(
             context=self.context,
             parameter_overrides=self.bringup.parameters('trajectory_publisher'))
@@ -862,7 +863,9 @@ class SyncLoopFault(Injector):
                 raise SyncThreadDeath('injected: the SYNC thread dies')
             chain.bridge.core.step = broken_step
             return
-        _, stop = chain.bridge._threads['sync']
+        sync = chain.bridge.sync_thread
+        assert sync is not None
+        _, stop = sync
         real_wait = type(stop).wait.__get__(stop)
 
         def stuck_wait(timeout: float | None = None) -> bool:
@@ -880,7 +883,7 @@ class SyncLoopFault(Injector):
         core = chain.bridge.core
         if core is not None and 'step' in vars(core):
             del core.step
-        thread_stop = chain.bridge._threads.get('sync', (None, None))[1]
+        thread_stop = (chain.bridge.sync_thread or (None, None))[1]
         if thread_stop is not None and 'wait' in vars(thread_stop):
             del thread_stop.wait
         self._release.set()
@@ -888,11 +891,9 @@ class SyncLoopFault(Injector):
     def repair(self, chain: FaultChain) -> None:
         bridge = chain.bridge
         self._release_loop(chain)
-        thread, _ = bridge._threads.get('sync', (None, None))
-        if self.mode == 'die' and (thread is None or not thread.is_alive()):
+        if self.mode == 'die':
             # a supervisor restarting the dead thread (as a process restart would)
-            bridge._threads.pop('sync', None)
-            bridge._start_thread('sync', bridge._sync_loop)
+            bridge.restart_sync_loop()
 
 
 class ClockStep(Injector):
