@@ -15,8 +15,8 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 
+from polling import wait_until
 import pytest
 
 from wheelchair_control.nodes.common import signals_deferred
@@ -24,9 +24,11 @@ from wheelchair_control.nodes.common import signals_deferred
 pytestmark = [pytest.mark.ros]
 
 NODE = textwrap.dedent("""
-    import sys, time
+    import os, sys, time
     from rclpy.node import Node
     from wheelchair_control.nodes.common import run_node
+
+    GO = sys.argv[1]  # the test creates it once its signals are sent
 
     class Slow(Node):
         def __init__(self):
@@ -41,37 +43,49 @@ NODE = textwrap.dedent("""
 
         def destroy_node(self):
             print('stopping', flush=True)
-            end = time.monotonic() + 1.0
-            while time.monotonic() < end:
+            end = time.monotonic() + 20.0  # a bounded stop, as the bridge's
+            while not os.path.exists(GO) and time.monotonic() < end:
                 time.sleep(0.01)
             print('stopped cleanly', flush=True)
             super().destroy_node()
 
-    sys.exit(run_node(Slow, sys.argv))
+    sys.exit(run_node(Slow, sys.argv[:1]))
 """)
 
 
-def test_signals_during_the_stop_wait_for_it():
+def _line_with(stream, text: str, lines: int = 50) -> bool:
+    """Read ``stream`` up to the line holding ``text`` (other log lines may come first)."""
+    for _ in range(lines):
+        line = stream.readline()
+        if not line:
+            return False
+        if text in line:
+            return True
+    return False
+
+
+def test_signals_during_the_stop_wait_for_it(tmp_path):
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    proc = subprocess.Popen([sys.executable, '-c', NODE], stdout=subprocess.PIPE,
+    go = tmp_path / 'go'
+    proc = subprocess.Popen([sys.executable, '-c', NODE, str(go)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env)
     try:
-        assert proc.stdout is not None
+        assert proc.stdout is not None and proc.stderr is not None
         assert proc.stdout.readline().strip() == 'spinning'
         proc.send_signal(signal.SIGINT)
         assert proc.stdout.readline().strip() == 'stopping'
-        time.sleep(0.2)
+        # the stop waits for the test: each signal lands inside it, whatever the timing
         proc.send_signal(signal.SIGINT)   # launch's forwarded SIGINT
-        time.sleep(0.2)
+        assert _line_with(proc.stderr, 'SIGINT: stopping the drives first')
         proc.send_signal(signal.SIGTERM)
+        assert _line_with(proc.stderr, 'SIGTERM: stopping the drives first')
+        go.touch()
         out, err = proc.communicate(timeout=20)
     finally:
         if proc.poll() is None:
             proc.kill()
     assert 'stopped cleanly' in out, (out, err)
     assert 'Traceback' not in err and 'KeyboardInterrupt' not in err, err
-    assert 'SIGINT: stopping the drives first' in err
-    assert 'SIGTERM: stopping the drives first' in err
     assert proc.returncode == 0, (proc.returncode, err)
 
 
@@ -79,6 +93,7 @@ def test_signals_deferred_notes_and_restores():
     before = signal.getsignal(signal.SIGINT)
     with signals_deferred() as came:
         os.kill(os.getpid(), signal.SIGINT)
-        time.sleep(0.05)  # the handler runs in the main thread between bytecodes
+        # the handler runs in the main thread at its next bytecode: a bounded poll, not a nap
+        assert wait_until(lambda: came, timeout_s=5.0)
     assert came == [signal.SIGINT]
     assert signal.getsignal(signal.SIGINT) is before

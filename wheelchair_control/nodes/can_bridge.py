@@ -18,7 +18,6 @@ whether the wheels follow its commands.  One lock around every call into the cor
 from __future__ import annotations
 
 import functools
-import sys
 import threading
 import time
 from typing import Any, Callable
@@ -27,8 +26,6 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.lifecycle import Node, State as LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
@@ -50,8 +47,8 @@ from wheelchair_control.nodes.can_msgs_util import (bridge_diagnostics, BusLoad,
                                                     declare_from_spec, joint_state_msg,
                                                     odometry_msg, parameter_values,
                                                     tf_message_type, transform_msg)
-from wheelchair_control.nodes.common import forward_logging, latched, make_executor, \
-    service_guard, signals_deferred, usage
+from wheelchair_control.nodes.common import forward_logging, latched, run_node, \
+    service_guard
 from wheelchair_control.nodes.conversions import s_to_stamp, stamp_to_s
 from wheelchair_control.nodes.ros_params import check_overrides
 
@@ -77,9 +74,7 @@ class CanBridge(Node):
         #: A typo among the given parameters fails the configure transition (names both).
         self._typo = ''
         try:
-            for name in check_overrides(self, CAN_BRIDGE):
-                self.get_logger().warning(f'parameter {name!r} is not a parameter of node '
-                                          f'{CAN_BRIDGE.node_name!r}: ignored')
+            check_overrides(self, CAN_BRIDGE)
         except ConfigError as err:
             self._typo = str(err)
         self.config: BridgeConfig | None = None
@@ -455,31 +450,10 @@ SUMMARY = ('The CAN bridge of a CiA 402 wheelchair: accel_cmd (and cmd_vel, joy)
            'RPDOs to both drives, odom and joint_states out; a lifecycle node (autostart).')
 
 
-def main(args: list[str] | None = None) -> None:
-    """Run the bridge on :func:`~.common.make_executor`'s executor until SIGINT or shutdown."""
-    argv = list(sys.argv if args is None else args)
-    own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
-    if '--help' in own or '-h' in own:
-        print(usage(CAN_BRIDGE, SUMMARY))
-        return
-    rclpy.init(args=args)
-    node = None
-    executor = None
-    try:
-        executor = make_executor()
-        node = CanBridge()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        with signals_deferred():  # the controlled stop is not cut short by the next signal
-            if executor is not None:
-                executor.shutdown()
-            if node is not None:
-                node.destroy_node()
-            rclpy.try_shutdown()
+def main(args: list[str] | None = None) -> int:
+    """Run the bridge until SIGINT or shutdown (``--help``: its parameters); return the status."""
+    return run_node(CanBridge, args, CAN_BRIDGE, SUMMARY)
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

@@ -75,8 +75,9 @@ def check_overrides(node: Node, spec: NodeSpec) -> list[str]:
     Refuse a parameter given to ``node`` (``-p``, a params file) that is a typo of a known one.
 
     Call after the parameters are declared.  A name close to one of ``spec`` (``itc.kx`` for
-    ``itc.k_x``) raises :class:`ConfigError` naming both; any other unknown name is returned
-    (the caller warns: a shared params file may hold names for other nodes).  The overrides
+    ``itc.k_x``) raises :class:`ConfigError` naming both; any other unknown name is warned on
+    the node's logger (a shared params file may hold names for other nodes) and returned.  The
+    overrides
     are rclpy's ``Node._parameter_overrides`` (no public accessor in rclpy 7.1;
     ``test_node_params`` fails if it goes).
     """
@@ -91,6 +92,8 @@ def check_overrides(node: Node, spec: NodeSpec) -> list[str]:
             raise ConfigError(f'parameter {name!r} is not a parameter of node '
                               f'{spec.node_name!r}; did you mean {close[0]!r}?')
         unknown.append(name)
+        node.get_logger().warning(f'parameter {name!r} is not a parameter of node '
+                                  f'{spec.node_name!r}: ignored')
     return unknown
 
 
@@ -142,9 +145,7 @@ class SpecParameters:
         self.values: dict[str, Any] = spec.resolve(raw)
         if validate is not None:
             validate(self.values)
-        for name in check_overrides(node, spec):
-            node.get_logger().warning(f'parameter {name!r} is not a parameter of node '
-                                      f'{spec.node_name!r}: ignored')
+        check_overrides(node, spec)
         node.add_on_set_parameters_callback(self._check)
         node.add_post_set_parameters_callback(self._apply)
 
