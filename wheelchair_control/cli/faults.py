@@ -24,6 +24,13 @@ broke it) and worst margin, and each violating schedule as JSON; ``--json OUT`` 
 "cpu_s": ...}}``; ``--cases DIR`` writes each violating schedule there as a regression case
 (shrunk first with ``--shrink``).
 
+``--deployment processes [--ways three_processes,one_process]`` runs instead the classes of
+the deployment that ships (:mod:`wheelchair_control.nodes.fault_deployment`): the chair's nodes
+in their own processes as ``chair.launch.py`` starts them, both ways, with the chair's params
+files, the simulated drives and chair in this process on a localhost bus server; one class at
+a time (clock steps and CPU starvation take the whole machine); ``--report`` fills its own part
+of the file, ``--json`` keys the classes ``<way>/<class>``.
+
 Exit status: 0 when every class passed (no invariant broke), 1 when one failed, 2 on a usage
 error.
 """
@@ -41,6 +48,8 @@ EXIT_FAILED = 1
 EXIT_USAGE = 2
 #: File name of the plot, beside the report.
 PLOT_NAME = 'reliability_speed.png'
+#: File name of the process deployment's plot.
+DEPLOYMENT_PLOT_NAME = 'reliability_deployment_speed.png'
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
@@ -59,6 +68,19 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument('--no-bags', action='store_true', help='do not record bags')
     parser.add_argument('--jobs', type=int, default=1,
                         help='classes run at once, each chain in its own process and ROS domain')
+    parser.add_argument('--deployment', choices=('chain', 'processes'), default='chain',
+                        help="chain: the in-process sim-can chain; processes: the chair's "
+                        'nodes in their own processes (module docstring)')
+    parser.add_argument('--ways', default='three_processes,one_process',
+                        help='with --deployment processes: which ways of chair.launch.py')
+    parser.add_argument('--availability', type=float, metavar='MINUTES',
+                        help="with --deployment processes: drive the chair's trajectories "
+                        'for MINUTES under a competing load, count the stops nobody asked for')
+    parser.add_argument('--no-load', action='store_true',
+                        help='with --availability: without the competing load')
+    parser.add_argument('--realtime-priority', type=int, metavar='N',
+                        help="with --availability: the bridge's realtime.priority (else the "
+                        "chair file's)")
     parser.add_argument('--windows', type=Path, help=argparse.SUPPRESS)  # a job's plot data
     parser.add_argument('--list', action='store_true', help='list the classes and exit')
     parser.add_argument('--search', type=int, metavar='N',
@@ -188,11 +210,147 @@ def run_jobs(names: list[str], args: argparse.Namespace, out_dir: Path | None
     return summaries, windows
 
 
+def availability_main(args: argparse.Namespace, ways: list[str]) -> int:
+    """Run ``--availability`` (:mod:`~wheelchair_control.nodes.fault_availability`)."""
+    import json
+
+    import rclpy
+    from rclpy.context import Context
+
+    from wheelchair_control.nodes import fault_deployment as fd
+    from wheelchair_control.nodes.fault_availability import run_availability
+
+    if args.availability <= 0.0:
+        print('wheelchair-faults: --availability must be > 0 minutes', file=sys.stderr)
+        return EXIT_USAGE
+    fd.enter_world_priority()
+    context = Context()
+    rclpy.init(context=context)
+    results = []
+    try:
+        for way in ways:
+            log_dir = None if args.no_bags else args.out / f'availability_{way}'
+            if log_dir is not None:
+                log_dir.mkdir(parents=True, exist_ok=True)
+            r = run_availability(args.availability * 60.0, way, context, args.seed,
+                                 load=not args.no_load,
+                                 realtime_priority=args.realtime_priority, log_dir=log_dir,
+                                 log=lambda line: print(line, flush=True))
+            results.append(r)
+            print(f"{way}: {r['duration_s']:.0f} s, {r['drives']} drives, "
+                  f"{r['unrequested_stops']} stops nobody asked for, requested stops up to "
+                  f"{r['max_requested_stop_m']} m; SYNC period deviation "
+                  f"{r.get('sync_period_deviation_ms')} ms, SYNC-to-RPDO "
+                  f"{r.get('sync_to_rpdo_ms')} ms", flush=True)
+    finally:
+        rclpy.try_shutdown(context=context)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({'availability': results}, indent=1) + '\n',
+                             encoding='utf-8')
+    return EXIT_FAILED if any(r['unrequested_stops'] for r in results) else 0
+
+
+def deployment_main(args: argparse.Namespace) -> int:
+    """Run ``--deployment processes`` (module docstring); return the exit status."""
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    import rclpy
+    from rclpy.context import Context
+
+    from wheelchair_control.nodes import fault_deployment as fd
+    from wheelchair_control.offline.fault_report import (DEPLOYMENT_MARKS, plot_speed,
+                                                         update_reliability, write_json)
+
+    ways = [w.strip() for w in args.ways.split(',') if w.strip()]
+    wanted = [n.strip() for n in args.classes.split(',') if n.strip()]
+    unknown = [w for w in ways if w not in fd.WAYS] + [n for n in wanted if n not in fd.CLASSES]
+    if unknown or not ways or args.injections < 1:
+        print(f'wheelchair-faults: unknown ways or classes {unknown} (see --list)' if unknown
+              else 'wheelchair-faults: --ways must name one and --injections be >= 1',
+              file=sys.stderr)
+        return EXIT_USAGE
+    if args.availability is not None:
+        return availability_main(args, ways)
+    plan = [(way, name) for way in ways for name in fd.class_names(way)
+            if not wanted or name in wanted]
+    if args.list:
+        for way, name in plan:
+            cls = fd.CLASSES[name].fault
+            print(f'{way}/{name:30s} {cls.expect.value:7s} {cls.description}')
+        return 0
+    out_dir = None if args.no_bags else args.out
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    if not fd.enter_world_priority():
+        print('wheelchair-faults: the simulated drives and chair run at normal priority (no '
+              'right to SCHED_FIFO): under CPU starvation they starve with the stack',
+              flush=True)
+    start = time.monotonic()
+    context = Context()
+    rclpy.init(context=context)
+    summaries: dict[str, Any] = {}
+    windows: dict[str, Any] = {}
+    try:
+        for way, name in plan:
+            key = f'{way}/{name}'
+            print(f'{key}: {args.injections} injections', flush=True)
+            try:
+                run = fd.run_deployment_class(fd.CLASSES[name], way, args.injections,
+                                              args.seed, out_dir, context,
+                                              log=lambda line: print(line, flush=True))
+            except Exception as err:  # noqa: B902 - one class's harness error fails that class
+                print(f'{key}: harness error: {type(err).__name__}: {err}', flush=True)
+                summaries[key] = {'injections': 0, 'runaways': None, 'unrequested_resumes': None,
+                                  'max_stop_distance_m': None, 'd_max_m': None,
+                                  'max_time_to_standstill_s': None, 'passed': False,
+                                  'error': f'{type(err).__name__}: {err}',
+                                  'description': fd.CLASSES[name].fault.description}
+                continue
+            summaries[key] = dict(run.summary, wall_s=round(run.wall_s, 1))
+            windows[key] = run.windows
+            c = run.summary
+            print(f'{key}: {"passed" if c["passed"] else "FAILED"}, runaways {c["runaways"]}, '
+                  f'unrequested resumes {c["unrequested_resumes"]}, max stop '
+                  f'{c["max_stop_distance_m"]} m, d_max {c["d_max_m"]} m, {run.wall_s:.0f} s',
+                  flush=True)
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        rclpy.try_shutdown(context=context)
+    wall = time.monotonic() - start
+    meta = {'injections': args.injections, 'seed': args.seed, 'wall_s': round(wall, 1),
+            'deployment': 'processes', 'classes_run': [f'{w}/{n}' for w, n in plan]}
+    if args.json is not None:
+        write_json(args.json, summaries, meta)
+    if args.report is not None:
+        from wheelchair_control.offline.fault_report import failure_notes, markdown_table
+        failed = [n for n, c in summaries.items() if not c['passed']]
+        plot = args.report.parent / DEPLOYMENT_PLOT_NAME
+        plot_speed(plot, windows)
+        text = (f"Last run: `wheelchair-faults --deployment processes --ways {','.join(ways)} "
+                f'--injections {args.injections} --seed {args.seed}`, {len(summaries)} '
+                f'classes, {wall:.0f} s wall time; {len(summaries) - len(failed)} passed, '
+                f'{len(failed)} failed.\n\n')
+        text += markdown_table(summaries, {k: c.get('description', '')
+                                           for k, c in summaries.items()})
+        if failed:
+            text += '\nWhy the failed classes failed (notes of their failed injections):\n\n'
+            text += failure_notes(summaries)
+        text += f'\n![speed around the injections]({DEPLOYMENT_PLOT_NAME})\n'
+        update_reliability(args.report, text, DEPLOYMENT_MARKS)
+    failed = [n for n, c in summaries.items() if not c['passed']]
+    print(f'wheelchair-faults: {len(summaries) - len(failed)}/{len(summaries)} classes passed '
+          f'in {wall:.0f} s' + (f'; failed: {", ".join(failed)}' if failed else ''))
+    return EXIT_FAILED if failed else 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``wheelchair-faults``; return the exit status."""
     args = parse_args(argv)
     if args.search is not None:
         return search_main(args)
+    if args.deployment == 'processes':
+        return deployment_main(args)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     import rclpy
 

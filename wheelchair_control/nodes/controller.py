@@ -21,7 +21,7 @@ out ``~/velocity_target`` (``TwistStamped``: v_T, omega_T), ``~/tracking_error``
     labels in ``layout.dim[0].label``: see ``conversions.ADAPTATION_LABELS``), for tracking steps:
     every ``debug_topics_every``-th one (the first of a run included; 0: none).
 out ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``): every ``diagnostics_period_s`` and
-    at once when the level changes.
+    at once when the level or the mode (idle, tracking, braking) changes.
 
 Services: ``~/enable`` (``std_srvs/SetBool``), ``~/reset`` (``std_srvs/Trigger``).
 
@@ -49,7 +49,8 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
-from wheelchair_control.core.control_loop import ControlLoop, ForwardClock, Level, StepOutput
+from wheelchair_control.core.control_loop import (ControlLoop, ForwardClock, Level, Mode,
+                                                   StepOutput)
 from wheelchair_control.core.param_specs import CONTROLLER
 from wheelchair_control.nodes import conversions as conv
 from wheelchair_control.nodes.common import latched, reliable, run_node, service_guard
@@ -78,6 +79,7 @@ class Controller(Node):
         self._fault_logged = False
         self._pose_stamps: OrderedDict[float, TimeMsg] = OrderedDict()
         self._last_level: Level | None = None
+        self._last_mode: Mode | None = None  # diagnostics go out on a change of either
         self._debug_steps = 0
         qos = reliable(values['qos_depth'])
         self._accel_pub = self.create_publisher(AccelStamped, 'accel_cmd', qos)
@@ -199,7 +201,8 @@ class Controller(Node):
                 self._target_pub.publish(conv.velocity_target(out.diagnostics, stamp, frame))
                 self._error_pub.publish(conv.tracking_error(out.diagnostics, stamp, frame))
                 self._adaptation_pub.publish(conv.adaptation(out.diagnostics))
-        if self.loop.status_level(*self._times()) is not self._last_level:
+        if (self.loop.mode is not self._last_mode
+                or self.loop.status_level(*self._times()) is not self._last_level):
             self._publish_diagnostics()
 
     def _debug_due(self) -> bool:
@@ -214,6 +217,7 @@ class Controller(Node):
     def _publish_diagnostics(self) -> None:
         status = self.loop.status(*self._times())
         self._last_level = status.level
+        self._last_mode = self.loop.mode
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.status = [conv.diagnostic_status(status, f'{self.get_name()}: tracking',

@@ -287,18 +287,27 @@ CONTROLLER_REMAPS = ['--ros-args', '-r', 'pose:=faults/pose', '-r', 'odom:=fault
 
 
 class HarnessNode(Node):
-    """The interposer, the tracking-error probe and the service clients of the harness."""
+    """
+    The interposer, the tracking-error probe and the service clients of the harness.
 
-    def __init__(self, **kwargs: Any) -> None:
+    ``streams`` (default :data:`STREAMS`): name -> (source topic, target topic, type) of each
+    stream passed on through a :class:`Filter`; ``controller_error``: take ``tracking_error``
+    from the controller's ``~/tracking_error`` (else its owner sets it).
+    """
+
+    def __init__(self, streams: dict[str, tuple[str, str, Any]] | None = None,
+                 controller_error: bool = True, **kwargs: Any) -> None:
         super().__init__('fault_harness', **kwargs)
-        self.filters: dict[str, Filter] = {name: Filter() for name in STREAMS}
+        streams = STREAMS if streams is None else streams
+        self.filters: dict[str, Filter] = {name: Filter() for name in streams}
         self._pubs: dict[str, Any] = {}
-        for name, (source, target, kind) in STREAMS.items():
+        for name, (source, target, kind) in streams.items():
             self._pubs[name] = self.create_publisher(kind, target, reliable(50))
             self.create_subscription(kind, source, self._receiver(name), reliable(50))
         self.tracking_error: tuple[float, float] = (math.nan, 0.0)  # (m, monotonic s)
-        self.create_subscription(Vector3Stamped, 'controller/tracking_error',
-                                 self._on_tracking_error, reliable(10))
+        if controller_error:  # else the owner measures it
+            self.create_subscription(Vector3Stamped, 'controller/tracking_error',
+                                     self._on_tracking_error, reliable(10))
         self.create_timer(0.005, self._release_due)
         self.joy_pub = self.create_publisher(Joy, 'joy', reliable(10))
         self.clients_by_name = {
@@ -340,7 +349,164 @@ class ChainError(RuntimeError):
     """The harness could not bring the chain into the state an injection needs."""
 
 
-class FaultChain:
+class SampledChain:
+    """
+    What the campaign reads of a chain and asks of it: its samples and its nodes' services.
+
+    A subclass fills ``rows`` and ``states`` from a sampler thread (under ``_rows_lock``),
+    keeps ``truth_arrivals``, and gives ``harness`` (a :class:`HarnessNode`: service clients
+    and ``tracking_error``), ``chair`` (the :class:`~.sim_can.SimChair`), ``bridge_values``,
+    ``controller`` and ``bridge`` (``None`` when gone).
+    """
+
+    rows: list[tuple[float, ...]]
+    states: list[tuple[float, str, bool, str]]
+    requests: list[tuple[float, str]]
+    truth_arrivals: list[float]
+    _rows_lock: threading.Lock
+    harness: HarnessNode
+    chair: Any
+    bridge_values: dict[str, Any]
+    controller: Any
+    bridge: Any
+
+    # -- reading -------------------------------------------------------------------------
+
+    @property
+    def track_m(self) -> float:
+        """Return the chair's wheel separation [m]."""
+        return float(self.bridge_values['geometry.wheel_separation'])
+
+    def trace(self, t0_s: float = -math.inf) -> Trace:
+        """Return the samples from ``t0_s`` on."""
+        with self._rows_lock:
+            rows = [r for r in self.rows if r[0] >= t0_s] if t0_s > -math.inf else list(
+                self.rows)
+        return Trace.from_rows(rows, self.track_m)
+
+    def speed_now(self) -> float:
+        """Return the latest sampled speed [m/s]."""
+        with self._rows_lock:
+            if not self.rows:
+                return 0.0
+            _, v, w, *_ = self.rows[-1]
+        return abs(v) + abs(w) * 0.5 * self.track_m
+
+    def velocity_now(self) -> tuple[float, float]:
+        """Return the latest sampled (v [m/s], omega [rad/s]) of C, signed."""
+        with self._rows_lock:
+            if not self.rows:
+                return 0.0, 0.0
+            _, v, w, *_ = self.rows[-1]
+        return float(v), float(w)
+
+    def still_for(self, hold_s: float, threshold_mps: float = 0.01) -> bool:
+        """Return True when the speed has stayed below ``threshold_mps`` for ``hold_s``."""
+        now = time.monotonic()
+        with self._rows_lock:
+            recent = [r for r in self.rows[-int(SAMPLE_RATE_HZ * (hold_s + 0.5)):]
+                      if r[0] >= now - hold_s]
+        if len(recent) < max(2, int(hold_s * SAMPLE_RATE_HZ * 0.5)):
+            return False
+        half = 0.5 * self.track_m
+        return all(abs(r[1]) + abs(r[2]) * half < threshold_mps for r in recent)
+
+    def last_state(self) -> tuple[float, str, bool, str]:
+        """Return the latest (t, bridge state, drives enabled, controller mode)."""
+        with self._rows_lock:
+            return self.states[-1] if self.states else (0.0, 'unknown', False, 'unknown')
+
+    def truth_gap_s(self, t0_s: float, t1_s: float) -> float:
+        """Return the longest gap between recorded ``ground_truth`` messages in a window [s]."""
+        times = [t for t in list(self.truth_arrivals) if t0_s <= t <= t1_s]
+        edges = [t0_s, *times, t1_s]
+        return float(np.max(np.diff(edges))) if len(edges) > 1 else math.inf
+
+    def chair_pose(self) -> tuple[float, float, float]:
+        """Return the true C pose."""
+        p, _ = self.chair.true_state()
+        return float(p.x), float(p.y), float(p.theta)
+
+    # -- requests ------------------------------------------------------------------------
+
+    def call(self, name: str, request: Any, timeout_s: float = SERVICE_TIMEOUT_S) -> Any:
+        """Call one of the harness's services and return the response (logged as a request)."""
+        client = self.harness.clients_by_name[name]
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            raise ChainError(f'service of {name} not available')
+        self.requests.append((time.monotonic(), name))
+        future = client.call_async(request)
+        deadline = time.monotonic() + timeout_s
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise ChainError(f'{name}: no response within {timeout_s:g} s')
+            time.sleep(0.002)
+        return future.result()
+
+    def trigger(self, name: str) -> Any:
+        """Call a Trigger service."""
+        return self.call(name, Trigger.Request())
+
+    def enable_controller(self, flag: bool) -> Any:
+        """Call the controller's ``~/enable``."""
+        return self.call('controller_enable', SetBool.Request(data=flag))
+
+    def lifecycle(self, transition: int) -> bool:
+        """Ask the bridge for a lifecycle transition; return its success."""
+        req = ChangeState.Request()
+        req.transition.id = transition
+        return bool(self.call('bridge_lifecycle', req, timeout_s=20.0).success)
+
+    def wait_until(self, predicate: Callable[[], bool], timeout_s: float,
+                   period_s: float = 0.01) -> bool:
+        """Poll ``predicate`` until it holds or ``timeout_s`` passes."""
+        return poll_until(predicate, timeout_s, period_s)
+
+    def bridge_ready(self) -> bool:
+        """Return True with the bridge enabled and both drives Operation Enabled."""
+        _, state, drives_on, _ = self.last_state()
+        return state == 'enabled' and drives_on
+
+    def stop_chair(self) -> bool:
+        """Bring a moving chair to rest by requests (controller disable, bridge halt)."""
+        if self.still_for(0.2):
+            return True
+        if self.controller is not None:
+            self.enable_controller(False)
+        if self.wait_until(lambda: self.still_for(0.2), 2.0):
+            return True
+        if self.bridge is not None:
+            self.trigger('bridge_halt')
+        return self.wait_until(lambda: self.still_for(0.2), STOP_WAIT_S)
+
+    def reconfigure_bridge(self) -> bool:
+        """Deactivate, clean up, configure and activate the bridge (lifecycle requests)."""
+        for transition in (Transition.TRANSITION_DEACTIVATE, Transition.TRANSITION_CLEANUP,
+                           Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
+            try:
+                self.lifecycle(transition)
+            except ChainError:
+                return False
+        return self.wait_until(self.bridge_ready, ENABLE_WAIT_S)
+
+    def enable_bridge(self) -> bool:
+        """Enable the bridge: ``~/recover`` in fault, else ``~/enable``; reconfigure if refused."""
+        _, state, _, _ = self.last_state()
+        if state in ('fault', 'recovering'):
+            self.trigger('bridge_recover')
+            if self.wait_until(self.bridge_ready, ENABLE_WAIT_S):
+                return True
+        self.trigger('bridge_enable')
+        if self.wait_until(self.bridge_ready, ENABLE_WAIT_S):
+            return True
+        return self.reconfigure_bridge()
+
+    def start_line(self, speed_mps: float) -> float:
+        """Start a line at ``speed_mps`` from where the chair stands; return the ramp time [s]."""
+        raise NotImplementedError
+
+
+class FaultChain(SampledChain):
     """
     The ``sim-can`` chain with the interposer, spun in a thread and sampled (module docstring).
 
@@ -495,9 +661,7 @@ class FaultChain:
             else:
                 next_t = time.monotonic()
             t = time.monotonic()
-            with chair._lock:
-                v, w = chair.platform.true_velocity()
-                pose = chair.platform.true_pose()
+            pose, (v, w) = chair.true_state()
             bridge = self.bridge
             bridge_state = bridge.run_state.value if bridge is not None else 'gone'
             drives_on = all(chair.drives.drives[i].state is State.OPERATION_ENABLED for i in ids)
@@ -511,138 +675,6 @@ class FaultChain:
             with self._rows_lock:
                 self.rows.append((t, v, w, pose.x, pose.y, 1.0 if detected else 0.0, err))
                 self.states.append((t, bridge_state, drives_on, mode))
-
-    # -- reading -------------------------------------------------------------------------
-
-    @property
-    def track_m(self) -> float:
-        """Return the chair's wheel separation [m]."""
-        return float(self.bridge_values['geometry.wheel_separation'])
-
-    def trace(self, t0_s: float = -math.inf) -> Trace:
-        """Return the samples from ``t0_s`` on."""
-        with self._rows_lock:
-            rows = [r for r in self.rows if r[0] >= t0_s] if t0_s > -math.inf else list(
-                self.rows)
-        return Trace.from_rows(rows, self.track_m)
-
-    def speed_now(self) -> float:
-        """Return the latest sampled speed [m/s]."""
-        with self._rows_lock:
-            if not self.rows:
-                return 0.0
-            _, v, w, *_ = self.rows[-1]
-        return abs(v) + abs(w) * 0.5 * self.track_m
-
-    def velocity_now(self) -> tuple[float, float]:
-        """Return the latest sampled (v [m/s], omega [rad/s]) of C, signed."""
-        with self._rows_lock:
-            if not self.rows:
-                return 0.0, 0.0
-            _, v, w, *_ = self.rows[-1]
-        return float(v), float(w)
-
-    def still_for(self, hold_s: float, threshold_mps: float = 0.01) -> bool:
-        """Return True when the speed has stayed below ``threshold_mps`` for ``hold_s``."""
-        now = time.monotonic()
-        with self._rows_lock:
-            recent = [r for r in self.rows[-int(SAMPLE_RATE_HZ * (hold_s + 0.5)):]
-                      if r[0] >= now - hold_s]
-        if len(recent) < max(2, int(hold_s * SAMPLE_RATE_HZ * 0.5)):
-            return False
-        half = 0.5 * self.track_m
-        return all(abs(r[1]) + abs(r[2]) * half < threshold_mps for r in recent)
-
-    def last_state(self) -> tuple[float, str, bool, str]:
-        """Return the latest (t, bridge state, drives enabled, controller mode)."""
-        with self._rows_lock:
-            return self.states[-1] if self.states else (0.0, 'unknown', False, 'unknown')
-
-    def truth_gap_s(self, t0_s: float, t1_s: float) -> float:
-        """Return the longest gap between recorded ``ground_truth`` messages in a window [s]."""
-        times = [t for t in list(self.truth_arrivals) if t0_s <= t <= t1_s]
-        edges = [t0_s, *times, t1_s]
-        return float(np.max(np.diff(edges))) if len(edges) > 1 else math.inf
-
-    def chair_pose(self) -> tuple[float, float, float]:
-        """Return the true C pose."""
-        with self.chair._lock:
-            p = self.chair.platform.true_pose()
-        return float(p.x), float(p.y), float(p.theta)
-
-    # -- requests ------------------------------------------------------------------------
-
-    def call(self, name: str, request: Any, timeout_s: float = SERVICE_TIMEOUT_S) -> Any:
-        """Call one of the harness's services and return the response (logged as a request)."""
-        client = self.harness.clients_by_name[name]
-        if not client.wait_for_service(timeout_sec=timeout_s):
-            raise ChainError(f'service of {name} not available')
-        self.requests.append((time.monotonic(), name))
-        future = client.call_async(request)
-        deadline = time.monotonic() + timeout_s
-        while not future.done():
-            if time.monotonic() > deadline:
-                raise ChainError(f'{name}: no response within {timeout_s:g} s')
-            time.sleep(0.002)
-        return future.result()
-
-    def trigger(self, name: str) -> Any:
-        """Call a Trigger service."""
-        return self.call(name, Trigger.Request())
-
-    def enable_controller(self, flag: bool) -> Any:
-        """Call the controller's ``~/enable``."""
-        return self.call('controller_enable', SetBool.Request(data=flag))
-
-    def lifecycle(self, transition: int) -> bool:
-        """Ask the bridge for a lifecycle transition; return its success."""
-        req = ChangeState.Request()
-        req.transition.id = transition
-        return bool(self.call('bridge_lifecycle', req, timeout_s=20.0).success)
-
-    def wait_until(self, predicate: Callable[[], bool], timeout_s: float,
-                   period_s: float = 0.01) -> bool:
-        """Poll ``predicate`` until it holds or ``timeout_s`` passes."""
-        return poll_until(predicate, timeout_s, period_s)
-
-    def bridge_ready(self) -> bool:
-        """Return True with the bridge enabled and both drives Operation Enabled."""
-        _, state, drives_on, _ = self.last_state()
-        return state == 'enabled' and drives_on
-
-    def stop_chair(self) -> bool:
-        """Bring a moving chair to rest by requests (controller disable, bridge halt)."""
-        if self.still_for(0.2):
-            return True
-        if self.controller is not None:
-            self.enable_controller(False)
-        if self.wait_until(lambda: self.still_for(0.2), 2.0):
-            return True
-        if self.bridge is not None:
-            self.trigger('bridge_halt')
-        return self.wait_until(lambda: self.still_for(0.2), STOP_WAIT_S)
-
-    def reconfigure_bridge(self) -> bool:
-        """Deactivate, clean up, configure and activate the bridge (lifecycle requests)."""
-        for transition in (Transition.TRANSITION_DEACTIVATE, Transition.TRANSITION_CLEANUP,
-                           Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
-            try:
-                self.lifecycle(transition)
-            except ChainError:
-                return False
-        return self.wait_until(self.bridge_ready, ENABLE_WAIT_S)
-
-    def enable_bridge(self) -> bool:
-        """Enable the bridge: ``~/recover`` in fault, else ``~/enable``; reconfigure if refused."""
-        _, state, _, _ = self.last_state()
-        if state in ('fault', 'recovering'):
-            self.trigger('bridge_recover')
-            if self.wait_until(self.bridge_ready, ENABLE_WAIT_S):
-                return True
-        self.trigger('bridge_enable')
-        if self.wait_until(self.bridge_ready, ENABLE_WAIT_S):
-            return True
-        return self.reconfigure_bridge()
 
     def start_line(self, speed_mps: float) -> float:
         """

@@ -71,12 +71,17 @@ class SimChair(Node):
     bridge_values:
         Resolved ``can_bridge`` parameters (channel, node ids, inversion, wheel geometry,
         encoder and gear): the drives are built to match the bridge's configuration.
+    stamps_follow_clock:
+        Stamp ``ground_truth`` on the node clock as read at each sample (a localisation on
+        the chair's computer: a step of the computer's clock steps its stamps), instead of
+        on one offset to the monotonic clock read at start (stamps exactly on the grid).
 
     """
 
     def __init__(self, platform_values: dict[str, Any], bridge_values: dict[str, Any],
-                 **kwargs: Any) -> None:
+                 stamps_follow_clock: bool = False, **kwargs: Any) -> None:
         super().__init__('sim_chair', **kwargs)
+        self.stamps_follow_clock = stamps_follow_clock
         left_id = bridge_values['drives.left.node_id']
         right_id = bridge_values['drives.right.node_id']
         self._left_id, self._right_id = left_id, right_id
@@ -127,6 +132,8 @@ class SimChair(Node):
         next_truth_ns = last_ns
         while not self._stop.wait(period):
             now_ns = time.monotonic_ns()
+            if self.stamps_follow_clock:
+                offset_ns = self.get_clock().now().nanoseconds - now_ns
             samples = []
             while next_truth_ns <= now_ns:
                 self._advance((next_truth_ns - last_ns) / 1e9)
@@ -152,6 +159,11 @@ class SimChair(Node):
         right = self.drives.drives[self._right_id].wheel_speed_rad_s
         with self._lock:
             self.platform.step(dt_s, left, right)
+
+    def true_state(self) -> tuple[Any, tuple[float, float]]:
+        """Return the true pose of C and its (v [m/s], omega [rad/s]), read together."""
+        with self._lock:
+            return self.platform.true_pose(), self.platform.true_velocity()
 
     def destroy_node(self) -> None:
         """Stop the physics thread and the drives before the node goes."""

@@ -17,6 +17,9 @@ import numpy as np
 #: Markers between which ``RELIABILITY.md`` holds the generated part.
 BEGIN_MARK = '<!-- wheelchair-faults: begin -->'
 END_MARK = '<!-- wheelchair-faults: end -->'
+#: Markers of the process deployment's part (``--deployment processes``).
+DEPLOYMENT_MARKS = ('<!-- wheelchair-faults processes: begin -->',
+                    '<!-- wheelchair-faults processes: end -->')
 #: Seconds of speed shown before and after each injection in the plot.
 PLOT_BEFORE_S = 1.0
 PLOT_AFTER_S = 4.0
@@ -156,14 +159,16 @@ def plot_speed(path: Path, windows: Mapping[str, Sequence[tuple[np.ndarray, np.n
     plt.close(fig)
 
 
-def update_reliability(path: Path, generated: str) -> None:
+def update_reliability(path: Path, generated: str, marks: tuple[str, str] = (BEGIN_MARK,
+                                                                           END_MARK)) -> None:
     """Put ``generated`` between the markers of ``path`` (append them when absent)."""
     path = Path(path)
+    begin, end = marks
     text = path.read_text(encoding='utf-8') if path.exists() else '# Reliability\n'
-    block = f'{BEGIN_MARK}\n{generated.rstrip()}\n{END_MARK}'
-    if BEGIN_MARK in text and END_MARK in text:
-        before = text.split(BEGIN_MARK)[0]
-        after = text.split(END_MARK, 1)[1]
+    block = f'{begin}\n{generated.rstrip()}\n{end}'
+    if begin in text and end in text:
+        before = text.split(begin)[0]
+        after = text.split(end, 1)[1]
         text = before + block + after
     else:
         text = text.rstrip() + '\n\n' + block + '\n'
