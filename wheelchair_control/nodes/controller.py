@@ -50,7 +50,7 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
 from wheelchair_control.core.control_loop import (ControlLoop, ForwardClock, Level, Mode,
-                                                   StepOutput)
+                                                  StepOutput)
 from wheelchair_control.core.param_specs import CONTROLLER
 from wheelchair_control.nodes import conversions as conv
 from wheelchair_control.nodes.common import latched, reliable, run_node, service_guard

@@ -159,8 +159,8 @@ def plot_speed(path: Path, windows: Mapping[str, Sequence[tuple[np.ndarray, np.n
     plt.close(fig)
 
 
-def update_reliability(path: Path, generated: str, marks: tuple[str, str] = (BEGIN_MARK,
-                                                                           END_MARK)) -> None:
+def update_reliability(path: Path, generated: str,
+                       marks: tuple[str, str] = (BEGIN_MARK, END_MARK)) -> None:
     """Put ``generated`` between the markers of ``path`` (append them when absent)."""
     path = Path(path)
     begin, end = marks
