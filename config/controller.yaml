@@ -20,14 +20,17 @@ controller:
       max_omega_radps: 0.5}
     mrac:
       mode: paper
-      linear: {lambda: 1.0, gamma: 1.0}
-      angular: {lambda: 1.0, gamma: 1.0}
+      linear: {lambda: 1.0, gamma: 1.0, drive_tau_s: 0.0}
+      angular: {lambda: 1.0, gamma: 1.0, drive_tau_s: 0.0}
       theta_min: [0.05, 0.0]
       theta_max: [10.0, 20.0]
       leakage: 0.0
     limits:
       linear: {max_velocity: 1.5, min_velocity: -0.6, max_acceleration: 10.0, max_deceleration: 10.0}
       angular: {max_velocity: 1.5, max_acceleration: 10.0}
+    feedforward:
+      linear: {lead_s: 0.0}
+      angular: {lead_s: 0.0}
     reverse: {offset_m: 0.25, hysteresis_mps: 0.02}
     input_timeout_s: 0.5
     input_max_future_s: 0.2

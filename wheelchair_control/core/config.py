@@ -46,10 +46,12 @@ def controller_config(values: Values, controller_type: str | None = None) -> Con
             max_omega_radps=values['bias_estimator.max_omega_radps']),
         mrac_v=MracAxisConfig(lam=values['mrac.linear.lambda'],
                               gamma=values['mrac.linear.gamma'],
-                              theta_init=(theta[0], theta[1]), **common),
+                              theta_init=(theta[0], theta[1]),
+                              drive_tau_s=values['mrac.linear.drive_tau_s'], **common),
         mrac_omega=MracAxisConfig(lam=values['mrac.angular.lambda'],
                                   gamma=values['mrac.angular.gamma'],
-                                  theta_init=(theta[2], theta[3]), **common),
+                                  theta_init=(theta[2], theta[3]),
+                                  drive_tau_s=values['mrac.angular.drive_tau_s'], **common),
         limits=Limits(
             max_velocity_mps=values['limits.linear.max_velocity'],
             min_velocity_mps=values['limits.linear.min_velocity'],
@@ -59,6 +61,8 @@ def controller_config(values: Values, controller_type: str | None = None) -> Con
             max_alpha_radps2=values['limits.angular.max_acceleration']),
         reverse_offset_m=values['reverse.offset_m'],
         reverse_hysteresis_mps=values['reverse.hysteresis_mps'],
+        lead_v_s=values['feedforward.linear.lead_s'],
+        lead_omega_s=values['feedforward.angular.lead_s'],
     )
 
 

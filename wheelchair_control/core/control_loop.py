@@ -75,6 +75,11 @@ Step semantics
   :data:`STAMP_TOLERANCE_S`) if there is one; otherwise the latest one stamped before t,
   moved forward to t along its own (v, omega) on the exact unicycle arc of its C point (exact
   on constant-velocity pieces of a trajectory).  No reference stamped at or before t: no step.
+  The message carries no accelerations; with a feed-forward lead configured
+  (``feedforward.linear.lead_s``, ``feedforward.angular.lead_s`` > 0) the reference's
+  ``v_dot``, ``omega_dot`` are the change of its (v, omega) from the buffered message before
+  it, over their stamps (0 without one, or more than ``input_timeout_s`` apart); without a
+  lead they stay 0, as before.
 - **Odometry for a pose stamp t.**  The latest encoder velocity stamped at or before t, else
   the oldest one held.  Odometry or reference older than ``input_timeout_s`` (on the stamps,
   or by the gate's age) counts as missing.
@@ -145,7 +150,7 @@ from __future__ import annotations
 
 import bisect
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import enum
 import math
 from typing import Any, Mapping
@@ -678,6 +683,13 @@ class ControlLoop:
             return None
         ref = reference_at(stamp_s, r.stamp_s, r.x, r.y, r.theta, r.v, r.omega,
                            self._values['geometry.a_m'])
+        if i > 0 and (self._values['feedforward.linear.lead_s'] > 0.0
+                      or self._values['feedforward.angular.lead_s'] > 0.0):
+            before = self._refs[i - 1]
+            gap = r.stamp_s - before.stamp_s
+            if 0.0 < gap <= self._values['input_timeout_s']:
+                ref = replace(ref, v_dot=(r.v - before.v) / gap,
+                              omega_dot=(r.omega - before.omega) / gap)
         return ref, r.stamp_s
 
     def _step_pending(self, now_s: float, now_mono_s: float) -> StepOutput | None:

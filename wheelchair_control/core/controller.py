@@ -9,6 +9,10 @@ that the same inputs give the same outputs everywhere.
 Order inside a step (all in SI units):
 
 1. kinematic law -> targets (v_T, omega_T) from the pose of C and the reference;
+   with a feed-forward lead (beyond the paper; ``lead_v_s``, ``lead_omega_s``, 0 by default)
+   the targets add ``lead * (v_dot_R, omega_dot_R)``, the reference's own accelerations: the
+   velocity the reference will have ``lead`` seconds on, so that drives that lag their
+   set-point reach it on time;
 2. targets clamped to the velocity limits;
 3. MRAC per axis -> acceleration, clamped to the acceleration limits and to what keeps the
    next measured velocity inside the velocity limits.
@@ -117,6 +121,9 @@ class ControllerConfig:
     limits: Limits = field(default_factory=Limits)
     reverse_offset_m: float = 0.25
     reverse_hysteresis_mps: float = 0.02
+    #: Feed-forward lead on the reference accelerations [s] (module docstring, step 1).
+    lead_v_s: float = 0.0
+    lead_omega_s: float = 0.0
 
 
 class TrackingController:
@@ -147,6 +154,10 @@ class TrackingController:
         else:
             err = ktc_error(meas.x, meas.y, meas.theta, ref, cfg.a_m)
             v_t, w_t = ktc_law(err, ref, cfg.ktc_gains)
+        if cfg.lead_v_s > 0.0:
+            v_t += cfg.lead_v_s * ref.v_dot
+        if cfg.lead_omega_s > 0.0:
+            w_t += cfg.lead_omega_s * ref.omega_dot
         # velocity limits on the targets
         v_t = min(max(v_t, lim.min_velocity_mps), lim.max_velocity_mps)
         w_t = min(max(w_t, -lim.max_omega_radps), lim.max_omega_radps)

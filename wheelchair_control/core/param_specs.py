@@ -80,6 +80,17 @@ CONTROLLER = NodeSpec('controller', _GEOMETRY + (
       'theta2', '', -10.0, 50.0, length=2),
     P('mrac.leakage', 'double', 0.0, 'Robust mode: leakage of theta towards theta(0)', '1/s',
       0.0, 10.0),
+    P('mrac.linear.drive_tau_s', 'double', 0.0, 'Time constant of the linear drive model '
+      'whose predicted lag the velocity feedback leaves out (a Smith predictor of the '
+      "set-point the commands integrate into); 0: the paper's feedback on the measured "
+      'velocity', 's', 0.0, 2.0),
+    P('mrac.angular.drive_tau_s', 'double', 0.0, 'The same for the angular drive model', 's',
+      0.0, 2.0),
+    P('feedforward.linear.lead_s', 'double', 0.0, 'The linear velocity target adds this times '
+      "the reference's acceleration (its velocity this long ahead, for drives that lag); 0: "
+      "the paper's target", 's', 0.0, 1.0),
+    P('feedforward.angular.lead_s', 'double', 0.0, 'The angular velocity target adds this '
+      "times the reference's angular acceleration; 0: the paper's target", 's', 0.0, 1.0),
     P('limits.linear.max_velocity', 'double', 1.5, 'Largest forward velocity', 'm/s', 0.01,
       3.0),
     P('limits.linear.min_velocity', 'double', -0.6, 'Largest reverse velocity (negative)',
