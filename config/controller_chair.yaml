@@ -1,10 +1,15 @@
 # Parameters of the controller node on the chair: the paper's experiments (Table 2: a, Kanayama
 # gains, lambda = gamma = 1, the biases measured by lifting the chair) with the values that meet
 # issue 10's aim across the robustness matrix (wheelchair-sim --matrix; README "On the chair"):
-#   ITC K_x = 1, K_y = 2 (Table 2: 0.5, 0.5): 0.5 misses on a 0.4 s drive lag (x) and a slip
-#     patch (y);
-#   theta(0) = (1, lambda) on both axes: velocity feedback from the first step (the paper's
-#     theta2(0) = 0 feeds a start lag back only as fast as theta2 adapts);
+#   ITC K_x = 1, K_y = 3 (Table 2: 0.5, 0.5): 0.5 misses on a 0.4 s drive lag (x) and a slip
+#     patch (y); 3 with the drive-lag model below (without it 3 rang on slow drives);
+#   theta(0) = (1, lambda) on both axes, lambda_w = 3: velocity feedback from the first step
+#     (the paper's theta2(0) = 0 feeds a start lag back only as fast as theta2 adapts);
+#   the drive-lag model in the MRAC's velocity feedback (drive_tau_s 0.15 s linear, 0.3 s
+#     angular: the drives' 0.12-0.15 s; in yaw the chair's inertia per wheel is about twice the
+#     half mass the drives' loops are tuned for) and a 0.2 s feed-forward lead on the
+#     reference accelerations: without them the drives' lag, wound up by the velocity
+#     feedback, set the figure-eight's 4.6 cm of lateral error (issue 18; README);
 #   the online bias estimator on: a per-chair constant or drifting bias is not the lifted mean;
 #   mrac.mode robust: normalised, projected adaptation (bounded by construction; the paper's
 #     law let theta grow to 3.3 with 50 ms latency on the figure-eight).
@@ -16,8 +21,8 @@ controller:
     control_period_s: 0.1
     itc:
       k_x: 1.0
-      k_y: 2.0
-      theta_init: [1.0, 1.0, 1.0, 1.0]
+      k_y: 3.0
+      theta_init: [1.0, 1.0, 1.0, 3.0]
     ktc:
       k_x: 1.0
       k_y: 1.0
@@ -28,8 +33,8 @@ controller:
       max_omega_radps: 0.5}
     mrac:
       mode: robust
-      linear: {lambda: 1.0, gamma: 1.0, drive_tau_s: 0.0}
-      angular: {lambda: 1.0, gamma: 1.0, drive_tau_s: 0.0}
+      linear: {lambda: 1.0, gamma: 1.0, drive_tau_s: 0.15}
+      angular: {lambda: 3.0, gamma: 1.0, drive_tau_s: 0.3}
       theta_min: [0.05, 0.0]
       theta_max: [10.0, 20.0]
       leakage: 0.0
@@ -37,8 +42,8 @@ controller:
       linear: {max_velocity: 1.0, min_velocity: -0.5, max_acceleration: 1.5, max_deceleration: 2.0}
       angular: {max_velocity: 1.2, max_acceleration: 3.0}
     feedforward:
-      linear: {lead_s: 0.0}
-      angular: {lead_s: 0.0}
+      linear: {lead_s: 0.2}
+      angular: {lead_s: 0.2}
     reverse: {offset_m: 0.25, hysteresis_mps: 0.02}
     input_timeout_s: 0.5
     input_max_future_s: 0.2

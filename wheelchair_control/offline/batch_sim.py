@@ -18,6 +18,7 @@ Metrics are accumulated step by step (no (steps, C, S) history unless ``record=T
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from typing import Any, Mapping, Protocol, Sequence
 
 import numpy as np
@@ -54,20 +55,34 @@ class ReferenceSeries:
     theta: np.ndarray
     v: np.ndarray
     omega: np.ndarray
+    #: The reference accelerations per step [m/s^2, rad/s^2] (None: the change of v, omega
+    #: from the step before, as the controller node estimates them from its messages).
+    v_dot: np.ndarray | None = None
+    omega_dot: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.t_s)
+
+    def accelerations(self) -> tuple[np.ndarray, np.ndarray]:
+        """Return (v_dot, omega_dot) per step [m/s^2, rad/s^2] (see the fields)."""
+        if self.v_dot is not None and self.omega_dot is not None:
+            return self.v_dot, self.omega_dot
+        gaps = np.diff(self.t_s)
+        safe = np.where(gaps > 0.0, gaps, 1.0)
+        v_dot = np.concatenate([[0.0], np.where(gaps > 0.0, np.diff(self.v) / safe, 0.0)])
+        w_dot = np.concatenate([[0.0], np.where(gaps > 0.0, np.diff(self.omega) / safe, 0.0)])
+        return v_dot, w_dot
 
     @classmethod
     def from_trajectory(cls, trajectory: Trajectory, dt_s: float,
                         duration_s: float | None = None) -> ReferenceSeries:
         """Sample ``trajectory`` at ``k dt`` as the core loop does."""
         steps = step_count(trajectory.duration_s if duration_s is None else duration_s, dt_s)
-        rows = np.empty((steps, 6))
+        rows = np.empty((steps, 8))
         for k in range(steps):
             r = trajectory.sample(k * dt_s)
-            rows[k] = (k * dt_s, r.x, r.y, r.theta, r.v, r.omega)
-        return cls(*(rows[:, i].copy() for i in range(6)))
+            rows[k] = (k * dt_s, r.x, r.y, r.theta, r.v, r.omega, r.v_dot, r.omega_dot)
+        return cls(*(rows[:, i].copy() for i in range(8)))
 
 
 @dataclass(frozen=True)
@@ -258,8 +273,11 @@ class _Mrac:
 
     def __init__(self, lam: np.ndarray, gamma: np.ndarray, theta_init: Sequence[float],
                  robust: bool, theta_min: Sequence[float], theta_max: Sequence[float],
-                 leakage: float, shape: tuple[int, int]) -> None:
+                 leakage: float, shape: tuple[int, int], drive_tau_s: float = 0.0) -> None:
         self.lam, self.gamma = lam, gamma
+        self.tau = float(drive_tau_s)
+        self.setpoint = np.zeros(shape)
+        self.lagged = np.zeros(shape)
         self.t10, self.t20 = float(theta_init[0]), float(theta_init[1])
         self.theta1 = np.full(shape, self.t10)
         self.theta2 = np.full(shape, self.t20)
@@ -274,7 +292,10 @@ class _Mrac:
              u_max: np.ndarray) -> np.ndarray:
         target_dot = (target - self.prev) / dt
         e = measured - self.model
-        phi2 = target - measured
+        if self.tau > 0.0:
+            phi2 = target - (measured + self.setpoint - self.lagged)
+        else:
+            phi2 = target - measured
         u = self.theta1 * target_dot + self.theta2 * phi2
         above = u > u_max
         below = u < u_min
@@ -294,6 +315,13 @@ class _Mrac:
         self.theta2 = np.where(free, t2, self.theta2)
         self.model = self.model + (target_dot + self.lam * (target - self.model)) * dt
         self.prev = target
+        if self.tau > 0.0:
+            s0 = self.setpoint
+            s1 = s0 + u * dt
+            decay = math.exp(-dt / self.tau)
+            self.lagged = (s1 + (self.lagged - s0) * decay
+                           - (s1 - s0) * self.tau / dt * (1.0 - decay))
+            self.setpoint = s1
         return u
 
 
@@ -339,9 +367,13 @@ def simulate_batch(controller_values: Mapping[str, Any], controller_type: str,
     theta0 = cv['itc.theta_init'] if itc else cv['ktc.theta_init']
     robust = cv['mrac.mode'] == 'robust'
     mrac_v = _Mrac(p['mrac.linear.lambda'], p['mrac.linear.gamma'], theta0[0:2], robust,
-                   cv['mrac.theta_min'], cv['mrac.theta_max'], cv['mrac.leakage'], shape)
+                   cv['mrac.theta_min'], cv['mrac.theta_max'], cv['mrac.leakage'], shape,
+                   cv['mrac.linear.drive_tau_s'])
     mrac_w = _Mrac(p['mrac.angular.lambda'], p['mrac.angular.gamma'], theta0[2:4], robust,
-                   cv['mrac.theta_min'], cv['mrac.theta_max'], cv['mrac.leakage'], shape)
+                   cv['mrac.theta_min'], cv['mrac.theta_max'], cv['mrac.leakage'], shape,
+                   cv['mrac.angular.drive_tau_s'])
+    lead_v, lead_w = cv['feedforward.linear.lead_s'], cv['feedforward.angular.lead_s']
+    ref_v_dot, ref_w_dot = reference.accelerations()
     estimator = itc and bool(cv['bias_estimator.enabled'])
     est_v_max = cv['bias_estimator.max_v_mps']
     est_w_max = cv['bias_estimator.max_omega_radps']
@@ -402,6 +434,10 @@ def simulate_batch(controller_values: Mapping[str, Any], controller_type: str,
             th_e = _wrap(rth - th)
             v_t = rv * np.cos(th_e) + p['ktc.k_x'] * x_e
             w_t = rw + rv * (p['ktc.k_theta'] * np.sin(th_e) + p['ktc.k_y'] * y_e)
+        if lead_v > 0.0:
+            v_t = v_t + lead_v * ref_v_dot[k]
+        if lead_w > 0.0:
+            w_t = w_t + lead_w * ref_w_dot[k]
         v_t = np.minimum(np.maximum(v_t, v_min), v_max)
         w_t = np.minimum(np.maximum(w_t, -w_max), w_max)
         v_lo = np.where(v_m > 0.0, -dec, -acc)
