@@ -20,6 +20,7 @@ from wheelchair_control.core.latency import LatencyConfig, LatentPlatform
 from wheelchair_control.core.mrac import AdaptationMode, MracAxisConfig
 from wheelchair_control.core.paper_platform import PaperPlatform, PaperPlatformConfig, Platform
 from wheelchair_control.core.physical_platform import PhysicalConfig, PhysicalPlatform
+from wheelchair_control.core.velocity_platform import VelocityPlatform, VelocityPlatformConfig
 
 Values = Mapping[str, Any]
 
@@ -143,6 +144,7 @@ def physical_config(values: Values) -> PhysicalConfig:
         slip_to_m=values['physical.slip_to_m'],
         caster_flutter_nm=values['physical.caster_flutter_nm'],
         caster_flutter_tau_s=values['physical.caster_flutter_tau_s'],
+        inertia_factor=values['physical.inertia_factor'],
         bias=bias_config(values),
     )
 
@@ -157,6 +159,11 @@ def make_platform(values: Values, seed: int | None = None) -> Platform:
             bias=bias_config(values), wheel_radius_m=values['wheel_radius_m'],
             wheel_separation_m=values['wheel_separation_m'], tau_v_s=values['paper.tau_v_s'],
             tau_omega_s=values['paper.tau_omega_s']), seed)
+    elif values['model'] == 'velocity':
+        platform = VelocityPlatform(VelocityPlatformConfig(
+            theta=tuple(values['velocity.theta']),  # type: ignore[arg-type]
+            bias=bias_config(values), wheel_radius_m=values['wheel_radius_m'],
+            wheel_separation_m=values['wheel_separation_m']), seed)
     else:
         platform = PhysicalPlatform(physical_config(values), seed)
     platform.reset(tuple(values['initial_pose']))

@@ -285,8 +285,9 @@ TRAJECTORY_PUBLISHER = NodeSpec(TRAJECTORY_PUBLISHER.node_name, TRAJECTORY_PUBLI
                                 (_check_trajectory,))
 
 SIM_PLATFORM = NodeSpec('sim_platform', _GEOMETRY + (
-    P('model', 'string', 'paper', "Platform model: the paper's unicycle with bias, or the "
-      'physical differential drive', choices=('paper', 'physical')),
+    P('model', 'string', 'paper', "Platform model: the paper's unicycle with bias, the "
+      'physical differential drive, or the velocity-level dynamic model (De La Cruz and '
+      'Carelli 2008)', choices=('paper', 'physical', 'velocity')),
     P('rate_hz', 'double', 10.0, 'Simulation (and odometry) rate', 'Hz', 1.0, 1000.0),
     P('seed', 'int', 0, 'Seed of every random process', '', 0, 2 ** 31 - 1),
     P('initial_pose', 'double_array', [0.0, 0.0, 0.0], 'Start pose of C: x, y, theta',
@@ -311,6 +312,11 @@ SIM_PLATFORM = NodeSpec('sim_platform', _GEOMETRY + (
       2.0),
     P('paper.tau_omega_s', 'double', 0.0, 'Paper model: first-order lag of the angular '
       'velocity behind its set-point (0: none)', 's', 0.0, 2.0),
+    P('velocity.theta', 'double_array', [0.2604, 0.2509, -0.000499, 0.9965, 0.00263, 1.0768],
+      'Velocity model: theta1 [s], theta2 [s], theta3 [m s/rad^2], theta4, theta5 [s/m], '
+      'theta6 of u\' = (theta3 w^2 - theta4 u + u_ref)/theta1, w\' = (-theta5 u w - theta6 w '
+      "+ w_ref)/theta2 (default: De La Cruz and Carelli's Pioneer 3-DX)", '', -10.0, 10.0,
+      length=6),
     P('bias.kind', 'string', 'white', 'Bias velocity process',
       choices=('none', 'white', 'held', 'ou', 'constant')),
     P('bias.mean_v_mps', 'double', 0.0, 'Mean linear bias v_b', 'm/s', -0.5, 0.5),
@@ -370,6 +376,9 @@ SIM_PLATFORM = NodeSpec('sim_platform', _GEOMETRY + (
       'torque (shimmy on an uneven floor; 0: none)', 'N m', 0.0, 200.0),
     P('physical.caster_flutter_tau_s', 'double', 0.5, 'Correlation time of the caster flutter',
       's', 0.01, 100.0),
+    P('physical.inertia_factor', 'double', 1.0, "Factor on the chair's mass and yaw inertia "
+      "in its equations of motion that the drives' loops are not tuned for (their gains stay "
+      'those of the nominal mass)', '', 0.2, 10.0),
     P('latency.pose_s', 'double', 0.0, 'Age of the pose the controller is given (ground_truth '
       'in the node; 0: the present)', 's', 0.0, 0.5),
     P('latency.odom_s', 'double', 0.0, 'Age of the odometry: encoder velocity, encoder pose, '
@@ -389,6 +398,8 @@ SIM_PLATFORM = NodeSpec('sim_platform', _GEOMETRY + (
 
 
 def _check_sim_platform(values: Mapping[str, Any]) -> None:
+    if values['velocity.theta'][0] <= 0.0 or values['velocity.theta'][1] <= 0.0:
+        raise ConfigError("parameter 'velocity.theta': theta1 and theta2 must be > 0")
     if values['physical.slip_from_m'] > values['physical.slip_to_m']:
         raise ConfigError("parameter 'physical.slip_from_m' must not be past "
                           "'physical.slip_to_m'")

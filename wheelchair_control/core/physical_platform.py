@@ -23,7 +23,9 @@ What it adds to the paper's unicycle (``paper_platform``):
   velocity loop see a faster wheel than the chair moves (a wet patch under one wheel turns
   the chair); and caster flutter: a random yaw torque (Ornstein-Uhlenbeck, standard deviation
   ``caster_flutter_nm``, correlation time ``caster_flutter_tau_s``) held over each step, the
-  casters' shimmy on an uneven floor.
+  casters' shimmy on an uneven floor; and an inertia the drives were not tuned for
+  (``inertia_factor``: mass and yaw inertia in the equations of motion times the factor, the
+  drives' PI gains still those of the nominal mass).
 
 Integrated with semi-implicit Euler at ``substep_s``, exact arcs for the pose.
 """
@@ -83,6 +85,10 @@ class PhysicalConfig:
     slip_to_m: float = 1e6
     caster_flutter_nm: float = 0.0
     caster_flutter_tau_s: float = 0.5
+    #: Factor on the chair's inertia, translational and in yaw, that the drives' loops are
+    #: not tuned for (their gains stay those of the nominal mass; weight and resistance stay)
+    #: [-].
+    inertia_factor: float = 1.0
     bias: BiasConfig = field(default_factory=lambda: BiasConfig(kind=BiasKind.NONE))
 
     @property
@@ -160,7 +166,8 @@ class PhysicalPlatform:
         m = cfg.mass_kg
         a = cfg.a_m
         half_b = 0.5 * cfg.wheel_separation_m
-        inertia_c = cfg.inertia_kgm2 + m * a * a
+        m_inertial = cfg.inertia_factor * m
+        inertia_c = cfg.inertia_factor * (cfg.inertia_kgm2 + m * a * a)
         r_nom = cfg.wheel_radius_m
         r_l, r_r = cfg.wheel_radius_left_m, cfg.wheel_radius_right_m
         # PI velocity loops: proportional gain gives the time constant on half the mass,
@@ -211,9 +218,9 @@ class PhysicalPlatform:
                              + cfg.caster_torque_nm * math.exp(-dist / cfg.caster_decay_m)
                              * math.tanh(abs(v) / _COULOMB_SMOOTH_MPS)
                              + flutter * math.tanh(abs(v) / _COULOMB_SMOOTH_MPS))
-            v_dot = (force_left + force_right - resist) / m + a * w * w
-            w_dot = ((force_right - force_left) * half_b - resist_torque - m * a * v * w) \
-                / inertia_c
+            v_dot = (force_left + force_right - resist) / m_inertial + a * w * w
+            w_dot = ((force_right - force_left) * half_b - resist_torque
+                     - m_inertial * a * v * w) / inertia_c
             v += v_dot * h
             w += w_dot * h
             x, y, theta = integrate_arc(x, y, theta, v + v_b, w + w_b, h)

@@ -10,7 +10,9 @@ selects it by name.  ``wheelchair-sim --list-plants`` prints each with its param
 
 The families (issue 10's robustness matrix): the paper's unicycle; the physical chair;
 velocity-controlled drives with a first-order lag of 0.1-0.4 s; slower PI drive loops that hit
-their force limit; users of 50 and 150 kg; a 20 % left/right drive gain mismatch; a slip patch
+their force limit; users of 50 and 150 kg; a 150 kg user on a lighter chair; mass and yaw inertia 2.5 times what the drives are tuned for;
+a second dynamic structure (the velocity-level model of De La Cruz and Carelli, 2008, with
+their identified parameters); a 20 % left/right drive gain mismatch; a slip patch
 and caster disturbance; the paper's inclined course; constant, drifting and white bias; pose
 and odometry 25 and 50 ms old.
 """
@@ -54,6 +56,16 @@ PLANTS: dict[str, Plant] = {p.name: p for p in (
           {'physical.user_mass_kg': 50.0}),
     Plant('user-150kg', 'user mass', 'the chair with a 150 kg user (inertia scaled with the '
           'mass)', {'physical.user_mass_kg': 150.0, 'physical.inertia_kgm2': 18.0}),
+    Plant('user-150kg-light', 'user mass', 'a 150 kg user on a 40 kg chair (inertia scaled '
+          'with the mass)', {'physical.user_mass_kg': 150.0, 'physical.chair_mass_kg': 40.0,
+                             'physical.inertia_kgm2': 16.6}),
+    Plant('inertia-2.5x', 'inertia', "the chair's mass and yaw inertia 2.5 times what its "
+          "drives' loops are tuned for (the loops' gains stay the nominal chair's)",
+          {'physical.inertia_factor': 2.5}),
+    Plant('velocity-carelli', 'velocity model', 'a second dynamic structure: the '
+          "velocity-level model of De La Cruz and Carelli (2008) with their identified "
+          'Pioneer 3-DX parameters (time constants 0.26 / 0.23 s, angular gain 0.93), the '
+          "chair's bias", {'model': 'velocity'}),
     Plant('gain-20pct', 'gain mismatch', 'left drive gain 0.9, right 1.1: a 20 % mismatch',
           {'physical.motor_gain_left': 0.9, 'physical.motor_gain_right': 1.1}),
     Plant('slip-casters', 'slip and casters', 'left wheel slipping by 20 % from 2 m to 4 m of '

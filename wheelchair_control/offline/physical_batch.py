@@ -176,7 +176,8 @@ class PhysicalPlantBatch:
         m = p['user_mass_kg'] + p['chair_mass_kg']
         a = p['a_m']
         half_b = 0.5 * p['wheel_separation_m']
-        inertia_c = p['inertia_kgm2'] + m * a * a
+        m_inertial = p['inertia_factor'] * m
+        inertia_c = p['inertia_factor'] * (p['inertia_kgm2'] + m * a * a)
         r_nom = p['wheel_radius_m']
         r_l, r_r = p['wheel_radius_left_m'], p['wheel_radius_right_m']
         kp_l = 0.5 * m * r_l / p['motor_tau_left_s']
@@ -217,9 +218,9 @@ class PhysicalPlantBatch:
                              + coul * half_b * np.tanh(w / _COULOMB_SMOOTH_RADPS)
                              + caster * np.exp(-dist / decay)
                              * np.tanh(np.abs(v) / _COULOMB_SMOOTH_MPS))
-            acc_v = (force_left + force_right - resist) / m + a * w * w
-            acc_w = ((force_right - force_left) * half_b - resist_torque - m * a * v * w) \
-                / inertia_c
+            acc_v = (force_left + force_right - resist) / m_inertial + a * w * w
+            acc_w = ((force_right - force_left) * half_b - resist_torque
+                     - m_inertial * a * v * w) / inertia_c
             v = v + acc_v * h
             w = w + acc_w * h
             x, y, theta = integrate_arcs(x, y, theta, v + v_b, w + w_b, h)
