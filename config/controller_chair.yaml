@@ -3,7 +3,7 @@
 # issue 10's aim across the robustness matrix (wheelchair-sim --matrix; README "On the chair"):
 #   ITC K_x = 1, K_y = 3 (Table 2: 0.5, 0.5): 0.5 misses on a 0.4 s drive lag (x) and a slip
 #     patch (y); 3 with the drive-lag model below (without it 3 rang on slow drives);
-#   theta(0) = (1, lambda) on both axes, lambda_w = 3: velocity feedback from the first step
+#   theta(0) = (1, 1, 1, 3): velocity feedback from the first step, theta_w2 = 3 in yaw
 #     (the paper's theta2(0) = 0 feeds a start lag back only as fast as theta2 adapts);
 #   the drive-lag model in the MRAC's velocity feedback (drive_tau_s 0.15 s linear, 0.3 s
 #     angular: the drives' 0.12-0.15 s; in yaw the chair's inertia per wheel is about twice the
@@ -34,7 +34,7 @@ controller:
     mrac:
       mode: robust
       linear: {lambda: 1.0, gamma: 1.0, drive_tau_s: 0.15}
-      angular: {lambda: 3.0, gamma: 1.0, drive_tau_s: 0.3}
+      angular: {lambda: 1.0, gamma: 1.0, drive_tau_s: 0.3}
       theta_min: [0.05, 0.0]
       theta_max: [10.0, 20.0]
       leakage: 0.0
