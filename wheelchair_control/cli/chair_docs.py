@@ -48,11 +48,18 @@ def describe_controller(values: Mapping[str, Any]) -> str:
     estimator = (f'the online bias estimator on (γ_b = {_g(values["bias_estimator.gamma_v"])}, '
                  f'{_g(values["bias_estimator.gamma_omega"])})'
                  if values['bias_estimator.enabled'] else 'no online bias estimator')
+    tau_v, tau_w = values['mrac.linear.drive_tau_s'], values['mrac.angular.drive_tau_s']
+    lead_v, lead_w = values['feedforward.linear.lead_s'], values['feedforward.angular.lead_s']
+    drive = (f'the drive-lag model in the velocity feedback ({_g(tau_v)} s, {_g(tau_w)} s)'
+             if tau_v > 0.0 or tau_w > 0.0 else 'no drive-lag model')
+    lead = (f'feed-forward lead {_g(lead_v)} s, {_g(lead_w)} s'
+            if lead_v > 0.0 or lead_w > 0.0 else 'no feed-forward lead')
     return (
         f'`config/controller_chair.yaml` as shipped: `{values["controller_type"]}`, '
         f'K_x = {_g(values["itc.k_x"])}, K_y = {_g(values["itc.k_y"])}; {theta_text}; '
         f'λ = {_g(lam_v)}, {_g(lam_w)}, γ = {_g(values["mrac.linear.gamma"])}, '
-        f'{_g(values["mrac.angular.gamma"])}; MRAC mode `{values["mrac.mode"]}`; bias means '
+        f'{_g(values["mrac.angular.gamma"])}; MRAC mode `{values["mrac.mode"]}`, {drive}; '
+        f'{lead}; bias means '
         f'v_b = {_g(values["bias.v_b_mps"])} m/s, ω_b = {_g(values["bias.omega_b_radps"])} '
         f'rad/s with {estimator}; acceleration limits '
         f'{_g(values["limits.linear.max_acceleration"])} m/s² up, '

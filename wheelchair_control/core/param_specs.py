@@ -314,7 +314,7 @@ SIM_PLATFORM = NodeSpec('sim_platform', _GEOMETRY + (
       'velocity behind its set-point (0: none)', 's', 0.0, 2.0),
     P('velocity.theta', 'double_array', [0.2604, 0.2509, -0.000499, 0.9965, 0.00263, 1.0768],
       'Velocity model: theta1 [s], theta2 [s], theta3 [m s/rad^2], theta4, theta5 [s/m], '
-      'theta6 of u\' = (theta3 w^2 - theta4 u + u_ref)/theta1, w\' = (-theta5 u w - theta6 w '
+      "theta6 of u' = (theta3 w^2 - theta4 u + u_ref)/theta1, w' = (-theta5 u w - theta6 w "
       "+ w_ref)/theta2 (default: De La Cruz and Carelli's Pioneer 3-DX)", '', -10.0, 10.0,
       length=6),
     P('bias.kind', 'string', 'white', 'Bias velocity process',

@@ -10,11 +10,11 @@ selects it by name.  ``wheelchair-sim --list-plants`` prints each with its param
 
 The families (issue 10's robustness matrix): the paper's unicycle; the physical chair;
 velocity-controlled drives with a first-order lag of 0.1-0.4 s; slower PI drive loops that hit
-their force limit; users of 50 and 150 kg; a 150 kg user on a lighter chair; mass and yaw inertia 2.5 times what the drives are tuned for;
-a second dynamic structure (the velocity-level model of De La Cruz and Carelli, 2008, with
-their identified parameters); a 20 % left/right drive gain mismatch; a slip patch
-and caster disturbance; the paper's inclined course; constant, drifting and white bias; pose
-and odometry 25 and 50 ms old.
+their force limit; users of 50 and 150 kg; a 150 kg user on a lighter chair; mass and yaw
+inertia 2.5 times what the drives are tuned for; a second dynamic structure (the velocity-level
+model of De La Cruz and Carelli, 2008, with their identified parameters); a 20 % left/right
+drive gain mismatch; a slip patch and caster disturbance; the paper's inclined course;
+constant, drifting and white bias; pose and odometry 25 and 50 ms old.
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ PLANTS: dict[str, Plant] = {p.name: p for p in (
           "drives' loops are tuned for (the loops' gains stay the nominal chair's)",
           {'physical.inertia_factor': 2.5}),
     Plant('velocity-carelli', 'velocity model', 'a second dynamic structure: the '
-          "velocity-level model of De La Cruz and Carelli (2008) with their identified "
+          'velocity-level model of De La Cruz and Carelli (2008) with their identified '
           'Pioneer 3-DX parameters (time constants 0.26 / 0.23 s, angular gain 0.93), the '
           "chair's bias", {'model': 'velocity'}),
     Plant('gain-20pct', 'gain mismatch', 'left drive gain 0.9, right 1.1: a 20 % mismatch',
