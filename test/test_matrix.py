@@ -17,8 +17,12 @@ from wheelchair_control.offline import matrix
 def test_quick_subset_from_the_command_line(tmp_path, capsys):
     out, png = tmp_path / 'm.json', tmp_path / 'm.png'
     tuned = tmp_path / 'tuned.yaml'
-    tuned.write_text('controller:\n  ros__parameters:\n    itc: {k_x: 0.5, k_y: 0.5}\n',
-                     encoding='utf-8')
+    # Table 2's gains on the chair file without its drive-lag model and lead (issue 18)
+    tuned.write_text('controller:\n  ros__parameters:\n    itc: {k_x: 0.5, k_y: 0.5}\n'
+                     '    mrac:\n      linear: {drive_tau_s: 0.0}\n'
+                     '      angular: {drive_tau_s: 0.0}\n'
+                     '    feedforward:\n      linear: {lead_s: 0.0}\n'
+                     '      angular: {lead_s: 0.0}\n', encoding='utf-8')
     assert sim.main(['--matrix', '--plants', 'chair,lag-0.4,slip-casters', '--trajectories',
                      'line,waypoints', '--seeds', '1', '--jobs', '2',
                      '--matrix-set', f'table2={tuned}', '--json', str(out), '--plot', str(png),
@@ -38,7 +42,7 @@ def test_quick_subset_from_the_command_line(tmp_path, capsys):
     direct = run_once(params, 'itc', 0).metrics
     assert cell['mean']['mse_x'] == pytest.approx(direct.mse_x, rel=1e-12)
     assert cell['mean']['mse_y'] == pytest.approx(direct.mse_y, rel=1e-12)
-    # Table 2's gains miss on the 0.4 s lag (README), the shipped file does not
+    # those miss on the 0.4 s lag (README), the shipped file does not
     assert not cell['meets_aim'] and cell['mean']['mse_x'] > matrix.AIM_MSE_M2
     assert all(c['meets_aim'] for c in doc['cells'] if c['set'] == 'chair')
 
