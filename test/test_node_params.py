@@ -81,9 +81,13 @@ def test_params_file_is_loaded_at_start_up():
     try:
         node = Controller(context=context)
         expected = params_for_node([path], 'controller')
-        assert node.get_parameter('itc.k_y').value == 2.0      # not the default 1.0
+        assert node.get_parameter('itc.k_y').value == 3.0      # not the default 1.0
         assert node.get_parameter('bias.omega_b_radps').value == 0.11
-        assert node.loop.controller.config.itc_gains.k_y == 2.0
+        config = node.loop.controller.config
+        assert config.itc_gains.k_y == 3.0
+        # issue 18's drive-lag model and lead reach the core (all 0 by default)
+        assert (config.mrac_v.drive_tau_s, config.mrac_omega.drive_tau_s) == (0.15, 0.3)
+        assert (config.lead_v_s, config.lead_omega_s) == (0.2, 0.2)
         assert node.params.values == CONTROLLER.resolve(expected)
         node.destroy_node()
     finally:

@@ -43,9 +43,10 @@ def test_config_files_follow_the_spec(node):
 
 
 def test_chair_controller_has_the_table_2_values():
-    # Table 2 where the robustness matrix kept it; ITC's gains are the matrix's (README)
+    # Table 2 where the robustness matrix kept it; ITC's gains are the matrix's and issue 18's
+    # (K_y = 3 with the drive-lag model and the lead; README)
     values = CONTROLLER.resolve(read_params_file(CONFIG / 'controller_chair.yaml')['controller'])
-    assert (values['geometry.a_m'], values['itc.k_x'], values['itc.k_y']) == (0.25, 1.0, 2.0)
+    assert (values['geometry.a_m'], values['itc.k_x'], values['itc.k_y']) == (0.25, 1.0, 3.0)
     assert (values['ktc.k_x'], values['ktc.k_y'], values['ktc.k_theta']) == (1.0, 1.0, 1.0)
     assert values['mrac.linear.lambda'] == values['mrac.linear.gamma'] == 1.0
     assert (values['bias.v_b_mps'], values['bias.omega_b_radps']) == (0.01, 0.11)
