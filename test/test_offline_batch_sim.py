@@ -9,9 +9,9 @@ from wheelchair_control.core.bias import BiasProcess
 from wheelchair_control.core.config import bias_config, make_trajectory
 from wheelchair_control.core.runner import run_once
 from wheelchair_control.core.scenarios import get_scenario, resolve_scenario
-from wheelchair_control.offline.batch_sim import (candidate_values, PlantBatch,
-                                                  ReferenceSeries, reversing_flags,
-                                                  simulate_batch)
+from wheelchair_control.offline.batch_sim import (candidate_values, plant_from_params,
+                                                  PlantBatch, ReferenceSeries,
+                                                  reversing_flags, simulate_batch)
 
 SEEDS = (0, 7)
 
@@ -28,6 +28,13 @@ CASES = {
     'held-bias-ktc': ('paper-table1', 'ktc', {'sim_platform': {'bias.kind': 'held'}}),
     'reversing-paper-model': ('reversing', 'itc', {
         'sim_platform': {'model': 'paper', 'bias.kind': 'constant'}}),
+    # issue 18: the drive-lag model in the MRAC's feedback and the feed-forward lead
+    'drive-model-lead': ('paper-table1', 'itc', {
+        'controller': {'mrac.mode': 'robust', 'mrac.linear.drive_tau_s': 0.15,
+                       'mrac.angular.drive_tau_s': 0.3, 'feedforward.linear.lead_s': 0.2,
+                       'feedforward.angular.lead_s': 0.1}}),
+    'drive-model-lead-ktc': ('paper-table1', 'ktc', {
+        'controller': {'mrac.linear.drive_tau_s': 0.2, 'feedforward.angular.lead_s': 0.3}}),
 }
 
 
@@ -79,6 +86,36 @@ def test_second_candidate_matches_run_once_with_its_params():
         for j, seed in enumerate(SEEDS):
             m = run_once(tuned, 'itc', seed).metrics
             np.testing.assert_allclose(result.metrics['mse_y'][i, j], m.mse_y, rtol=1e-9)
+
+
+def test_drive_model_and_lead_candidates_match_run_once_with_their_params():
+    # the tuner may search them (README, "Calibrating a new chair"); 0 in a lane is the paper's
+    # the chair files on the arc (on the figure-eight a lane without the drive model rings, and
+    # rounding of 1e-13 grows to a few 1e-9 there)
+    params = resolve_scenario(get_scenario('arc'))
+    dt = params['controller']['control_period_s']
+    reference = ReferenceSeries.from_trajectory(make_trajectory(params['trajectory_publisher']),
+                                                dt)
+    plant = plant_from_params(params['sim_platform'], SEEDS, len(reference), dt)
+    taus = np.array([0.0, 0.15, 0.6])
+    leads = np.array([0.2, 0.0, 0.35])
+    result = simulate_batch(params['controller'], 'itc', reference, plant, dt,
+                            {'mrac.angular.drive_tau_s': taus,
+                             'mrac.linear.drive_tau_s': taus[::-1],
+                             'feedforward.linear.lead_s': leads,
+                             'feedforward.angular.lead_s': leads[::-1]})
+    for i in range(len(taus)):
+        values = {'mrac.angular.drive_tau_s': float(taus[i]),
+                  'mrac.linear.drive_tau_s': float(taus[::-1][i]),
+                  'feedforward.linear.lead_s': float(leads[i]),
+                  'feedforward.angular.lead_s': float(leads[::-1][i])}
+        tuned = resolve_scenario(get_scenario('arc'), extra={'controller': values})
+        for j, seed in enumerate(SEEDS):
+            m = run_once(tuned, 'itc', seed).metrics
+            np.testing.assert_allclose(result.metrics['mse_y'][i, j], m.mse_y, rtol=1e-9)
+            np.testing.assert_allclose(result.metrics['max_lateral_error'][i, j],
+                                       m.max_lateral_error, rtol=1e-9)
+    assert len(np.unique(np.round(result.metrics['mse_y'][:, 0], 12))) == len(taus)
 
 
 def test_bias_draws_are_the_core_process_draws():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from wheelchair_control.core.config import make_trajectory
-from wheelchair_control.core.param_specs import MAX_A_KY_DT, MAX_KX_DT, SIM_PLATFORM
+from wheelchair_control.core.param_specs import CONTROLLER, MAX_A_KY_DT, MAX_KX_DT, SIM_PLATFORM
 from wheelchair_control.core.runner import run_once
 from wheelchair_control.core.scenarios import get_scenario, resolve_scenario
 from wheelchair_control.offline import tuner
@@ -42,6 +42,17 @@ def test_search_bounds_stay_inside_the_sampled_loop_limits(dt):
     assert a * hi * dt == pytest.approx(MAX_A_KY_DT, rel=2e-3)
     with pytest.raises(TuningError, match='cannot be tuned'):
         tuner.search_bounds('geometry.a_m', values)
+
+
+def test_drive_model_and_lead_can_be_searched_inside_their_specs():
+    values = CONTROLLER.defaults()
+    by_name = CONTROLLER.by_name()
+    for name in ('mrac.linear.drive_tau_s', 'mrac.angular.drive_tau_s',
+                 'feedforward.linear.lead_s', 'feedforward.angular.lead_s'):
+        lo, hi = tuner.search_bounds(name, values)
+        # log10 space: above 0 (0 is the paper's law, the start value of the default files)
+        assert 0.0 < lo < hi <= by_name[name].max_value
+        assert name not in tuner.default_names('itc', values)
 
 
 def test_gains_past_the_limits_are_refused():

@@ -34,7 +34,9 @@ from wheelchair_control.core.trajectories import Trajectory
 BATCH_PARAMS = ('itc.k_x', 'itc.k_y', 'ktc.k_x', 'ktc.k_y', 'ktc.k_theta',
                 'mrac.linear.lambda', 'mrac.linear.gamma', 'mrac.angular.lambda',
                 'mrac.angular.gamma', 'bias_estimator.gamma_v', 'bias_estimator.gamma_omega',
-                'bias.v_b_mps', 'bias.omega_b_radps')
+                'bias.v_b_mps', 'bias.omega_b_radps', 'mrac.linear.drive_tau_s',
+                'mrac.angular.drive_tau_s', 'feedforward.linear.lead_s',
+                'feedforward.angular.lead_s')
 
 #: Metric names of :class:`BatchMetrics`, each an array of shape (C, S).
 METRIC_NAMES = ('mse_x', 'mse_y', 'mse_theta', 'max_lateral_error', 'rms_accel_v',
@@ -273,9 +275,17 @@ class _Mrac:
 
     def __init__(self, lam: np.ndarray, gamma: np.ndarray, theta_init: Sequence[float],
                  robust: bool, theta_min: Sequence[float], theta_max: Sequence[float],
-                 leakage: float, shape: tuple[int, int], drive_tau_s: float = 0.0) -> None:
+                 leakage: float, shape: tuple[int, int],
+                 drive_tau_s: float | np.ndarray = 0.0) -> None:
         self.lam, self.gamma = lam, gamma
-        self.tau = float(drive_tau_s)
+        #: The drive model's time constant per candidate, (C, 1) [s]; where it is 0, the
+        #: paper's feedback on the measured velocity.
+        self.tau = np.broadcast_to(np.asarray(drive_tau_s, dtype=float).reshape(-1, 1),
+                                   (shape[0], 1)).copy()
+        self.model_on = self.tau > 0.0
+        self.any_model = bool(self.model_on.any())
+        self._safe_tau = np.where(self.model_on, self.tau, 1.0)
+        self._decay: dict[float, np.ndarray] = {}
         self.setpoint = np.zeros(shape)
         self.lagged = np.zeros(shape)
         self.t10, self.t20 = float(theta_init[0]), float(theta_init[1])
@@ -292,10 +302,10 @@ class _Mrac:
              u_max: np.ndarray) -> np.ndarray:
         target_dot = (target - self.prev) / dt
         e = measured - self.model
-        if self.tau > 0.0:
-            phi2 = target - (measured + self.setpoint - self.lagged)
-        else:
-            phi2 = target - measured
+        phi2 = target - measured
+        if self.any_model:
+            phi2 = np.where(self.model_on, target - (measured + self.setpoint - self.lagged),
+                            phi2)
         u = self.theta1 * target_dot + self.theta2 * phi2
         above = u > u_max
         below = u < u_min
@@ -315,13 +325,18 @@ class _Mrac:
         self.theta2 = np.where(free, t2, self.theta2)
         self.model = self.model + (target_dot + self.lam * (target - self.model)) * dt
         self.prev = target
-        if self.tau > 0.0:
+        if self.any_model:
             s0 = self.setpoint
             s1 = s0 + u * dt
-            decay = math.exp(-dt / self.tau)
-            self.lagged = (s1 + (self.lagged - s0) * decay
-                           - (s1 - s0) * self.tau / dt * (1.0 - decay))
-            self.setpoint = s1
+            decay = self._decay.get(dt)
+            if decay is None:  # math.exp, as the core axis: the same numbers to the last bit
+                decay = np.array([[math.exp(-dt / t)] for t in self._safe_tau[:, 0]])
+                self._decay[dt] = decay
+            self.lagged = np.where(self.model_on,
+                                   s1 + (self.lagged - s0) * decay
+                                   - (s1 - s0) * self._safe_tau / dt * (1.0 - decay),
+                                   self.lagged)
+            self.setpoint = np.where(self.model_on, s1, s0)
         return u
 
 
@@ -368,11 +383,12 @@ def simulate_batch(controller_values: Mapping[str, Any], controller_type: str,
     robust = cv['mrac.mode'] == 'robust'
     mrac_v = _Mrac(p['mrac.linear.lambda'], p['mrac.linear.gamma'], theta0[0:2], robust,
                    cv['mrac.theta_min'], cv['mrac.theta_max'], cv['mrac.leakage'], shape,
-                   cv['mrac.linear.drive_tau_s'])
+                   p['mrac.linear.drive_tau_s'])
     mrac_w = _Mrac(p['mrac.angular.lambda'], p['mrac.angular.gamma'], theta0[2:4], robust,
                    cv['mrac.theta_min'], cv['mrac.theta_max'], cv['mrac.leakage'], shape,
-                   cv['mrac.angular.drive_tau_s'])
-    lead_v, lead_w = cv['feedforward.linear.lead_s'], cv['feedforward.angular.lead_s']
+                   p['mrac.angular.drive_tau_s'])
+    lead_v, lead_w = p['feedforward.linear.lead_s'], p['feedforward.angular.lead_s']
+    lead_v_on, lead_w_on = bool((lead_v > 0.0).any()), bool((lead_w > 0.0).any())
     ref_v_dot, ref_w_dot = reference.accelerations()
     estimator = itc and bool(cv['bias_estimator.enabled'])
     est_v_max = cv['bias_estimator.max_v_mps']
@@ -434,10 +450,10 @@ def simulate_batch(controller_values: Mapping[str, Any], controller_type: str,
             th_e = _wrap(rth - th)
             v_t = rv * np.cos(th_e) + p['ktc.k_x'] * x_e
             w_t = rw + rv * (p['ktc.k_theta'] * np.sin(th_e) + p['ktc.k_y'] * y_e)
-        if lead_v > 0.0:
-            v_t = v_t + lead_v * ref_v_dot[k]
-        if lead_w > 0.0:
-            w_t = w_t + lead_w * ref_w_dot[k]
+        if lead_v_on:
+            v_t = np.where(lead_v > 0.0, v_t + lead_v * ref_v_dot[k], v_t)
+        if lead_w_on:
+            w_t = np.where(lead_w > 0.0, w_t + lead_w * ref_w_dot[k], w_t)
         v_t = np.minimum(np.maximum(v_t, v_min), v_max)
         w_t = np.minimum(np.maximum(w_t, -w_max), w_max)
         v_lo = np.where(v_m > 0.0, -dec, -acc)

@@ -63,6 +63,8 @@ _RANGES = {
     'mrac.linear.lambda': (0.1, 10.0), 'mrac.angular.lambda': (0.1, 10.0),
     'mrac.linear.gamma': (0.01, 10.0), 'mrac.angular.gamma': (0.01, 10.0),
     'bias_estimator.gamma_v': (0.01, 10.0), 'bias_estimator.gamma_omega': (0.01, 10.0),
+    'mrac.linear.drive_tau_s': (0.02, 1.0), 'mrac.angular.drive_tau_s': (0.02, 1.0),
+    'feedforward.linear.lead_s': (0.02, 1.0), 'feedforward.angular.lead_s': (0.02, 1.0),
 }
 _GAIN_FLOOR = 0.05
 
