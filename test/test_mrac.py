@@ -119,3 +119,106 @@ def test_robust_mrac_stays_bounded_where_the_papers_law_diverges():
         # ... the normalised, projected one stays near it
         assert robust_theta < 5.0
         assert r.metrics.mse_x + r.metrics.mse_y < 0.5 * (p.metrics.mse_x + p.metrics.mse_y)
+
+
+# -- the drive-lag model in the velocity feedback (issue 18; off with drive_tau_s = 0)
+
+def _sequence(axis, steps=40, dt=0.1):
+    """Step ``axis`` on a fixed target and measurement sequence; return the outputs."""
+    out = []
+    for k in range(steps):
+        t = k * dt
+        target = 0.4 * math.sin(0.9 * t) + 0.1 * k * dt
+        measured = 0.35 * math.sin(0.9 * t - 0.3) + 0.09 * k * dt
+        out.append(axis.step(dt, target, measured, -WIDE, WIDE))
+    return out
+
+
+@pytest.mark.parametrize('mode', [AdaptationMode.PAPER, AdaptationMode.ROBUST])
+def test_zero_drive_tau_is_the_papers_feedback_on_the_measured_velocity(mode):
+    config = MracAxisConfig(lam=2.0, gamma=0.5, theta_init=(1.0, 2.0), mode=mode,
+                            drive_tau_s=0.0)
+    axis = MracAxis(config)
+    dt = 0.1
+    prev_target = 0.0
+    for k in range(30):
+        target = 0.4 * math.sin(0.9 * k * dt)
+        measured = 0.35 * math.sin(0.9 * k * dt - 0.3)
+        theta1, theta2 = axis.theta1, axis.theta2
+        u = axis.step(dt, target, measured, -WIDE, WIDE)
+        # eq. (15): theta1 target' + theta2 (target - measured), the measured velocity only
+        assert u == pytest.approx(theta1 * (target - prev_target) / dt
+                                  + theta2 * (target - measured), rel=1e-12, abs=1e-15)
+        prev_target = target
+    # and the drive model's state is never used
+    assert axis.setpoint == axis.lagged_setpoint == 0.0
+
+
+def test_drive_model_changes_the_feedback_from_the_second_step():
+    paper = _sequence(MracAxis(MracAxisConfig(theta_init=(1.0, 2.0))))
+    model = _sequence(MracAxis(MracAxisConfig(theta_init=(1.0, 2.0), drive_tau_s=0.2)))
+    # at reset the set-point and its lagged model agree (the chair at rest): the same first step
+    assert model[0] == paper[0]
+    assert not np.allclose(model[1:], paper[1:])
+
+
+def test_drive_model_one_step_by_hand():
+    tau, dt = 0.3, 0.1
+    axis = MracAxis(MracAxisConfig(lam=1.0, gamma=0.0, theta_init=(1.0, 2.0),
+                                   drive_tau_s=tau))
+    axis.reset(0.2)
+    assert axis.setpoint == axis.lagged_setpoint == 0.2
+    u1 = axis.step(dt, 0.5, 0.2, -WIDE, WIDE)
+    # s - l = 0 at reset: the paper's output, 1 * (0.5 - 0.2) / 0.1 + 2 * (0.5 - 0.2)
+    assert u1 == pytest.approx(3.0 + 0.6)
+    # the set-point integrates the command; the model is the exact response of
+    # tau l' = s - l to the ramp s(t) = s0 + u1 t from l(0) = s0:
+    # l(dt) = s(dt) - u1 tau (1 - exp(-dt / tau))
+    s1 = 0.2 + u1 * dt
+    l1 = s1 - u1 * tau * (1.0 - math.exp(-dt / tau))
+    assert axis.setpoint == pytest.approx(s1, rel=1e-12)
+    assert axis.lagged_setpoint == pytest.approx(l1, rel=1e-12)
+    # the next feedback leaves out the lag the model predicts, s - l
+    u2 = axis.step(dt, 0.5, 0.3, -WIDE, WIDE)
+    assert u2 == pytest.approx(0.0 + 2.0 * (0.5 - (0.3 + s1 - l1)), rel=1e-12)
+
+
+def test_drive_model_is_the_exact_first_order_response_over_many_steps():
+    tau, dt = 0.25, 0.1
+    axis = MracAxis(MracAxisConfig(gamma=0.0, theta_init=(0.0, 1.0), drive_tau_s=tau))
+    s = l_fine = 0.0
+    h = 1e-5
+    for k in range(12):
+        u = axis.step(dt, 0.3 * math.cos(k), 0.0, -WIDE, WIDE)
+        for _ in range(int(round(dt / h))):  # tau l' = s - l, s' = u, by fine Euler steps
+            s += u * h
+            l_fine += (s - l_fine) / tau * h
+        assert axis.setpoint == pytest.approx(s, abs=1e-9)
+        assert axis.lagged_setpoint == pytest.approx(l_fine, abs=1e-4)
+
+
+def _overshoot_on_a_lagging_drive(drive_tau_s, plant_tau_s=0.3, dt=0.1, seconds=6.0):
+    """Peak and final velocity of a drive ``tau v' = s - v`` whose set-point s integrates u."""
+    axis = MracAxis(MracAxisConfig(theta_init=(1.0, 3.0), mode=AdaptationMode.ROBUST,
+                                   drive_tau_s=drive_tau_s))
+    substeps = 100
+    h = dt / substeps
+    setpoint = v = peak = 0.0
+    for _ in range(int(round(seconds / dt))):
+        u = axis.step(dt, 0.5, v, -WIDE, WIDE)
+        for _ in range(substeps):
+            setpoint += u * h
+            v += (setpoint - v) / plant_tau_s * h
+        peak = max(peak, v)
+    return peak - 0.5, v
+
+
+def test_drive_model_removes_the_overshoot_on_a_first_order_lag():
+    overshoot_paper, final_paper = _overshoot_on_a_lagging_drive(0.0)
+    overshoot_model, final_model = _overshoot_on_a_lagging_drive(0.3)
+    # the paper's feedback winds the lag into the set-point: 0.21 m/s past a 0.5 m/s step
+    assert overshoot_paper > 0.15
+    assert overshoot_model < 0.1 * overshoot_paper
+    # both settle on the target
+    assert final_paper == pytest.approx(0.5, abs=1e-3)
+    assert final_model == pytest.approx(0.5, abs=1e-3)
