@@ -6,6 +6,7 @@ import math
 
 from hypothesis import given, settings, strategies as st
 import numpy as np
+import pytest
 
 from wheelchair_control.core.controller import (braking_command, ControllerConfig,
                                                 ControllerType, Limits, Measurement,
@@ -88,3 +89,48 @@ def test_the_papers_law_turns_round_when_reversing():
     result = reversing_run(0.5, reverse_m=2.0)
     assert np.max(np.abs(result.column('theta'))) > 1.5
     assert np.max(np.abs(reversing_run(0.02, reverse_m=2.0).column('theta'))) < 0.15
+
+
+# -- the feed-forward lead on the reference accelerations (issue 18; off with lead 0)
+
+WIDE_LIMITS = Limits(max_velocity_mps=3.0, min_velocity_mps=-3.0, max_accel_mps2=20.0,
+                     max_decel_mps2=20.0, max_omega_radps=3.0, max_alpha_radps2=30.0)
+
+
+def _targets(kind, lead_v, lead_w, v_dot, omega_dot, steps=4):
+    """Run a few steps on one reference with these accelerations; return (command, diag)s."""
+    ctrl = TrackingController(ControllerConfig(controller_type=kind, limits=WIDE_LIMITS,
+                                               lead_v_s=lead_v, lead_omega_s=lead_w))
+    out = []
+    for k in range(steps):
+        meas = Measurement(0.05 * k, 0.02, 0.05, 0.3 + 0.02 * k, 0.1)
+        ref = Reference(0.1 * k, 0.35 + 0.04 * k, 0.05, 0.1, 0.4, 0.2, v_dot, omega_dot)
+        out.append(ctrl.step(0.1, meas, ref))
+    return out
+
+
+@pytest.mark.parametrize('kind', list(ControllerType))
+def test_zero_lead_ignores_the_reference_accelerations(kind):
+    # the paper's law: the targets do not depend on v_dot_R, omega_dot_R
+    assert _targets(kind, 0.0, 0.0, 0.7, -0.4) == _targets(kind, 0.0, 0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize('kind', list(ControllerType))
+def test_lead_shifts_the_targets_by_lead_times_the_reference_acceleration(kind):
+    lead_v, lead_w, v_dot, omega_dot = 0.2, 0.3, 0.7, -0.4
+    base = _targets(kind, 0.0, 0.0, v_dot, omega_dot, steps=1)[0][1]
+    led = _targets(kind, lead_v, lead_w, v_dot, omega_dot, steps=1)[0][1]
+    assert led.v_target == pytest.approx(base.v_target + lead_v * v_dot, rel=1e-12)
+    assert led.omega_target == pytest.approx(base.omega_target + lead_w * omega_dot, rel=1e-12)
+    # one axis at a time
+    only_v = _targets(kind, lead_v, 0.0, v_dot, omega_dot, steps=1)[0][1]
+    assert only_v.omega_target == base.omega_target
+    assert only_v.v_target == led.v_target
+
+
+def test_lead_target_stays_inside_the_velocity_limits():
+    ctrl = TrackingController(ControllerConfig(limits=LIMITS, lead_v_s=1.0, lead_omega_s=1.0))
+    ref = Reference(0.0, 0.25, 0.0, 0.0, 1.1, 0.9, 2.0, 2.0)
+    _, diag = ctrl.step(0.1, Measurement(0.0, 0.0, 0.0, 1.1, 0.9), ref)
+    assert diag.v_target == LIMITS.max_velocity_mps
+    assert diag.omega_target == LIMITS.max_omega_radps
