@@ -12,7 +12,7 @@ import pytest
 
 from wheelchair_control.core.config import make_controller, make_platform, make_trajectory
 from wheelchair_control.core.control_loop import (ControlLoop, ForwardClock, Level, Mode,
-                                                  reference_at)
+                                                  reference_acceleration, reference_at)
 from wheelchair_control.core.controller import Measurement
 from wheelchair_control.core.param_specs import CONTROLLER
 from wheelchair_control.core.runner import run_once
@@ -654,3 +654,112 @@ def test_one_dropped_message_warns_for_a_while_not_for_the_whole_run():
     status = loop.status(*clock(stamp))
     assert status.level is Level.OK, status.message
     assert status.values['dropped.reference.nonfinite'] == '1'  # the count stays
+
+
+# -- the reference accelerations for a feed-forward lead (issue 18)
+
+LEAD = {'feedforward.linear.lead_s': 0.2, 'feedforward.angular.lead_s': 0.3}
+
+
+def _feed(loop, t, v, w, x):
+    """Give the loop a reference (v, w) with the chair on it at ``x``; return the output."""
+    times = at(t)
+    loop.on_reference(t, x + 0.25, 0.0, 0.0, v, w, **times)
+    loop.on_odom(t, v, w, **times)
+    return loop.on_pose(t, x, 0.0, 0.0, **times)
+
+
+def _accelerating(loop, start_s, steps, a=0.5, alpha=0.3, v0=0.1, w0=0.2, x0=0.0,
+                  period_s=0.1):
+    """Feed references of constant accelerations (a, alpha); return the outputs and x, v, w."""
+    outs = []
+    x, v, w = x0, v0, w0
+    for k in range(steps):
+        v, w = v0 + a * period_s * k, w0 + alpha * period_s * k
+        outs.append(_feed(loop, start_s + period_s * k, v, w, x))
+        x += v * period_s
+    return outs, x, v, w
+
+
+def test_constant_acceleration_references_give_that_acceleration():
+    outs, _, _, _ = _accelerating(_loop(**LEAD), 3.0, 8)
+    assert all(o is not None and o.mode is Mode.TRACKING for o in outs)
+    # the first message has none before it
+    assert (outs[0].reference.v_dot, outs[0].reference.omega_dot) == (0.0, 0.0)
+    for out in outs[1:]:
+        assert out.reference.v_dot == pytest.approx(0.5, rel=1e-9)
+        assert out.reference.omega_dot == pytest.approx(0.3, rel=1e-9)
+
+
+def test_without_a_lead_the_references_keep_no_acceleration():
+    outs, _, _, _ = _accelerating(_loop(), 3.0, 5)
+    assert all((o.reference.v_dot, o.reference.omega_dot) == (0.0, 0.0) for o in outs)
+
+
+def test_a_gap_in_the_references_gives_no_spike():
+    loop = _loop(**LEAD)
+    _, x, v, w = _accelerating(loop, 3.0, 5)
+    # 0.3 s without a message (within input_timeout_s): the mean over the gap, not a spike
+    out = _feed(loop, 3.4 + 0.3, v + 0.15, w + 0.09, x + v * 0.3)
+    assert out is not None and out.mode is Mode.TRACKING
+    assert out.reference.v_dot == pytest.approx(0.5, rel=1e-9)
+    assert out.reference.omega_dot == pytest.approx(0.3, rel=1e-9)
+    # 0.6 s (more than input_timeout_s = 0.5 s): the stream restarted, no acceleration
+    loop = _loop(**LEAD)
+    _, x, v, w = _accelerating(loop, 3.0, 5)
+    out = _feed(loop, 3.4 + 0.6, v + 0.6, w + 0.5, x + v * 0.6)
+    assert out is not None and out.mode is Mode.TRACKING
+    assert (out.reference.v_dot, out.reference.omega_dot) == (0.0, 0.0)
+
+
+def test_a_rearm_forgets_the_references_before_it():
+    loop = _loop(**LEAD)
+    _, x, _, _ = _accelerating(loop, 3.0, 5)
+    loop.set_enabled(False)
+    assert _feed(loop, 3.5, 0.3, 0.0, x).mode is Mode.BRAKING
+    assert _feed(loop, 3.6, 0.0, 0.0, x) is None and loop.mode is Mode.IDLE
+    loop.set_enabled(True)                    # an explicit request: the buffers start afresh
+    first = _feed(loop, 3.7, 0.8, 0.4, x)
+    assert first is not None and first.mode is Mode.TRACKING
+    # 0.8 m/s against the 0 of the message before the re-arm would be 8 m/s^2
+    assert (first.reference.v_dot, first.reference.omega_dot) == (0.0, 0.0)
+    second = _feed(loop, 3.8, 0.85, 0.4, x + 0.08)
+    assert second.reference.v_dot == pytest.approx(0.5, rel=1e-9)
+
+
+def test_a_reset_while_tracking_keeps_the_streams_acceleration():
+    loop = _loop(**LEAD)
+    _, x, v, w = _accelerating(loop, 3.0, 5)
+    loop.reset()                              # theta(0) again; the reference stream goes on
+    out = _feed(loop, 3.5, v + 0.05, w + 0.03, x)
+    assert out is not None and out.mode is Mode.TRACKING
+    assert out.reference.v_dot == pytest.approx(0.5, rel=1e-9)
+    assert out.reference.omega_dot == pytest.approx(0.3, rel=1e-9)
+
+
+def test_a_reference_that_stops_has_no_acceleration():
+    # the trajectory publisher's ~/stop holds the reference at rest at once: 0.3 m/s to 0 in
+    # one message is no deceleration ahead, and must not lead the target past zero
+    led, plain = _loop(**LEAD), _loop()
+    for loop in (led, plain):
+        _, x, v, w = _accelerating(loop, 3.0, 5)
+    stops = [_feed(loop, 3.5, 0.0, 0.0, x) for loop in (led, plain)]
+    for out in stops:
+        assert out is not None and out.mode is Mode.TRACKING
+        assert (out.reference.v_dot, out.reference.omega_dot) == (0.0, 0.0)
+    assert stops[0].diagnostics.v_target == stops[1].diagnostics.v_target
+    assert stops[0].diagnostics.omega_target == stops[1].diagnostics.omega_target
+    # and a stream that starts from rest has its acceleration at once
+    loop = _loop(**LEAD)
+    _feed(loop, 3.0, 0.0, 0.0, 0.0)
+    assert _feed(loop, 3.1, 0.05, 0.0, 0.0).reference.v_dot == pytest.approx(0.5, rel=1e-9)
+
+
+def test_reference_acceleration_by_hand():
+    assert reference_acceleration(2.0, 0.6, -0.1, 1.8, 0.5, 0.1, 0.5) == pytest.approx(
+        (0.5, -1.0))
+    assert reference_acceleration(2.0, 0.6, 0.1, 1.4, 0.5, 0.1, 0.5) == (0.0, 0.0)  # a gap
+    assert reference_acceleration(2.0, 0.6, 0.1, 2.0, 0.5, 0.1, 0.5) == (0.0, 0.0)  # no time
+    assert reference_acceleration(2.0, 0.0, 0.0, 1.9, 0.5, 0.1, 0.5) == (0.0, 0.0)  # at rest
+    assert reference_acceleration(2.0, 0.0, 0.2, 1.9, 0.5, 0.1, 0.5) == pytest.approx(
+        (-5.0, 1.0))                                                         # turning on the spot

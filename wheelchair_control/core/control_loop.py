@@ -78,8 +78,10 @@ Step semantics
   The message carries no accelerations; with a feed-forward lead configured
   (``feedforward.linear.lead_s``, ``feedforward.angular.lead_s`` > 0) the reference's
   ``v_dot``, ``omega_dot`` are the change of its (v, omega) from the buffered message before
-  it, over their stamps (0 without one, or more than ``input_timeout_s`` apart); without a
-  lead they stay 0, as before.
+  it, over their stamps (:func:`reference_acceleration`: 0 without one, more than
+  ``input_timeout_s`` apart, or for a message at rest, v = omega = 0: a reference that
+  stopped holds, and the deceleration that stopped it must not lead the target past zero);
+  without a lead they stay 0, as before.
 - **Odometry for a pose stamp t.**  The latest encoder velocity stamped at or before t, else
   the oldest one held.  Odometry or reference older than ``input_timeout_s`` (on the stamps,
   or by the gate's age) counts as missing.
@@ -268,6 +270,24 @@ class _Ref:
     theta: float
     v: float
     omega: float
+
+
+def reference_acceleration(stamp_s: float, v: float, omega: float, prev_stamp_s: float,
+                           prev_v: float, prev_omega: float,
+                           max_gap_s: float) -> tuple[float, float]:
+    """
+    Return the reference accelerations (v_dot, omega_dot) [m/s^2, rad/s^2] of a message.
+
+    The change of (v, omega) [m/s, rad/s] from the message before it (stamped
+    ``prev_stamp_s``) over their stamps [s]: (0, 0) if they are not 0 < gap <= ``max_gap_s``
+    apart (a gap: the stream restarted) or if the message is at rest (v = omega = 0: a
+    reference that stopped, the trajectory publisher's stop or end, holds; its last
+    deceleration is no acceleration ahead).
+    """
+    gap = stamp_s - prev_stamp_s
+    if not 0.0 < gap <= max_gap_s or (v == 0.0 and omega == 0.0):
+        return 0.0, 0.0
+    return (v - prev_v) / gap, (omega - prev_omega) / gap
 
 
 def reference_at(stamp_s: float, ref_stamp_s: float, x: float, y: float, theta: float,
@@ -686,10 +706,11 @@ class ControlLoop:
         if i > 0 and (self._values['feedforward.linear.lead_s'] > 0.0
                       or self._values['feedforward.angular.lead_s'] > 0.0):
             before = self._refs[i - 1]
-            gap = r.stamp_s - before.stamp_s
-            if 0.0 < gap <= self._values['input_timeout_s']:
-                ref = replace(ref, v_dot=(r.v - before.v) / gap,
-                              omega_dot=(r.omega - before.omega) / gap)
+            v_dot, omega_dot = reference_acceleration(
+                r.stamp_s, r.v, r.omega, before.stamp_s, before.v, before.omega,
+                self._values['input_timeout_s'])
+            if v_dot != 0.0 or omega_dot != 0.0:
+                ref = replace(ref, v_dot=v_dot, omega_dot=omega_dot)
         return ref, r.stamp_s
 
     def _step_pending(self, now_s: float, now_mono_s: float) -> StepOutput | None:
