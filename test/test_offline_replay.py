@@ -118,6 +118,36 @@ def test_recorded_trajectory_moves_the_reference_between_messages():
     assert end.v == 0.0 and end.x == pytest.approx(ref['x'][-1], abs=1e-12)
 
 
+def test_recorded_trajectory_has_the_accelerations_the_node_estimates():
+    # for a feed-forward lead (issue 18): as ControlLoop, from each message and the one before
+    bag = _read(BAGS / 'paper_itc_line_circle')
+    ref = bag['reference']
+    trajectory = replay.RecordedTrajectory(bag['reference'], 0.25, max_gap_s=0.5)
+    t = ref.stamp_s - ref.stamp_s[0]
+    moving = 0
+    for i in range(1, len(ref), 7):
+        sample = trajectory.sample(float(t[i]) + 0.04)  # between messages: message i's
+        gap = ref.stamp_s[i] - ref.stamp_s[i - 1]
+        if ref['v'][i] == 0.0 and ref['omega'][i] == 0.0:
+            assert (sample.v_dot, sample.omega_dot) == (0.0, 0.0)
+            continue
+        moving += 1
+        assert sample.v_dot == pytest.approx((ref['v'][i] - ref['v'][i - 1]) / gap, abs=1e-12)
+        assert sample.omega_dot == pytest.approx((ref['omega'][i] - ref['omega'][i - 1]) / gap,
+                                                 abs=1e-12)
+    assert moving > 10
+    # the line turns into the circle between two messages: omega steps there
+    i = 1 + int(np.flatnonzero(np.diff(ref['omega']))[0])
+    step = (ref['omega'][i] - ref['omega'][i - 1]) / (ref.stamp_s[i] - ref.stamp_s[i - 1])
+    assert step != 0.0
+    assert trajectory.sample(float(t[i])).omega_dot == pytest.approx(step, abs=1e-12)
+    assert trajectory.sample(float(t[i + 1])).omega_dot == 0.0
+    assert trajectory.sample(trajectory.duration_s + 5.0).v_dot == 0.0
+    # messages further apart than max_gap_s carry none
+    apart = replay.RecordedTrajectory(bag['reference'], 0.25, max_gap_s=0.01)
+    assert apart.sample(float(t[i])).omega_dot == 0.0
+
+
 def test_open_loop_on_a_bag_recorded_on_another_clock_takes_the_stamps_as_arrivals():
     """A simulation recorded without use_sim_time: log times on the wall clock, stamps not."""
     controller, _ = _values('paper_itc_line_circle')

@@ -126,7 +126,8 @@ def bag_problem(args: argparse.Namespace) -> tuple[dict[str, Any], str]:
     platform['initial_pose'] = [float(pose['x'][0]), float(pose['y'][0]),
                                 float(pose['theta'][0])]
     a_m: float = controller['geometry.a_m']  # type: ignore[assignment]
-    trajectory = RecordedTrajectory(bag['reference'], a_m)
+    max_gap_s: float = controller['input_timeout_s']  # type: ignore[assignment]
+    trajectory = RecordedTrajectory(bag['reference'], a_m, max_gap_s)
     duration = trajectory.duration_s + dt
     if args.bag_until_s is not None:
         if args.bag_until_s >= trajectory.duration_s:

@@ -58,7 +58,8 @@ class ReferenceSeries:
     v: np.ndarray
     omega: np.ndarray
     #: The reference accelerations per step [m/s^2, rad/s^2] (None: the change of v, omega
-    #: from the step before, as the controller node estimates them from its messages).
+    #: from the step before, as the controller node estimates them from its messages, 0 at
+    #: rest; a recorded reference's samples carry those already).
     v_dot: np.ndarray | None = None
     omega_dot: np.ndarray | None = None
 
@@ -71,8 +72,9 @@ class ReferenceSeries:
             return self.v_dot, self.omega_dot
         gaps = np.diff(self.t_s)
         safe = np.where(gaps > 0.0, gaps, 1.0)
-        v_dot = np.concatenate([[0.0], np.where(gaps > 0.0, np.diff(self.v) / safe, 0.0)])
-        w_dot = np.concatenate([[0.0], np.where(gaps > 0.0, np.diff(self.omega) / safe, 0.0)])
+        use = (gaps > 0.0) & ~((self.v[1:] == 0.0) & (self.omega[1:] == 0.0))
+        v_dot = np.concatenate([[0.0], np.where(use, np.diff(self.v) / safe, 0.0)])
+        w_dot = np.concatenate([[0.0], np.where(use, np.diff(self.omega) / safe, 0.0)])
         return v_dot, w_dot
 
     @classmethod

@@ -19,14 +19,15 @@ Both return a :class:`Replay` whose ``series`` has the core layout
 from __future__ import annotations
 
 import bisect
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from wheelchair_control.core.config import make_controller, make_platform
-from wheelchair_control.core.control_loop import ControlLoop, Mode, reference_at
+from wheelchair_control.core.control_loop import (ControlLoop, Mode, reference_acceleration,
+                                                  reference_at)
 from wheelchair_control.core.simulate import COLUMN, run_closed_loop, SERIES_COLUMNS
 from wheelchair_control.core.trajectories import Reference
 from wheelchair_control.offline.bag_reader import BagData, TopicSeries
@@ -268,10 +269,12 @@ class RecordedTrajectory:
 
     ``t`` counts from the first reference stamp; between messages the latest one is moved
     forward along its own (v, omega) (:func:`ControlLoop.reference_at`); after the last
-    message the reference stands still.
+    message the reference stands still.  Its accelerations are those the node estimates for
+    a feed-forward lead (:func:`~wheelchair_control.core.control_loop.reference_acceleration`,
+    messages at most ``max_gap_s`` apart: the controller's ``input_timeout_s``).
     """
 
-    def __init__(self, reference: TopicSeries, a_m: float) -> None:
+    def __init__(self, reference: TopicSeries, a_m: float, max_gap_s: float = 0.5) -> None:
         if len(reference) == 0:
             raise BagError('the reference topic has no messages')
         self.a_m = float(a_m)
@@ -280,6 +283,11 @@ class RecordedTrajectory:
         self._rows = list(zip(*(reference[k].tolist()
                                 for k in ('x', 'y', 'theta', 'v', 'omega'))))
         self.duration_s = self._t[-1] if len(self._t) > 1 else 0.0
+        stamps = reference.stamp_s.tolist()
+        self._acc = [(0.0, 0.0)] + [
+            reference_acceleration(stamps[i], self._rows[i][3], self._rows[i][4],
+                                   stamps[i - 1], self._rows[i - 1][3], self._rows[i - 1][4],
+                                   max_gap_s) for i in range(1, len(stamps))]
 
     def sample(self, t: float) -> Reference:
         """Return the reference at ``t`` [s after the first reference]."""
@@ -288,7 +296,9 @@ class RecordedTrajectory:
         x, y, theta, v, omega = self._rows[i]
         if t > self.duration_s + MATCH_TOLERANCE_S:
             return reference_at(self._t[i], self._t[i], x, y, theta, 0.0, 0.0, self.a_m)
-        return reference_at(t, self._t[i], x, y, theta, v, omega, self.a_m)
+        ref = reference_at(t, self._t[i], x, y, theta, v, omega, self.a_m)
+        v_dot, omega_dot = self._acc[i]
+        return replace(ref, v_dot=v_dot, omega_dot=omega_dot) if (v_dot or omega_dot) else ref
 
 
 def recorded_period_s(series: TopicSeries) -> float:
@@ -331,7 +341,8 @@ def replay_closed_loop(bag: BagData, controller_values: Mapping[str, Any],
     controller's ``control_period_s``.
     """
     dt = float(dt_s or controller_values['control_period_s'])
-    recorded = RecordedTrajectory(bag['reference'], controller_values['geometry.a_m'])
+    recorded = RecordedTrajectory(bag['reference'], controller_values['geometry.a_m'],
+                                  controller_values['input_timeout_s'])
     if not 0.0 <= from_s < recorded.duration_s:
         raise BagError(f'--from-s {from_s:g} is not inside the recorded reference '
                        f'(0..{recorded.duration_s:g} s)')
