@@ -40,12 +40,6 @@ CALIBRATION = CONFIG / 'trajectory_publisher_calibration.yaml'
 HELD_OUT_SEEDS = (0, 1, 2)
 #: Identified values against the truth: within this fraction.
 TOLERANCE = 0.10
-#: What README's step 3 tunes: gains, the MRAC, and the drive-lag model and the lead, which the
-#: shipped file sets for the nominal chair (issue 18).
-TUNED = ('itc.k_x,itc.k_y,mrac.linear.lambda,mrac.linear.gamma,mrac.angular.lambda,'
-         'mrac.angular.gamma,bias_estimator.gamma_v,bias_estimator.gamma_omega,'
-         'mrac.linear.drive_tau_s,mrac.angular.drive_tau_s,feedforward.linear.lead_s,'
-         'feedforward.angular.lead_s')
 
 
 def _truth() -> dict:
@@ -71,8 +65,7 @@ def path(tmp_path_factory):
     assert tune_cli.main(['--bag', str(bag), '--platform', str(identified), '--params',
                           str(CHAIR), '--params', str(identified), '--bag-until-s',
                           f'{split:.1f}', '--seeds', '4', '--test-seeds', '4',
-                          '--generations', '15', '--tune', TUNED, '--out', str(tuned),
-                          '--quiet']) == 0
+                          '--generations', '15', '--out', str(tuned), '--quiet']) == 0
     return bag, identified, tuned, split, out
 
 
