@@ -25,6 +25,7 @@ SEEDS = (0, 5)
     ('arc', {'sim_platform': {'bias.kind': 'white', 'physical.user_mass_kg': 120.0,
                               'physical.motor_tau_left_s': 0.3,
                               'physical.max_wheel_force_n': 120.0}}),
+    ('waypoints', {'sim_platform': {'physical.inertia_factor': 2.5}}),
 ])
 def test_closed_loop_batch_matches_run_once_on_the_physical_model(scenario, extra):
     params = resolve_scenario(get_scenario(scenario), extra=extra)

@@ -10,7 +10,9 @@ import pytest
 
 from wheelchair_control.core.bias import BiasConfig, BiasKind, BiasProcess
 from wheelchair_control.core.controller import Command
+from wheelchair_control.core.errors import ConfigError
 from wheelchair_control.core.paper_platform import PaperPlatform, PaperPlatformConfig
+from wheelchair_control.core.param_specs import SIM_PLATFORM
 from wheelchair_control.core.physical_platform import (course_slope, PhysicalConfig,
                                                        PhysicalPlatform)
 
@@ -148,3 +150,33 @@ def test_casters_perpendicular_at_start_turn_the_chair():
     drive(quiet, 4.0)
     drive(casters, 4.0)
     assert abs(casters.true_pose().theta) > abs(quiet.true_pose().theta) + 1e-3
+
+
+# -- physical.inertia_factor (issue 18): mass and yaw inertia the drives are not tuned for
+
+def test_inertia_factor_divides_the_first_acceleration_of_the_same_drive_forces():
+    # from rest the PI loops push with the same forces whatever the inertia (their gains are
+    # the nominal mass's) and nothing resists yet: v' = F / (f m), w' = T / (f (I_G + m a^2))
+    h = PhysicalConfig().substep_s
+    firsts = {}
+    for factor in (1.0, 2.5):
+        chair = matched_chair(inertia_factor=factor, motor_gain_right=1.2)
+        chair.step(h, Command(1.0, 2.0))
+        firsts[factor] = chair.true_velocity()
+    v1, w1 = firsts[1.0]
+    assert v1 > 0.0 and w1 > 0.0
+    assert firsts[2.5] == pytest.approx((v1 / 2.5, w1 / 2.5), rel=1e-12)
+
+
+def test_inertia_factor_slows_the_drives_but_not_where_they_settle():
+    nominal, heavy = matched_chair(), matched_chair(inertia_factor=2.5)
+    for chair in (nominal, heavy):
+        drive(chair, 1.0)                                 # the ramp to 0.5 m/s only
+    assert heavy.true_velocity()[0] < nominal.true_velocity()[0] - 0.01
+    for chair in (nominal, heavy):
+        drive(chair, 8.0, v_dot=0.0)
+    # weight and resistance are unchanged: the PI loops settle on the same set-point
+    assert heavy.true_velocity()[0] == pytest.approx(nominal.true_velocity()[0], abs=1e-3)
+    assert heavy.true_velocity()[0] == pytest.approx(0.5, abs=0.01)
+    with pytest.raises(ConfigError, match='inertia_factor'):
+        SIM_PLATFORM.resolve({'physical.inertia_factor': 0.0})
