@@ -33,7 +33,7 @@ def test_derivative_by_hand():
 
 
 def _exact(theta, u0, w0, ur0, wr0, a, alpha, t_s):
-    """The model integrated by scipy to 1e-12 with the references ramping at (a, alpha)."""
+    """Return the model integrated by scipy to 1e-12, the references ramping at (a, alpha)."""
     def rhs(t, y):
         return velocity_derivative(y[0], y[1], ur0 + a * t, wr0 + alpha * t, theta)
     sol = solve_ivp(rhs, (0.0, t_s), [u0, w0], method='DOP853', rtol=1e-12, atol=1e-14)
