@@ -39,6 +39,29 @@ def _case(path: Path):
 EXAMPLES = 60
 
 
+@pytest.fixture(scope='module', autouse=True)
+def _draws_independent_of_the_session():
+    """
+    Keep the package's constants out of hypothesis' draws while this module runs.
+
+    Hypothesis mixes constants from the local modules imported so far into its draws, so the
+    derandomized examples depended on which tests ran before (``make test`` drew a torque-mode
+    schedule that a run of this file alone did not, issue 18): without them they are the same
+    in every session.
+    """
+    from hypothesis.internal.conjecture import providers
+
+    saved = providers._get_local_constants
+    empty = type(providers._local_constants)(
+        integers=providers.SortedSet(), floats=providers.SortedSet(key=providers.float_to_int),
+        bytes=providers.SortedSet(), strings=providers.SortedSet())
+    providers._get_local_constants = lambda: empty
+    providers.CONSTANTS_CACHE.cache.clear()
+    yield
+    providers._get_local_constants = saved
+    providers.CONSTANTS_CACHE.cache.clear()
+
+
 def _describe(report) -> str:
     return '; '.join(f'{v.invariant} at {v.t_s:.3f} s: {v.detail}'
                      for v in report.violations.values())
