@@ -321,6 +321,73 @@ def test_a_heavier_or_lighter_chair_than_nominal_still_holds_and_tracks():
         assert rig.chair.v == pytest.approx(rig.core.setpoint.v_m_s, abs=0.01)
 
 
+def _brake_to_rest(rig, v0=0.4, decel=1.5):
+    """Accelerate to ``v0``, cruise, brake at ``decel`` until the setpoint stops, then hold."""
+    rig.run(1.0)
+    while rig.core.setpoint.v_m_s < v0:
+        rig.accel(0.8)
+        rig.tick()
+    rig.run(0.5, each=lambda: rig.accel(0.0))
+    start = len(rig.log)
+    while rig.core.setpoint.v_m_s > 0.0:
+        rig.accel(-decel)
+        rig.tick()
+    rig.run(1.5, each=lambda: rig.accel(0.0))
+    return rig.log[start:]
+
+
+@pytest.mark.parametrize('slope_deg', [0.0, 4.0, -4.0])
+def test_a_braking_chair_stops_at_zero_instead_of_swinging_back(slope_deg):
+    """
+    A braking chair stops at zero instead of swinging back through it.
+
+    A chair twice the nominal mass lags a full braking setpoint: the integral it builds used to
+    pull it back through zero, to where the setpoint stopped (-0.042 m/s on the flat, -0.031
+    m/s at 4 degrees; issue 18's search: -0.072 m/s after a controller stop on a 6 degree
+    slope).  It stops at zero like the limiter, and then holds where it stopped.
+    """
+    rig = SlopeRig(ChairParams(slope_deg=slope_deg, mass_kg=240.0, yaw_inertia_kg_m2=16.0))
+    log = _brake_to_rest(rig)
+    assert rig.core.run_state is RunState.ENABLED
+    assert min(row['v_ref'] for row in log) == 0.0  # the setpoint never asked to reverse
+    assert min(row['v'] for row in log) > -0.01  # [m/s] (was -0.042 on the flat)
+    assert abs(rig.chair.v) < 2e-3  # held at rest
+    assert rig.core.torque_loop.integral[0] == pytest.approx(
+        -GRAVITY * math.sin(math.radians(slope_deg)) * 240.0 / rig.config.torque.mass_kg,
+        abs=0.05)  # what holds it on the slope
+
+
+def _integrals(steps, rule=True):
+    """Run the loop alone on (v_ref [m/s], a_ref [m/s^2], wheel speed [rad/s]) samples."""
+    loop, _ = _loop()
+    if not rule:
+        loop._stop_at_zero = lambda speeds, overspeed: setattr(loop, '_last_speeds', speeds)
+    out = []
+    for k, (v_ref, a_ref, speed) in enumerate(steps):
+        loop.step(None, WheelSetpoint(v_ref, 0.0, a_ref, 0.0, 0.0, 0.0),
+                  WheelSpeeds(speed, speed, 0.01 * k), True)
+        out.append(loop.integral[0])
+    return out
+
+
+def test_only_a_braking_crossing_of_zero_re_bases_the_integral():
+    """Held at rest since the enable, a chair that swings about zero keeps its integral."""
+    holding = [(0.0, 0.0, w) for w in (0.2, 0.1, -0.1, -0.2, 0.1, 0.2)]
+    assert _integrals(holding) == _integrals(holding, rule=False)
+    # pushed back through zero while the setpoint leads it forward: not braking
+    pushed = [(0.2, 0.5, 0.3), (0.25, 0.5, 0.1), (0.3, 0.5, -0.1), (0.35, 0.5, 0.2)]
+    assert _integrals(pushed) == _integrals(pushed, rule=False)
+    # braking to a setpoint at rest, through zero: the push on backwards goes, down to the
+    # integral while the chair moved
+    braking = [(0.3, 0.0, 1.8), (0.3, 0.0, 1.8), (0.1, -1.5, 1.5), (0.0, 0.0, 1.0),
+               (0.0, 0.0, 0.4), (0.0, 0.0, -0.3), (0.0, 0.0, -0.2)]
+    with_rule, without = _integrals(braking), _integrals(braking, rule=False)
+    assert without[4] < without[1] - 0.2  # the braking lag wound the integral backwards
+    assert with_rule[:5] == without[:5]
+    assert with_rule[5] > without[5] + 0.2
+    assert with_rule[5] >= without[1] - 0.1  # about the moving integral, plus one step
+
+
 # ------------------------------------------------------------------ (d) over-speed
 
 

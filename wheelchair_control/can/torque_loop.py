@@ -69,6 +69,27 @@ advanced (it resumes when feedback returns).  After :data:`FEEDBACK_FAULT_PERIOD
 without usable feedback the loop returns a fault reason (0.1 s at 100 Hz, before the bridge's
 TPDO watchdog at ``drives.heartbeat_timeout_s``, which misses TPDOs that arrive unusable).
 
+Stopping at zero
+----------------
+A PI speed loop is a position loop in disguise: its integral is ``ki`` times how far the chair
+has run ahead of (or fallen behind) the integrated setpoint, plus whatever holds it against the
+slope.  A chair that brakes later than its setpoint (a stop that begins while the loop still
+learns the slope, a controller that keeps braking on a lagging chair) arrives at zero with an
+integral that pulls it back to where the setpoint stopped: through zero and into a reverse
+nobody asked for (issue 18's search, profile torque: -0.062 m/s after a controller stop on a
+slope).  So, as the limiter's :class:`~wheelchair_control.can.limiter.AxisLimiter` ("a
+decelerating axis stops at zero, and stays there until asked to move"), an axis whose measured
+velocity crosses zero while it brakes stops there: the integral's push on through zero is
+dropped, down to the integral of the last sample at which the chair and the setpoint moved the
+same way without braking (what held the chair against the slope and the rolling resistance on
+its way), so that the integral holds the chair where it stopped, and the setpoint's own
+acceleration and the proportional term take it on when it is asked to move (a requested
+reversal re-bases at the crossing too, as the limiter resets its acceleration there).  Braking:
+the setpoint has moved in the chair's direction since the axis last stopped (not a chair held
+at rest since the enable, swinging about zero on a slope), and the setpoint of the previous
+sample was not ahead of the chair.  A measured velocity that only touches zero, an over-speed
+wheel under full braking and the first sample after a reset or lost feedback do not re-base.
+
 Reset
 -----
 Outside Operation Enabled (either drive) the loop gives zero torque and forgets its integrals,
@@ -212,6 +233,14 @@ class TorqueLoop:
         self._overspeed_since: list[float | None] = [None, None]
         self._lagging_since_mono_s: float | None = None
         self._unusable_since_mono_s: float | None = None
+        #: Stopping at zero (module docstring), per axis (linear, angular): the (v, omega)
+        #: measured at the last new sample (None: none since a reset or a gap), the setpoint's
+        #: velocity then, the directions (+1, -1) the setpoint moved in since the last stop at
+        #: zero, and the integral while it last moved without braking.
+        self._last_speeds: tuple[float, float] | None = None
+        self._last_reference: tuple[float, float] = (0.0, 0.0)
+        self._armed: tuple[set[float], set[float]] = (set(), set())
+        self._moving_integral = [0.0, 0.0]
         #: The latest output (for diagnostics).
         self.last = TorqueCommand(0, 0)
 
@@ -249,6 +278,7 @@ class TorqueLoop:
         ff = (_finite_or_zero(reference.accel_m_s2), _finite_or_zero(reference.alpha_rad_s2))
         measured = self._usable(now_mono_s, measured)
         if measured is None:
+            self._last_speeds = None  # no crossing is judged across a gap
             left_nm, right_nm = self._limited(self._torques(ff, (0.0, 0.0), (0.0, 0.0)))
             return TorqueCommand(self._permille('left', left_nm),
                                  self._permille('right', right_nm), self._open_fault(now_mono_s),
@@ -257,14 +287,21 @@ class TorqueLoop:
         period = self.period_s
         v, omega = self.geometry.wheels_to_body(measured.left_rad_s, measured.right_rad_s)
         # the setpoint of the period that the drives measured
-        error = (_finite_or_zero(reference.v_m_s) - ff[0] * period - v,
-                 _finite_or_zero(reference.omega_rad_s) - ff[1] * period - omega)
+        reference_velocity = (_finite_or_zero(reference.v_m_s),
+                              _finite_or_zero(reference.omega_rad_s))
+        error = (reference_velocity[0] - ff[0] * period - v,
+                 reference_velocity[1] - ff[1] * period - omega)
         last = self._last_sample_mono_s
         dt = period if last is None else min(max(0.0, measured.sampled_mono_s - last),
                                              MAX_INTEGRATION_PERIODS * period)
-        if last is None or measured.sampled_mono_s > last:
+        new_sample = last is None or measured.sampled_mono_s > last
+        if new_sample:
             self._last_sample_mono_s = measured.sampled_mono_s
         braking, fault = self._overspeed(measured)
+        if new_sample:
+            self._stop_at_zero((v, omega), any(braking))
+        if new_sample:
+            self._track_setpoint(reference_velocity, ff, (v, omega))
         if dt > 0.0 and not any(braking):
             ki = self.model.speed_ki_per_s2
             new = (self._clamped(0, self._integral[0] + ki * error[0] * dt),
@@ -312,6 +349,45 @@ class TorqueLoop:
             return ''
         return (f'torque mode: no usable wheel speed from the drives for {now_mono_s - since:.3f} '
                 f's (> {bound_s:g} s): the speed loop cannot hold the chair')
+
+    def _stop_at_zero(self, speeds: tuple[float, float], overspeed: bool) -> None:
+        """
+        Re-base the integral of an axis that braked through zero (module docstring).
+
+        ``speeds``: the (v, omega) of the new sample.  Before the integral takes this sample's
+        step: the step of a crossing would carry the braking on.
+        """
+        before = self._last_speeds
+        self._last_speeds = speeds
+        if before is None or overspeed:
+            return
+        integral = list(self._integral)
+        for i in range(2):
+            was, now = before[i], speeds[i]
+            if not (was > 0.0 > now or was < 0.0 < now):
+                continue
+            direction = 1.0 if was > 0.0 else -1.0
+            if direction not in self._armed[i]:
+                continue  # not a motion the setpoint asked for (holding at rest)
+            if self._last_reference[i] * direction >= abs(was):
+                continue  # not braking: the setpoint was ahead of the chair
+            self._armed[i].clear()
+            # the push on through zero goes, down to what held the chair while it moved
+            hold = self._moving_integral[i]
+            integral[i] = (max(integral[i], hold) if direction > 0.0
+                           else min(integral[i], hold))
+        self._integral = (integral[0], integral[1])
+
+    def _track_setpoint(self, velocity: tuple[float, float], ff: tuple[float, float],
+                        speeds: tuple[float, float]) -> None:
+        """Remember the setpoint's velocity, its direction and the integral while it moved."""
+        self._last_reference = velocity
+        for i in range(2):
+            if velocity[i] != 0.0:
+                self._armed[i].add(1.0 if velocity[i] > 0.0 else -1.0)
+                # the chair and the setpoint moving the same way, the setpoint not braking
+                if velocity[i] * ff[i] >= 0.0 and velocity[i] * speeds[i] > 0.0:
+                    self._moving_integral[i] = self._integral[i]
 
     def _torques(self, ff: tuple[float, float], error: tuple[float, float],
                  integral: tuple[float, float]) -> tuple[float, float]:
