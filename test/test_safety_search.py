@@ -86,5 +86,8 @@ def test_regression_case(path):
 def test_the_regression_cases_parse():
     for path in CASES:
         schedule, recorded = load_case(path)
-        assert schedule.faults or schedule.joystick or schedule.requests or schedule.params
+        # something the search drew: an event, or the drive mode or the slope (a schedule in
+        # profile torque mode that breaks an invariant without any event is a finding too)
+        assert (schedule.faults or schedule.joystick or schedule.requests or schedule.params
+                or schedule.drive_mode != 'cyclic_sync_velocity' or schedule.slope_deg)
         assert recorded['violations']

@@ -357,6 +357,34 @@ def test_a_braking_chair_stops_at_zero_instead_of_swinging_back(slope_deg):
         abs=0.05)  # what holds it on the slope
 
 
+def test_a_controller_braking_on_a_lagging_chair_holds_the_setpoint_at_zero():
+    """
+    The setpoint stops at zero while the commands brake a chair that still rolls forward.
+
+    The controller brakes on the chair's velocity (-v / tau, tau 0.2 s): a chair that lags its
+    setpoint (here twice the nominal mass, the torque at 60 %) still rolls when the setpoint
+    reaches zero, and the braking went on taking the setpoint backwards (issue 18's search:
+    -0.084 m/s, the chair -0.064 m/s).
+    """
+    rig = SlopeRig(ChairParams(mass_kg=240.0, yaw_inertia_kg_m2=16.0),
+                   **{'torque.max_torque': 600})
+    rig.run(1.0)
+    rig.run(1.0, each=lambda: rig.accel(0.8))
+    start = len(rig.log)
+    idle = {'since_standstill': False}
+
+    def brake():  # as the controller: -v / tau, idle once at standstill (0.01 m/s)
+        idle['since_standstill'] = idle['since_standstill'] or abs(rig.chair.v) < 0.01
+        rig.accel(0.0 if idle['since_standstill'] else max(-1.5, -rig.chair.v / 0.2))
+
+    rig.run(2.0, each=brake)
+    log = rig.log[start:]
+    assert rig.core.run_state is RunState.ENABLED
+    assert min(row['v_ref'] for row in log) == 0.0
+    assert min(row['v'] for row in log) > -0.01
+    assert abs(rig.chair.v) < 2e-3
+
+
 def _integrals(steps, rule=True):
     """Run the loop alone on (v_ref [m/s], a_ref [m/s^2], wheel speed [rad/s]) samples."""
     loop, _ = _loop()

@@ -854,6 +854,8 @@ class BridgeCore:
             acting = (gate.last is not None and now_mono_s - gate.last.arrival_mono_s
                       <= self.config.accel_cmd_period_s)
             accel = self._accel if acting else (0.0, 0.0)
+            if self.config.mode is Mode.PROFILE_TORQUE:
+                accel = self._braking_stays_at_zero(accel)
             # a full braking command (towards rest at the deceleration limit: the controller's
             # stops) drops an acceleration of the other sign at once, so it never acts as more
             # acceleration; within the limits the jerk limit applies (tracking)
@@ -871,6 +873,30 @@ class BridgeCore:
         else:  # at rest with no motion commanded (Nav2 between goals): hold, stay enabled
             self.limiter.reset()
             self.setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def _braking_stays_at_zero(self, accel: tuple[float, float]) -> tuple[float, float]:
+        """
+        Torque mode: return ``accel`` with the axes whose setpoint braked to zero held there.
+
+        A setpoint that the limiter stopped at zero stays there while the command pushes it on
+        against a chair that still moves the other way: the command brakes a chair that lags
+        its setpoint (the speed loop at its torque limit), it does not ask to reverse.  The
+        controller brakes on the chair's velocity, so without this it took the setpoint on
+        through zero (issue 18's search: to -0.084 m/s, the chair to -0.064 m/s, after a stop
+        on its tracking error).  At a zero setpoint the speed loop brakes the chair to rest
+        (:mod:`~wheelchair_control.can.torque_loop`, stopping at zero); the setpoint moves again
+        once the chair has stopped, or at a command the other way.
+        """
+        speeds = wheel_speeds(self.config.geometry, [d.feedback for d in self.drives])
+        if speeds is None:
+            return accel
+        measured = self.config.geometry.wheels_to_body(speeds.left_rad_s, speeds.right_rad_s)
+        held = list(accel)
+        for i, axis in enumerate((self.limiter.linear, self.limiter.angular)):
+            if (axis.state.velocity == 0.0 and measured[i] * accel[i] < 0.0
+                    and abs(measured[i]) > REST_SETPOINT[i]):
+                held[i] = 0.0
+        return held[0], held[1]
 
     @staticmethod
     def _full_braking(axis: AxisLimiter, accel: float) -> bool:

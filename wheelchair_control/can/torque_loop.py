@@ -76,15 +76,17 @@ has run ahead of (or fallen behind) the integrated setpoint, plus whatever holds
 slope.  A chair that brakes later than its setpoint (a stop that begins while the loop still
 learns the slope, a controller that keeps braking on a lagging chair) arrives at zero with an
 integral that pulls it back to where the setpoint stopped: through zero and into a reverse
-nobody asked for (issue 18's search, profile torque: -0.062 m/s after a controller stop on a
-slope).  So, as the limiter's :class:`~wheelchair_control.can.limiter.AxisLimiter` ("a
+nobody asked for (issue 18's search, profile torque: -0.072 m/s after a controller stop on a
+6 degree slope).  So, as the limiter's :class:`~wheelchair_control.can.limiter.AxisLimiter` ("a
 decelerating axis stops at zero, and stays there until asked to move"), an axis whose measured
 velocity crosses zero while it brakes stops there: the integral's push on through zero is
 dropped, down to the integral of the last sample at which the chair and the setpoint moved the
-same way without braking (what held the chair against the slope and the rolling resistance on
-its way), so that the integral holds the chair where it stopped, and the setpoint's own
-acceleration and the proportional term take it on when it is asked to move (a requested
-reversal re-bases at the crossing too, as the limiter resets its acceleration there).  Braking:
+same way without braking and within the torque limit (what held the chair against the slope
+and the rolling resistance on its way), so that the integral holds the chair where it
+stopped, and the setpoint's own acceleration and the proportional term take it on when it is
+asked to move (a requested reversal re-bases at the crossing too, as the limiter resets its
+acceleration there).  The bridge, for its part, holds a setpoint braked to zero there while the
+chair still rolls the other way (``BridgeCore._braking_stays_at_zero``).  Braking:
 the setpoint has moved in the chair's direction since the axis last stopped (not a chair held
 at rest since the enable, swinging about zero on a slope), and the setpoint of the previous
 sample was not ahead of the chair.  A measured velocity that only touches zero, an over-speed
@@ -300,8 +302,6 @@ class TorqueLoop:
         braking, fault = self._overspeed(measured)
         if new_sample:
             self._stop_at_zero((v, omega), any(braking))
-        if new_sample:
-            self._track_setpoint(reference_velocity, ff, (v, omega))
         if dt > 0.0 and not any(braking):
             ki = self.model.speed_ki_per_s2
             new = (self._clamped(0, self._integral[0] + ki * error[0] * dt),
@@ -311,6 +311,9 @@ class TorqueLoop:
                     self._torques(ff, error, self._integral)):
                 self._integral = new
         unlimited = self._torques(ff, error, self._integral)
+        if new_sample:
+            self._track_setpoint(reference_velocity, ff, (v, omega),
+                                 self._peak(unlimited) > self.limit_nm or any(braking))
         if not fault:
             fault = self._lagging(measured.sampled_mono_s, error,
                                   self._peak(unlimited) > self.limit_nm)
@@ -379,14 +382,15 @@ class TorqueLoop:
         self._integral = (integral[0], integral[1])
 
     def _track_setpoint(self, velocity: tuple[float, float], ff: tuple[float, float],
-                        speeds: tuple[float, float]) -> None:
+                        speeds: tuple[float, float], saturated: bool) -> None:
         """Remember the setpoint's velocity, its direction and the integral while it moved."""
         self._last_reference = velocity
         for i in range(2):
             if velocity[i] != 0.0:
                 self._armed[i].add(1.0 if velocity[i] > 0.0 else -1.0)
                 # the chair and the setpoint moving the same way, the setpoint not braking
-                if velocity[i] * ff[i] >= 0.0 and velocity[i] * speeds[i] > 0.0:
+                if (not saturated and velocity[i] * ff[i] >= 0.0
+                        and velocity[i] * speeds[i] > 0.0):
                     self._moving_integral[i] = self._integral[i]
 
     def _torques(self, ff: tuple[float, float], error: tuple[float, float],
