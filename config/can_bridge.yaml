@@ -4,8 +4,10 @@
 # Geometry and the node ids are read-only: they are hardware identity.
 can_bridge:
   ros__parameters:
-    # SCHED_FIFO for the SYNC thread (0: off); needs rtprio (README, On the chair)
-    realtime: {priority: 0, cpu: -1}
+    # SCHED_FIFO 80 for the SYNC thread, 79 for the bridge's other threads (0: off); needs
+    # rtprio (README, On the chair), else a warning. Without it a busy computer stops the chair
+    # late (RELIABILITY.md, the deployment's cpu_starvation).
+    realtime: {priority: 80, cpu: -1}
     autostart: true
     can:
       interface: socketcan

@@ -42,11 +42,13 @@ def test_chair_and_sim_values():
     sim = CAN_BRIDGE.resolve(params_for_node([CONFIG / 'can_bridge_sim.yaml'], 'can_bridge'))
     assert sim['can.interface'] == 'virtual'
     differ = {k for k in chair if chair[k] != sim[k]}
-    # the bus, the simulated right drive's mounting, and heartbeat and RPDO timeouts for drives
-    # that share the bridge's process
+    # the bus, the simulated right drive's mounting, heartbeat and RPDO timeouts for drives
+    # that share the bridge's process, and the chair's real-time bridge (a simulated chain runs
+    # the bridge in the process of everything else: a test, the bring-up)
     assert differ == {'can.interface', 'can.channel', 'drives.right.inverted',
                       'drives.heartbeat_timeout_s', 'drives.master_heartbeat_timeout_ms',
-                      'drives.rpdo_timeout_ms'}
+                      'drives.rpdo_timeout_ms', 'realtime.priority'}
+    assert chair['realtime.priority'] > 0 and sim['realtime.priority'] == 0
     assert sim['drives.heartbeat_timeout_s'] > chair['drives.heartbeat_timeout_s']
     assert sim['drives.rpdo_timeout_ms'] > chair['drives.rpdo_timeout_ms']
 

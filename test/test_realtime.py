@@ -1,4 +1,4 @@
-"""The SYNC thread's real-time scheduling (``can.realtime``): applied per thread, never a crash."""
+"""The SYNC thread's real-time scheduling (``can.realtime``): per thread, its process one below, never a crash."""
 
 from __future__ import annotations
 
@@ -66,3 +66,46 @@ def test_without_the_right_the_warning_says_what_to_grant():
     os.waitpid(pid, 0)
     assert 'may not use SCHED_FIFO' in text and 'LimitRTPRIO' in text, text
     assert text.endswith(f'({os.SCHED_OTHER}, 0))'), text
+
+
+#: Run in a process of its own (the test process must not stay under SCHED_FIFO): a helper
+#: thread, then apply_realtime with others_priority from a third thread; print each thread's
+#: policy, and a child process's.
+_PROCESS_SCRIPT = '''
+import os, subprocess, sys, threading
+from wheelchair_control.can.realtime import apply_realtime, current_policy
+seen = {}
+hold = threading.Event()
+def helper():
+    hold.wait()
+    seen['helper'] = current_policy()
+h = threading.Thread(target=helper)
+h.start()
+def sync():
+    seen['warnings'] = apply_realtime(10, (), 9)
+    seen['sync'] = current_policy()
+    seen['child'] = subprocess.run([sys.executable, '-c', 'import os; print(os.sched_getscheduler(0))'],
+                                   capture_output=True, text=True).stdout.strip()
+t = threading.Thread(target=sync)
+t.start(); t.join()
+hold.set(); h.join()
+seen['main'] = current_policy()
+print(repr(seen))
+'''
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason='SCHED_FIFO needs the right (root here)')
+def test_the_other_threads_of_the_process_go_one_below_and_children_start_normal():
+    """The SYNC step needs the GIL: a starved thread of the same process must not hold it."""
+    import ast
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, '-c', _PROCESS_SCRIPT], capture_output=True,
+                         text=True, timeout=60)
+    seen = ast.literal_eval(out.stdout.strip().splitlines()[-1])
+    assert seen['warnings'] == []
+    assert seen['sync'] == (os.SCHED_FIFO, 10)
+    assert seen['helper'] == (os.SCHED_FIFO, 9)
+    assert seen['main'] == (os.SCHED_FIFO, 9)
+    assert seen['child'] == str(os.SCHED_OTHER)

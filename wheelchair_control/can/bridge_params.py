@@ -83,8 +83,10 @@ PARAMS: tuple[ParamSpec, ...] = (
               'SYNC and setpoint rate (the control period of the drives)', 'Hz',
               min_value=10.0, max_value=1000.0, read_only=True),
     ParamSpec('realtime.priority', 'int', 0,
-              'SCHED_FIFO priority of the SYNC thread (1-98; 0: normal scheduling); without '
-              'the right (limits.conf rtprio, systemd LimitRTPRIO) a warning, never a crash',
+              'SCHED_FIFO priority of the SYNC thread (1-98; 0: normal scheduling), the other '
+              "threads of the bridge's process one below (they may hold the GIL the SYNC step "
+              'needs); without the right (limits.conf rtprio, systemd LimitRTPRIO) a warning, '
+              'never a crash',
               min_value=0, max_value=98, read_only=True),
     ParamSpec('realtime.cpu', 'int', -1, 'CPU the SYNC thread is pinned to (-1: any)',
               min_value=-1, max_value=1023, read_only=True),

@@ -88,6 +88,11 @@ class StopBound:
         also bounds every braking command of the controller.
     margin_m:
         Added distance [m].
+    braking_tau_s:
+        Time constant of the controller's braking [s] (0 when the controller does not brake:
+        a stop of the bridge or of the drives).  The controller brakes as ``-v / tau`` within
+        ``decel``: below ``v = decel * tau`` the speed decays exponentially, which runs
+        ``decel * tau^2 / 2`` farther than ``decel`` would (at most, from any speed).
     jerk_mps3:
         Jerk limit of a ramped stop [m/s^3] (``inf`` for a quick stop): reaching ``decel``
         takes ``decel / jerk``, which adds at most ``v a / (2 j)`` to the distance (``a^3 / (24
@@ -103,13 +108,15 @@ class StopBound:
     decel_mps2: float
     margin_m: float = D_MAX_MARGIN_M
     jerk_mps3: float = math.inf
+    braking_tau_s: float = 0.0
 
     def d_max(self, v_mps: float) -> float:
         """Return the longest safe stopping distance from ``v_mps`` [m/s] [m]."""
         v, a, j = abs(v_mps), self.decel_mps2, self.jerk_mps3
         t = self.detect_bound_s + self.sync_period_s + self.reaction_s
         jerk_term = v * a / (2.0 * j) if math.isfinite(j) else 0.0
-        return v * t + v * v / (2.0 * a) + jerk_term + self.margin_m
+        tail_term = 0.5 * a * self.braking_tau_s ** 2
+        return v * t + v * v / (2.0 * a) + jerk_term + tail_term + self.margin_m
 
 
 @dataclass

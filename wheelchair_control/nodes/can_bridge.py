@@ -316,13 +316,15 @@ class CanBridge(Node):
         config = self.config
         assert config is not None
         if config.realtime_priority or config.realtime_cpus:
-            warnings = apply_realtime(config.realtime_priority, config.realtime_cpus)
+            others = max(1, config.realtime_priority - 1)
+            warnings = apply_realtime(config.realtime_priority, config.realtime_cpus, others)
             for text in warnings:
                 self.get_logger().warning(text)
             if not warnings:
                 self.get_logger().info(
                     f'SYNC thread: SCHED_FIFO priority {config.realtime_priority}'
-                    + (f', CPUs {list(config.realtime_cpus)}' if config.realtime_cpus else ''))
+                    + (f', CPUs {list(config.realtime_cpus)}' if config.realtime_cpus else '')
+                    + f'; the other threads of the process: SCHED_FIFO {others}')
         run_every(config.sync_period_s, stop, self._guarded(self._step))
 
     def _step(self) -> None:

@@ -63,7 +63,7 @@ from std_srvs.srv import SetBool, Trigger
 from wheelchair_control.can.bridge_params import CAN_BRIDGE
 from wheelchair_control.can.cia402 import State
 from wheelchair_control.can.sim_drive import DisableKind, FaultKind, SimDriveParams
-from wheelchair_control.core.control_loop import Mode
+from wheelchair_control.core.control_loop import BRAKING_TIME_CONSTANT_PERIODS, Mode
 from wheelchair_control.core.fault_metrics import (Expect, InjectionResult, measure_injection,
                                                    StopBound, summarise_class, Trace)
 from wheelchair_control.nodes import bringup as bu
@@ -1301,7 +1301,9 @@ def stop_bound(cls: FaultClass, controller: dict[str, Any], bridge: dict[str, An
                      reaction_s=SimDriveParams().velocity_time_constant_s,
                      decel_mps2=(min(quick_stop, bridge['limits.linear.x.max_deceleration'])
                                  if ramped else quick_stop),
-                     jerk_mps3=bridge['limits.linear.x.max_jerk'] if ramped else math.inf)
+                     jerk_mps3=bridge['limits.linear.x.max_jerk'] if ramped else math.inf,
+                     braking_tau_s=(BRAKING_TIME_CONSTANT_PERIODS * controller['control_period_s']
+                                    if cls.bound == 'input' else 0.0))
 
 
 def max_speed_mps(controller: dict[str, Any], bridge: dict[str, Any]) -> float:
