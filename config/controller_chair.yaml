@@ -34,7 +34,7 @@ controller:
       theta_max: [10.0, 20.0]
       leakage: 0.0
     limits:
-      linear: {max_velocity: 1.0, min_velocity: -0.5, max_acceleration: 1.5, max_deceleration: 2.0}
+      linear: {max_velocity: 1.0, min_velocity: -0.5, max_acceleration: 1.5, max_deceleration: 1.5}
       angular: {max_velocity: 1.2, max_acceleration: 3.0}
     reverse: {offset_m: 0.25, hysteresis_mps: 0.02}
     input_timeout_s: 0.5

@@ -70,3 +70,21 @@ def test_frames_and_joints_that_cannot_work_are_refused(values, words):
     """Issue 17 item 5: an empty base frame, odom = base, one joint name for both wheels."""
     with pytest.raises(ConfigError, match=words):
         CAN_BRIDGE.resolve({'can.interface': 'virtual', **values})
+
+
+def test_the_chair_controller_never_commands_more_braking_than_the_bridge_executes():
+    """
+    The controller brakes on a velocity predicted from its own commands when odometry is lost.
+
+    A deceleration the bridge clips makes that prediction reach zero while the chair still
+    rolls: the controller goes idle, the bridge holds the rest until its watchdog (seen in the
+    deployment campaign: 0.31 m/s held, stops 0.04 m past d_max with 2.0 against 1.5 m/s^2).
+    """
+    from wheelchair_control.core.param_specs import CONTROLLER
+    chair = CAN_BRIDGE.resolve(params_for_node([CONFIG / 'can_bridge.yaml'], 'can_bridge'))
+    controller = CONTROLLER.resolve(params_for_node([CONFIG / 'controller_chair.yaml'],
+                                                    'controller'))
+    assert (controller['limits.linear.max_deceleration']
+            <= chair['limits.linear.x.max_deceleration'])
+    assert (controller['limits.angular.max_acceleration']
+            <= chair['limits.angular.z.max_deceleration'])

@@ -1,4 +1,4 @@
-"""The SYNC thread's real-time scheduling (``can.realtime``): per thread, its process one below, never a crash."""
+"""The SYNC thread's real-time scheduling (``can.realtime``): its process one below, no crash."""
 
 from __future__ import annotations
 
@@ -71,7 +71,7 @@ def test_without_the_right_the_warning_says_what_to_grant():
 #: Run in a process of its own (the test process must not stay under SCHED_FIFO): a helper
 #: thread, then apply_realtime with others_priority from a third thread; print each thread's
 #: policy, and a child process's.
-_PROCESS_SCRIPT = '''
+_PROCESS_SCRIPT = """
 import os, subprocess, sys, threading
 from wheelchair_control.can.realtime import apply_realtime, current_policy
 seen = {}
@@ -84,14 +84,14 @@ h.start()
 def sync():
     seen['warnings'] = apply_realtime(10, (), 9)
     seen['sync'] = current_policy()
-    seen['child'] = subprocess.run([sys.executable, '-c', 'import os; print(os.sched_getscheduler(0))'],
-                                   capture_output=True, text=True).stdout.strip()
+    child = [sys.executable, '-c', 'import os; print(os.sched_getscheduler(0))']
+    seen['child'] = subprocess.run(child, capture_output=True, text=True).stdout.strip()
 t = threading.Thread(target=sync)
 t.start(); t.join()
 hold.set(); h.join()
 seen['main'] = current_policy()
 print(repr(seen))
-'''
+"""
 
 
 @pytest.mark.skipif(os.geteuid() != 0, reason='SCHED_FIFO needs the right (root here)')
