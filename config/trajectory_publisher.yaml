@@ -37,5 +37,6 @@ trajectory_publisher:
       max_centripetal_acceleration: 0.5
       min_spacing_m: 0.25
       allow_reverse: true
+      tolerance_m: 0.05
     path_resolution_s: 0.1
     qos_depth: 10

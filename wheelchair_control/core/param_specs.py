@@ -251,9 +251,14 @@ TRAJECTORY_PUBLISHER = NodeSpec('trajectory_publisher', _GEOMETRY + (
     P('path.max_centripetal_acceleration', 'double', 0.5, 'Largest kappa v^2 along a path',
       'm/s^2', 0.01, 5.0),
     P('path.min_spacing_m', 'double', 0.25, 'Path points closer than this to the previous '
-      'kept one are dropped before the spline', 'm', 0.01, 5.0),
+      'kept one are dropped before the spline (never a corner the tolerance needs)', 'm',
+      0.01, 5.0),
     P('path.allow_reverse', 'bool', True, "Drive backwards where the path's poses face away "
-      'from the direction of travel (off: such paths are refused)'),
+      'from the direction of travel (off: such paths are refused, and a cusp of a path '
+      'without yaws is a corner turned on the spot)'),
+    P('path.tolerance_m', 'double', 0.05, "The path's corridor: the reference's C point "
+      'stays this close to the polyline; a corner it cannot round within it is a stop and a '
+      'turn on the spot', 'm', 0.005, 2.0),
     # node-only parameters
     P('path_resolution_s', 'double', 0.1, 'Time between two poses of reference_path', 's',
       0.001, 10.0),

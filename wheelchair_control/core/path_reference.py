@@ -53,6 +53,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from wheelchair_control.core.errors import TrajectoryError
+from wheelchair_control.core.path_corridor import (interval_excess, polyline_distance, simplify,
+                                                   turning_angles)
 from wheelchair_control.core.geometry import (g_from_c, QUATERNION_NORM_TOLERANCE, TWO_PI,
                                               wrap_angle)
 from wheelchair_control.core.trajectories import Reference
@@ -70,8 +72,14 @@ JOIN_TIME_S = 2.0
 JOIN_MIN_M = 0.5
 #: Points of the spline's arc-length table per metre.
 _TABLE_POINTS_PER_M = 200
-#: Consecutive chords more than this apart make a cusp [rad].
+#: Consecutive chords more than this apart make a cusp [rad] ...
 CUSP_ANGLE_RAD = math.pi / 2.0
+#: ... by more than this in the cosine [-].
+CUSP_MARGIN = 1e-9
+#: Default of the path's tolerance: the reference of C stays this close to its polyline [m].
+TOLERANCE_M = 0.05
+#: A turn on the spot at a corner smaller than this is left out [rad].
+MIN_TURN_RAD = 1e-9
 #: Most poses a plan may have: a kilometre of Nav2 path on a 5 cm costmap grid [-].
 MAX_PLAN_POSES = 20_000
 #: Every point of a plan lies within this distance of its frame's origin [m].
@@ -272,25 +280,6 @@ def join_distance_m(speed_mps: float) -> float:
     return max(JOIN_MIN_M, JOIN_TIME_S * abs(speed_mps))
 
 
-def polyline_distance(points_xy: np.ndarray, query_xy: np.ndarray) -> np.ndarray:
-    """
-    Return the distance [m] of each query point to the polyline through ``points_xy``.
-
-    ``points_xy``: shape (N, 2), N >= 1; ``query_xy``: shape (M, 2); returns shape (M,).
-    """
-    pts = np.asarray(points_xy, dtype=float).reshape(-1, 2)
-    q = np.asarray(query_xy, dtype=float).reshape(-1, 2)
-    if len(pts) == 1:
-        return np.hypot(*(q - pts[0]).T)
-    a = pts[:-1][None, :, :]
-    ab = (pts[1:] - pts[:-1])[None, :, :]
-    ap = q[:, None, :] - a
-    length2 = np.maximum(np.sum(ab * ab, axis=2), 1e-300)
-    s = np.clip(np.sum(ap * ab, axis=2) / length2, 0.0, 1.0)
-    d = ap - s[:, :, None] * ab
-    return np.sqrt(np.min(np.sum(d * d, axis=2), axis=1))
-
-
 # -- pieces of a reference --------------------------------------------------------------------
 
 @dataclass(frozen=True, slots=True)
@@ -351,13 +340,17 @@ class _SegmentPiece:
 
     ``points`` shape (N, 2) in the direction of travel; ``start`` the state to leave from (its
     point is ``points[0]``); ``end_heading`` the travel direction at the end [rad] or None.
+    ``profile``: build the speed profile now (else :meth:`build_profile` later: a corridor
+    check looks at the geometry first).
     """
 
     def __init__(self, points: np.ndarray, sign: float, start: _State,
-                 end_tangent: float | None, limits: PathLimits) -> None:
+                 end_tangent: float | None, limits: PathLimits, profile: bool = True) -> None:
         from scipy.interpolate import make_interp_spline
 
         self.sign = sign
+        self._start_speed = abs(start.v)
+        self._limits = limits
         chords = np.hypot(*np.diff(points, axis=0).T)
         knots = np.concatenate([[0.0], np.cumsum(chords)])
         # the travel direction at the start: the heading forwards, opposite when reversing
@@ -372,6 +365,7 @@ class _SegmentPiece:
                       (2, np.zeros(2))]
         else:
             bc_end = [(2, np.zeros(2)), (3, np.zeros(2))]
+        self._knots = knots
         self._spline = make_interp_spline(knots, points, k=5, bc_type=(bc_start, bc_end))
         self._d1 = self._spline.derivative(1)
         self._d2 = self._spline.derivative(2)
@@ -385,10 +379,30 @@ class _SegmentPiece:
         arclen = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(u))])
         self._u_table, self._s_table = u, arclen
         self.length_m = float(arclen[-1])
-        self._profile(abs(start.v), limits)
         x_end, y_end, phi_end, _, _ = self._geometry(self.length_m)
         theta_end = phi_end if sign > 0 else phi_end + math.pi
         self.end = _State(x_end, y_end, theta_end, 0.0, 0.0)
+        self.duration_s = math.nan
+        if profile:
+            self.build_profile()
+
+    def build_profile(self) -> None:
+        """Build the speed profile (module docstring, Speed) and the duration."""
+        self._profile(self._start_speed, self._limits)
+
+    def corridor_samples(self) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Return points of the curve every :data:`GRID_STEP_M` or less, and their intervals.
+
+        Shapes (M, 2) [m] and (M,): the interval ``j`` of the spline's knots (between input
+        points ``j`` and ``j + 1``) each point lies on.
+        """
+        cells = max(1, math.ceil(self.length_m / GRID_STEP_M))
+        s = np.linspace(0.0, self.length_m, cells + 1)
+        u = np.interp(s, self._s_table, self._u_table)
+        interval = np.clip(np.searchsorted(self._knots, u, side='right') - 1, 0,
+                           len(self._knots) - 2)
+        return np.asarray(self._spline(u)), interval
 
     def _geometry_many(self, s: np.ndarray) -> tuple[np.ndarray, ...]:
         """Return x, y, travel direction phi, curvature kappa, dkappa/ds at arc lengths s."""
@@ -515,8 +529,11 @@ def _chord_signs(pts: np.ndarray, yaws: Sequence[float | None], allow_reverse: b
         prev, chord = chords[:-1], chords[1:]
         dot = prev[:, 0] * chord[:, 0] + prev[:, 1] * chord[:, 1]
         norms = np.hypot(prev[:, 0], prev[:, 1]) * np.hypot(chord[:, 0], chord[:, 1])
-        cusp[1:] = dot < math.cos(CUSP_ANGLE_RAD) * norms
+        # a right angle is no cusp, whatever the rounding of its coordinates
+        cusp[1:] = dot < (math.cos(CUSP_ANGLE_RAD) - CUSP_MARGIN) * norms
     cusp &= ~has_yaw
+    if not allow_reverse:
+        cusp[:] = False   # a cusp without yaws is a corner: turned on the spot (corridor)
     flips = np.cumsum(cusp)
     last = np.maximum.accumulate(np.where(has_yaw, np.arange(n), -1))
     base = np.where(last >= 0, by_yaw[np.maximum(last, 0)], 1.0)
@@ -526,23 +543,6 @@ def _chord_signs(pts: np.ndarray, yaws: Sequence[float | None], allow_reverse: b
         i = int(np.argmax(signs < 0.0))
         raise TrajectoryError(f'path: chord {i} is driven backwards and reversing is off')
     return signs.tolist()
-
-
-def _thin(points: np.ndarray, min_spacing_m: float) -> np.ndarray:
-    """Keep the first and last point and those at least ``min_spacing_m`` from the last kept."""
-    xy = points.tolist()  # plain floats: the same arithmetic, without numpy's cost per point
-    kept = [xy[0]]
-    kx, ky = xy[0]
-    for x, y in xy[1:-1]:
-        if math.hypot(x - kx, y - ky) >= min_spacing_m:
-            kept.append([x, y])
-            kx, ky = x, y
-    last = xy[-1]
-    if len(kept) > 1 and math.hypot(last[0] - kx, last[1] - ky) < 0.5 * min_spacing_m:
-        kept[-1] = last
-    else:
-        kept.append(last)
-    return np.array(kept)
 
 
 class PathReference:
@@ -564,16 +564,34 @@ class PathReference:
         Points closer than this to the previous kept one are dropped (a planner's grid).
     allow_reverse:
         Drive chords backwards where the poses face away from them; off: such a path is
-        refused (planners that leave the orientations unset).
+        refused (planners that leave the orientations unset), and a cusp of a path without
+        yaws is a corner turned on the spot.
+    tolerance_m:
+        The corridor: the C point of the reference stays this close to the path's polyline
+        [m] (module docstring, Corridor).
+
+    Attributes
+    ----------
+    corridor_m:
+        The largest distance of the reference's C point from the path's polyline the build
+        measured (every :data:`GRID_STEP_M` along the curves, the join's first leg left out)
+        [m]; above ``tolerance_m`` only where no stop could help (module docstring).
+    corner_stops:
+        How many corners the reference stops at and turns on the spot.
 
     """
 
     def __init__(self, poses: Sequence[PathPose], a_m: float, limits: PathLimits,
                  start: Reference | None = None, min_spacing_m: float = 0.25,
-                 allow_reverse: bool = True) -> None:
+                 allow_reverse: bool = True, tolerance_m: float = TOLERANCE_M) -> None:
         check_plan(poses, None if start is None else (float(start.x_c), float(start.y_c)))
         if not min_spacing_m > 0.0:
             raise TrajectoryError('path: min_spacing_m must be > 0')
+        if not (tolerance_m > 0.0 and math.isfinite(tolerance_m)):
+            raise TrajectoryError(f'path: tolerance_m must be > 0, got {tolerance_m}')
+        self.tolerance_m = float(tolerance_m)
+        self.corridor_m = 0.0
+        self.corner_stops = 0
         self.a_m = float(a_m)
         self.limits = limits
         self.name = 'path'
@@ -718,22 +736,93 @@ class PathReference:
 
     def _add_segment(self, pieces: list[_Piece], pts: np.ndarray, sign: float, state: _State,
                      end_tangent: float | None, min_spacing_m: float) -> _State:
-        """Append the pieces of one segment leaving from ``state``; return its end state."""
-        pts = _thin(pts, min_spacing_m)
+        """
+        Append the pieces of one segment leaving from ``state``; return its end state.
+
+        The corridor (module docstring): the spline through the kept points is checked
+        against the segment's polyline; where it strays too far, it is cut at the sharpest
+        kept corner near there (a stop and a turn on the spot), or it leaves from rest along
+        its first chord, or it ends along its last chord and turns on the spot to the end yaw.
+        """
+        kept = simplify(pts, self.tolerance_m, min_spacing_m)
+        angles = turning_angles(pts[kept])
+        last = len(kept) - 1
+        first = 0
+        end_along_chord = False
+        while True:
+            end = last
+            turn_first = first > 0
+            while True:
+                tangent = end_tangent if end == last and not end_along_chord else None
+                if end < last or end_along_chord:
+                    chord = pts[kept[end]] - pts[kept[end - 1]]
+                    tangent = math.atan2(chord[1], chord[0])
+                built, segment = self._sub_segment(pts[kept[first:end + 1]], sign, state,
+                                                   tangent, turn_first)
+                samples, intervals = segment.corridor_samples()
+                excess = interval_excess(samples, intervals, pts, kept[first:end + 1])
+                if first == 0 and abs(state.v) > REST_SPEED_MPS:
+                    excess[0] = 0.0   # the join's first leg: it leaves as the chair moves
+                bad = np.nonzero(excess > self.tolerance_m)[0]
+                if len(bad) == 0:
+                    break
+                j = int(bad[0])
+                at_rest = abs(state.v) <= REST_SPEED_MPS
+                if j == 0 and at_rest and not turn_first:
+                    turn_first = True
+                    continue
+                if (j == len(excess) - 1 and end == last and end_tangent is not None
+                        and not end_along_chord):
+                    end_along_chord = True
+                    continue
+                near = [v for v in range(max(j - 1, 1), min(j + 3, end - first))
+                        if angles[first + v] > 0.0]
+                if not near:
+                    break   # nothing left to cut: kept as it is (corridor_m says so)
+                end = first + max(near, key=lambda v: angles[first + v])
+            segment.build_profile()
+            pieces.extend(built)
+            self.corridor_m = max(self.corridor_m, float(np.max(excess, initial=0.0)))
+            state = segment.end
+            if end == last:
+                break
+            self.corner_stops += 1
+            first = end
+        if end_along_chord and end_tangent is not None:
+            theta = end_tangent if sign > 0 else end_tangent + math.pi
+            turn = wrap_angle(theta - state.theta)
+            if abs(turn) > MIN_TURN_RAD:
+                piece = _TurnPiece(state.x, state.y, state.theta, turn, self.limits)
+                pieces.append(piece)
+                state = piece.end
+        return state
+
+    def _sub_segment(self, pts: np.ndarray, sign: float, state: _State,
+                     end_tangent: float | None, turn_first: bool
+                     ) -> tuple[list[_Piece], _SegmentPiece]:
+        """
+        Return the pieces along ``pts`` from ``state`` (a turn on the spot first, maybe).
+
+        From rest the reference first turns on the spot to the first chord when it is more
+        than :data:`TURN_THRESHOLD_RAD` off, or at all (``turn_first``).  The segment's speed
+        profile is left to build (:meth:`_SegmentPiece.build_profile`).
+        """
+        built: list[_Piece] = []
         chord = pts[1] - pts[0]
         phi_wanted = math.atan2(chord[1], chord[0])
         if abs(state.v) <= REST_SPEED_MPS:
             phi_now = state.theta if sign > 0 else state.theta + math.pi
             turn = wrap_angle(phi_wanted - phi_now)
-            if abs(turn) > TURN_THRESHOLD_RAD:
+            threshold = MIN_TURN_RAD if turn_first else TURN_THRESHOLD_RAD
+            if abs(turn) > threshold:
                 piece = _TurnPiece(state.x, state.y, state.theta, turn, self.limits)
-                pieces.append(piece)
+                built.append(piece)
                 state = piece.end
         pts = pts.copy()
         pts[0] = (state.x, state.y)
-        segment = _SegmentPiece(pts, sign, state, end_tangent, self.limits)
-        pieces.append(segment)
-        return segment.end
+        segment = _SegmentPiece(pts, sign, state, end_tangent, self.limits, profile=False)
+        built.append(segment)
+        return built, segment
 
     # -- sampling --------------------------------------------------------------------------
 

@@ -253,7 +253,8 @@ def path_trajectory(poses: Sequence[PathPose], start: Reference | None,
     """
     return PathReference(poses, values['geometry.a_m'], limits_from_values(values),
                          start=start, min_spacing_m=values['path.min_spacing_m'],
-                         allow_reverse=values['path.allow_reverse'])
+                         allow_reverse=values['path.allow_reverse'],
+                         tolerance_m=values['path.tolerance_m'])
 
 
 def initial_trajectory(values: Mapping[str, Any]) -> Trajectory:
