@@ -78,6 +78,12 @@ CUSP_ANGLE_RAD = math.pi / 2.0
 CUSP_MARGIN = 1e-9
 #: Default of the path's tolerance: the reference of C stays this close to its polyline [m].
 TOLERANCE_M = 0.05
+#: A corner is rounded only where the reference stays within this fraction of the tolerance;
+#: the rest is left to the tracking (the chair cuts a tight rounding by a few cm more) [-].
+ROUNDING_FRACTION = 0.5
+#: Into a corner stop the reference slows down at this fraction of ``decel_mps2``: the chair
+#: lags a harder stop and overshoots the corner, off the path [-].
+CORNER_DECEL_FRACTION = 0.5
 #: A turn on the spot at a corner smaller than this is left out [rad].
 MIN_TURN_RAD = 1e-9
 #: Most poses a plan may have: a kilometre of Nav2 path on a 5 cm costmap grid [-].
@@ -341,16 +347,19 @@ class _SegmentPiece:
     ``points`` shape (N, 2) in the direction of travel; ``start`` the state to leave from (its
     point is ``points[0]``); ``end_heading`` the travel direction at the end [rad] or None.
     ``profile``: build the speed profile now (else :meth:`build_profile` later: a corridor
-    check looks at the geometry first).
+    check looks at the geometry first).  ``stop_decel_mps2``: the slow-down into the end when
+    it is a corner stop [m/s^2] (``None``: the limits').
     """
 
     def __init__(self, points: np.ndarray, sign: float, start: _State,
-                 end_tangent: float | None, limits: PathLimits, profile: bool = True) -> None:
+                 end_tangent: float | None, limits: PathLimits, profile: bool = True,
+                 stop_decel_mps2: float | None = None) -> None:
         from scipy.interpolate import make_interp_spline
 
         self.sign = sign
         self._start_speed = abs(start.v)
         self._limits = limits
+        self._stop_decel_mps2 = stop_decel_mps2
         chords = np.hypot(*np.diff(points, axis=0).T)
         knots = np.concatenate([[0.0], np.cumsum(chords)])
         # the travel direction at the start: the heading forwards, opposite when reversing
@@ -441,6 +450,8 @@ class _SegmentPiece:
         k_cell = np.maximum(ak[:-1], ak[1:])
         accel = np.minimum(limits.accel_mps2, 0.5 * limits.alpha_radps2 / k_cell)
         decel = np.minimum(limits.decel_mps2, 0.5 * limits.alpha_radps2 / k_cell)
+        if self._stop_decel_mps2 is not None:
+            decel = np.minimum(decel, self._stop_decel_mps2)
         v = v_lim.copy()
         v[-1] = 0.0
         two_d_ds = (2.0 * ds * decel).tolist()
@@ -758,12 +769,12 @@ class PathReference:
                     chord = pts[kept[end]] - pts[kept[end - 1]]
                     tangent = math.atan2(chord[1], chord[0])
                 built, segment = self._sub_segment(pts[kept[first:end + 1]], sign, state,
-                                                   tangent, turn_first)
+                                                   tangent, turn_first, end < last)
                 samples, intervals = segment.corridor_samples()
                 excess = interval_excess(samples, intervals, pts, kept[first:end + 1])
                 if first == 0 and abs(state.v) > REST_SPEED_MPS:
                     excess[0] = 0.0   # the join's first leg: it leaves as the chair moves
-                bad = np.nonzero(excess > self.tolerance_m)[0]
+                bad = np.nonzero(excess > ROUNDING_FRACTION * self.tolerance_m)[0]
                 if len(bad) == 0:
                     break
                 j = int(bad[0])
@@ -798,14 +809,15 @@ class PathReference:
         return state
 
     def _sub_segment(self, pts: np.ndarray, sign: float, state: _State,
-                     end_tangent: float | None, turn_first: bool
+                     end_tangent: float | None, turn_first: bool, corner_stop: bool
                      ) -> tuple[list[_Piece], _SegmentPiece]:
         """
         Return the pieces along ``pts`` from ``state`` (a turn on the spot first, maybe).
 
         From rest the reference first turns on the spot to the first chord when it is more
-        than :data:`TURN_THRESHOLD_RAD` off, or at all (``turn_first``).  The segment's speed
-        profile is left to build (:meth:`_SegmentPiece.build_profile`).
+        than :data:`TURN_THRESHOLD_RAD` off, or at all (``turn_first``); into a corner stop
+        (``corner_stop``) it slows down at :data:`CORNER_DECEL_FRACTION` of the limit.  The
+        segment's speed profile is left to build (:meth:`_SegmentPiece.build_profile`).
         """
         built: list[_Piece] = []
         chord = pts[1] - pts[0]
@@ -820,7 +832,9 @@ class PathReference:
                 state = piece.end
         pts = pts.copy()
         pts[0] = (state.x, state.y)
-        segment = _SegmentPiece(pts, sign, state, end_tangent, self.limits, profile=False)
+        stop_decel = CORNER_DECEL_FRACTION * self.limits.decel_mps2 if corner_stop else None
+        segment = _SegmentPiece(pts, sign, state, end_tangent, self.limits, profile=False,
+                                stop_decel_mps2=stop_decel)
         built.append(segment)
         return built, segment
 
