@@ -10,9 +10,10 @@ import pytest
 
 from wheelchair_control.can.limiter import (AxisLimiter, AxisLimits, BodyLimiter, BodyLimits,
                                             limit_wheel_speeds)
-from wheelchair_control.can.odometry import arc_step, EncoderOdometry, wrap_angle
+from wheelchair_control.can.odometry import EncoderOdometry
 from wheelchair_control.can.units import DriveGeometry
 from wheelchair_control.core.errors import ConfigError
+from wheelchair_control.core.geometry import arc_step, wrap_angle
 
 LINEAR = AxisLimits(max_velocity=1.2, min_velocity=-0.4, max_acceleration=0.8,
                     max_deceleration=1.5, max_jerk=5.0)

@@ -2,7 +2,8 @@
 Encoder odometry: pose of the axle mid-point C from wheel angle increments.
 
 Between two encoder readings the wheels are assumed to turn at constant speed, so C moves on a
-circular arc; the arc is integrated exactly (not by Euler steps).  The covariance follows the
+circular arc; the arc is integrated exactly (not by Euler steps), by the package's one arc step
+(:func:`wheelchair_control.core.geometry.arc_step`).  The covariance follows the
 usual differential-drive error model: wheel travel noise proportional to the travelled distance
 (``k_left``, ``k_right`` [m]), propagated through the motion Jacobians.
 """
@@ -13,6 +14,8 @@ from dataclasses import dataclass, field
 import math
 
 import numpy as np
+
+from wheelchair_control.core.geometry import arc_step, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -41,7 +44,8 @@ class OdometryState:
     Attributes
     ----------
     x_m, y_m, theta_rad:
-        Pose of C in the odom frame [m, m, rad]; theta wrapped to (-pi, pi].
+        Pose of C in the odom frame [m, m, rad]; theta wrapped to [-pi, pi)
+        (:func:`~wheelchair_control.core.geometry.wrap_angle`).
     v_m_s, omega_rad_s:
         Body velocity over the last update [m/s, rad/s].
     pose_covariance:
@@ -58,35 +62,6 @@ class OdometryState:
     omega_rad_s: float = 0.0
     pose_covariance: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
     twist_covariance: np.ndarray = field(default_factory=lambda: np.eye(2) * 1e-6)
-
-
-def wrap_angle(angle_rad: float) -> float:
-    """Wrap an angle to (-pi, pi]."""
-    wrapped = math.remainder(angle_rad, 2.0 * math.pi)
-    return math.pi if wrapped == -math.pi else wrapped
-
-
-def arc_step(x_m: float, y_m: float, theta_rad: float, ds_m: float,
-             dtheta_rad: float) -> tuple[float, float, float]:
-    """
-    Move a pose along the arc of length ``ds_m`` that turns by ``dtheta_rad``.
-
-    Exact for constant curvature; the straight-line limit is taken for ``|dtheta| < 1e-9``.
-
-    Returns
-    -------
-    tuple of float
-        The new (x [m], y [m], theta [rad]), theta not wrapped.
-
-    """
-    if abs(dtheta_rad) < 1e-9:
-        mid = theta_rad + 0.5 * dtheta_rad
-        return x_m + ds_m * math.cos(mid), y_m + ds_m * math.sin(mid), theta_rad + dtheta_rad
-    radius = ds_m / dtheta_rad
-    theta_new = theta_rad + dtheta_rad
-    return (x_m + radius * (math.sin(theta_new) - math.sin(theta_rad)),
-            y_m - radius * (math.cos(theta_new) - math.cos(theta_rad)),
-            theta_new)
 
 
 class EncoderOdometry:

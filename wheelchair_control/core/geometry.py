@@ -17,6 +17,9 @@ TWO_PI = 2.0 * math.pi
 #: Largest accepted distance of a quaternion's norm from 1 (float32 rounding, sloppy sources);
 #: further, it is no rotation (an all-zero quaternion, never set, is not heading 0).
 QUATERNION_NORM_TOLERANCE = 0.01
+#: Below this turn in one step the arc step takes its series, ``sin(d)/d`` and ``(1 - cos d)/d``
+#: to second order (the closed form loses digits to cancellation there) [rad].
+ARC_SERIES_RAD = 1e-6
 
 
 class Pose(NamedTuple):
@@ -28,8 +31,18 @@ class Pose(NamedTuple):
 
 
 def wrap_angle(angle_rad: float) -> float:
-    """Wrap an angle to [-pi, pi)."""
+    """
+    Wrap an angle [rad] to [-pi, pi).
+
+    The one wrap of the package (the controller, the references, the CAN bridge's odometry);
+    :func:`wrap_angles` is the same for arrays.
+    """
     return (angle_rad + math.pi) % TWO_PI - math.pi
+
+
+def wrap_angles(angles_rad: Any) -> np.ndarray:
+    """Return :func:`wrap_angle` of each of ``angles_rad`` [rad] (the same formula), an array."""
+    return (np.asarray(angles_rad, dtype=float) + math.pi) % TWO_PI - math.pi
 
 
 def g_from_c(x_c: float, y_c: float, theta: float, a_m: float) -> tuple[float, float]:
@@ -62,10 +75,11 @@ def integrate_arc(x: float, y: float, theta: float, v_mps: float, omega_radps: f
     Move a unicycle exactly along the arc of constant ``v_mps`` and ``omega_radps`` for ``dt_s``.
 
     Exact for constant velocities (no Euler error on circles); falls back to the second-order
-    series when ``|omega dt|`` is tiny.
+    series when ``|omega dt|`` is below :data:`ARC_SERIES_RAD`.  The one arc step of the
+    package (:func:`arc_step` is this over a unit time, :func:`integrate_arcs` for arrays).
     """
     dtheta = omega_radps * dt_s
-    if abs(dtheta) < 1e-6:
+    if abs(dtheta) < ARC_SERIES_RAD:
         # sin(d)/d and (1-cos d)/d to second order
         mid = theta + 0.5 * dtheta
         ds = v_mps * dt_s * (1.0 - dtheta * dtheta / 24.0)
@@ -77,11 +91,28 @@ def integrate_arc(x: float, y: float, theta: float, v_mps: float, omega_radps: f
             new_theta)
 
 
+def arc_step(x_m: float, y_m: float, theta_rad: float, ds_m: float, dtheta_rad: float
+             ) -> tuple[float, float, float]:
+    """
+    Move a pose along the arc of length ``ds_m`` [m] that turns by ``dtheta_rad`` [rad].
+
+    :func:`integrate_arc` with ``v = ds``, ``omega = dtheta`` over 1 s (the same arithmetic:
+    exact for constant curvature, the series below :data:`ARC_SERIES_RAD`).
+
+    Returns
+    -------
+    tuple of float
+        The new (x [m], y [m], theta [rad]), theta not wrapped.
+
+    """
+    return integrate_arc(x_m, y_m, theta_rad, ds_m, dtheta_rad, 1.0)
+
+
 def integrate_arcs(x: Any, y: Any, theta: Any, v: Any, w: Any, dt: float
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Vectorised :func:`integrate_arc` (same branches, same formulas), numpy arrays."""
     dtheta = w * dt
-    small = np.abs(dtheta) < 1e-6
+    small = np.abs(dtheta) < ARC_SERIES_RAD
     mid = theta + 0.5 * dtheta
     ds = v * dt * (1.0 - dtheta * dtheta / 24.0)
     new_theta = theta + dtheta

@@ -55,8 +55,8 @@ import numpy as np
 from wheelchair_control.core.errors import TrajectoryError
 from wheelchair_control.core.path_corridor import (interval_excess, polyline_distance, simplify,
                                                    turning_angles)
-from wheelchair_control.core.geometry import (g_from_c, QUATERNION_NORM_TOLERANCE, TWO_PI,
-                                              wrap_angle)
+from wheelchair_control.core.geometry import (g_from_c, QUATERNION_NORM_TOLERANCE, wrap_angle,
+                                              wrap_angles)
 from wheelchair_control.core.trajectories import Reference
 
 #: Arc-length step of the speed profile [m].
@@ -870,7 +870,7 @@ class PathReference:
                 tc[chosen] - self.start_times[int(k)])
             x = x_c + self.a_m * np.cos(theta)
             y = y_c + self.a_m * np.sin(theta)
-            heading = (theta + math.pi) % TWO_PI - math.pi
+            heading = wrap_angles(theta)
             for j, row in zip(chosen.tolist(), zip(x.tolist(), y.tolist(), heading.tolist(),
                                                    v.tolist(), w.tolist(), v_dot.tolist(),
                                                    w_dot.tolist(), x_c.tolist(),
