@@ -315,3 +315,115 @@ def test_sample_many_is_sample_to_rounding():
                                        [want.x, want.y, want.x_c, want.y_c, want.v, want.omega,
                                         want.v_dot, want.omega_dot], rtol=0, atol=1e-12)
             assert abs(math.remainder(got.theta - want.theta, 2 * math.pi)) < 1e-12
+
+
+# -- the path as a corridor (issue 18) ------------------------------------------------------
+
+def dense(corners: list[tuple[float, float]], step_m: float = 0.1) -> list[list[float]]:
+    """Return the polyline through ``corners`` with a point every ``step_m`` (a grid planner)."""
+    points = [list(corners[0])]
+    for (ax, ay), (bx, by) in zip(corners, corners[1:]):
+        n = max(1, round(math.hypot(bx - ax, by - ay) / step_m))
+        points += [[ax + (bx - ax) * i / n, ay + (by - ay) * i / n] for i in range(1, n + 1)]
+    return points
+
+
+def with_chord_yaws(points: list[list[float]]) -> list[list[float]]:
+    """Return ``points`` with the yaw of the chord each starts (the last: the last chord's)."""
+    out = []
+    for i, (x, y) in enumerate(points):
+        (ax, ay), (bx, by) = (points[i], points[i + 1]) if i + 1 < len(points) else \
+            (points[i - 1], points[i])
+        out.append([x, y, math.atan2(by - ay, bx - ax)])
+    return out
+
+
+SHARP_PATHS = {
+    'right angle': dense([(0.0, 0.0), (2.0, 0.0), (2.0, 2.0)]),
+    'right angle, hand-written': [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]],
+    'square hairpin': dense([(0.0, 0.0), (2.5, 0.0), (2.5, 0.6), (0.0, 0.6)]),
+    'acute hairpin': with_chord_yaws([[0.0, 0.0], [2.5, 0.0], [0.0, 0.8]]),
+    'zig-zag': [[0.0, 0.0], [1.0, 0.6], [2.0, 0.0], [3.0, 0.6], [4.0, 0.0], [5.0, 0.6]],
+    'sharp zig-zag': dense([(0.0, 0.0), (1.0, 1.0), (2.0, 0.0), (3.0, 1.0), (4.0, 0.0)]),
+    'tight zig-zag': [[0.0, 0.0], [0.3, 0.3], [0.6, 0.0], [0.9, 0.3], [1.2, 0.0]],
+}
+
+
+def c_distance(ref: PathReference, points: list[list[float]]) -> np.ndarray:
+    """Return the distance of the reference's C point from the polyline, every 5 ms [m]."""
+    refs = ref.sample_many(np.arange(0.0, ref.duration_s + 0.5, 0.005).tolist())
+    xy = np.array([(r.x_c, r.y_c) for r in refs])
+    return polyline_distance(np.array(points)[:, :2], xy)
+
+
+@pytest.mark.parametrize('yaws', [False, True])
+@pytest.mark.parametrize('name', list(SHARP_PATHS))
+@pytest.mark.parametrize('tolerance_m', [0.02, 0.05])
+def test_the_reference_of_a_sharp_cornered_path_stays_in_its_corridor(name, yaws, tolerance_m):
+    points = SHARP_PATHS[name]
+    if yaws and len(points[0]) == 2:
+        points = with_chord_yaws(points)
+    ref = PathReference(poses_from_points(points), A_M, LIMITS, tolerance_m=tolerance_m,
+                        allow_reverse=False)
+    distance = c_distance(ref, points)
+    assert np.max(distance) <= tolerance_m
+    assert ref.corridor_m <= tolerance_m
+    refs = sampled(ref)
+    check_limits(refs)
+    check_continuous(refs)
+    assert min(r.v for r in refs) >= 0.0   # forwards throughout: corners are turned on the spot
+    end = ref.sample(ref.duration_s)
+    assert math.hypot(end.x_c - points[-1][0], end.y_c - points[-1][1]) < 1e-9
+
+
+def test_a_sharp_corner_is_a_stop_and_a_turn_on_the_spot_at_the_corner():
+    points = SHARP_PATHS['right angle']
+    ref = PathReference(poses_from_points(points), A_M, LIMITS)
+    assert ref.corner_stops == 1
+    a = arrays(sampled(ref))
+    turning = (np.abs(a['v']) < 1e-9) & (np.abs(a['omega']) > 0.1)
+    assert np.any(turning)
+    # it turns where the corner is, by the corner's angle, at rest
+    assert np.max(np.hypot(a['x_c'][turning] - 2.0, a['y_c'][turning])) < 1e-9
+    assert np.ptp(np.unwrap(a['theta'])) == pytest.approx(math.pi / 2, abs=1e-6)
+    # the old reference: a spline through the corner that left the path by 7.7 cm
+    assert np.max(c_distance(ref, points)) < 1e-6
+
+
+def test_a_right_angle_without_yaws_is_no_cusp_whatever_the_rounding():
+    ref = PathReference(poses_from_points(SHARP_PATHS['right angle']), A_M, LIMITS)
+    assert min(r.v for r in sampled(ref)) >= 0.0
+
+
+def test_a_wide_tolerance_rounds_a_gentle_corner_without_stopping():
+    points = dense([(0.0, 0.0), (2.0, 0.0), (4.0, 0.5)])   # a 14 degree corner
+    ref = PathReference(poses_from_points(points), A_M, LIMITS, tolerance_m=0.05)
+    assert ref.corner_stops == 0
+    middle = [r for r in sampled(ref) if 2.0 < r.t < ref.duration_s - 2.0]
+    # slower for the curvature (0.23 m/s), but no stop at the corner
+    assert min(abs(r.v) for r in middle) > 0.2
+    assert np.max(c_distance(ref, points)) <= 0.5 * 0.05   # rounded within half of it
+
+
+def test_a_yaw_at_the_end_that_the_corridor_cannot_reach_is_turned_on_the_spot():
+    points = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, math.pi / 2]]
+    ref = PathReference(poses_from_points(points), A_M, LIMITS)
+    assert np.max(c_distance(ref, points)) <= 0.05
+    end = ref.sample(ref.duration_s)
+    assert end.theta == pytest.approx(math.pi / 2, abs=1e-9)
+    assert (end.x_c, end.y_c) == pytest.approx((2.0, 0.0), abs=1e-9)
+
+
+def test_without_reversing_a_cusp_of_a_path_without_yaws_is_turned_on_the_spot():
+    points = [[0.0, 0.0], [2.0, 0.0], [0.0, 0.5]]   # 166 degrees
+    ref = PathReference(poses_from_points(points), A_M, LIMITS, allow_reverse=False)
+    assert ref.corner_stops == 1 and min(r.v for r in sampled(ref)) >= 0.0
+    assert np.max(c_distance(ref, points)) <= 0.05
+    # with reversing allowed it stays a cusp: backwards after it, as before
+    assert min(r.v for r in sampled(PathReference(poses_from_points(points), A_M,
+                                                  LIMITS))) < -0.1
+
+
+def test_a_tolerance_must_be_positive():
+    with pytest.raises(TrajectoryError, match='tolerance_m'):
+        PathReference(poses_from_points([[0.0, 0.0], [1.0, 0.0]]), A_M, LIMITS, tolerance_m=0.0)

@@ -782,12 +782,12 @@ class PathReference:
                 if j == 0 and at_rest and not turn_first:
                     turn_first = True
                     continue
-                if (j == len(excess) - 1 and end == last and end_tangent is not None
-                        and not end_along_chord):
-                    end_along_chord = True
-                    continue
                 near = [v for v in range(max(j - 1, 1), min(j + 3, end - first))
                         if angles[first + v] > 0.0]
+                if (end == last and end_tangent is not None and not end_along_chord
+                        and (int(bad[-1]) == len(excess) - 1 or not near)):
+                    end_along_chord = True
+                    continue
                 if not near:
                     break   # nothing left to cut: kept as it is (corridor_m says so)
                 end = first + max(near, key=lambda v: angles[first + v])
