@@ -3,13 +3,15 @@
 
 The sample path (config/paths/waypoints_sample.yaml, 0.5 m/s limit) is tracked within 5 cm
 of the path's polyline; a replan mid-run joins without a velocity step larger than one
-control period's acceleration limit.
+control period's acceleration limit; on the chair files, base_link stays within the path's
+tolerance of sharp-cornered paths (issue 18).
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 
 import numpy as np
@@ -28,6 +30,9 @@ RUN_TIMEOUT_S = 300
 MAX_PATH_ERROR_M = 0.05
 #: Slack of the velocity-step check (float rounding of the stamps' arcs).
 SLACK = 1.001
+#: The chair's files: the physical chair model under the shipped controller and publisher.
+CHAIR_FILES = [CONFIG / 'controller_chair.yaml', CONFIG / 'trajectory_publisher_chair.yaml',
+               CONFIG / 'sim_platform_chair.yaml']
 
 
 def test_cli_plan_tracks_the_sample_path_within_5_cm_at_half_a_metre_per_second(tmp_path):
@@ -97,3 +102,18 @@ def test_a_replan_mid_run_has_no_velocity_step_and_reaches_the_new_end():
     last = max(result.samples.truth)
     x, y, _ = result.samples.truth[last]
     assert math.hypot(x - new[-1].x, y - new[-1].y) < MAX_PATH_ERROR_M
+
+
+@pytest.mark.parametrize('name', ['right_angle', 'hairpin', 'zigzag_sharp'])
+def test_base_link_stays_in_the_corridor_of_a_sharp_cornered_path_on_the_chair(name):
+    # closed loop: the true base_link (C) of the physical chair model, not the reference
+    setup = bringup.resolve('sim', params_files=CHAIR_FILES,
+                            plan=CONFIG / 'paths' / f'{name}.yaml')
+    tolerance = setup.params['trajectory_publisher']['path.tolerance_m']
+    with ros_context(int(os.environ['ROS_DOMAIN_ID'])) as context:
+        result = bringup.run(setup, timeout_s=RUN_TIMEOUT_S, context=context)
+    assert result.path_lateral_error_m is not None
+    assert result.path_lateral_error_m < tolerance
+    last = max(result.samples.truth)
+    x, y, _ = result.samples.truth[last]
+    assert math.hypot(x - setup.plan[-1].x, y - setup.plan[-1].y) < tolerance
