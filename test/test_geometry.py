@@ -35,8 +35,8 @@ def test_wrap_angles_is_wrap_angle_bit_for_bit():
 def test_arc_step_is_integrate_arc_over_a_unit_time():
     rng = np.random.default_rng(1)
     for ds, dtheta in zip(rng.uniform(-0.1, 0.1, 200), rng.uniform(-0.3, 0.3, 200)):
-        assert arc_step(0.3, -0.2, 1.1, ds, dtheta) == integrate_arc(0.3, -0.2, 1.1, ds,
-                                                                      dtheta, 1.0)
+        expected = integrate_arc(0.3, -0.2, 1.1, ds, dtheta, 1.0)
+        assert arc_step(0.3, -0.2, 1.1, ds, dtheta) == expected
 
 
 @pytest.mark.parametrize('dtheta', [0.0, 1e-12, 1e-9, 5e-7, -5e-7, 2e-6, 1e-3])

@@ -16,6 +16,17 @@ yaw [rad].  :class:`PathReference` turns it into a :class:`~wheelchair_control.c
   that is given, else with zero curvature.  Where a segment must leave in a heading more than
   :data:`TURN_THRESHOLD_RAD` from the current one (a start, or a yaw that flips in place), the
   reference first turns in place (v = 0) within the angular limits.
+- **Corridor.**  The C point stays within ``tolerance_m`` of the path's polyline.  The spline
+  goes through the points :func:`~wheelchair_control.core.path_corridor.simplify` keeps (the
+  thinning never drops a corner) and is checked against the polyline every
+  :data:`GRID_STEP_M`; a corner is rounded only where the spline stays within
+  :data:`ROUNDING_FRACTION` of the tolerance (the rest is the tracking's).  Where it strays,
+  the segment is cut at the sharpest kept point near there: the reference slows to a stop at
+  that corner (at :data:`CORNER_DECEL_FRACTION` of ``decel_mps2``), turns on the spot to the
+  next chord and drives on; a segment from rest that strays on its first leg first turns on
+  the spot to it, and one that strays towards an end yaw ends along its last chord and turns
+  on the spot to the yaw.  The join's first leg (a replan while moving) is left out: it
+  leaves as the chair moves.
 - **Speed.**  Along each segment the speed is the largest one that keeps
   ``|v| <= speed_mps`` (``reverse_speed_mps`` backwards), ``|omega| = |kappa| |v| <= omega_radps``,
   the centripetal acceleration ``kappa v^2 <= centripetal_mps2``, ``|v_dot| <= accel_mps2``
@@ -53,10 +64,10 @@ from typing import Any, Sequence
 import numpy as np
 
 from wheelchair_control.core.errors import TrajectoryError
-from wheelchair_control.core.path_corridor import (interval_excess, polyline_distance, simplify,
-                                                   turning_angles)
 from wheelchair_control.core.geometry import (g_from_c, QUATERNION_NORM_TOLERANCE, wrap_angle,
                                               wrap_angles)
+from wheelchair_control.core.path_corridor import (interval_excess, polyline_distance, simplify,
+                                                   turning_angles)
 from wheelchair_control.core.trajectories import Reference
 
 #: Arc-length step of the speed profile [m].
