@@ -23,7 +23,6 @@ import os
 from pathlib import Path
 import random
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -43,6 +42,7 @@ from wheelchair_control.core.fault_metrics import (InjectionResult, measure_inje
                                                    StopBound, summarise_class, Trace)
 from wheelchair_control.core.params import params_for_node
 from wheelchair_control.nodes.common import poll_until
+from wheelchair_control.nodes.fault_deployment import LocalBusServer
 
 #: The chair's bridge parameters, with the bus on the localhost server.
 BRIDGE_FILE = 'can_bridge.yaml'
@@ -70,33 +70,14 @@ HANG_S = (0.05, 2.0)
 OBSERVE_EXTRA_S = 2.5
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(('127.0.0.1', 0))
-        return int(s.getsockname()[1])
-
-
 class BridgeProcessRig:
     """The bus server, the drives here, the bridge in its own process, a command source."""
 
     def __init__(self, context: Context) -> None:
-        try:
-            import can_remote  # noqa: F401 - the bus server below runs it as a module
-        except ImportError as err:
-            raise RuntimeError('the process class needs python-can-remote (pip install '
-                               'python-can-remote; requirements.txt pins it, rosdep has no '
-                               f'key for it): {err}') from err
         values = params_for_node([config_dir() / BRIDGE_FILE], CAN_BRIDGE.node_name)
         self.values = CAN_BRIDGE.resolve(values)
-        self.port = _free_port()
-        self.url = f'ws://127.0.0.1:{self.port}/'
-        self.server = subprocess.Popen(
-            [sys.executable, '-m', 'can_remote', '--interface', 'virtual', '--channel',
-             f'faults-{os.getpid()}', '--host', '127.0.0.1', '--port', str(self.port)],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        if not poll_until(self._listening, START_TIMEOUT_S, PERIOD_S):
-            self.server.kill()
-            raise RuntimeError('the localhost CAN bus server did not start')
+        self.bus = LocalBusServer(START_TIMEOUT_S)
+        self.port, self.url = self.bus.port, self.bus.url
         v = self.values
         self.ids = (v['drives.left.node_id'], v['drives.right.node_id'])
         self.drives: SimDrivesHandle = start_sim_drives(
@@ -110,13 +91,6 @@ class BridgeProcessRig:
         self.bridge: subprocess.Popen[bytes] | None = None
         self.x_m = self.y_m = self.theta_rad = 0.0
         self.rows: list[tuple[float, ...]] = []
-
-    def _listening(self) -> bool:
-        try:
-            socket.create_connection(('127.0.0.1', self.port), 0.1).close()
-            return True
-        except OSError:
-            return False
 
     @property
     def track_m(self) -> float:
@@ -215,8 +189,7 @@ class BridgeProcessRig:
                 self.bridge.kill()
         self.drives.stop()
         self.node.destroy_node()
-        self.server.terminate()
-        self.server.wait(5.0)
+        self.bus.close()
 
 
 def run_bridge_crash(cls: Any, injections: int, seed: int, out_dir: Path | None,
