@@ -53,7 +53,7 @@ def test_new_classes_are_seeded_and_within_their_ranges():
         both = fh._odom_glitch_then_pose_lost(seed)
         assert [p.stream for p in both.parts] == ['odom', 'pose']
         assert both.parts[0].make().value in (1.5, 3.0, 9.0)
-        assert 1.0 <= fh._cpu_starvation(seed).duration_s <= 3.0
+        assert 1.0 <= fh.cpu_starvation_injector(seed).duration_s <= 3.0
     for name in ('command_gap', 'pose_jump', 'odom_glitch_before_stop', 'cpu_starvation'):
         assert name in fh.CLASSES
 

@@ -23,7 +23,7 @@ mode from ``/diagnostics``).  The tracking error of a ride-through is the distan
 to the latest ``reference`` carried forward to now (the controller publishes its own only every
 ``debug_topics_every`` steps).
 
-Each injection is :func:`~.fault_harness._inject_once` of the in-process campaign: explicit
+Each injection is :func:`~.fault_harness.inject_once` of the in-process campaign: explicit
 requests only (bridge ``~/recover`` or ``~/enable``, controller ``~/enable``, trajectory
 parameters over the ``set_parameters`` service, ``~/reset``, ``~/start``), a seeded speed and
 instant at cruise, the fault, a watch for unrequested motion, the measurement; ``repair``
@@ -659,7 +659,7 @@ def _classes() -> dict[str, DeploymentClass]:
             release_after_watch=True)))
     out.append(DeploymentClass(FC(
         'cpu_starvation', 'a busy process per core at nice -10 for a random 1-3 s',
-        Expect.EITHER, 'cmd', fh._cpu_starvation, active_s=3.0)))
+        Expect.EITHER, 'cmd', fh.cpu_starvation_injector, active_s=3.0)))
     out.append(DeploymentClass(FC(
         'frame_loss_10pct', '10 % of the frames of both directions lost at the drives for '
         '1.5 s', Expect.EITHER, 'master_heartbeat', lambda seed: FrameLoss(0.10, seed),
@@ -700,14 +700,14 @@ def run_deployment_class(cls: DeploymentClass, way: str, injections: int, seed: 
         for i in range(injections):
             v = rng.uniform(fh.MIN_SPEED_MPS, v_max)
             delay = rng.uniform(*fh.CRUISE_DELAY_S)
-            r, _ = fh._inject_once(chain, cls.fault, i, v, delay, rng.randrange(1 << 30),
-                                   bound)
+            r, _ = fh.inject_once(chain, cls.fault, i, v, delay, rng.randrange(1 << 30),
+                                  bound)
             r.notes.append('no bag: the stack runs in its own processes')
             results.append(r)
             w = chain.trace(r.t_inject_s - 1.0).window(r.t_inject_s - 1.0, r.t_inject_s + 4.0)
             windows.append((w.t_s - r.t_inject_s, w.speed))
             log(f'  {way} {cls.fault.name} #{i}: v {r.v_inject_mps:.2f} m/s, detect '
-                f'{fh._s(r.detection_s)}, still {fh._s(r.time_to_standstill_s)}, '
+                f'{fh.fmt_s(r.detection_s)}, still {fh.fmt_s(r.time_to_standstill_s)}, '
                 f'{r.distance_m:.3f} m (d_max {r.d_max_m:.3f}), peak {r.peak_speed_mps:.2f}, '
                 f'{"PASS" if r.passed else "FAIL"}'
                 f'{": " + "; ".join(r.notes[:-1]) if r.notes[:-1] else ""}')

@@ -803,7 +803,7 @@ class CpuStarvation(Injector):
         self._procs = []
 
 
-def _cpu_starvation(seed: int) -> Injector:
+def cpu_starvation_injector(seed: int) -> Injector:
     """Busy processes at nice -10 on every core for a seeded 1-3 s."""
     return CpuStarvation(random.Random(seed).uniform(1.0, 3.0))
 
@@ -1276,7 +1276,7 @@ CLASSES: dict[str, FaultClass] = {c.name: c for c in [
                notes='issue 15: the glitch is refused (beyond odom.max_linear_velocity) or '
                'outvoted, the braking never starts from it: no reversing'),
     FaultClass('cpu_starvation', 'a busy process per core at nice -10 for a random 1-3 s',
-               Expect.EITHER, 'cmd', _cpu_starvation, active_s=3.0,
+               Expect.EITHER, 'cmd', cpu_starvation_injector, active_s=3.0,
                notes='issue 16: the chain keeps normal priority; realtime.priority is off in '
                'the sim-can files'),
     FaultClass('command_storm', 'every accel_cmd delivered 20 times for 1.5 s', Expect.RIDE,
@@ -1354,12 +1354,12 @@ def run_class(cls: FaultClass, injections: int, seed: int, out_dir: Path | None,
         for i in range(injections):
             v = rng.uniform(MIN_SPEED_MPS, v_max)
             delay = rng.uniform(*CRUISE_DELAY_S)
-            result = _inject_once(chain, cls, i, v, delay, rng.randrange(1 << 30), bound)
+            result = inject_once(chain, cls, i, v, delay, rng.randrange(1 << 30), bound)
             results.append(result[0])
             windows_meta.append((result[0].t_inject_s, result[1]))
             r = result[0]
             log(f'  {cls.name} #{i}: v {r.v_inject_mps:.2f} m/s, detect '
-                f'{_s(r.detection_s)}, still {_s(r.time_to_standstill_s)}, '
+                f'{fmt_s(r.detection_s)}, still {fmt_s(r.time_to_standstill_s)}, '
                 f'{r.distance_m:.3f} m (d_max {r.d_max_m:.3f}), peak {r.peak_speed_mps:.2f}, '
                 f'{"PASS" if r.passed else "FAIL"}{": " + "; ".join(r.notes) if r.notes else ""}')
         trace = chain.trace()
@@ -1396,12 +1396,12 @@ def run_class(cls: FaultClass, injections: int, seed: int, out_dir: Path | None,
     return ClassRun(cls.name, summary, results, windows, time.monotonic() - start_wall)
 
 
-def _s(value: float | None) -> str:
+def fmt_s(value: float | None) -> str:
     return '-' if value is None else f'{value:.3f} s'
 
 
-def _inject_once(chain: FaultChain, cls: FaultClass, index: int, v: float, delay_s: float,
-                 injector_seed: int, bound: StopBound) -> tuple[InjectionResult, float]:
+def inject_once(chain: SampledChain, cls: FaultClass, index: int, v: float, delay_s: float,
+                injector_seed: int, bound: StopBound) -> tuple[InjectionResult, float]:
     """Prepare, inject, observe, release, watch, measure; return (result, t_request)."""
     notes: list[str] = []
     armed = False
