@@ -49,3 +49,4 @@ controller:
     qos_depth: 10
     base_frame_id: base_link
     debug_topics_every: 1
+    realtime: {priority: 0}

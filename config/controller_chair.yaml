@@ -59,3 +59,5 @@ controller:
     # the debug topics (~/velocity_target, ~/tracking_error, ~/adaptation) at a tenth of the
     # pose rate: three of its four messages a step (issue 11's CPU budget)
     debug_topics_every: 10
+    # SCHED_FIFO for the controller's process (README, On the chair); the bridge's is 80
+    realtime: {priority: 70}

@@ -217,13 +217,13 @@ def availability_main(args: argparse.Namespace, ways: list[str]) -> int:
     import rclpy
     from rclpy.context import Context
 
-    from wheelchair_control.nodes import fault_deployment as fd
     from wheelchair_control.nodes.fault_availability import run_availability
+    from wheelchair_control.nodes.fault_bus import enter_world_priority
 
     if args.availability <= 0.0:
         print('wheelchair-faults: --availability must be > 0 minutes', file=sys.stderr)
         return EXIT_USAGE
-    fd.enter_world_priority()
+    enter_world_priority()
     context = Context()
     rclpy.init(context=context)
     results = []
@@ -258,6 +258,7 @@ def deployment_main(args: argparse.Namespace) -> int:
     from rclpy.context import Context
 
     from wheelchair_control.nodes import fault_deployment as fd
+    from wheelchair_control.nodes.fault_bus import enter_world_priority
     from wheelchair_control.offline.fault_report import (DEPLOYMENT_MARKS, plot_speed,
                                                          update_reliability, write_json)
 
@@ -281,7 +282,7 @@ def deployment_main(args: argparse.Namespace) -> int:
     out_dir = None if args.no_bags else args.out
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
-    if not fd.enter_world_priority():
+    if not enter_world_priority():
         print('wheelchair-faults: the simulated drives and chair run at normal priority (no '
               'right to SCHED_FIFO): under CPU starvation they starve with the stack',
               flush=True)

@@ -147,6 +147,11 @@ CONTROLLER = NodeSpec('controller', _GEOMETRY + (
     P('debug_topics_every', 'int', 1, 'Publish ~/velocity_target, ~/tracking_error and '
       '~/adaptation on every Nth tracking or braking step (1: every step; 0: never); '
       'accel_cmd goes out on every step', '', 0, 1000),
+    P('realtime.priority', 'int', 0, "SCHED_FIFO priority of the controller executable's "
+      "process, every thread (1-98; 0: normal scheduling; the bridge's is higher); without "
+      'the right (limits.conf rtprio, systemd LimitRTPRIO) a warning, never a crash; not '
+      "applied where the controller shares a process (chair_stack: the bridge's applies)", '',
+      0, 98, read_only=True),
 ))
 
 

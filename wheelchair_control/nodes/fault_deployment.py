@@ -38,7 +38,6 @@ import os
 from pathlib import Path
 import random
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -64,6 +63,7 @@ from wheelchair_control.core.param_specs import CONTROLLER, SIM_PLATFORM, TRAJEC
 from wheelchair_control.core.params import params_for_node, write_params_file
 from wheelchair_control.nodes import fault_harness as fh
 from wheelchair_control.nodes.common import latched, poll_until, reliable
+from wheelchair_control.nodes.fault_bus import LocalBusServer
 from wheelchair_control.nodes.sim_can import SimChair
 
 #: The chair's params file of each node (``chair.launch.py``'s defaults).
@@ -80,8 +80,6 @@ MODULES = {'can_bridge': 'wheelchair_control.nodes.can_bridge',
 POSE_TOPIC = 'ground_truth'
 #: The two ways ``chair.launch.py`` starts the nodes: name -> ``single_process``.
 WAYS = {'three_processes': False, 'one_process': True}
-#: Priority of the world (bus server, drives, chair, sampler) under ``SCHED_FIFO``.
-WORLD_PRIORITY = 70
 #: Time for the stack to start and enable the drives [s] (imports, DDS discovery, boot).
 START_TIMEOUT_S = 30.0
 #: Time for a restarted process to come up [s].
@@ -97,56 +95,6 @@ OUTPUT_LOSS_S = (0.1, 2.0)
 RAMP_SHARE = 0.5
 #: How far the computer's clock steps [s].
 CLOCK_STEP_S = 5.0
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(('127.0.0.1', 0))
-        return int(s.getsockname()[1])
-
-
-def _listening(port: int) -> bool:
-    try:
-        socket.create_connection(('127.0.0.1', port), 0.1).close()
-        return True
-    except OSError:
-        return False
-
-
-class LocalBusServer:
-    """A python-can-remote server of one ``virtual`` channel on 127.0.0.1 (a process)."""
-
-    def __init__(self, timeout_s: float = 15.0) -> None:
-        try:
-            import can_remote  # noqa: F401 - the server below runs it as a module
-        except ImportError as err:
-            raise RuntimeError('the process deployment needs python-can-remote (pip install '
-                               'python-can-remote; requirements.txt pins it, rosdep has no '
-                               f'key for it): {err}') from err
-        self.port = _free_port()
-        self.url = f'ws://127.0.0.1:{self.port}/'
-        self.process = subprocess.Popen(
-            [sys.executable, '-m', 'can_remote', '--interface', 'virtual', '--channel',
-             f'faults-{os.getpid()}-{self.port}', '--host', '127.0.0.1', '--port',
-             str(self.port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-            preexec_fn=_world_priority)
-        if not poll_until(lambda: _listening(self.port), timeout_s, 0.02):
-            self.close()
-            raise RuntimeError('the localhost CAN bus server did not start')
-
-    def close(self) -> None:
-        """Stop the server."""
-        self.process.terminate()
-        try:
-            self.process.wait(5.0)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            self.process.wait()
-
-
-def _world_priority() -> None:
-    """Put the calling process at :data:`WORLD_PRIORITY` if it may (a ``preexec_fn``)."""
-    enter_world_priority()
 
 
 def chair_params(can_interface: str, can_channel: str) -> dict[str, dict[str, Any]]:
@@ -719,18 +667,3 @@ def run_deployment_class(cls: DeploymentClass, way: str, injections: int, seed: 
     summary['deployment'] = way
     return fh.ClassRun(f'{way}/{cls.fault.name}', summary, results, windows,
                        time.monotonic() - start_wall)
-
-
-def enter_world_priority() -> bool:
-    """
-    Put this process at ``SCHED_FIFO`` :data:`WORLD_PRIORITY` (children reset to normal).
-
-    Call before rclpy starts its threads, so that they inherit it.  Returns False when the
-    process may not (the world then starves with the stack under load: the figures say so).
-    """
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK,
-                              os.sched_param(WORLD_PRIORITY))
-        return True
-    except (PermissionError, OSError):
-        return False

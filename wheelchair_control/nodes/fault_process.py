@@ -42,7 +42,7 @@ from wheelchair_control.core.fault_metrics import (InjectionResult, measure_inje
                                                    StopBound, summarise_class, Trace)
 from wheelchair_control.core.params import params_for_node
 from wheelchair_control.nodes.common import poll_until
-from wheelchair_control.nodes.fault_deployment import LocalBusServer
+from wheelchair_control.nodes.fault_bus import LocalBusServer
 
 #: The chair's bridge parameters, with the bus on the localhost server.
 BRIDGE_FILE = 'can_bridge.yaml'
