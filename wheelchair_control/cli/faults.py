@@ -79,8 +79,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument('--no-load', action='store_true',
                         help='with --availability: without the competing load')
     parser.add_argument('--realtime-priority', type=int, metavar='N',
-                        help="with --availability: the bridge's realtime.priority (else the "
-                        "chair file's)")
+                        help="with --availability: the bridge's realtime.priority, the "
+                        "controller's N - 10 (0: both off; default: the chair files')")
     parser.add_argument('--windows', type=Path, help=argparse.SUPPRESS)  # a job's plot data
     parser.add_argument('--list', action='store_true', help='list the classes and exit')
     parser.add_argument('--search', type=int, metavar='N',

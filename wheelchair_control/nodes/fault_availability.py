@@ -16,8 +16,9 @@ a drive leaving Operation Enabled or the controller leaving ``tracking``; aim 0)
 distance and time to standstill of each stop that was asked for.  Measured at the drives (the
 world runs at ``SCHED_FIFO``, as hardware would): the SYNC period and the SYNC-to-RPDO
 latency (from each SYNC to the next RPDO1 of each drive: when its next setpoint comes), p50,
-p99 and max.  ``--realtime-priority N`` sets the bridge's ``realtime.priority`` (the one
-parameter changed from the chair's file; 0 = the file's normal scheduling).
+p99 and max.  ``--realtime-priority N`` sets the bridge's ``realtime.priority`` to N and the
+controller's to N - 10 (the parameters changed from the chair's files; 0: both at normal
+scheduling, the files' 80 and 70 otherwise).
 """
 
 from __future__ import annotations
@@ -141,8 +142,10 @@ def run_availability(duration_s: float, way: str, context: Context, seed: int,
                      ) -> dict[str, Any]:
     """Drive the deployment ``way`` for ``duration_s`` (module docstring); return figures."""
     rng = random.Random(f'{seed}:{way}:availability')
-    overrides = ({} if realtime_priority is None
-                 else {'can_bridge': {'realtime.priority': int(realtime_priority)}})
+    overrides = ({} if realtime_priority is None else {
+        'can_bridge': {'realtime.priority': int(realtime_priority)},
+        'controller': {'realtime.priority': max(0, int(realtime_priority) - 10)
+                       if realtime_priority > 0 else 0}})
     chain = fd.DeploymentChain(fd.WAYS[way], log_dir, context, overrides=overrides)
     values = dict(chain.params['trajectory_publisher'])
     ids = list(chain.chair.drives.drives)
@@ -204,7 +207,8 @@ def run_availability(duration_s: float, way: str, context: Context, seed: int,
     distances = [s['distance_m'] for s in stops]
     return {'way': way, 'duration_s': round(t_end - t_start, 1), 'load': load,
             'load_busy_s': round(burst.busy_s, 1) if burst is not None else 0.0,
-            'realtime_priority': (chain.bridge_values['realtime.priority']),
+            'realtime_priority': chain.bridge_values['realtime.priority'],
+            'controller_realtime_priority': chain.params['controller'].get('realtime.priority'),
             'drives': len(drives), 'unrequested_stops': len(unrequested),
             'unrequested': unrequested, 'requested_stops': len(stops),
             'max_requested_stop_m': max(distances) if distances else None,
