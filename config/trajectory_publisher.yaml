@@ -40,3 +40,4 @@ trajectory_publisher:
       tolerance_m: 0.05
     path_resolution_s: 0.1
     qos_depth: 10
+    realtime: {priority: 0}

@@ -39,3 +39,5 @@ trajectory_publisher:
       tolerance_m: 0.05
     path_resolution_s: 0.1
     qos_depth: 10
+    # SCHED_FIFO for its process (README, On the chair); the controller's is 70
+    realtime: {priority: 60}

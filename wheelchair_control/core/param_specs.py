@@ -268,6 +268,10 @@ TRAJECTORY_PUBLISHER = NodeSpec('trajectory_publisher', _GEOMETRY + (
     P('path_resolution_s', 'double', 0.1, 'Time between two poses of reference_path', 's',
       0.001, 10.0),
     P('qos_depth', 'int', 10, 'Queue depth of every publisher', '', 1, 1000, read_only=True),
+    P('realtime.priority', 'int', 0, 'SCHED_FIFO priority of the trajectory_publisher '
+      "executable's process, every thread (1-98; 0: normal scheduling); without the right a "
+      'warning, never a crash; not applied where it shares a process (chair_stack: the '
+      "bridge's applies)", '', 0, 98, read_only=True),
 ))
 
 

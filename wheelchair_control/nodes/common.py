@@ -34,6 +34,7 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from wheelchair_control.can.realtime import apply_realtime
 from wheelchair_control.core.errors import ConfigError
 from wheelchair_control.core.params import NodeSpec
 from wheelchair_control.nodes.lean_executor import LeanExecutor
@@ -118,6 +119,25 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None,
         print(usage(spec, summary))
         return 0
     return spin_nodes(argv, lambda: [factory()])
+
+
+def apply_process_realtime(node: Node, priority: int) -> None:
+    """
+    Put this process, every thread, under ``SCHED_FIFO`` at ``priority`` (nothing for 0).
+
+    For a node executable whose process is its own (``realtime.priority`` of the controller and
+    the trajectory publisher; the bridge's applies to its SYNC thread and one below to the
+    rest).  Starved by a busier process, a node sends on inputs gone stale meanwhile and the
+    chair stops late (RELIABILITY.md, the deployment's ``cpu_starvation``).  Without the right
+    a warning naming what to grant, never a crash.
+    """
+    if priority <= 0:
+        return
+    warnings = apply_realtime(priority, (), priority)
+    for text in warnings:
+        node.get_logger().warning(text)
+    if not warnings:
+        node.get_logger().info(f'process under SCHED_FIFO priority {priority}')
 
 
 #: The signals held off while a node stops (a terminal's group SIGINT, then launch's own).

@@ -49,12 +49,12 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
-from wheelchair_control.can.realtime import apply_realtime
 from wheelchair_control.core.control_loop import (ControlLoop, ForwardClock, Level, Mode,
                                                   StepOutput)
 from wheelchair_control.core.param_specs import CONTROLLER
 from wheelchair_control.nodes import conversions as conv
-from wheelchair_control.nodes.common import latched, reliable, run_node, service_guard
+from wheelchair_control.nodes.common import (apply_process_realtime, latched, reliable, run_node,
+                                             service_guard)
 from wheelchair_control.nodes.ros_params import SpecParameters
 
 NODE_NAME = CONTROLLER.node_name
@@ -225,28 +225,11 @@ class Controller(Node):
                                              self.get_fully_qualified_name())]
         self._diag_pub.publish(msg)
 
-    def apply_realtime(self) -> None:
-        """
-        Put this process, every thread, under ``SCHED_FIFO`` at ``realtime.priority`` (if > 0).
-
-        Only the ``controller`` executable calls it: its process is the controller's own (a
-        bring-up, a test or ``chair_stack`` share theirs).  Starved, the controller would send
-        commands on inputs gone stale meanwhile and stop the chair late (RELIABILITY.md, the
-        deployment's ``cpu_starvation``).  Without the right a warning, never a crash.
-        """
-        priority = int(self.params.values['realtime.priority'])
-        if priority <= 0:
-            return
-        warnings = apply_realtime(priority, (), priority)
-        for text in warnings:
-            self.get_logger().warning(text)
-        if not warnings:
-            self.get_logger().info(f'process under SCHED_FIFO priority {priority}')
-
 
 def _executable_controller() -> Controller:
+    """Build the controller of the ``controller`` executable: its process is its own."""
     node = Controller()
-    node.apply_realtime()
+    apply_process_realtime(node, int(node.params.values['realtime.priority']))
     return node
 
 

@@ -97,7 +97,8 @@ from wheelchair_control.core.reference_publisher import (at_rest, build_plan, Bu
                                                          LogLevel, Outcome, PlanRequest,
                                                          ReferencePublisherCore, State)
 from wheelchair_control.core.trajectories import Reference, Trajectory
-from wheelchair_control.nodes.common import CallbackGuard, latched, reliable, run_node
+from wheelchair_control.nodes.common import (apply_process_realtime, CallbackGuard, latched,
+                                             reliable, run_node)
 from wheelchair_control.nodes.conversions import (ns_to_stamp, reference_to_odometry,
                                                   reference_to_pose, s_to_stamp)
 from wheelchair_control.nodes.ros_params import SpecParameters
@@ -572,9 +573,16 @@ def path_message(samples: Sequence[Reference], frame_id: str) -> Path:
     return msg
 
 
+def _executable_publisher() -> TrajectoryPublisher:
+    """Build the publisher of the ``trajectory_publisher`` executable: its process is its own."""
+    node = TrajectoryPublisher()
+    apply_process_realtime(node, int(node.params.values['realtime.priority']))
+    return node
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the ``trajectory_publisher`` node."""
-    return run_node(TrajectoryPublisher, args, TRAJECTORY_PUBLISHER,
+    return run_node(_executable_publisher, args, TRAJECTORY_PUBLISHER,
                     'Publishes the reference trajectory on reference and reference_path.')
 
 
