@@ -70,7 +70,7 @@ def test_without_the_right_the_warning_says_what_to_grant():
 
 #: Run in a process of its own (the test process must not stay under SCHED_FIFO): a helper
 #: thread, then apply_realtime with others_priority from a third thread; print each thread's
-#: policy, and a child process's.
+#: policy, a thread's started after, and a child process's.
 _PROCESS_SCRIPT = """
 import os, subprocess, sys, threading
 from wheelchair_control.can.realtime import apply_realtime, current_policy
@@ -86,6 +86,8 @@ def sync():
     seen['sync'] = current_policy()
     child = [sys.executable, '-c', 'import os; print(os.sched_getscheduler(0))']
     seen['child'] = subprocess.run(child, capture_output=True, text=True).stdout.strip()
+    late = threading.Thread(target=lambda: seen.update(late=current_policy()))
+    late.start(); late.join()
 t = threading.Thread(target=sync)
 t.start(); t.join()
 hold.set(); h.join()
@@ -95,7 +97,7 @@ print(repr(seen))
 
 
 @pytest.mark.skipif(os.geteuid() != 0, reason='SCHED_FIFO needs the right (root here)')
-def test_the_other_threads_of_the_process_go_one_below_and_children_start_normal():
+def test_the_other_threads_of_the_process_go_one_below_and_later_threads_inherit():
     """The SYNC step needs the GIL: a starved thread of the same process must not hold it."""
     import ast
     import subprocess
@@ -108,4 +110,5 @@ def test_the_other_threads_of_the_process_go_one_below_and_children_start_normal
     assert seen['sync'] == (os.SCHED_FIFO, 10)
     assert seen['helper'] == (os.SCHED_FIFO, 9)
     assert seen['main'] == (os.SCHED_FIFO, 9)
-    assert seen['child'] == str(os.SCHED_OTHER)
+    assert seen['late'] == (os.SCHED_FIFO, 10)  # a thread the SYNC thread starts later
+    assert seen['child'] == str(os.SCHED_FIFO)  # the bridge starts no process

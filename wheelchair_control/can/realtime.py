@@ -7,8 +7,9 @@ may be pinned to some CPUs.  On Linux both apply to the calling thread only, so 
 ``others_priority`` every other thread of the process goes under ``SCHED_FIFO`` too, one below:
 the SYNC step is Python and needs the GIL, which any thread of the process may hold, and a
 holder starved by a busier process stalls the real-time thread with it (a priority inversion;
-measured in BENCHMARKS.md, "The SYNC loop under CPU starvation").  ``SCHED_RESET_ON_FORK``: a
-child process starts at normal priority.  A process
+measured in BENCHMARKS.md, "The SYNC loop under CPU starvation").  Threads started later
+inherit the policy of the thread that starts them (no ``SCHED_RESET_ON_FORK``: Linux applies it
+to new threads as well as to child processes).  A process
 without the right (no ``rtprio`` in ``/etc/security/limits.conf``, no ``LimitRTPRIO=`` /
 ``CPUSchedulingPolicy=fifo`` in its systemd unit, not root) gets a warning naming what to
 grant, never a crash: the loop then runs at normal priority, as it does with 0.
@@ -25,8 +26,8 @@ from typing import Sequence
 #: Highest SCHED_FIFO priority a configuration may ask for (99 is the kernel's watchdogs').
 MAX_PRIORITY = 98
 
-#: The policy: FIFO, children reset to normal.
-_FIFO = os.SCHED_FIFO | os.SCHED_RESET_ON_FORK
+#: The policy.
+_FIFO = os.SCHED_FIFO
 
 #: What to grant when the process may not use SCHED_FIFO.
 HOW_TO_GRANT = ('grant it with "@realtime - rtprio 98" in /etc/security/limits.conf (and the '

@@ -5,7 +5,7 @@ python-can's ``virtual`` bus lives inside one process; for processes to share on
 serves it on 127.0.0.1 with python-can-remote (a websocket server, never another machine).  The
 bus and the simulated drives and chair stand for hardware, which does not starve with the
 chair's computer: they run under ``SCHED_FIFO`` at :data:`WORLD_PRIORITY` when the process may,
-above the stack's own real-time threads, and their children start at normal priority.
+above the stack's own real-time threads; the processes it starts begin at normal priority.
 """
 
 from __future__ import annotations
@@ -74,14 +74,23 @@ def _world_priority() -> None:
 
 def enter_world_priority() -> bool:
     """
-    Put this process at ``SCHED_FIFO`` :data:`WORLD_PRIORITY` (children reset to normal).
+    Put this process at ``SCHED_FIFO`` :data:`WORLD_PRIORITY`; its later threads inherit it.
 
-    Call before rclpy starts its threads, so that they inherit it.  Returns False when the
-    process may not (the world then starves with the stack under load: the figures say so).
+    Call before rclpy starts its threads.  Not with ``SCHED_RESET_ON_FORK``: Linux resets
+    every new thread with it too (a first version left the simulated drives' threads at normal
+    priority).  The processes the campaign starts reset themselves (:func:`normal_priority`).
+    Returns False when the process may not (the world then starves with the stack under load).
     """
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK,
-                              os.sched_param(WORLD_PRIORITY))
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(WORLD_PRIORITY))
         return True
     except (PermissionError, OSError):
         return False
+
+
+def normal_priority() -> None:
+    """Put the calling process at ``SCHED_OTHER`` (a ``preexec_fn``: the stack, a load)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except OSError:
+        pass

@@ -63,7 +63,7 @@ from wheelchair_control.core.param_specs import CONTROLLER, SIM_PLATFORM, TRAJEC
 from wheelchair_control.core.params import params_for_node, write_params_file
 from wheelchair_control.nodes import fault_harness as fh
 from wheelchair_control.nodes.common import latched, poll_until, reliable
-from wheelchair_control.nodes.fault_bus import LocalBusServer
+from wheelchair_control.nodes.fault_bus import LocalBusServer, normal_priority
 from wheelchair_control.nodes.sim_can import SimChair
 
 #: The chair's params file of each node (``chair.launch.py``'s defaults).
@@ -287,7 +287,8 @@ class DeploymentChain(fh.SampledChain):
             out = open(self.log_dir / f'{name}.log', 'ab')
         try:
             self.procs[name] = subprocess.Popen(self.commands[name], stdout=out,
-                                                stderr=subprocess.STDOUT)
+                                                stderr=subprocess.STDOUT,
+                                                preexec_fn=normal_priority)
         finally:
             if self.log_dir is not None:
                 out.close()

@@ -70,6 +70,7 @@ from wheelchair_control.nodes import bringup as bu
 from wheelchair_control.nodes.can_msgs_util import parameter_values
 from wheelchair_control.nodes.common import poll_until, reliable
 from wheelchair_control.nodes.controller import Controller
+from wheelchair_control.nodes.fault_bus import normal_priority
 from wheelchair_control.nodes.trajectory_publisher import TrajectoryPublisher
 from wheelchair_control.offline.fault_report import check_bag
 
@@ -792,7 +793,7 @@ class CpuStarvation(Injector):
     def start(self, chain: FaultChain) -> None:
         code = ('import os, time; os.nice(-10); end = time.monotonic() + %r\n'
                 'while time.monotonic() < end: pass') % self.duration_s
-        self._procs = [subprocess.Popen([sys.executable, '-c', code])
+        self._procs = [subprocess.Popen([sys.executable, '-c', code], preexec_fn=normal_priority)
                        for _ in range(os.cpu_count() or 1)]
 
     def stop(self, chain: FaultChain) -> None:

@@ -42,7 +42,7 @@ from wheelchair_control.core.fault_metrics import (InjectionResult, measure_inje
                                                    StopBound, summarise_class, Trace)
 from wheelchair_control.core.params import params_for_node
 from wheelchair_control.nodes.common import poll_until
-from wheelchair_control.nodes.fault_bus import LocalBusServer
+from wheelchair_control.nodes.fault_bus import LocalBusServer, normal_priority
 
 #: The chair's bridge parameters, with the bus on the localhost server.
 BRIDGE_FILE = 'can_bridge.yaml'
@@ -112,7 +112,7 @@ class BridgeProcessRig:
                      '--params-file', str(params), '-p', 'autostart:=true', '-p',
                      'can.interface:=remote', '-p', f'can.channel:={self.url}',
                      '-p', 'drives.heartbeat_timeout_s:=1.0'],
-                    stdout=out, stderr=subprocess.STDOUT)
+                    stdout=out, stderr=subprocess.STDOUT, preexec_fn=normal_priority)
             finally:
                 if log_path is not None:
                     out.close()  # type: ignore[union-attr]
