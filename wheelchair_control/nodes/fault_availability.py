@@ -4,7 +4,8 @@ Availability of the deployed chair under a competing load (issue 16).
 ``wheelchair-faults --deployment processes --availability MINUTES [--ways W] [--no-load]
 [--realtime-priority N]``: the deployment of :mod:`.fault_deployment` (the chair's files, the
 chair's timeouts) drives the chair's trajectories in turn (the chair file's ``line``, ``arc``,
-``figure-eight``, ``reversing``, ``waypoints``, each from where the chair stands) for MINUTES,
+``figure_eight``, ``reversing``, ``waypoints``, each from where the chair stands: the
+waypoints moved and turned with it) for MINUTES,
 while a competing load runs: one busy process per core at nice -10 (a higher priority than
 the stack's) in bursts of a seeded 1-3 s with 1-3 s between (localisation, a planner, a
 joystick driver taking the computer in turns).  Each trajectory is driven for a seeded part
@@ -40,7 +41,7 @@ from wheelchair_control.nodes import fault_deployment as fd
 from wheelchair_control.nodes import fault_harness as fh
 
 #: The chair file's trajectories driven in turn.
-TRAJECTORIES = ('line', 'arc', 'figure-eight', 'reversing', 'waypoints')
+TRAJECTORIES = ('line', 'arc', 'figure_eight', 'reversing', 'waypoints')
 #: Share of a trajectory driven before the stop is asked for.
 DRIVE_SHARE = (0.3, 0.9)
 #: Longest drive before the stop is asked for [s].
@@ -215,13 +216,26 @@ def run_availability(duration_s: float, way: str, context: Context, seed: int,
             'stops': stops, **figures}
 
 
+def waypoints_from(values: dict[str, Any], x: float, y: float, theta: float
+                   ) -> tuple[list[float], list[float]]:
+    """Return the chair file's waypoints moved so that the first is (x, y), turned by theta."""
+    xs, ys = values['trajectory.waypoints_x'], values['trajectory.waypoints_y']
+    c, s = math.cos(theta), math.sin(theta)
+    out_x = [x + c * (a - xs[0]) - s * (b - ys[0]) for a, b in zip(xs, ys)]
+    out_y = [y + s * (a - xs[0]) + c * (b - ys[0]) for a, b in zip(xs, ys)]
+    return out_x, out_y
+
+
 def _start(chain: fd.DeploymentChain, kind: str) -> None:
     """Start the chair file's trajectory ``kind`` from where the chair stands (requests)."""
     x, y, theta = chain.chair_pose()
+    wx, wy = waypoints_from(chain.params['trajectory_publisher'], x, y, theta)
     request = SetParameters.Request()
     request.parameters = [p.to_parameter_msg() for p in (
         Parameter('trajectory.type', value=kind),
-        Parameter('trajectory.start_pose', value=[x, y, theta]))]
+        Parameter('trajectory.start_pose', value=[x, y, theta]),
+        Parameter('trajectory.waypoints_x', value=wx),
+        Parameter('trajectory.waypoints_y', value=wy))]
     results = chain.call('trajectory_parameters', request).results
     if not all(r.successful for r in results):
         raise fh.ChainError(f'trajectory parameters refused: {[r.reason for r in results]}')
