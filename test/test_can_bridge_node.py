@@ -725,15 +725,34 @@ def test_cmd_vel_as_plain_twist_for_nav2(bench):
 
 
 @pytest.mark.skipif(os.geteuid() != 0, reason='SCHED_FIFO needs the right (root here)')
+def _all_threads_normal() -> None:
+    """Put every thread of this (the test) process back at SCHED_OTHER."""
+    for tid in os.listdir('/proc/self/task'):
+        try:
+            os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
+        except OSError:
+            pass
+
+
 def test_realtime_priority_puts_the_sync_thread_under_fifo(bench):
-    """Issue 16: realtime.priority runs the SYNC thread (and only it) under SCHED_FIFO."""
-    node = bench.start(**{'realtime.priority': 20})
-    assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
-    sync = next(t for t in threading.enumerate() if t.name == 'can_bridge-sync')
-    assert wait_until(lambda: os.sched_getscheduler(sync.native_id) == os.SCHED_FIFO)
-    assert os.sched_getparam(sync.native_id).sched_priority == 20
-    assert os.sched_getscheduler(threading.main_thread().native_id) == os.SCHED_OTHER
-    assert node.run_state is RunState.ENABLED
+    """
+    Issue 16: realtime.priority runs the SYNC thread under SCHED_FIFO, the process one below.
+
+    The bridge's other threads may hold the GIL its step needs (BENCHMARKS.md); here the
+    process is the test's, which is put back at normal scheduling afterwards.
+    """
+    try:
+        node = bench.start(**{'realtime.priority': 20})
+        assert wait_until(lambda: bench.all_in(State.OPERATION_ENABLED))
+        sync = next(t for t in threading.enumerate() if t.name == 'can_bridge-sync')
+        assert wait_until(lambda: os.sched_getscheduler(sync.native_id) == os.SCHED_FIFO)
+        assert os.sched_getparam(sync.native_id).sched_priority == 20
+        main = threading.main_thread().native_id
+        assert os.sched_getscheduler(main) == os.SCHED_FIFO
+        assert os.sched_getparam(main).sched_priority == 19
+        assert node.run_state is RunState.ENABLED
+    finally:
+        _all_threads_normal()
 
 
 def test_a_deactivate_activate_cycle_comes_back_enabled(bench):
