@@ -210,6 +210,21 @@ def run_jobs(names: list[str], args: argparse.Namespace, out_dir: Path | None
     return summaries, windows
 
 
+def harness_error(name: str, err: Exception, description: str) -> dict[str, Any]:
+    """Say a class's harness error and return its summary: failed, nothing measured."""
+    print(f'{name}: harness error: {type(err).__name__}: {err}', flush=True)
+    return {'injections': 0, 'runaways': None, 'unrequested_resumes': None,
+            'max_stop_distance_m': None, 'd_max_m': None, 'max_time_to_standstill_s': None,
+            'passed': False, 'error': f'{type(err).__name__}: {err}', 'description': description}
+
+
+def print_class(name: str, c: dict[str, Any], wall_s: float) -> None:
+    """Print a class's one-line result."""
+    print(f'{name}: {"passed" if c["passed"] else "FAILED"}, runaways {c["runaways"]}, '
+          f'unrequested resumes {c["unrequested_resumes"]}, max stop '
+          f'{c["max_stop_distance_m"]} m, d_max {c["d_max_m"]} m, {wall_s:.0f} s', flush=True)
+
+
 def availability_main(args: argparse.Namespace, ways: list[str]) -> int:
     """Run ``--availability`` (:mod:`~wheelchair_control.nodes.fault_availability`)."""
     import json
@@ -300,20 +315,11 @@ def deployment_main(args: argparse.Namespace) -> int:
                                               args.seed, out_dir, context,
                                               log=lambda line: print(line, flush=True))
             except Exception as err:  # noqa: B902 - one class's harness error fails that class
-                print(f'{key}: harness error: {type(err).__name__}: {err}', flush=True)
-                summaries[key] = {'injections': 0, 'runaways': None, 'unrequested_resumes': None,
-                                  'max_stop_distance_m': None, 'd_max_m': None,
-                                  'max_time_to_standstill_s': None, 'passed': False,
-                                  'error': f'{type(err).__name__}: {err}',
-                                  'description': fd.CLASSES[name].fault.description}
+                summaries[key] = harness_error(key, err, fd.CLASSES[name].fault.description)
                 continue
             summaries[key] = dict(run.summary, wall_s=round(run.wall_s, 1))
             windows[key] = run.windows
-            c = run.summary
-            print(f'{key}: {"passed" if c["passed"] else "FAILED"}, runaways {c["runaways"]}, '
-                  f'unrequested resumes {c["unrequested_resumes"]}, max stop '
-                  f'{c["max_stop_distance_m"]} m, d_max {c["d_max_m"]} m, {run.wall_s:.0f} s',
-                  flush=True)
+            print_class(key, run.summary, run.wall_s)
     except KeyboardInterrupt:
         return 130
     finally:
@@ -387,20 +393,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 run = run_class(CLASSES[name], args.injections, args.seed, out_dir,
                                 log=lambda line: print(line, flush=True))
             except Exception as err:  # noqa: B902 - one class's harness error fails that class
-                print(f'{name}: harness error: {type(err).__name__}: {err}', flush=True)
-                summaries[name] = {'injections': 0, 'runaways': None,
-                                   'unrequested_resumes': None, 'max_stop_distance_m': None,
-                                   'd_max_m': None, 'max_time_to_standstill_s': None,
-                                   'passed': False, 'error': f'{type(err).__name__}: {err}',
-                                   'description': CLASSES[name].description}
+                summaries[name] = harness_error(name, err, CLASSES[name].description)
                 continue
             summaries[name] = dict(run.summary, wall_s=round(run.wall_s, 1))
             windows[name] = run.windows
-            c = run.summary
-            print(f'{name}: {"passed" if c["passed"] else "FAILED"}, runaways {c["runaways"]}, '
-                  f'unrequested resumes {c["unrequested_resumes"]}, max stop '
-                  f'{c["max_stop_distance_m"]} m, d_max {c["d_max_m"]} m, '
-                  f'{run.wall_s:.0f} s', flush=True)
+            print_class(name, run.summary, run.wall_s)
     except KeyboardInterrupt:
         return 130
     finally:

@@ -32,7 +32,6 @@ import time
 from typing import Any, Callable
 
 import numpy as np
-from rcl_interfaces.srv import SetParameters
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 
@@ -230,17 +229,9 @@ def _start(chain: fd.DeploymentChain, kind: str) -> None:
     """Start the chair file's trajectory ``kind`` from where the chair stands (requests)."""
     x, y, theta = chain.chair_pose()
     wx, wy = waypoints_from(chain.params['trajectory_publisher'], x, y, theta)
-    request = SetParameters.Request()
-    request.parameters = [p.to_parameter_msg() for p in (
+    chain.set_trajectory([
         Parameter('trajectory.type', value=kind),
         Parameter('trajectory.start_pose', value=[x, y, theta]),
         Parameter('trajectory.waypoints_x', value=wx),
-        Parameter('trajectory.waypoints_y', value=wy))]
-    results = chain.call('trajectory_parameters', request).results
-    if not all(r.successful for r in results):
-        raise fh.ChainError(f'trajectory parameters refused: {[r.reason for r in results]}')
-    chain.trigger('trajectory_reset')
-    if not chain.enable_bridge():
-        raise fh.ChainError(f'the bridge did not enable: {chain.last_state()}')
-    chain.enable_controller(True)
-    chain.trigger('trajectory_start')
+        Parameter('trajectory.waypoints_y', value=wy)])
+    chain.start_trajectory()

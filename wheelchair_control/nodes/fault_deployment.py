@@ -397,21 +397,21 @@ class DeploymentChain(fh.SampledChain):
         """
         ramp_s = speed_mps / (RAMP_SHARE * self.bridge_values['limits.linear.x.max_acceleration'])
         x, y, theta = self.chair_pose()
-        request = SetParameters.Request()
-        request.parameters = [p.to_parameter_msg() for p in (
+        self.set_trajectory([
             Parameter('trajectory.speed_mps', value=float(speed_mps)),
             Parameter('trajectory.ramp_s', value=float(ramp_s)),
             Parameter('trajectory.length_m', value=float(speed_mps * fh.LINE_S)),
-            Parameter('trajectory.start_pose', value=[x, y, theta]))]
+            Parameter('trajectory.start_pose', value=[x, y, theta])])
+        self.start_trajectory()
+        return ramp_s
+
+    def set_trajectory(self, parameters: list[Parameter]) -> None:
+        """Set the trajectory publisher's parameters over its ``set_parameters`` service."""
+        request = SetParameters.Request()
+        request.parameters = [p.to_parameter_msg() for p in parameters]
         results = self.call('trajectory_parameters', request).results
         if not all(r.successful for r in results):
             raise fh.ChainError(f'trajectory parameters refused: {[r.reason for r in results]}')
-        self.trigger('trajectory_reset')
-        if not self.enable_bridge():
-            raise fh.ChainError(f'the bridge did not enable: {self.last_state()}')
-        self.enable_controller(True)
-        self.trigger('trajectory_start')
-        return ramp_s
 
     # -- end -----------------------------------------------------------------------------
 

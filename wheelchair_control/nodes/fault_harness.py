@@ -506,6 +506,19 @@ class SampledChain:
         """Start a line at ``speed_mps`` from where the chair stands; return the ramp time [s]."""
         raise NotImplementedError
 
+    def start_trajectory(self) -> None:
+        """
+        Start the trajectory set up, by explicit requests only.
+
+        Trajectory ``~/reset``, bridge enable or recover (:meth:`enable_bridge`), controller
+        ``~/enable``, trajectory ``~/start``.
+        """
+        self.trigger('trajectory_reset')
+        if not self.enable_bridge():
+            raise ChainError(f'the bridge did not enable: {self.last_state()}')
+        self.enable_controller(True)
+        self.trigger('trajectory_start')
+
 
 class FaultChain(SampledChain):
     """
@@ -692,11 +705,7 @@ class FaultChain(SampledChain):
         results = self.in_executor(lambda: self.trajectory.set_parameters(params))
         if not all(r.successful for r in results):
             raise ChainError(f'trajectory parameters refused: {[r.reason for r in results]}')
-        self.trigger('trajectory_reset')
-        if not self.enable_bridge():
-            raise ChainError(f'the bridge did not enable: {self.last_state()}')
-        self.enable_controller(True)
-        self.trigger('trajectory_start')
+        self.start_trajectory()
         return ramp_s
 
     # -- end -----------------------------------------------------------------------------
