@@ -21,6 +21,7 @@ from __future__ import annotations
 from collections import Counter
 import contextlib
 import functools
+import gc
 import logging
 import os
 import signal
@@ -174,6 +175,23 @@ def signals_deferred() -> Iterator[list[int]]:
             signal.signal(sig, handler)
 
 
+def freeze_heap() -> int:
+    """
+    Collect, then move every object alive now out of the garbage collector's sight.
+
+    Called once the nodes are built: rclpy, canopen's object dictionaries and numpy leave about
+    50,000 long-lived objects, and each full collection walked them all with the GIL held, about
+    35 ms on the chair's class of computer, in whichever thread allocated last: the bridge's
+    SYNC thread then sent late, and a drive's 100 ms RPDO deadline or the bridge's 0.25 s
+    command watchdog could stop the chair nobody asked (BENCHMARKS.md, "The deployed chair
+    under a competing load"; ``bench/bench_gc_pause.py``).  Frozen objects are never freed, which
+    costs nothing here: they live as long as the process.  Returns how many were frozen.
+    """
+    gc.collect()
+    gc.freeze()
+    return gc.get_freeze_count()
+
+
 def spin_nodes(argv: Sequence[str], build: Callable[[], Sequence[Node]]) -> int:
     """
     Initialise rclpy with ``argv``, spin the nodes ``build`` returns until shut down.
@@ -191,6 +209,7 @@ def spin_nodes(argv: Sequence[str], build: Callable[[], Sequence[Node]]) -> int:
         nodes = build()
         for node in nodes:
             executor.add_node(node)
+        freeze_heap()
         executor.spin()
     except ConfigError as err:
         print(f'configuration error: {err}', file=sys.stderr)
