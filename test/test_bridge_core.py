@@ -534,3 +534,41 @@ def test_a_fault_seen_in_a_tpdo_before_its_emcy_still_names_the_emcy():
                                      'then EMCY from the right drive: 0x2310 continuous '
                                      'over-current')
     assert rig.core.run_state is RunState.FAULT
+
+
+@pytest.mark.parametrize('braking', [-0.2, -1.5])
+def test_a_command_towards_rest_never_speeds_the_chair_up(braking):
+    """Issue 18's search: a braking command under the deceleration limit was jerk-limited."""
+    rig = Rig()
+    rig.tick(3)
+    rig.drive_at(0.8, 0.5)  # accelerating at the limit, so the jerk limit has 0.8 to unwind
+    v_at_request = rig.v
+    speeds = []
+    for _ in range(30):
+        rig.accel(braking)
+        rig.tick()
+        speeds.append(rig.v)
+    assert max(speeds) <= v_at_request + 1e-9
+    assert speeds[-1] < v_at_request
+
+
+def test_in_reverse_a_command_towards_rest_drops_the_acceleration_too():
+    rig = Rig()
+    rig.tick(3)
+    rig.drive_at(-0.4, 0.5)  # reversing, speeding up backwards
+    assert rig.core.setpoint.accel_m_s2 == pytest.approx(-0.4)
+    rig.drive_at(0.3, 0.02)  # towards rest: the backward acceleration goes at once
+    assert rig.core.setpoint.accel_m_s2 >= 0.0
+
+
+def test_away_from_rest_the_jerk_limit_still_applies():
+    rig = Rig()
+    rig.tick(3)
+    rig.drive_at(0.4, 0.5)
+    rig.drive_at(-0.05, 0.3)  # slowing a little
+    a0 = rig.core.setpoint.accel_m_s2
+    assert a0 == pytest.approx(-0.05)
+    rig.accel(0.8)  # away from rest again: from -0.05 at the jerk limit, not at once
+    rig.tick()
+    jerk = rig.config.limits.linear.max_jerk
+    assert rig.core.setpoint.accel_m_s2 == pytest.approx(a0 + jerk * PERIOD_S)

@@ -309,8 +309,8 @@ class BridgeCore:
         #: Joystick sources already told that their unstamped messages are dropped.
         self._told_unstamped: set[str] = set()
         self._last_command_moves = False
-        #: (linear, angular): the last command step was a full braking command, which drops an
-        #: acceleration of the other sign at once (:meth:`_step_commands`).
+        #: (linear, angular): the last command step asked the axis towards rest, which drops an
+        #: acceleration away from rest at once (:meth:`_step_commands`).
         self.braking_cut = (False, False)
         #: Time bound of the ramp under way and the ramp's time so far [s] (its own steps).
         self._ramp_bound_s: float | None = None
@@ -854,11 +854,13 @@ class BridgeCore:
             acting = (gate.last is not None and now_mono_s - gate.last.arrival_mono_s
                       <= self.config.accel_cmd_period_s)
             accel = self._accel if acting else (0.0, 0.0)
-            # a full braking command (towards rest at the deceleration limit: the controller's
-            # stops) drops an acceleration of the other sign at once, so it never acts as more
-            # acceleration; within the limits the jerk limit applies (tracking)
-            self.braking_cut = (self._full_braking(self.limiter.linear, accel[0]),
-                                self._full_braking(self.limiter.angular, accel[1]))
+            # a command towards rest (the controller's stops, and a tracking deceleration) drops
+            # an acceleration away from rest at once: the jerk limit never unwinds it as more
+            # speed (issue 18's search: -v/tau under the deceleration limit after ~/enable
+            # false sped the chair up 0.05 m/s); from zero the braking builds up at the jerk
+            # limit, and an acceleration away from rest at the jerk limit too (tracking)
+            self.braking_cut = (self._towards_rest(self.limiter.linear, accel[0]),
+                                self._towards_rest(self.limiter.angular, accel[1]))
             self.setpoint = self.limiter.step(dt, *accel, release=self.braking_cut)
         elif self.config.cmd_vel_enabled and self._fresh('cmd_vel', now_s, now_mono_s):
             self.setpoint = self.limiter.step_towards(dt, *self._vel)
@@ -873,10 +875,9 @@ class BridgeCore:
             self.setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     @staticmethod
-    def _full_braking(axis: AxisLimiter, accel: float) -> bool:
-        """Return True for an acceleration towards rest at (or past) the deceleration limit."""
-        v = axis.state.velocity
-        return v * accel < 0.0 and abs(accel) >= axis.limits.max_deceleration * (1.0 - 1e-9)
+    def _towards_rest(axis: AxisLimiter, accel: float) -> bool:
+        """Return True for an acceleration towards rest (against the axis' velocity)."""
+        return axis.state.velocity * accel < 0.0
 
     def _awaiting_first_command(self, now_mono_s: float) -> bool:
         """Return True within ``cmd_timeout_s`` of an enable before its first command."""

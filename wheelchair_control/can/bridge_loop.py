@@ -1,7 +1,7 @@
 """
 The threads around :class:`~wheelchair_control.can.bridge_core.BridgeCore` (no ROS in here).
 
-:func:`run_every` is the SYNC thread's timing, :func:`stop_drives` the blocking stop of the
+:func:`run_every` is the SYNC thread's timing (:class:`LoopTiming` its overruns), :func:`stop_drives` the blocking stop of the
 lifecycle transitions, :class:`BoundedEventQueue` the hand-over from canopen's notifier thread
 to the feedback thread.
 """
@@ -57,22 +57,67 @@ class BoundedEventQueue(Generic[E]):
             return self._items.popleft() if self._items else None
 
 
+class LoopTiming:
+    """
+    How late a periodic loop's steps start against their slots, and how long they take.
+
+    As ros2_control's controller manager reports an overrun of its update loop: a step that
+    starts more than one period after its slot (:attr:`late_steps`) means the drives saw no
+    SYNC for two periods or more.  Plain counters, written by the loop's thread only; a reader
+    in another thread sees each one whole (a Python int or float).
+    """
+
+    def __init__(self, period_s: float) -> None:
+        self.period_s = period_s
+        #: steps run
+        self.steps = 0
+        #: steps that started more than one period after their slot
+        self.late_steps = 0
+        #: latest start of a step after its slot [s]
+        self.max_late_s = 0.0
+        #: longest step [s]
+        self.max_step_s = 0.0
+        #: the latest step's start after its slot [s]
+        self.last_late_s = 0.0
+
+    def record(self, late_s: float, step_s: float) -> None:
+        """Count one step that started ``late_s`` [s] after its slot and took ``step_s`` [s]."""
+        self.steps += 1
+        self.last_late_s = max(0.0, late_s)
+        if late_s > self.period_s:
+            self.late_steps += 1
+        self.max_late_s = max(self.max_late_s, late_s)
+        self.max_step_s = max(self.max_step_s, step_s)
+
+    def values(self, prefix: str) -> dict[str, str | int]:
+        """Return the figures as diagnostics values, keys starting with ``prefix``."""
+        return {f'{prefix}steps': self.steps, f'{prefix}late_steps': self.late_steps,
+                f'{prefix}max_late_ms': f'{1e3 * self.max_late_s:.1f}',
+                f'{prefix}max_step_ms': f'{1e3 * self.max_step_s:.1f}'}
+
+
 def run_every(period_s: float, stop: threading.Event, step: Callable[[], None],
-              monotonic: Callable[[], float] = time.monotonic) -> None:
+              monotonic: Callable[[], float] = time.monotonic,
+              timing: LoopTiming | None = None) -> None:
     """
     Call ``step`` every ``period_s`` [s] until ``stop`` is set (the bridge's SYNC thread).
 
     An overrun by more than a period does not catch up: the next step comes one period later.
+    ``timing``, if given, records each step's lateness against its slot and its duration.
     """
     next_s = monotonic()
     while not stop.is_set():
         next_s += period_s
         delay = next_s - monotonic()
+        slot_s = next_s
         if delay < -period_s:
             next_s = monotonic()
         elif delay > 0.0 and stop.wait(delay):
             return
+        start_s = monotonic()
         step()
+        if timing is not None:
+            timing.record(start_s - slot_s, monotonic() - start_s)
 
 
 def stop_drives(core: BridgeCore, timeout_s: float = STOP_TIMEOUT_S,
@@ -130,5 +175,5 @@ def stop_drives(core: BridgeCore, timeout_s: float = STOP_TIMEOUT_S,
     return stopped
 
 
-__all__ = ['BoundedEventQueue', 'DISABLE_PERIODS', 'RAMP_TIMEOUT_S', 'run_every',
+__all__ = ['BoundedEventQueue', 'DISABLE_PERIODS', 'LoopTiming', 'RAMP_TIMEOUT_S', 'run_every',
            'STOP_TIMEOUT_S', 'stop_drives']

@@ -548,7 +548,7 @@ class Invariants:
                          or v0 >= vmax - 1e-9 or v0 <= vmin + 1e-9)
             # a stop (or a released stick) cuts an acceleration away from its target at once
             # (to zero, then at most a jerk-limited build-up of the other sign)
-            # (and so does a full braking command while enabled: BridgeCore.braking_cut)
+            # (and so does a command towards rest while enabled: BridgeCore.braking_cut)
             cutting = state in CUT_STATES or core.braking_cut[0 if name == 'linear' else 1]
             cut = cutting and (
                 (abs(a) < abs(a0) and a * a0 >= 0.0)

@@ -256,7 +256,9 @@ def availability_main(args: argparse.Namespace, ways: list[str]) -> int:
                   f"{r['unrequested_stops']} stops nobody asked for, requested stops up to "
                   f"{r['max_requested_stop_m']} m; SYNC period deviation "
                   f"{r.get('sync_period_deviation_ms')} ms, SYNC-to-RPDO "
-                  f"{r.get('sync_to_rpdo_ms')} ms", flush=True)
+                  f"{r.get('sync_to_rpdo_ms')} ms, gaps of more than two periods "
+                  f"{r.get('sync_gaps_over_2_periods')}; the bridge's own SYNC loop "
+                  f"{r.get('bridge_sync_loop')}", flush=True)
     finally:
         rclpy.try_shutdown(context=context)
     if args.json is not None:

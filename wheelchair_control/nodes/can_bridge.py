@@ -34,8 +34,8 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from wheelchair_control.can.bridge_core import BridgeCore, OdomSample, RunState
-from wheelchair_control.can.bridge_loop import (BoundedEventQueue, run_every, stop_drives,
-                                                STOP_TIMEOUT_S)
+from wheelchair_control.can.bridge_loop import (BoundedEventQueue, LoopTiming, run_every,
+                                                stop_drives, STOP_TIMEOUT_S)
 from wheelchair_control.can.bridge_params import bridge_config, BridgeConfig, CAN_BRIDGE
 from wheelchair_control.can.drive import Cia402Drive, DriveEvent
 from wheelchair_control.can.errors import CanLayerError
@@ -89,6 +89,9 @@ class CanBridge(Node):
         self._published_state: RunState | None = None
         self._bus_load = BusLoad(time.monotonic())
         self.odom_published = 0
+        #: the SYNC loop's overruns (a new one each time the loop starts)
+        self.sync_timing = LoopTiming(0.01)
+        self._late_steps_reported = 0
         self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
         self.joint_pub = self.create_publisher(JointState, 'joint_states', 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -325,7 +328,10 @@ class CanBridge(Node):
                     f'SYNC thread: SCHED_FIFO priority {config.realtime_priority}'
                     + (f', CPUs {list(config.realtime_cpus)}' if config.realtime_cpus else '')
                     + f'; the other threads of the process: SCHED_FIFO {others}')
-        run_every(config.sync_period_s, stop, self._guarded(self._step))
+        self.sync_timing = LoopTiming(config.sync_period_s)
+        self._late_steps_reported = 0
+        run_every(config.sync_period_s, stop, self._guarded(self._step),
+                  timing=self.sync_timing)
 
     def _step(self) -> None:
         assert self.core is not None
@@ -441,7 +447,16 @@ class CanBridge(Node):
         sync = self._threads.get('sync')
         if self.core is not None and self.core.active and sync and not sync[0].is_alive():
             self.core.latch_fault('the SYNC loop stopped (the drives stop by themselves)')
-        extra = {'odom_published': self.odom_published, 'events_dropped': self._events.dropped}
+        timing = self.sync_timing
+        late = timing.late_steps
+        if late > self._late_steps_reported:
+            self.get_logger().warning(
+                f'SYNC loop: {late - self._late_steps_reported} step(s) started more than one '
+                f'period late since the last report (latest start {1e3 * timing.max_late_s:.1f} '
+                'ms after its slot since the loop started): the drives saw a gap in SYNC')
+            self._late_steps_reported = late
+        extra = {'odom_published': self.odom_published, 'events_dropped': self._events.dropped,
+                 **timing.values('sync_')}
         self._publish(self.diag_pub, bridge_diagnostics(
             self.get_clock().now().to_msg(), self.core, self.master, self.drives,
             self._bus_load, self._config_error, extra))

@@ -79,6 +79,7 @@ class BusTimes:
         if len(syncs) > 2:
             dev = np.abs(np.diff(syncs) - period_s) * 1e3
             out['sync_period_deviation_ms'] = _percentiles(dev)
+            out['sync_gaps_over_2_periods'] = int(np.sum(np.diff(syncs) > 2.0 * period_s))
         latencies = []
         for times in self.rpdos.values():
             arr = np.array(times)
@@ -202,6 +203,7 @@ def run_availability(duration_s: float, way: str, context: Context, seed: int,
         if burst is not None:
             burst.stop()
         t_end = time.monotonic()
+        bridge_sync = dict(chain.harness.bridge_sync)
         chain.close()
     figures = bus.figures(t_start, t_end, 1.0 / chain.bridge_values['can.sync_rate_hz'])
     distances = [s['distance_m'] for s in stops]
@@ -212,7 +214,7 @@ def run_availability(duration_s: float, way: str, context: Context, seed: int,
             'drives': len(drives), 'unrequested_stops': len(unrequested),
             'unrequested': unrequested, 'requested_stops': len(stops),
             'max_requested_stop_m': max(distances) if distances else None,
-            'stops': stops, **figures}
+            'stops': stops, **figures, 'bridge_sync_loop': bridge_sync}
 
 
 def waypoints_from(values: dict[str, Any], x: float, y: float, theta: float

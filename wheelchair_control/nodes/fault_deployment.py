@@ -149,6 +149,8 @@ class ProbeNode(fh.HarnessNode):
         super().__init__(streams=streams, controller_error=False, **kwargs)
         self.bridge_state = 'unknown'
         self.controller_mode = 'unknown'
+        #: the bridge's SYNC-loop figures of its latest diagnostics (``sync_steps``, ...)
+        self.bridge_sync: dict[str, str] = {}
         #: (arrival monotonic s, x, y, theta, v, omega) of the latest reference
         self.reference: tuple[float, ...] | None = None
         self.create_subscription(String, 'bridge_state', self._on_state, latched())
@@ -170,6 +172,10 @@ class ProbeNode(fh.HarnessNode):
                 for kv in status.values:
                     if kv.key == 'mode':
                         self.controller_mode = kv.value
+            elif status.name == 'can_bridge: bridge':
+                sync = {kv.key: kv.value for kv in status.values if kv.key.startswith('sync_')}
+                if sync:
+                    self.bridge_sync = sync
 
     def _on_reference(self, msg: Odometry) -> None:
         from wheelchair_control.nodes.conversions import odometry_to_reference_args
