@@ -1,9 +1,9 @@
 """
 The threads around :class:`~wheelchair_control.can.bridge_core.BridgeCore` (no ROS in here).
 
-:func:`run_every` is the SYNC thread's timing (:class:`LoopTiming` its overruns), :func:`stop_drives` the blocking stop of the
-lifecycle transitions, :class:`BoundedEventQueue` the hand-over from canopen's notifier thread
-to the feedback thread.
+:func:`run_every` is the SYNC thread's timing (:class:`LoopTiming` its overruns),
+:func:`stop_drives` the blocking stop of the lifecycle transitions,
+:class:`BoundedEventQueue` the hand-over from canopen's notifier thread to the feedback thread.
 """
 
 from __future__ import annotations
