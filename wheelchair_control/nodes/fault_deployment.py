@@ -33,6 +33,7 @@ restarts a killed process as a supervisor (systemd ``Restart=``) would.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import gc
 import math
 import os
 from pathlib import Path
@@ -62,7 +63,7 @@ from wheelchair_control.core.geometry import c_from_g
 from wheelchair_control.core.param_specs import CONTROLLER, SIM_PLATFORM, TRAJECTORY_PUBLISHER
 from wheelchair_control.core.params import params_for_node, write_params_file
 from wheelchair_control.nodes import fault_harness as fh
-from wheelchair_control.nodes.common import latched, poll_until, reliable
+from wheelchair_control.nodes.common import freeze_heap, latched, poll_until, reliable
 from wheelchair_control.nodes.fault_bus import LocalBusServer, normal_priority
 from wheelchair_control.nodes.sim_can import SimChair
 
@@ -256,6 +257,10 @@ class DeploymentChain(fh.SampledChain):
         self.harness = ProbeNode(relays, context=context)
         for node in (self.chair, self.harness):
             self.executor.add_node(node)
+        # the world's heap (canopen's drives, rclpy) out of the collector's walk, as the
+        # stack's executables do: a full collection held the GIL for ~50 ms, and the drives'
+        # frames and the chair's ground_truth waited with it (spurious stops in --availability)
+        freeze_heap()
         self._threads = [threading.Thread(target=self._spin, name='deploy-spin', daemon=True),
                          threading.Thread(target=self._sample, name='deploy-sample',
                                           daemon=True)]
@@ -442,6 +447,7 @@ class DeploymentChain(fh.SampledChain):
         for node in (self.harness, self.chair):
             node.destroy_node()
         self.bus.close()
+        gc.unfreeze()
 
 
 #: Message type of each topic a relay may carry.

@@ -68,7 +68,7 @@ from wheelchair_control.core.fault_metrics import (Expect, InjectionResult, meas
                                                    StopBound, summarise_class, Trace)
 from wheelchair_control.nodes import bringup as bu
 from wheelchair_control.nodes.can_msgs_util import parameter_values
-from wheelchair_control.nodes.common import poll_until, reliable
+from wheelchair_control.nodes.common import freeze_heap, poll_until, reliable
 from wheelchair_control.nodes.controller import Controller
 from wheelchair_control.nodes.fault_bus import normal_priority
 from wheelchair_control.nodes.trajectory_publisher import TrajectoryPublisher
@@ -559,13 +559,12 @@ class FaultChain(SampledChain):
             self.writer.open()
         self.executor = SingleThreadedExecutor(context=context)
         self.nodes: list[Node] = []
-        gc.collect()
-        gc.freeze()
         try:
             self._build()
         except Exception:
             self._teardown_nodes()
             raise
+        freeze_heap()  # the chain's heap too, not only the imports (nodes.common.freeze_heap)
         self._spin_thread = threading.Thread(target=self._spin, name='faults-spin', daemon=True)
         self._spin_thread.start()
         self._sample_thread = threading.Thread(target=self._sample, name='faults-sample',
