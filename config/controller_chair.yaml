@@ -39,7 +39,7 @@ controller:
       theta_max: [10.0, 20.0]
       leakage: 0.0
     limits:
-      linear: {max_velocity: 1.0, min_velocity: -0.5, max_acceleration: 1.5, max_deceleration: 2.0}
+      linear: {max_velocity: 1.0, min_velocity: -0.5, max_acceleration: 1.5, max_deceleration: 1.5}
       angular: {max_velocity: 1.2, max_acceleration: 3.0}
     feedforward:
       linear: {lead_s: 0.2}
@@ -67,3 +67,5 @@ controller:
     # the debug topics (~/velocity_target, ~/tracking_error, ~/adaptation) at a tenth of the
     # pose rate: three of its four messages a step (issue 11's CPU budget)
     debug_topics_every: 10
+    # SCHED_FIFO for the controller's process (README, On the chair); the bridge's is 80
+    realtime: {priority: 70}

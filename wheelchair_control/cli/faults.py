@@ -79,8 +79,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument('--no-load', action='store_true',
                         help='with --availability: without the competing load')
     parser.add_argument('--realtime-priority', type=int, metavar='N',
-                        help="with --availability: the bridge's realtime.priority (else the "
-                        "chair file's)")
+                        help="with --availability: the bridge's realtime.priority, the "
+                        "controller's N - 10 (0: both off; default: the chair files')")
     parser.add_argument('--windows', type=Path, help=argparse.SUPPRESS)  # a job's plot data
     parser.add_argument('--list', action='store_true', help='list the classes and exit')
     parser.add_argument('--search', type=int, metavar='N',
@@ -210,6 +210,21 @@ def run_jobs(names: list[str], args: argparse.Namespace, out_dir: Path | None
     return summaries, windows
 
 
+def harness_error(name: str, err: Exception, description: str) -> dict[str, Any]:
+    """Say a class's harness error and return its summary: failed, nothing measured."""
+    print(f'{name}: harness error: {type(err).__name__}: {err}', flush=True)
+    return {'injections': 0, 'runaways': None, 'unrequested_resumes': None,
+            'max_stop_distance_m': None, 'd_max_m': None, 'max_time_to_standstill_s': None,
+            'passed': False, 'error': f'{type(err).__name__}: {err}', 'description': description}
+
+
+def print_class(name: str, c: dict[str, Any], wall_s: float) -> None:
+    """Print a class's one-line result."""
+    print(f'{name}: {"passed" if c["passed"] else "FAILED"}, runaways {c["runaways"]}, '
+          f'unrequested resumes {c["unrequested_resumes"]}, max stop '
+          f'{c["max_stop_distance_m"]} m, d_max {c["d_max_m"]} m, {wall_s:.0f} s', flush=True)
+
+
 def availability_main(args: argparse.Namespace, ways: list[str]) -> int:
     """Run ``--availability`` (:mod:`~wheelchair_control.nodes.fault_availability`)."""
     import json
@@ -217,13 +232,13 @@ def availability_main(args: argparse.Namespace, ways: list[str]) -> int:
     import rclpy
     from rclpy.context import Context
 
-    from wheelchair_control.nodes import fault_deployment as fd
     from wheelchair_control.nodes.fault_availability import run_availability
+    from wheelchair_control.nodes.fault_bus import enter_world_priority
 
     if args.availability <= 0.0:
         print('wheelchair-faults: --availability must be > 0 minutes', file=sys.stderr)
         return EXIT_USAGE
-    fd.enter_world_priority()
+    enter_world_priority()
     context = Context()
     rclpy.init(context=context)
     results = []
@@ -241,7 +256,9 @@ def availability_main(args: argparse.Namespace, ways: list[str]) -> int:
                   f"{r['unrequested_stops']} stops nobody asked for, requested stops up to "
                   f"{r['max_requested_stop_m']} m; SYNC period deviation "
                   f"{r.get('sync_period_deviation_ms')} ms, SYNC-to-RPDO "
-                  f"{r.get('sync_to_rpdo_ms')} ms", flush=True)
+                  f"{r.get('sync_to_rpdo_ms')} ms, gaps of more than two periods "
+                  f"{r.get('sync_gaps_over_2_periods')}; the bridge's own SYNC loop "
+                  f"{r.get('bridge_sync_loop')}", flush=True)
     finally:
         rclpy.try_shutdown(context=context)
     if args.json is not None:
@@ -258,6 +275,7 @@ def deployment_main(args: argparse.Namespace) -> int:
     from rclpy.context import Context
 
     from wheelchair_control.nodes import fault_deployment as fd
+    from wheelchair_control.nodes.fault_bus import enter_world_priority
     from wheelchair_control.offline.fault_report import (DEPLOYMENT_MARKS, plot_speed,
                                                          update_reliability, write_json)
 
@@ -281,7 +299,7 @@ def deployment_main(args: argparse.Namespace) -> int:
     out_dir = None if args.no_bags else args.out
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
-    if not fd.enter_world_priority():
+    if not enter_world_priority():
         print('wheelchair-faults: the simulated drives and chair run at normal priority (no '
               'right to SCHED_FIFO): under CPU starvation they starve with the stack',
               flush=True)
@@ -299,20 +317,11 @@ def deployment_main(args: argparse.Namespace) -> int:
                                               args.seed, out_dir, context,
                                               log=lambda line: print(line, flush=True))
             except Exception as err:  # noqa: B902 - one class's harness error fails that class
-                print(f'{key}: harness error: {type(err).__name__}: {err}', flush=True)
-                summaries[key] = {'injections': 0, 'runaways': None, 'unrequested_resumes': None,
-                                  'max_stop_distance_m': None, 'd_max_m': None,
-                                  'max_time_to_standstill_s': None, 'passed': False,
-                                  'error': f'{type(err).__name__}: {err}',
-                                  'description': fd.CLASSES[name].fault.description}
+                summaries[key] = harness_error(key, err, fd.CLASSES[name].fault.description)
                 continue
             summaries[key] = dict(run.summary, wall_s=round(run.wall_s, 1))
             windows[key] = run.windows
-            c = run.summary
-            print(f'{key}: {"passed" if c["passed"] else "FAILED"}, runaways {c["runaways"]}, '
-                  f'unrequested resumes {c["unrequested_resumes"]}, max stop '
-                  f'{c["max_stop_distance_m"]} m, d_max {c["d_max_m"]} m, {run.wall_s:.0f} s',
-                  flush=True)
+            print_class(key, run.summary, run.wall_s)
     except KeyboardInterrupt:
         return 130
     finally:
@@ -386,20 +395,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 run = run_class(CLASSES[name], args.injections, args.seed, out_dir,
                                 log=lambda line: print(line, flush=True))
             except Exception as err:  # noqa: B902 - one class's harness error fails that class
-                print(f'{name}: harness error: {type(err).__name__}: {err}', flush=True)
-                summaries[name] = {'injections': 0, 'runaways': None,
-                                   'unrequested_resumes': None, 'max_stop_distance_m': None,
-                                   'd_max_m': None, 'max_time_to_standstill_s': None,
-                                   'passed': False, 'error': f'{type(err).__name__}: {err}',
-                                   'description': CLASSES[name].description}
+                summaries[name] = harness_error(name, err, CLASSES[name].description)
                 continue
             summaries[name] = dict(run.summary, wall_s=round(run.wall_s, 1))
             windows[name] = run.windows
-            c = run.summary
-            print(f'{name}: {"passed" if c["passed"] else "FAILED"}, runaways {c["runaways"]}, '
-                  f'unrequested resumes {c["unrequested_resumes"]}, max stop '
-                  f'{c["max_stop_distance_m"]} m, d_max {c["d_max_m"]} m, '
-                  f'{run.wall_s:.0f} s', flush=True)
+            print_class(name, run.summary, run.wall_s)
     except KeyboardInterrupt:
         return 130
     finally:

@@ -21,6 +21,7 @@ from __future__ import annotations
 from collections import Counter
 import contextlib
 import functools
+import gc
 import logging
 import os
 import signal
@@ -34,6 +35,7 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from wheelchair_control.can.realtime import apply_realtime
 from wheelchair_control.core.errors import ConfigError
 from wheelchair_control.core.params import NodeSpec
 from wheelchair_control.nodes.lean_executor import LeanExecutor
@@ -120,6 +122,25 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None,
     return spin_nodes(argv, lambda: [factory()])
 
 
+def apply_process_realtime(node: Node, priority: int) -> None:
+    """
+    Put this process, every thread, under ``SCHED_FIFO`` at ``priority`` (nothing for 0).
+
+    For a node executable whose process is its own (``realtime.priority`` of the controller and
+    the trajectory publisher; the bridge's applies to its SYNC thread and one below to the
+    rest).  Starved by a busier process, a node sends on inputs gone stale meanwhile and the
+    chair stops late (RELIABILITY.md, the deployment's ``cpu_starvation``).  Without the right
+    a warning naming what to grant, never a crash.
+    """
+    if priority <= 0:
+        return
+    warnings = apply_realtime(priority, (), priority)
+    for text in warnings:
+        node.get_logger().warning(text)
+    if not warnings:
+        node.get_logger().info(f'process under SCHED_FIFO priority {priority}')
+
+
 #: The signals held off while a node stops (a terminal's group SIGINT, then launch's own).
 DEFERRED_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -154,6 +175,23 @@ def signals_deferred() -> Iterator[list[int]]:
             signal.signal(sig, handler)
 
 
+def freeze_heap() -> int:
+    """
+    Collect, then move every object alive now out of the garbage collector's sight.
+
+    Called once the nodes are built: rclpy, canopen's object dictionaries and numpy leave about
+    50,000 long-lived objects, and each full collection walked them all with the GIL held, about
+    35 ms on the chair's class of computer, in whichever thread allocated last: the bridge's
+    SYNC thread then sent late, and a drive's 100 ms RPDO deadline or the bridge's 0.25 s
+    command watchdog could stop the chair nobody asked (BENCHMARKS.md, "The deployed chair
+    under a competing load"; ``bench/bench_gc_pause.py``).  Frozen objects are never freed, which
+    costs nothing here: they live as long as the process.  Returns how many were frozen.
+    """
+    gc.collect()
+    gc.freeze()
+    return gc.get_freeze_count()
+
+
 def spin_nodes(argv: Sequence[str], build: Callable[[], Sequence[Node]]) -> int:
     """
     Initialise rclpy with ``argv``, spin the nodes ``build`` returns until shut down.
@@ -171,6 +209,7 @@ def spin_nodes(argv: Sequence[str], build: Callable[[], Sequence[Node]]) -> int:
         nodes = build()
         for node in nodes:
             executor.add_node(node)
+        freeze_heap()
         executor.spin()
     except ConfigError as err:
         print(f'configuration error: {err}', file=sys.stderr)

@@ -53,7 +53,8 @@ from wheelchair_control.core.control_loop import (ControlLoop, ForwardClock, Lev
                                                   StepOutput)
 from wheelchair_control.core.param_specs import CONTROLLER
 from wheelchair_control.nodes import conversions as conv
-from wheelchair_control.nodes.common import latched, reliable, run_node, service_guard
+from wheelchair_control.nodes.common import (apply_process_realtime, latched, reliable, run_node,
+                                             service_guard)
 from wheelchair_control.nodes.ros_params import SpecParameters
 
 NODE_NAME = CONTROLLER.node_name
@@ -225,9 +226,16 @@ class Controller(Node):
         self._diag_pub.publish(msg)
 
 
+def _executable_controller() -> Controller:
+    """Build the controller of the ``controller`` executable: its process is its own."""
+    node = Controller()
+    apply_process_realtime(node, int(node.params.values['realtime.priority']))
+    return node
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the ``controller`` node."""
-    return run_node(Controller, args, CONTROLLER,
+    return run_node(_executable_controller, args, CONTROLLER,
                     'ITC/KTC trajectory tracking with the adaptive dynamic controller: '
                     'pose + odom + reference -> accel_cmd.')
 

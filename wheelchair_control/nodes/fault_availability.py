@@ -4,7 +4,8 @@ Availability of the deployed chair under a competing load (issue 16).
 ``wheelchair-faults --deployment processes --availability MINUTES [--ways W] [--no-load]
 [--realtime-priority N]``: the deployment of :mod:`.fault_deployment` (the chair's files, the
 chair's timeouts) drives the chair's trajectories in turn (the chair file's ``line``, ``arc``,
-``figure-eight``, ``reversing``, ``waypoints``, each from where the chair stands) for MINUTES,
+``figure_eight``, ``reversing``, ``waypoints``, each from where the chair stands: the
+waypoints moved and turned with it) for MINUTES,
 while a competing load runs: one busy process per core at nice -10 (a higher priority than
 the stack's) in bursts of a seeded 1-3 s with 1-3 s between (localisation, a planner, a
 joystick driver taking the computer in turns).  Each trajectory is driven for a seeded part
@@ -16,8 +17,9 @@ a drive leaving Operation Enabled or the controller leaving ``tracking``; aim 0)
 distance and time to standstill of each stop that was asked for.  Measured at the drives (the
 world runs at ``SCHED_FIFO``, as hardware would): the SYNC period and the SYNC-to-RPDO
 latency (from each SYNC to the next RPDO1 of each drive: when its next setpoint comes), p50,
-p99 and max.  ``--realtime-priority N`` sets the bridge's ``realtime.priority`` (the one
-parameter changed from the chair's file; 0 = the file's normal scheduling).
+p99 and max.  ``--realtime-priority N`` sets the bridge's ``realtime.priority`` to N and the
+controller's to N - 10 (the parameters changed from the chair's files; 0: both at normal
+scheduling, the files' 80 and 70 otherwise).
 """
 
 from __future__ import annotations
@@ -30,7 +32,6 @@ import time
 from typing import Any, Callable
 
 import numpy as np
-from rcl_interfaces.srv import SetParameters
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 
@@ -39,7 +40,7 @@ from wheelchair_control.nodes import fault_deployment as fd
 from wheelchair_control.nodes import fault_harness as fh
 
 #: The chair file's trajectories driven in turn.
-TRAJECTORIES = ('line', 'arc', 'figure-eight', 'reversing', 'waypoints')
+TRAJECTORIES = ('line', 'arc', 'figure_eight', 'reversing', 'waypoints')
 #: Share of a trajectory driven before the stop is asked for.
 DRIVE_SHARE = (0.3, 0.9)
 #: Longest drive before the stop is asked for [s].
@@ -78,6 +79,7 @@ class BusTimes:
         if len(syncs) > 2:
             dev = np.abs(np.diff(syncs) - period_s) * 1e3
             out['sync_period_deviation_ms'] = _percentiles(dev)
+            out['sync_gaps_over_2_periods'] = int(np.sum(np.diff(syncs) > 2.0 * period_s))
         latencies = []
         for times in self.rpdos.values():
             arr = np.array(times)
@@ -141,8 +143,10 @@ def run_availability(duration_s: float, way: str, context: Context, seed: int,
                      ) -> dict[str, Any]:
     """Drive the deployment ``way`` for ``duration_s`` (module docstring); return figures."""
     rng = random.Random(f'{seed}:{way}:availability')
-    overrides = ({} if realtime_priority is None
-                 else {'can_bridge': {'realtime.priority': int(realtime_priority)}})
+    overrides = ({} if realtime_priority is None else {
+        'can_bridge': {'realtime.priority': int(realtime_priority)},
+        'controller': {'realtime.priority': max(0, int(realtime_priority) - 10)
+                       if realtime_priority > 0 else 0}})
     chain = fd.DeploymentChain(fd.WAYS[way], log_dir, context, overrides=overrides)
     values = dict(chain.params['trajectory_publisher'])
     ids = list(chain.chair.drives.drives)
@@ -199,30 +203,37 @@ def run_availability(duration_s: float, way: str, context: Context, seed: int,
         if burst is not None:
             burst.stop()
         t_end = time.monotonic()
+        bridge_sync = dict(chain.harness.bridge_sync)
         chain.close()
     figures = bus.figures(t_start, t_end, 1.0 / chain.bridge_values['can.sync_rate_hz'])
     distances = [s['distance_m'] for s in stops]
     return {'way': way, 'duration_s': round(t_end - t_start, 1), 'load': load,
             'load_busy_s': round(burst.busy_s, 1) if burst is not None else 0.0,
-            'realtime_priority': (chain.bridge_values['realtime.priority']),
+            'realtime_priority': chain.bridge_values['realtime.priority'],
+            'controller_realtime_priority': chain.params['controller'].get('realtime.priority'),
             'drives': len(drives), 'unrequested_stops': len(unrequested),
             'unrequested': unrequested, 'requested_stops': len(stops),
             'max_requested_stop_m': max(distances) if distances else None,
-            'stops': stops, **figures}
+            'stops': stops, **figures, 'bridge_sync_loop': bridge_sync}
+
+
+def waypoints_from(values: dict[str, Any], x: float, y: float, theta: float
+                   ) -> tuple[list[float], list[float]]:
+    """Return the chair file's waypoints moved so that the first is (x, y), turned by theta."""
+    xs, ys = values['trajectory.waypoints_x'], values['trajectory.waypoints_y']
+    c, s = math.cos(theta), math.sin(theta)
+    out_x = [x + c * (a - xs[0]) - s * (b - ys[0]) for a, b in zip(xs, ys)]
+    out_y = [y + s * (a - xs[0]) + c * (b - ys[0]) for a, b in zip(xs, ys)]
+    return out_x, out_y
 
 
 def _start(chain: fd.DeploymentChain, kind: str) -> None:
     """Start the chair file's trajectory ``kind`` from where the chair stands (requests)."""
     x, y, theta = chain.chair_pose()
-    request = SetParameters.Request()
-    request.parameters = [p.to_parameter_msg() for p in (
+    wx, wy = waypoints_from(chain.params['trajectory_publisher'], x, y, theta)
+    chain.set_trajectory([
         Parameter('trajectory.type', value=kind),
-        Parameter('trajectory.start_pose', value=[x, y, theta]))]
-    results = chain.call('trajectory_parameters', request).results
-    if not all(r.successful for r in results):
-        raise fh.ChainError(f'trajectory parameters refused: {[r.reason for r in results]}')
-    chain.trigger('trajectory_reset')
-    if not chain.enable_bridge():
-        raise fh.ChainError(f'the bridge did not enable: {chain.last_state()}')
-    chain.enable_controller(True)
-    chain.trigger('trajectory_start')
+        Parameter('trajectory.start_pose', value=[x, y, theta]),
+        Parameter('trajectory.waypoints_x', value=wx),
+        Parameter('trajectory.waypoints_y', value=wy)])
+    chain.start_trajectory()

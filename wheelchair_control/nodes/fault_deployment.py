@@ -23,7 +23,7 @@ mode from ``/diagnostics``).  The tracking error of a ride-through is the distan
 to the latest ``reference`` carried forward to now (the controller publishes its own only every
 ``debug_topics_every`` steps).
 
-Each injection is :func:`~.fault_harness._inject_once` of the in-process campaign: explicit
+Each injection is :func:`~.fault_harness.inject_once` of the in-process campaign: explicit
 requests only (bridge ``~/recover`` or ``~/enable``, controller ``~/enable``, trajectory
 parameters over the ``set_parameters`` service, ``~/reset``, ``~/start``), a seeded speed and
 instant at cruise, the fault, a watch for unrequested motion, the measurement; ``repair``
@@ -33,12 +33,12 @@ restarts a killed process as a supervisor (systemd ``Restart=``) would.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import gc
 import math
 import os
 from pathlib import Path
 import random
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -63,7 +63,8 @@ from wheelchair_control.core.geometry import c_from_g
 from wheelchair_control.core.param_specs import CONTROLLER, SIM_PLATFORM, TRAJECTORY_PUBLISHER
 from wheelchair_control.core.params import params_for_node, write_params_file
 from wheelchair_control.nodes import fault_harness as fh
-from wheelchair_control.nodes.common import latched, poll_until, reliable
+from wheelchair_control.nodes.common import freeze_heap, latched, poll_until, reliable
+from wheelchair_control.nodes.fault_bus import LocalBusServer, normal_priority
 from wheelchair_control.nodes.sim_can import SimChair
 
 #: The chair's params file of each node (``chair.launch.py``'s defaults).
@@ -80,8 +81,6 @@ MODULES = {'can_bridge': 'wheelchair_control.nodes.can_bridge',
 POSE_TOPIC = 'ground_truth'
 #: The two ways ``chair.launch.py`` starts the nodes: name -> ``single_process``.
 WAYS = {'three_processes': False, 'one_process': True}
-#: Priority of the world (bus server, drives, chair, sampler) under ``SCHED_FIFO``.
-WORLD_PRIORITY = 70
 #: Time for the stack to start and enable the drives [s] (imports, DDS discovery, boot).
 START_TIMEOUT_S = 30.0
 #: Time for a restarted process to come up [s].
@@ -97,56 +96,6 @@ OUTPUT_LOSS_S = (0.1, 2.0)
 RAMP_SHARE = 0.5
 #: How far the computer's clock steps [s].
 CLOCK_STEP_S = 5.0
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(('127.0.0.1', 0))
-        return int(s.getsockname()[1])
-
-
-def _listening(port: int) -> bool:
-    try:
-        socket.create_connection(('127.0.0.1', port), 0.1).close()
-        return True
-    except OSError:
-        return False
-
-
-class LocalBusServer:
-    """A python-can-remote server of one ``virtual`` channel on 127.0.0.1 (a process)."""
-
-    def __init__(self, timeout_s: float = 15.0) -> None:
-        try:
-            import can_remote  # noqa: F401 - the server below runs it as a module
-        except ImportError as err:
-            raise RuntimeError('the process deployment needs python-can-remote (pip install '
-                               'python-can-remote; requirements.txt pins it, rosdep has no '
-                               f'key for it): {err}') from err
-        self.port = _free_port()
-        self.url = f'ws://127.0.0.1:{self.port}/'
-        self.process = subprocess.Popen(
-            [sys.executable, '-m', 'can_remote', '--interface', 'virtual', '--channel',
-             f'faults-{os.getpid()}-{self.port}', '--host', '127.0.0.1', '--port',
-             str(self.port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-            preexec_fn=_world_priority)
-        if not poll_until(lambda: _listening(self.port), timeout_s, 0.02):
-            self.close()
-            raise RuntimeError('the localhost CAN bus server did not start')
-
-    def close(self) -> None:
-        """Stop the server."""
-        self.process.terminate()
-        try:
-            self.process.wait(5.0)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            self.process.wait()
-
-
-def _world_priority() -> None:
-    """Put the calling process at :data:`WORLD_PRIORITY` if it may (a ``preexec_fn``)."""
-    enter_world_priority()
 
 
 def chair_params(can_interface: str, can_channel: str) -> dict[str, dict[str, Any]]:
@@ -201,6 +150,8 @@ class ProbeNode(fh.HarnessNode):
         super().__init__(streams=streams, controller_error=False, **kwargs)
         self.bridge_state = 'unknown'
         self.controller_mode = 'unknown'
+        #: the bridge's SYNC-loop figures of its latest diagnostics (``sync_steps``, ...)
+        self.bridge_sync: dict[str, str] = {}
         #: (arrival monotonic s, x, y, theta, v, omega) of the latest reference
         self.reference: tuple[float, ...] | None = None
         self.create_subscription(String, 'bridge_state', self._on_state, latched())
@@ -222,6 +173,10 @@ class ProbeNode(fh.HarnessNode):
                 for kv in status.values:
                     if kv.key == 'mode':
                         self.controller_mode = kv.value
+            elif status.name == 'can_bridge: bridge':
+                sync = {kv.key: kv.value for kv in status.values if kv.key.startswith('sync_')}
+                if sync:
+                    self.bridge_sync = sync
 
     def _on_reference(self, msg: Odometry) -> None:
         from wheelchair_control.nodes.conversions import odometry_to_reference_args
@@ -302,6 +257,10 @@ class DeploymentChain(fh.SampledChain):
         self.harness = ProbeNode(relays, context=context)
         for node in (self.chair, self.harness):
             self.executor.add_node(node)
+        # the world's heap (canopen's drives, rclpy) out of the collector's walk, as the
+        # stack's executables do: a full collection held the GIL for ~50 ms, and the drives'
+        # frames and the chair's ground_truth waited with it (spurious stops in --availability)
+        freeze_heap()
         self._threads = [threading.Thread(target=self._spin, name='deploy-spin', daemon=True),
                          threading.Thread(target=self._sample, name='deploy-sample',
                                           daemon=True)]
@@ -339,7 +298,8 @@ class DeploymentChain(fh.SampledChain):
             out = open(self.log_dir / f'{name}.log', 'ab')
         try:
             self.procs[name] = subprocess.Popen(self.commands[name], stdout=out,
-                                                stderr=subprocess.STDOUT)
+                                                stderr=subprocess.STDOUT,
+                                                preexec_fn=normal_priority)
         finally:
             if self.log_dir is not None:
                 out.close()
@@ -448,21 +408,21 @@ class DeploymentChain(fh.SampledChain):
         """
         ramp_s = speed_mps / (RAMP_SHARE * self.bridge_values['limits.linear.x.max_acceleration'])
         x, y, theta = self.chair_pose()
-        request = SetParameters.Request()
-        request.parameters = [p.to_parameter_msg() for p in (
+        self.set_trajectory([
             Parameter('trajectory.speed_mps', value=float(speed_mps)),
             Parameter('trajectory.ramp_s', value=float(ramp_s)),
             Parameter('trajectory.length_m', value=float(speed_mps * fh.LINE_S)),
-            Parameter('trajectory.start_pose', value=[x, y, theta]))]
+            Parameter('trajectory.start_pose', value=[x, y, theta])])
+        self.start_trajectory()
+        return ramp_s
+
+    def set_trajectory(self, parameters: list[Parameter]) -> None:
+        """Set the trajectory publisher's parameters over its ``set_parameters`` service."""
+        request = SetParameters.Request()
+        request.parameters = [p.to_parameter_msg() for p in parameters]
         results = self.call('trajectory_parameters', request).results
         if not all(r.successful for r in results):
             raise fh.ChainError(f'trajectory parameters refused: {[r.reason for r in results]}')
-        self.trigger('trajectory_reset')
-        if not self.enable_bridge():
-            raise fh.ChainError(f'the bridge did not enable: {self.last_state()}')
-        self.enable_controller(True)
-        self.trigger('trajectory_start')
-        return ramp_s
 
     # -- end -----------------------------------------------------------------------------
 
@@ -487,6 +447,7 @@ class DeploymentChain(fh.SampledChain):
         for node in (self.harness, self.chair):
             node.destroy_node()
         self.bus.close()
+        gc.unfreeze()
 
 
 #: Message type of each topic a relay may carry.
@@ -659,7 +620,7 @@ def _classes() -> dict[str, DeploymentClass]:
             release_after_watch=True)))
     out.append(DeploymentClass(FC(
         'cpu_starvation', 'a busy process per core at nice -10 for a random 1-3 s',
-        Expect.EITHER, 'cmd', fh._cpu_starvation, active_s=3.0)))
+        Expect.EITHER, 'cmd', fh.cpu_starvation_injector, active_s=3.0)))
     out.append(DeploymentClass(FC(
         'frame_loss_10pct', '10 % of the frames of both directions lost at the drives for '
         '1.5 s', Expect.EITHER, 'master_heartbeat', lambda seed: FrameLoss(0.10, seed),
@@ -700,14 +661,14 @@ def run_deployment_class(cls: DeploymentClass, way: str, injections: int, seed: 
         for i in range(injections):
             v = rng.uniform(fh.MIN_SPEED_MPS, v_max)
             delay = rng.uniform(*fh.CRUISE_DELAY_S)
-            r, _ = fh._inject_once(chain, cls.fault, i, v, delay, rng.randrange(1 << 30),
-                                   bound)
+            r, _ = fh.inject_once(chain, cls.fault, i, v, delay, rng.randrange(1 << 30),
+                                  bound)
             r.notes.append('no bag: the stack runs in its own processes')
             results.append(r)
             w = chain.trace(r.t_inject_s - 1.0).window(r.t_inject_s - 1.0, r.t_inject_s + 4.0)
             windows.append((w.t_s - r.t_inject_s, w.speed))
             log(f'  {way} {cls.fault.name} #{i}: v {r.v_inject_mps:.2f} m/s, detect '
-                f'{fh._s(r.detection_s)}, still {fh._s(r.time_to_standstill_s)}, '
+                f'{fh.fmt_s(r.detection_s)}, still {fh.fmt_s(r.time_to_standstill_s)}, '
                 f'{r.distance_m:.3f} m (d_max {r.d_max_m:.3f}), peak {r.peak_speed_mps:.2f}, '
                 f'{"PASS" if r.passed else "FAIL"}'
                 f'{": " + "; ".join(r.notes[:-1]) if r.notes[:-1] else ""}')
@@ -719,18 +680,3 @@ def run_deployment_class(cls: DeploymentClass, way: str, injections: int, seed: 
     summary['deployment'] = way
     return fh.ClassRun(f'{way}/{cls.fault.name}', summary, results, windows,
                        time.monotonic() - start_wall)
-
-
-def enter_world_priority() -> bool:
-    """
-    Put this process at ``SCHED_FIFO`` :data:`WORLD_PRIORITY` (children reset to normal).
-
-    Call before rclpy starts its threads, so that they inherit it.  Returns False when the
-    process may not (the world then starves with the stack under load: the figures say so).
-    """
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK,
-                              os.sched_param(WORLD_PRIORITY))
-        return True
-    except (PermissionError, OSError):
-        return False

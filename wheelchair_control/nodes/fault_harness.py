@@ -63,13 +63,14 @@ from std_srvs.srv import SetBool, Trigger
 from wheelchair_control.can.bridge_params import CAN_BRIDGE
 from wheelchair_control.can.cia402 import State
 from wheelchair_control.can.sim_drive import DisableKind, FaultKind, SimDriveParams
-from wheelchair_control.core.control_loop import Mode
+from wheelchair_control.core.control_loop import BRAKING_TIME_CONSTANT_PERIODS, Mode
 from wheelchair_control.core.fault_metrics import (Expect, InjectionResult, measure_injection,
                                                    StopBound, summarise_class, Trace)
 from wheelchair_control.nodes import bringup as bu
 from wheelchair_control.nodes.can_msgs_util import parameter_values
-from wheelchair_control.nodes.common import poll_until, reliable
+from wheelchair_control.nodes.common import freeze_heap, poll_until, reliable
 from wheelchair_control.nodes.controller import Controller
+from wheelchair_control.nodes.fault_bus import normal_priority
 from wheelchair_control.nodes.trajectory_publisher import TrajectoryPublisher
 from wheelchair_control.offline.fault_report import check_bag
 
@@ -505,6 +506,19 @@ class SampledChain:
         """Start a line at ``speed_mps`` from where the chair stands; return the ramp time [s]."""
         raise NotImplementedError
 
+    def start_trajectory(self) -> None:
+        """
+        Start the trajectory set up, by explicit requests only.
+
+        Trajectory ``~/reset``, bridge enable or recover (:meth:`enable_bridge`), controller
+        ``~/enable``, trajectory ``~/start``.
+        """
+        self.trigger('trajectory_reset')
+        if not self.enable_bridge():
+            raise ChainError(f'the bridge did not enable: {self.last_state()}')
+        self.enable_controller(True)
+        self.trigger('trajectory_start')
+
 
 class FaultChain(SampledChain):
     """
@@ -545,13 +559,12 @@ class FaultChain(SampledChain):
             self.writer.open()
         self.executor = SingleThreadedExecutor(context=context)
         self.nodes: list[Node] = []
-        gc.collect()
-        gc.freeze()
         try:
             self._build()
         except Exception:
             self._teardown_nodes()
             raise
+        freeze_heap()  # the chain's heap too, not only the imports (nodes.common.freeze_heap)
         self._spin_thread = threading.Thread(target=self._spin, name='faults-spin', daemon=True)
         self._spin_thread.start()
         self._sample_thread = threading.Thread(target=self._sample, name='faults-sample',
@@ -691,11 +704,7 @@ class FaultChain(SampledChain):
         results = self.in_executor(lambda: self.trajectory.set_parameters(params))
         if not all(r.successful for r in results):
             raise ChainError(f'trajectory parameters refused: {[r.reason for r in results]}')
-        self.trigger('trajectory_reset')
-        if not self.enable_bridge():
-            raise ChainError(f'the bridge did not enable: {self.last_state()}')
-        self.enable_controller(True)
-        self.trigger('trajectory_start')
+        self.start_trajectory()
         return ramp_s
 
     # -- end -----------------------------------------------------------------------------
@@ -792,7 +801,7 @@ class CpuStarvation(Injector):
     def start(self, chain: FaultChain) -> None:
         code = ('import os, time; os.nice(-10); end = time.monotonic() + %r\n'
                 'while time.monotonic() < end: pass') % self.duration_s
-        self._procs = [subprocess.Popen([sys.executable, '-c', code])
+        self._procs = [subprocess.Popen([sys.executable, '-c', code], preexec_fn=normal_priority)
                        for _ in range(os.cpu_count() or 1)]
 
     def stop(self, chain: FaultChain) -> None:
@@ -803,7 +812,7 @@ class CpuStarvation(Injector):
         self._procs = []
 
 
-def _cpu_starvation(seed: int) -> Injector:
+def cpu_starvation_injector(seed: int) -> Injector:
     """Busy processes at nice -10 on every core for a seeded 1-3 s."""
     return CpuStarvation(random.Random(seed).uniform(1.0, 3.0))
 
@@ -1276,7 +1285,7 @@ CLASSES: dict[str, FaultClass] = {c.name: c for c in [
                notes='issue 15: the glitch is refused (beyond odom.max_linear_velocity) or '
                'outvoted, the braking never starts from it: no reversing'),
     FaultClass('cpu_starvation', 'a busy process per core at nice -10 for a random 1-3 s',
-               Expect.EITHER, 'cmd', _cpu_starvation, active_s=3.0,
+               Expect.EITHER, 'cmd', cpu_starvation_injector, active_s=3.0,
                notes='issue 16: the chain keeps normal priority; realtime.priority is off in '
                'the sim-can files'),
     FaultClass('command_storm', 'every accel_cmd delivered 20 times for 1.5 s', Expect.RIDE,
@@ -1301,7 +1310,9 @@ def stop_bound(cls: FaultClass, controller: dict[str, Any], bridge: dict[str, An
                      reaction_s=SimDriveParams().velocity_time_constant_s,
                      decel_mps2=(min(quick_stop, bridge['limits.linear.x.max_deceleration'])
                                  if ramped else quick_stop),
-                     jerk_mps3=bridge['limits.linear.x.max_jerk'] if ramped else math.inf)
+                     jerk_mps3=bridge['limits.linear.x.max_jerk'] if ramped else math.inf,
+                     braking_tau_s=(BRAKING_TIME_CONSTANT_PERIODS * controller['control_period_s']
+                                    if cls.bound == 'input' else 0.0))
 
 
 def max_speed_mps(controller: dict[str, Any], bridge: dict[str, Any]) -> float:
@@ -1352,12 +1363,12 @@ def run_class(cls: FaultClass, injections: int, seed: int, out_dir: Path | None,
         for i in range(injections):
             v = rng.uniform(MIN_SPEED_MPS, v_max)
             delay = rng.uniform(*CRUISE_DELAY_S)
-            result = _inject_once(chain, cls, i, v, delay, rng.randrange(1 << 30), bound)
+            result = inject_once(chain, cls, i, v, delay, rng.randrange(1 << 30), bound)
             results.append(result[0])
             windows_meta.append((result[0].t_inject_s, result[1]))
             r = result[0]
             log(f'  {cls.name} #{i}: v {r.v_inject_mps:.2f} m/s, detect '
-                f'{_s(r.detection_s)}, still {_s(r.time_to_standstill_s)}, '
+                f'{fmt_s(r.detection_s)}, still {fmt_s(r.time_to_standstill_s)}, '
                 f'{r.distance_m:.3f} m (d_max {r.d_max_m:.3f}), peak {r.peak_speed_mps:.2f}, '
                 f'{"PASS" if r.passed else "FAIL"}{": " + "; ".join(r.notes) if r.notes else ""}')
         trace = chain.trace()
@@ -1394,12 +1405,12 @@ def run_class(cls: FaultClass, injections: int, seed: int, out_dir: Path | None,
     return ClassRun(cls.name, summary, results, windows, time.monotonic() - start_wall)
 
 
-def _s(value: float | None) -> str:
+def fmt_s(value: float | None) -> str:
     return '-' if value is None else f'{value:.3f} s'
 
 
-def _inject_once(chain: FaultChain, cls: FaultClass, index: int, v: float, delay_s: float,
-                 injector_seed: int, bound: StopBound) -> tuple[InjectionResult, float]:
+def inject_once(chain: SampledChain, cls: FaultClass, index: int, v: float, delay_s: float,
+                injector_seed: int, bound: StopBound) -> tuple[InjectionResult, float]:
     """Prepare, inject, observe, release, watch, measure; return (result, t_request)."""
     notes: list[str] = []
     armed = False
