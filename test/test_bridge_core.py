@@ -49,6 +49,8 @@ class FakeDrive:
         self.last_heartbeat_s = 0.0
         self.last_emcy = None
         self.fail_send = False
+        #: The share of the setpoint the wheel reports (a drive that lags its setpoint: < 1).
+        self.reported_share = 1.0
 
     def heartbeat_age_s(self, now_monotonic_s=None):
         return now_monotonic_s - self.last_heartbeat_s
@@ -76,7 +78,8 @@ class FakeDrive:
     def tpdo(self, now_mono_s):
         self.position_inc += int(self.velocity_inc_s * PERIOD_S)
         self.feedback = Feedback(self.config.node_id, 0, self.state, self.position_inc,
-                                 self.velocity_inc_s, 0, 9, now_mono_s, now_mono_s)
+                                 round(self.velocity_inc_s * self.reported_share), 0, 9,
+                                 now_mono_s, now_mono_s)
         return self.feedback
 
 
@@ -550,6 +553,60 @@ def test_a_command_towards_rest_never_speeds_the_chair_up(braking):
         speeds.append(rig.v)
     assert max(speeds) <= v_at_request + 1e-9
     assert speeds[-1] < v_at_request
+
+
+def _lagging(rig, share):
+    """Drive at 0.8 m/s^2 for 0.5 s with wheels at ``share`` of the setpoint; return v, v_meas."""
+    rig.tick(3)
+    rig.left.reported_share = rig.right.reported_share = share
+    rig.drive_at(0.8, 0.5)
+    return rig.v, rig.core.measured_body_velocity()[0]
+
+
+def test_a_full_braking_command_starts_from_the_measured_speed():
+    """Issue 18's search: a stop ramped from a setpoint that led the wheels sped the chair up."""
+    rig = Rig()
+    setpoint, measured = _lagging(rig, 0.85)
+    assert measured < setpoint - 0.02
+    rig.accel(-1.5)
+    assert rig.core.rebased == (True, False)
+    assert rig.v <= measured + 1e-9
+    speeds = []
+    for _ in range(20):
+        rig.tick()
+        rig.accel(-1.5)
+        speeds.append(rig.v)
+        assert rig.core.rebased == (False, False)  # once, at the stop's start
+    assert max(speeds) <= measured
+    # from there at the jerk-limited build-up of the braking, not again down to the reading
+    assert 0.05 < measured - speeds[-1] <= JERK * (0.2 + PERIOD_S) ** 2 / 2
+
+
+def test_a_tracking_deceleration_keeps_the_setpoint_ahead():
+    rig = Rig()
+    setpoint, measured = _lagging(rig, 0.85)
+    rig.accel(-0.2)  # slowing along the reference: the lead is the controller's
+    assert rig.core.rebased == (False, False)
+    assert rig.v > measured + 0.02
+
+
+def test_a_stop_never_rebases_away_from_rest():
+    rig = Rig()
+    setpoint, measured = _lagging(rig, 1.1)  # wheels reported ahead of the setpoint
+    rig.accel(-1.5)
+    assert rig.core.rebased == (False, False)
+    assert rig.v == setpoint  # not moved up to the wheels' reading
+
+
+def test_a_halt_ramps_from_the_measured_speed():
+    rig = Rig()
+    setpoint, measured = _lagging(rig, 0.85)
+    rig.core.request_halt()
+    rig.tick()
+    assert rig.core.rebased[0]
+    assert rig.v <= measured + 1e-9
+    rig.tick()
+    assert rig.core.rebased == (False, False)
 
 
 def test_in_reverse_a_command_towards_rest_drops_the_acceleration_too():

@@ -151,3 +151,13 @@ def test_lowered_limit_is_approached_at_the_deceleration_limit():
     assert speeds[0] == pytest.approx(1.2 - 0.015)
     assert min(np.diff(speeds)) >= -0.015 - 1e-12
     assert speeds[-1] == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize('start, measured, moved', [
+    (0.5, 0.4, True), (-0.3, -0.2, True), (0.5, 0.6, False), (0.5, -0.1, False),
+    (0.5, 0.0, False), (0.0, 0.1, False), (0.5, math.nan, False)])
+def test_rebase_moves_only_towards_rest(start, measured, moved):
+    axis = AxisLimiter(LINEAR)
+    axis.reset(start)
+    assert axis.rebase_towards_rest(measured) is moved
+    assert axis.state.velocity == (measured if moved else start)

@@ -301,6 +301,21 @@ def test_disable_brakes_then_silence_and_enable_resumes():
     assert _prime(loop, 1.4) is not None
 
 
+def test_disable_between_periods_brakes_at_once():
+    """Issue 18's search: the first braking command waited for the next period (0.1 s)."""
+    loop = _loop(control_period_s=0.1)
+    _prime(loop, 1.0, v=0.3)
+    out = loop.disable(*clock(1.025))
+    assert out is not None and out.mode is Mode.BRAKING and out.command.v_dot < 0.0
+    assert loop.mode is Mode.BRAKING and not loop.enabled
+
+
+def test_disable_while_idle_sends_nothing():
+    loop = _loop()
+    assert loop.disable(*clock(1.0)) is None
+    assert loop.mode is Mode.IDLE and not loop.enabled
+
+
 def test_gain_change_keeps_state_and_type_change_restarts():
     loop = _loop()
     for k in range(10):

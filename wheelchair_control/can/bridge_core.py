@@ -312,6 +312,12 @@ class BridgeCore:
         #: (linear, angular): the last command step asked the axis towards rest, which drops an
         #: acceleration away from rest at once (:meth:`_step_commands`).
         self.braking_cut = (False, False)
+        #: (linear, angular): this step's stop started from the measured speed, below a setpoint
+        #: that led the wheels (:meth:`_rebase_stop`).
+        self.rebased = (False, False)
+        #: (linear, angular): the last control step's command was a full braking one (a stop
+        #: re-bases at its start only: :meth:`_rebase_stop`).
+        self._full_braking_axes = (False, False)
         #: Time bound of the ramp under way and the ramp's time so far [s] (its own steps).
         self._ramp_bound_s: float | None = None
         self._ramp_elapsed_s = 0.0
@@ -800,6 +806,8 @@ class BridgeCore:
         dt = 0.0 if last is None else min(max(0.0, now_mono_s - last), MAX_STEP_PERIODS * period)
         self._last_step_mono_s = now_mono_s
         self._last_step_s = now_s
+        self.rebased = (False, False)
+        was_full_braking, self._full_braking_axes = self._full_braking_axes, (False, False)
         enabled = self._drives_enabled()
         moving = False
         state = self.run_state
@@ -808,7 +816,7 @@ class BridgeCore:
         elif state is RunState.ENABLED:
             if enabled:
                 self._enable_deadline_mono_s = None
-                self._step_commands(dt, now_s, now_mono_s)
+                self._step_commands(dt, now_s, now_mono_s, was_full_braking)
                 moving = True
             else:
                 self._check_enable_deadline(now_mono_s)
@@ -846,8 +854,14 @@ class BridgeCore:
             return
         self.setpoint = self.limiter.step_towards(dt, *target)
 
-    def _step_commands(self, dt: float, now_s: float, now_mono_s: float) -> None:
-        """Limiter step from the fresh command, or (stale while moving) STOPPED at once."""
+    def _step_commands(self, dt: float, now_s: float, now_mono_s: float,
+                       was_full_braking: tuple[bool, bool] = (False, False)) -> None:
+        """
+        Limiter step from the fresh command, or (stale while moving) STOPPED at once.
+
+        ``was_full_braking``: the axes whose previous step's command was full braking (a stop
+        under way, not re-based again).
+        """
         self.braking_cut = (False, False)
         if self._fresh('accel_cmd', now_s, now_mono_s):
             gate = self.gates['accel_cmd']
@@ -863,6 +877,11 @@ class BridgeCore:
             # limit, and an acceleration away from rest at the jerk limit too (tracking)
             self.braking_cut = (self._towards_rest(self.limiter.linear, accel[0]),
                                 self._towards_rest(self.limiter.angular, accel[1]))
+            full = (self._full_braking(self.limiter.linear, accel[0]),
+                    self._full_braking(self.limiter.angular, accel[1]))
+            self._full_braking_axes = full
+            self._rebase_stop((full[0] and not was_full_braking[0],
+                               full[1] and not was_full_braking[1]))
             self.setpoint = self.limiter.step(dt, *accel, release=self.braking_cut)
         elif self.config.cmd_vel_enabled and self._fresh('cmd_vel', now_s, now_mono_s):
             self.setpoint = self.limiter.step_towards(dt, *self._vel)
@@ -904,6 +923,31 @@ class BridgeCore:
     def _towards_rest(axis: AxisLimiter, accel: float) -> bool:
         """Return True for an acceleration towards rest (against the axis' velocity)."""
         return axis.state.velocity * accel < 0.0
+
+    @staticmethod
+    def _full_braking(axis: AxisLimiter, accel: float) -> bool:
+        """Return True for an acceleration towards rest at (or past) the deceleration limit."""
+        return (BridgeCore._towards_rest(axis, accel)
+                and abs(accel) >= axis.limits.max_deceleration * (1.0 - 1e-9))
+
+    def _rebase_stop(self, axes: tuple[bool, bool]) -> None:
+        """
+        Start a stop of ``axes`` (linear, angular) from the wheels' measured speed, if nearer rest.
+
+        The drives lag their setpoint, and a controller with a drive-lag model and a lead puts
+        the setpoint ahead of the chair on purpose; a stop that ramps from there keeps the chair
+        accelerating until the falling setpoint meets it (issue 18's search: ``~/enable false``
+        at 0.338 m/s, the chair rose to 0.389 m/s).  So a stop (the bridge's own ramps, and a
+        command at the deceleration limit: the controller's) moves the setpoint down to the
+        measured speed first, when both drives report one and it lies between rest and the
+        setpoint; the wheels' speed does not jump (they are there), their acceleration away
+        from rest ends at once, as the stop's does.  :attr:`rebased` says which axes moved.
+        """
+        if not any(axes) or any(drive.feedback is None for drive in self.drives):
+            return
+        v_m_s, omega_rad_s = self.measured_body_velocity()
+        self.rebased = (axes[0] and self.limiter.linear.rebase_towards_rest(v_m_s),
+                        axes[1] and self.limiter.angular.rebase_towards_rest(omega_rad_s))
 
     def _awaiting_first_command(self, now_mono_s: float) -> bool:
         """Return True within ``cmd_timeout_s`` of an enable before its first command."""
@@ -956,6 +1000,7 @@ class BridgeCore:
         Switch On Disabled).
         """
         if self._ramp_bound_s is None:
+            self._rebase_stop((True, True))
             self._ramp_elapsed_s = 0.0
             self._ramp_bound_s = (self.limiter.stop_time_bound_s()
                                   + RAMP_BOUND_SLACK_PERIODS * self.config.sync_period_s)

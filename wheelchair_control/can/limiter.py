@@ -91,6 +91,21 @@ class AxisLimiter:
         self.state = AxisState(_clip(velocity, lim.min_velocity, lim.max_velocity), 0.0)
         self._jerk_accel = 0.0
 
+    def rebase_towards_rest(self, velocity: float) -> bool:
+        """
+        Move the velocity to ``velocity`` if it lies between rest and it; return True if so.
+
+        A stop that starts from where the wheels are, not from a setpoint that leads them
+        (:meth:`~wheelchair_control.can.bridge_core.BridgeCore._rebase_stop`).  The
+        acceleration is kept (the caller's step drops it or brakes on from it); a velocity of
+        the other sign, at rest or farther from rest is left alone.
+        """
+        v0 = self.state.velocity
+        if not (math.isfinite(velocity) and v0 * velocity > 0.0 and abs(velocity) < abs(v0)):
+            return False
+        self.state = AxisState(velocity, self.state.acceleration)
+        return True
+
     def bound_to(self, velocity: float, acceleration: float) -> AxisState:
         """Set the velocity that an outside bound (the wheel-speed limit) imposed this step."""
         self._jerk_accel = 0.0

@@ -81,12 +81,15 @@ nobody asked for (issue 18's search, profile torque: -0.072 m/s after a controll
 decelerating axis stops at zero, and stays there until asked to move"), an axis whose measured
 velocity crosses zero while it brakes stops there: the integral's push on through zero is
 dropped, down to the integral of the last sample at which the chair and the setpoint moved the
-same way without braking and within the torque limit (what held the chair against the slope
-and the rolling resistance on its way), so that the integral holds the chair where it
-stopped, and the setpoint's own acceleration and the proportional term take it on when it is
-asked to move (a requested reversal re-bases at the crossing too, as the limiter resets its
-acceleration there).  The bridge, for its part, holds a setpoint braked to zero there while the
-chair still rolls the other way (``BridgeCore._braking_stays_at_zero``).  Braking:
+same way, the setpoint steady (its acceleration within :data:`HOLD_MAX_FF`: while it
+accelerates the integral also carries the inertia the model misses, and a hold taken there
+pushed a chair stopped on the flat on at 0.056 m/s, issue 18's search) and within the torque
+limit (what held the chair against the slope and the rolling resistance on its way), so that
+the integral holds the chair where it stopped, and the setpoint's own acceleration and the
+proportional term take it on when it is asked to move (a requested reversal re-bases at the
+crossing too, as the limiter resets its acceleration there).  The bridge, for its part, holds a
+setpoint braked to zero there while the chair still rolls the other way
+(``BridgeCore._braking_stays_at_zero``).  Braking:
 the setpoint has moved in the chair's direction since the axis last stopped (not a chair held
 at rest since the enable, swinging about zero on a slope), and the setpoint of the previous
 sample was not ahead of the chair.  A measured velocity that only touches zero, an over-speed
@@ -120,6 +123,10 @@ FEEDBACK_MAX_AGE_PERIODS = 3.5
 FEEDBACK_FAULT_PERIODS = 10
 #: Longest step of the integral, in SYNC periods (after lost feedback) [-].
 MAX_INTEGRATION_PERIODS = 5
+#: The setpoint's largest acceleration at which the integral is taken as what holds the chair
+#: (a steady setpoint; while it accelerates the integral also carries the inertia the model
+#: misses) [m/s^2 linear, rad/s^2 angular].
+HOLD_MAX_FF = 0.1
 #: Highest ``torque.speed_kp`` times the SYNC period accepted [-] (a discrete loop with two
 #: periods of delay is unstable from 0.62).
 MAX_KP_PERIOD = 0.25
@@ -389,7 +396,7 @@ class TorqueLoop:
             if velocity[i] != 0.0:
                 self._armed[i].add(1.0 if velocity[i] > 0.0 else -1.0)
                 # the chair and the setpoint moving the same way, the setpoint not braking
-                if (not saturated and velocity[i] * ff[i] >= 0.0
+                if (not saturated and velocity[i] * ff[i] >= 0.0 and abs(ff[i]) <= HOLD_MAX_FF
                         and velocity[i] * speeds[i] > 0.0):
                     self._moving_integral[i] = self._integral[i]
 

@@ -83,8 +83,10 @@ twin at the same tick by more than :data:`TOLERANCE_MPS`, so that what the chair
     the setpoints the bridge sends, while both drives are in Operation Enabled and the run
     state does not change, accelerate within the acceleration / deceleration limits and
     change their acceleration within ``max_jerk dt`` (except where the limiter stops a
-    decelerating axis at zero or at a velocity bound, and where a stop or a released stick
-    cuts an acceleration away from its target at once: documented saturations).
+    decelerating axis at zero or at a velocity bound, where a stop or a released stick
+    cuts an acceleration away from its target at once, and where a stop starts from the
+    measured speed below a setpoint that led the wheels, a step towards rest and never
+    through it: documented saturations).
 ``joystick_takeover_within_sync``
     A deflection takes over within one SYNC period: the bridge is not ``enabled`` one SYNC
     period after a valid deflected joystick message reached it (finite, in range, stamped
@@ -526,6 +528,13 @@ class Invariants:
                 ('angular', a_w, last[2], sp.omega_rad_s, limits[6], limits[7], limits[8],
                  limits[2], -limits[2])):
             growing = abs(v1) > abs(v0) and v0 * v1 >= 0.0
+            if core.rebased[0 if name == 'linear' else 1]:
+                # a stop re-based on the measured speed (BridgeCore._rebase_stop): a step
+                # towards rest, never through it
+                if growing or v0 * v1 < 0.0:
+                    self._breach('limits', -abs(v1 - v0), f'setpoint {name} re-based from '
+                                 f'{v0:.3f} away from rest to {v1:.3f} ({state.value})')
+                continue
             allowed = acc if growing else dec
             if v0 * v1 < 0.0:
                 allowed = max(acc, dec)
@@ -536,14 +545,16 @@ class Invariants:
             else:
                 self._margin('limits', margin)
         previous = self._setpoint_accel
-        self._setpoint_accel = (a_v, a_w)
+        # a re-based axis' step is no acceleration the jerk limit applies to (nan: not judged)
+        self._setpoint_accel = (math.nan if core.rebased[0] else a_v,
+                                math.nan if core.rebased[1] else a_w)
         if previous is None:
             return
         for name, a, a0, v0, v1, jerk, vmax, vmin in (
-                ('linear', a_v, previous[0], last[1], sp.v_m_s, limits[5], limits[0],
-                 limits[1]),
-                ('angular', a_w, previous[1], last[2], sp.omega_rad_s, limits[8], limits[2],
-                 -limits[2])):
+                ('linear', self._setpoint_accel[0], previous[0], last[1], sp.v_m_s, limits[5],
+                 limits[0], limits[1]),
+                ('angular', self._setpoint_accel[1], previous[1], last[2], sp.omega_rad_s,
+                 limits[8], limits[2], -limits[2])):
             saturated = (v1 == 0.0 or v0 == 0.0 or v1 >= vmax - 1e-9 or v1 <= vmin + 1e-9
                          or v0 >= vmax - 1e-9 or v0 <= vmin + 1e-9)
             # a stop (or a released stick) cuts an acceleration away from its target at once
@@ -553,7 +564,7 @@ class Invariants:
             cut = cutting and (
                 (abs(a) < abs(a0) and a * a0 >= 0.0)
                 or (a * a0 < 0.0 and abs(a) <= jerk * dt * (1.0 + SETPOINT_TOL) + SETPOINT_TOL))
-            if saturated or cut:
+            if saturated or cut or math.isnan(a) or math.isnan(a0):
                 continue
             margin = jerk * dt * (1.0 + SETPOINT_TOL) + SETPOINT_TOL - abs(a - a0)
             if margin < 0.0:

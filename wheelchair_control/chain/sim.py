@@ -459,8 +459,10 @@ class ChainSim:
             return bool(out and out[0])
         if node == 'controller':
             loop = self.controller
+            now_s, mono = self.clocks['controller'].times()
             call = {'enable': lambda: loop.set_enabled(True),
-                    'disable': lambda: loop.set_enabled(False), 'reset': loop.reset}[name]
+                    'disable': lambda: self._send_command(loop.disable(now_s, mono)),
+                    'reset': loop.reset}[name]
             self._guard_controller(f'~/{name}', call)
             return True
         pub_clock = self.clocks['publisher']

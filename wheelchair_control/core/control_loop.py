@@ -474,6 +474,22 @@ class ControlLoop:
         elif self.mode is Mode.IDLE:
             self.reason = 'disabled'
 
+    def disable(self, now_s: float, now_mono_s: float) -> StepOutput | None:
+        """
+        ``set_enabled(False)`` and return the first braking command at once (``None`` if none).
+
+        A stop asked for between two control periods brakes now, not at the next period: with
+        the chair file's 0.1 s period the bridge went on integrating the last tracking
+        acceleration for up to a period (issue 18's search: ``~/enable false`` at 0.338 m/s,
+        the chair rose to 0.389 m/s).  ``None`` while idle, or while the bridge does not
+        follow the commands.
+        """
+        self.set_enabled(False)
+        if self.mode is not Mode.BRAKING or not self._bridge_follows():
+            return None
+        period = self._values['control_period_s']
+        return self._brake(now_s, period, self._odom_for(now_s), now_s, now_mono_s)
+
     def fault(self, reason: str, now_s: float, now_mono_s: float) -> StepOutput | None:
         """
         Report a failure outside the loop (an exception in a node callback) and latch it.

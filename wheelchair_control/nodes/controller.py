@@ -177,7 +177,10 @@ class Controller(Node):
 
     def _enable_srv(self, request: SetBool.Request, response: SetBool.Response
                     ) -> SetBool.Response:
-        self.loop.set_enabled(request.data)
+        if request.data:
+            self.loop.set_enabled(True)
+        else:
+            self._publish(self.loop.disable(*self._times()))
         response.success = True
         response.message = 'enabled' if request.data else 'disabled: braking to a stop'
         self._publish_diagnostics()
