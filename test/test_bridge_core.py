@@ -460,6 +460,32 @@ def test_a_late_command_does_not_stretch_the_previous_acceleration():
     assert rig.core.run_state is RunState.ENABLED
 
 
+def test_a_late_braking_command_goes_on_braking_to_rest_not_past_it():
+    """Once a braking command's period ran out the setpoint keeps braking (issue 16)."""
+    rig = Rig()
+    rig.tick(3)
+    rig.drive_at(0.8, 0.5)
+    rig.drive_at(-1.0, 0.3)  # braking, the limiter at its deceleration
+    braking = rig.core.setpoint.accel_m_s2
+    assert braking < 0.0
+    v_at_period_end = rig.v
+    rig.tick(10)  # 0.1 s after the last command's period: no new command yet
+    assert rig.v == pytest.approx(v_at_period_end + braking * 0.1, abs=1e-6)
+    assert rig.core.run_state is RunState.ENABLED  # not a watchdog stop: still fresh
+
+
+def test_a_late_braking_command_stops_at_rest():
+    rig = Rig()
+    rig.tick(3)
+    rig.drive_at(0.8, 0.2)  # slow: about 0.1 m/s
+    rig.drive_at(-1.0, 0.05)
+    for _ in range(20):  # its period, then 0.1 s more: within cmd_timeout_s of it
+        rig.tick()
+        assert rig.v >= 0.0
+    assert rig.v == 0.0
+    assert rig.core.run_state is RunState.ENABLED
+
+
 def test_a_flooded_bus_latches_a_fault_and_normal_traffic_does_not():
     """A babbling node: the received load over 0.25 s above 60 % of the bit rate."""
     rig = Rig()

@@ -853,7 +853,7 @@ class BridgeCore:
             gate = self.gates['accel_cmd']
             acting = (gate.last is not None and now_mono_s - gate.last.arrival_mono_s
                       <= self.config.accel_cmd_period_s)
-            accel = self._accel if acting else (0.0, 0.0)
+            accel = self._accel if acting else self._after_command()
             # a command towards rest (the controller's stops, and a tracking deceleration) drops
             # an acceleration away from rest at once: the jerk limit never unwinds it as more
             # speed (issue 18's search: -v/tau under the deceleration limit after ~/enable
@@ -873,6 +873,24 @@ class BridgeCore:
         else:  # at rest with no motion commanded (Nav2 between goals): hold, stay enabled
             self.limiter.reset()
             self.setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def _after_command(self) -> tuple[float, float]:
+        """
+        Return the acceleration once the command's period ran out, before the next command.
+
+        Each axis holds its speed, unless its setpoint is braking: then it goes on braking at
+        the limiter's present deceleration (to rest, never past it: the limiter stops at zero).
+        An accelerating command is not stretched (a late command must not speed the chair up),
+        and a braking one is not cut short: the controller's stop ends on a prediction of the
+        speed that runs ahead of the jerk-limited setpoint, and its last command must not leave
+        the chair rolling at the speed it had (issue 16's deployment campaign,
+        ``can_bridge_odom_lost``).
+        """
+        out = []
+        for axis in (self.limiter.linear, self.limiter.angular):
+            state = axis.state
+            out.append(state.acceleration if state.velocity * state.acceleration < 0.0 else 0.0)
+        return out[0], out[1]
 
     @staticmethod
     def _towards_rest(axis: AxisLimiter, accel: float) -> bool:
