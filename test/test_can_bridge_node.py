@@ -28,7 +28,7 @@ from nav_msgs.msg import Odometry
 from polling import wait_until
 import pytest
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState, Joy
 from std_msgs.msg import String
@@ -40,6 +40,7 @@ from wheelchair_control.can.sim_drive import FaultKind, SimDriveParams
 from wheelchair_control.can.sim_drives import SimDrivesHandle, start_sim_drives
 from wheelchair_control.nodes.can_bridge import CanBridge, main
 from wheelchair_control.nodes.common import latched
+from wheelchair_control.nodes.lean_executor import LeanExecutor
 
 pytestmark = [pytest.mark.ros, pytest.mark.realtime]
 
@@ -79,7 +80,7 @@ class Bench:
     node: CanBridge | None = None
     #: The bridge's own executor and thread, as in its process on the chair: the probe's
     #: 100 Hz odometry and joint-state callbacks do not delay its commands.
-    bridge_executor: SingleThreadedExecutor | None = None
+    bridge_executor: Executor | None = None
     odom: list[Odometry] = field(default_factory=list)
     joints: list[JointState] = field(default_factory=list)
     diagnostics: list[DiagnosticArray] = field(default_factory=list)
@@ -154,8 +155,9 @@ class Bench:
         return [self.sim.drives[1].wheel_speed_rad_s, self.sim.drives[2].wheel_speed_rad_s]
 
 
-@pytest.fixture
-def bench():
+@pytest.fixture(params=['rclpy', 'lean'])
+def bench(request):
+    """Yield the bridge's bench, on rclpy's executor and on the lean one (issue 17 item 9)."""
     channel = f'test-bridge-{uuid.uuid4().hex}'
     sim = start_sim_drives(channel, [1, 2], params=[SimDriveParams(),
                                                     SimDriveParams(mounted_inverted=True)])
@@ -179,7 +181,8 @@ def bench():
     executor.add_node(probe)
     thread = threading.Thread(target=executor.spin, daemon=True)
     thread.start()
-    made.bridge_executor = SingleThreadedExecutor(context=context)
+    made.bridge_executor = (SingleThreadedExecutor if request.param == 'rclpy'
+                            else LeanExecutor)(context=context)
     bridge_thread = threading.Thread(target=made.bridge_executor.spin, daemon=True)
     bridge_thread.start()
     yield made

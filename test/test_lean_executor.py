@@ -217,6 +217,129 @@ def test_the_rclpy_internals_it_relies_on_are_there():
     assert hasattr(Subscription.CallbackType, 'MessageOnly')
     assert hasattr(Future, '_set_executor')
     source = inspect.getsource(Executor.spin_until_future_complete)
-    assert '_spin_once_until_future_complete' not in source, (
-        'rclpy now spins futures through _spin_once_until_future_complete: the lean executor '
-        'must implement it (checked against rclpy 7.1)')
+    # rclpy 7.1 spins futures through spin_once_until_future_complete, >= 7.7 through
+    # _spin_once_until_future_complete: the lean executor gives both, one method
+    name = ('_spin_once_until_future_complete' if '_spin_once_until_future_complete' in source
+            else 'spin_once_until_future_complete')
+    assert name in source
+    assert (LeanExecutor._spin_once_until_future_complete
+            is LeanExecutor.spin_once_until_future_complete)
+
+
+# -- rclpy's semantics for waitables, exceptions and callback groups (issue 17 item 9) -------
+
+class AwaitingWaitable:
+    """A waitable on a guard condition whose ``execute`` awaits ``future`` (an action's goal)."""
+
+    @staticmethod
+    def make(node, future, group=None):
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        from rclpy.waitable import NumberOfEntities, Waitable
+
+        class _Awaiting(Waitable):
+
+            def __init__(self) -> None:
+                super().__init__(group or node.default_callback_group)
+                with node.context.handle:
+                    self.guard = _rclpy.GuardCondition(node.context.handle)
+                self.index = None
+                self.started = 0
+                self.finished = 0
+
+            def add_to_wait_set(self, wait_set):
+                self.index = wait_set.add_guard_condition(self.guard)
+
+            def is_ready(self, wait_set):
+                return self.index is not None and wait_set.is_ready('guard_condition',
+                                                                    self.index)
+
+            def take_data(self):
+                return None
+
+            async def execute(self, taken_data):
+                self.started += 1
+                await future
+                self.finished += 1
+
+            def get_num_entities(self):
+                return NumberOfEntities(0, 1, 0, 0, 0, 0)
+
+        waitable = _Awaiting()
+        node.add_waitable(waitable)
+        return waitable
+
+
+EXECUTORS = [SingleThreadedExecutor, LeanExecutor]
+
+
+@pytest.fixture(params=EXECUTORS, ids=lambda c: c.__name__)
+def one_node(request):
+    """One node on each executor in turn."""
+    with ros_context(fresh_domain()) as context:
+        from rclpy.node import Node
+        node = Node('waitables', context=context)
+        executor = request.param(context=context)
+        executor.add_node(node)
+        yield node, executor
+        executor.shutdown()
+        node.destroy_node()
+
+
+def test_a_waitable_awaiting_an_unfinished_future_goes_on_later_without_hanging(one_node):
+    from rclpy.task import Future
+    node, executor = one_node
+    future = Future()
+    waitable = AwaitingWaitable.make(node, future)
+    waitable.guard.trigger_guard_condition()
+    done = threading.Event()
+
+    def spin_a_while() -> None:
+        for _ in range(20):
+            executor.spin_once(timeout_sec=0.01)
+        done.set()
+    thread = threading.Thread(target=spin_a_while, daemon=True)
+    thread.start()
+    assert done.wait(5.0), 'spin_once hung on the awaiting waitable'
+    assert (waitable.started, waitable.finished) == (1, 0)
+    future.set_result(True)
+    spin_until(executor, lambda: waitable.finished == 1, 5.0, 'the waitable to finish')
+
+
+def test_a_held_exclusive_group_keeps_its_other_callbacks_waiting(one_node):
+    from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+    from rclpy.task import Future
+    node, executor = one_node
+    group = MutuallyExclusiveCallbackGroup()
+    future = Future()
+    waitable = AwaitingWaitable.make(node, future, group)
+    ticks: list[int] = []
+    node.create_timer(0.01, lambda: ticks.append(1), callback_group=group)
+    other: list[int] = []
+    node.create_timer(0.01, lambda: other.append(1))  # another group: runs meanwhile
+    waitable.guard.trigger_guard_condition()
+    spin_until(executor, lambda: waitable.started == 1, 5.0, 'the waitable to start')
+    held_from = len(ticks)
+    spin_for(executor, 0.3)
+    assert len(ticks) == held_from  # the group is held by the awaiting waitable
+    assert len(other) >= 5
+    future.set_result(True)
+    spin_until(executor, lambda: len(ticks) > held_from, 5.0, 'the group to be free')
+    assert waitable.finished == 1
+
+
+def test_a_raising_callback_does_not_lose_a_guard_condition_ready_with_it(one_node):
+    node, executor = one_node
+    guarded: list[int] = []
+    guard = node.create_guard_condition(lambda: guarded.append(1))
+
+    def boom() -> None:
+        raise RuntimeError('a failing callback')
+    timer = node.create_timer(0.01, boom)
+    guard.trigger()
+    time.sleep(0.05)  # the timer is due too: both are ready in the next wake
+    with pytest.raises(RuntimeError):
+        executor.spin_once(timeout_sec=0.5)
+    timer.cancel()
+    for _ in range(5):  # rclpy's executor runs the rest of that wake on the next spins
+        executor.spin_once(timeout_sec=0.05)
+    assert guarded == [1]

@@ -18,10 +18,20 @@ per publisher and subscription) in Python twice, and runs each callback as a
 Every handle is held (``with handle``) from before the wait until its callback has run, as rclpy
 does, so an entity destroyed meanwhile from another thread is skipped, never used freed.  Tasks
 (``create_task``, futures' done callbacks, service clients' futures) still run, each once per
-wake while pending.  Not supported: callbacks that are coroutines (``async def``) of
-subscriptions, timers and services (a :class:`TypeError` at the call) and callback groups'
-exclusion (one thread runs everything anyway).  ``spin``, ``spin_once``,
-``spin_until_future_complete`` and ``shutdown`` behave as rclpy's.
+wake while pending.  As rclpy's executor (issue 17 item 9):
+
+- a waitable whose ``execute`` awaits a future not done yet (an action server's goal) goes on
+  as a task, resumed when the executor wakes, instead of being driven in a loop;
+- a callback that raises does not cost the others that were ready in the same wake: they run,
+  then the first exception propagates (a guard condition is not waited on twice);
+- while such a task holds a mutually exclusive callback group, the group's other entities are
+  neither waited on nor run (rclpy's ``can_execute``); a reentrant group is never held.  One
+  thread runs everything else, so no two plain callbacks ever overlap.
+
+Not supported: callbacks that are coroutines (``async def``) of subscriptions, timers and
+services (a :class:`TypeError` at the call, naming the callback).  ``spin``, ``spin_once``,
+``spin_until_future_complete`` (through either name rclpy's base class uses, 7.1 or >= 7.7) and
+``shutdown`` behave as rclpy's.
 """
 
 from __future__ import annotations
@@ -90,6 +100,8 @@ class LeanExecutor(Executor):
     def __init__(self, *, context: Optional[Any] = None) -> None:
         super().__init__(context=context)
         self._entities: _Entities | None = None
+        #: Callback groups held by a waitable's task (their other entities wait).
+        self._held_groups: set[Any] = set()
         #: Wakes and callbacks run since the start (for the benchmarks).
         self.wakes = 0
         self.callbacks = 0
@@ -109,6 +121,9 @@ class LeanExecutor(Executor):
             self._spin_once_impl(timeout_sec, future.done)
         except (ShutdownException, TimeoutException, ConditionReachedException):
             pass
+
+    #: The name rclpy >= 7.7's ``spin_until_future_complete`` calls.
+    _spin_once_until_future_complete = spin_once_until_future_complete
 
     def _spin_once_impl(self, timeout_sec: Any = None,
                         wait_condition: Callable[[], bool] = lambda: False) -> None:
@@ -145,21 +160,39 @@ class LeanExecutor(Executor):
         for handle in handles:
             handle.__exit__(None, None, None)
 
+    def _free(self, entities: list[Any]) -> list[Any]:
+        """Return ``entities`` without those of a held callback group (rclpy's can_execute)."""
+        if not self._held_groups:
+            return entities
+        return [x for x in entities
+                if x.callback_group not in self._held_groups or x.callback_group.can_execute(x)]
+
     def _wait_and_run(self, e: _Entities, timeout_ns: int) -> None:
+        held = bool(self._held_groups)
+        timers, subscriptions = self._free(e.timers), self._free(e.subscriptions)
+        clients, services = self._free(e.clients), self._free(e.services)
+        waitables = self._free(e.waitables)
+        events = e.events if not held else [
+            (w, h) for w, h in e.events if w in self._free([w])]
+        guard_handles = e.guard_handles
+        if held:
+            free_guards = self._free(list(e.node_guards.values()))
+            guard_handles = [g.handle for g in free_guards] + [
+                g.handle for g in (self._guard, self._sigint_gc) if g is not None]
         wait_set = e.wait_set
         wait_set.clear_entities()
-        for sub in e.subscriptions:
+        for sub in subscriptions:
             wait_set.add_subscription(sub.handle)
-        for cli in e.clients:
+        for cli in clients:
             wait_set.add_client(cli.handle)
-        for srv in e.services:
+        for srv in services:
             wait_set.add_service(srv.handle)
-        for tmr in e.timers:
+        for tmr in timers:
             wait_set.add_timer(tmr.handle)
-        for gc in e.guard_handles:
+        for gc in guard_handles:
             wait_set.add_guard_condition(gc)
-        event_index = [wait_set.add_event(handle) for _, handle in e.events]
-        for waitable in e.waitables:
+        event_index = [wait_set.add_event(handle) for _, handle in events]
+        for waitable in waitables:
             waitable.add_to_wait_set(wait_set)
         with self._context.handle:
             wait_set.wait(timeout_ns)
@@ -175,31 +208,44 @@ class LeanExecutor(Executor):
         subs_ready = set(wait_set.get_ready_entities('subscription'))
         clients_ready = set(wait_set.get_ready_entities('client'))
         services_ready = set(wait_set.get_ready_entities('service'))
-        ready_waitables = [w for w in e.waitables if w.is_ready(wait_set)]
+        ready_waitables = [w for w in waitables if w.is_ready(wait_set)]
         ready_events = []
-        for (handler, _), index in zip(e.events, event_index):
+        for (handler, _), index in zip(events, event_index):
             if wait_set.is_ready('event', index):
                 handler._event_index = index  # what its add_to_wait_set would have set
                 if handler.is_ready(wait_set):
                     ready_events.append(handler)
-        for tmr in e.timers:
+        # every ready entity runs even when one raises (the first exception comes after):
+        # a guard condition's trigger is consumed by the wait and would otherwise be lost
+        errors: list[BaseException] = []
+        for tmr in timers:
             if tmr.handle.pointer in timers_ready and tmr.handle.is_timer_ready():
-                self._run_timer(tmr)
-        for sub in e.subscriptions:
+                self._run_caught(errors, self._run_timer, tmr)
+        for sub in subscriptions:
             if sub.handle.pointer in subs_ready:
-                self._run_subscription(sub)
+                self._run_caught(errors, self._run_subscription, sub)
         for pointer in guards_ready:
             gc = e.node_guards.get(pointer)
             if gc is not None and gc.callback is not None:
-                self._call(gc.callback)
-        for cli in e.clients:
+                self._run_caught(errors, self._call, gc.callback)
+        for cli in clients:
             if cli.handle.pointer in clients_ready:
-                self._run_client(cli)
-        for srv in e.services:
+                self._run_caught(errors, self._run_client, cli)
+        for srv in services:
             if srv.handle.pointer in services_ready:
-                self._run_service(srv)
+                self._run_caught(errors, self._run_service, srv)
         for waitable in ready_waitables + ready_events:
-            self._run_waitable(waitable)
+            self._run_caught(errors, self._run_waitable, waitable)
+        if errors:
+            raise errors[0]
+
+    @staticmethod
+    def _run_caught(errors: list[BaseException], run: Callable[..., Any], *args: Any) -> None:
+        """Run ``run(*args)``; an exception is kept in ``errors`` (raised after the others)."""
+        try:
+            run(*args)
+        except Exception as err:  # noqa: B902 - re-raised by the caller once all have run
+            errors.append(err)
 
     # -- running one entity (rclpy's _take_* and _execute, without the task) ---------------------
 
@@ -260,12 +306,23 @@ class LeanExecutor(Executor):
         for future in getattr(waitable, '_futures', []):
             future._set_executor(self)
         coroutine = waitable.execute(data)
-        try:
-            while True:
-                coroutine.send(None)
-        except StopIteration:
-            pass
         self.callbacks += 1
+        try:
+            coroutine.send(None)
+        except StopIteration:
+            return
+        # it awaits something not done yet: the rest runs as a task, resumed at each wake
+        # while pending, and holds its callback group meanwhile (as rclpy's executor does)
+        group = getattr(waitable, 'callback_group', None)
+        task = self.create_task(coroutine)
+        if group is not None and group.beginning_execution(waitable):
+            self._held_groups.add(group)
+
+            def release(_: Any) -> None:
+                group.ending_execution(waitable)
+                self._held_groups.discard(group)
+                self.wake()
+            task.add_done_callback(release)
 
     def _run_tasks(self) -> None:
         """
