@@ -12,10 +12,10 @@ from wheelchair_control.core.errors import TrajectoryError
 from wheelchair_control.core.path_reference import (check_plan, check_plan_size,
                                                     load_waypoints, MAX_PLAN_EXTENT_M,
                                                     MAX_PLAN_LENGTH_M, MAX_PLAN_POSES,
-                                                    PathLimits, PathReference, PlanError,
-                                                    polyline_distance,
+                                                    PathLimits, PathPose, PathReference,
+                                                    PlanError, polyline_distance,
                                                     poses_from_orientations,
-                                                    poses_from_points)
+                                                    poses_from_points, transform_poses)
 from wheelchair_control.core.trajectories import Reference
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
@@ -427,3 +427,12 @@ def test_without_reversing_a_cusp_of_a_path_without_yaws_is_turned_on_the_spot()
 def test_a_tolerance_must_be_positive():
     with pytest.raises(TrajectoryError, match='tolerance_m'):
         PathReference(poses_from_points([[0.0, 0.0], [1.0, 0.0]]), A_M, LIMITS, tolerance_m=0.0)
+
+
+def test_transform_poses_rotates_then_shifts_and_keeps_a_missing_yaw():
+    out = transform_poses([PathPose(1.0, 0.0, 0.0), PathPose(0.0, 2.0, None),
+                           PathPose(0.0, 0.0, 3.0)], 10.0, -1.0, math.pi / 2)
+    assert (out[0].x, out[0].y, out[0].yaw) == (pytest.approx(10.0), pytest.approx(0.0),
+                                                pytest.approx(math.pi / 2))
+    assert (out[1].x, out[1].y, out[1].yaw) == (pytest.approx(8.0), pytest.approx(-1.0), None)
+    assert out[2].yaw == pytest.approx(3.0 + math.pi / 2 - 2.0 * math.pi)  # wrapped

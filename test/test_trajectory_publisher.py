@@ -302,3 +302,93 @@ def test_plans_that_come_fast_are_each_built_or_superseded_and_the_newest_follow
         executor.shutdown()
         node.destroy_node()
         planner.destroy_node()
+
+
+def test_where_tf2_ros_is_missing_a_plan_in_map_is_refused_naming_it(context):
+    try:
+        import tf2_ros  # noqa: F401
+        pytest.skip('tf2_ros is importable here: the next test covers the transform')
+    except ImportError:
+        pass
+    node, planner, executor = running_node(context)
+    try:
+        assert node.tf is None
+        spin_until(executor, lambda: len(planner.refs) > 3 and node.count_subscribers('plan'),
+                   DISCOVERY_TIMEOUT_S, 'references')
+        planner.pub.publish(path_msg([(1.0 + 0.2 * i, 0.0) for i in range(20)], frame_id='map'))
+        spin_until(executor, lambda: node.core.counters()['plans_refused'] == 1,
+                   DISCOVERY_TIMEOUT_S, 'the refusal')
+        assert 'map' in node.core.last_refusal and 'tf2_ros' in node.core.last_refusal
+        assert node.plans == 0
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        planner.destroy_node()
+
+
+class FakeTf2Ros:
+    """
+    A stand-in for ``tf2_ros``, which PyPI's ROS does not have (so it cannot exist here).
+
+    What the trajectory publisher uses of it: ``Buffer.lookup_transform(target, source, time)``
+    returning a ``TransformStamped``, ``TransformListener(buffer, node)`` and
+    ``TransformException``.  The one transform it knows: ``map`` -> ``odom`` as given.
+    """
+
+    class TransformException(Exception):
+        """tf2_ros's base of its lookup errors."""
+
+    def __init__(self, x_m: float, y_m: float, yaw_rad: float) -> None:
+        from geometry_msgs.msg import TransformStamped
+        self.lookups: list[tuple[str, str]] = []
+        t = TransformStamped()
+        t.header.frame_id, t.child_frame_id = 'odom', 'map'
+        t.transform.translation.x, t.transform.translation.y = x_m, y_m
+        t.transform.rotation.z, t.transform.rotation.w = math.sin(yaw_rad / 2), math.cos(
+            yaw_rad / 2)
+        fake = self
+
+        class Buffer:
+
+            def lookup_transform(self, target, source, when):
+                fake.lookups.append((target, source))
+                if (target, source) != ('odom', 'map'):
+                    raise FakeTf2Ros.TransformException(f'"{source}" passed to lookupTransform '
+                                                        'argument source_frame does not exist')
+                return t
+
+        class TransformListener:
+
+            def __init__(self, buffer, node) -> None:
+                self.buffer, self.node = buffer, node
+
+        self.Buffer, self.TransformListener = Buffer, TransformListener
+
+
+def test_a_plan_in_map_goes_through_tf_into_odom(context, monkeypatch):
+    import sys
+    fake = FakeTf2Ros(0.5, 0.0, math.pi / 2)
+    monkeypatch.setitem(sys.modules, 'tf2_ros', fake)
+    node, planner, executor = running_node(context)
+    try:
+        assert node.tf is not None
+        spin_until(executor, lambda: len(planner.refs) > 3 and node.count_subscribers('plan'),
+                   DISCOVERY_TIMEOUT_S, 'references')
+        # in map: from (0, -1) to (0, -4) along -y; in odom (turned +90 deg, then +0.5 in x):
+        # from (1.5, 0) to (4.5, 0) along +x, ahead of the reference on its line
+        planner.pub.publish(path_msg([(0.0, -1.0 - 0.2 * i) for i in range(16)],
+                                     frame_id='map'))
+        spin_until(executor, lambda: node.plans == 1, DISCOVERY_TIMEOUT_S, 'the plan')
+        assert fake.lookups == [('odom', 'map')]
+        end = node.trajectory.poses[-1]
+        assert (end.x, end.y) == (pytest.approx(4.5), pytest.approx(0.0, abs=1e-9))
+        planner.pub.publish(path_msg([(1.0 + 0.2 * i, 0.0) for i in range(20)],
+                                     frame_id='elsewhere'))
+        spin_until(executor, lambda: node.core.counters()['plans_refused'] == 1,
+                   DISCOVERY_TIMEOUT_S, 'the refusal')
+        assert 'elsewhere' in node.core.last_refusal
+        assert 'does not exist' in node.core.last_refusal
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        planner.destroy_node()

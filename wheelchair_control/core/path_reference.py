@@ -183,6 +183,20 @@ def check_plan_size(count: int) -> None:
         raise PlanError('too_few_poses', f'path: {count} pose(s), need 2')
 
 
+def transform_poses(poses: Sequence[PathPose], x_m: float, y_m: float, yaw_rad: float
+                    ) -> list[PathPose]:
+    """
+    Return ``poses`` moved by the planar transform (x, y [m], yaw [rad]) into another frame.
+
+    The transform takes coordinates of the poses' frame to the target frame (TF's
+    ``lookup_transform(target, source)``): rotate by ``yaw_rad``, then shift by (x, y).  A pose
+    without yaw keeps none.
+    """
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    return [PathPose(x_m + c * p.x - s * p.y, y_m + s * p.x + c * p.y,
+                     None if p.yaw is None else wrap_angle(p.yaw + yaw_rad)) for p in poses]
+
+
 def poses_from_orientations(positions_m: np.ndarray, quaternions: np.ndarray
                             ) -> list[PathPose]:
     """
@@ -906,4 +920,4 @@ __all__ = ['JOIN_MIN_M', 'JOIN_TIME_S', 'MAX_PLAN_EXTENT_M', 'MAX_PLAN_LENGTH_M'
            'MAX_PLAN_POSES', 'PathLimits', 'PathPose', 'PathReference', 'PlanError',
            'check_plan', 'check_plan_size', 'join_distance_m', 'limits_from_values',
            'load_waypoints', 'polyline_distance', 'poses_from_orientations',
-           'poses_from_points']
+           'poses_from_points', 'transform_poses']

@@ -331,6 +331,11 @@ def _warn(message: str) -> tuple[tuple[LogLevel, str], ...]:
     return ((LogLevel.WARN, message),)
 
 
+def same_frame(a: str, b: str) -> bool:
+    """Return True when two frame ids name one frame (a leading ``/`` is ROS 1's, ignored)."""
+    return a.lstrip('/') == b.lstrip('/')
+
+
 class ReferencePublisherCore:
     """
     The reference of a core trajectory, its states and its plans (module docstring).
@@ -564,18 +569,21 @@ class ReferencePublisherCore:
             return refused
         return self.follow_plan(poses, trajectory_ns)
 
-    def admit_plan(self, count: int, frame_id: str = '') -> Outcome | None:
+    def admit_plan(self, count: int, frame_id: str = '',
+                   untransformed: str = 'plans are not transformed') -> Outcome | None:
         """
         Count a plan of ``count`` poses in ``frame_id`` received; return its refusal or ``None``.
 
         The checks that need neither the poses nor the state: the frame and the number of
-        poses (so that a node can refuse a plan before it converts its message).
+        poses (so that a node can refuse a plan before it converts its message).  A node that
+        transformed the plan into ``frame_id`` passes ``''``; ``untransformed`` says why a plan
+        in another frame was not (no TF here, or the lookup's error).
         """
         self._counts['plans_received'] += 1
         frame = self._values['frame_id']
-        if frame_id and frame_id.lstrip('/') != frame.lstrip('/'):
+        if frame_id and not same_frame(frame_id, frame):
             return self._refuse('frame', f'plan in frame {frame_id!r} refused: the reference '
-                                         f'is in {frame!r} and plans are not transformed; plan '
+                                         f'is in {frame!r} and {untransformed}; plan '
                                          f'in {frame!r}, or set frame_id to {frame_id!r} and '
                                          'give the controller a pose in that frame')
         try:
@@ -794,4 +802,4 @@ class ReferencePublisherCore:
 __all__ = ['BuiltPlan', 'LogLevel', 'MAX_REFERENCE_PATH_POSES', 'Outcome', 'PLAN_JOIN_ATTEMPTS',
            'PLAN_LOOKAHEAD_PER_POSE_S', 'PLAN_LOOKAHEAD_S', 'PlanRequest',
            'ReferencePublisherCore', 'State', 'at_rest', 'build_plan', 'initial_trajectory',
-           'path_times', 'plan_lookahead_ns', 'path_trajectory', 'reference_path']
+           'path_times', 'plan_lookahead_ns', 'path_trajectory', 'reference_path', 'same_frame']

@@ -92,16 +92,19 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from wheelchair_control.core.param_specs import TRAJECTORY_PUBLISHER
-from wheelchair_control.core.path_reference import PlanError, poses_from_orientations
+from wheelchair_control.core.path_reference import (PlanError, poses_from_orientations,
+                                                    transform_poses)
 from wheelchair_control.core.reference_publisher import (at_rest, build_plan, BuiltPlan,
                                                          LogLevel, Outcome, PlanRequest,
-                                                         ReferencePublisherCore, State)
+                                                         ReferencePublisherCore, same_frame,
+                                                         State)
 from wheelchair_control.core.trajectories import Reference, Trajectory
 from wheelchair_control.nodes.common import (apply_process_realtime, CallbackGuard, latched,
                                              reliable, run_node)
 from wheelchair_control.nodes.conversions import (ns_to_stamp, reference_to_odometry,
                                                   reference_to_pose, s_to_stamp)
 from wheelchair_control.nodes.ros_params import SpecParameters
+from wheelchair_control.nodes.tf_lookup import make_tf_lookup, TfError
 
 NODE_NAME = TRAJECTORY_PUBLISHER.node_name
 #: Wall time between copies of the last reference while /clock stands still [s].
@@ -323,6 +326,9 @@ class TrajectoryPublisher(Node):
         self.create_service(Trigger, '~/reset', self.guard.service(self._reset_srv))
         self.create_subscription(Path, 'plan', self.guard(self._on_plan), reliable(depth),
                                  raw=True)
+        self.tf, self._tf_off = make_tf_lookup(self)
+        if self.tf is None:
+            self.get_logger().info(f'TF off: {self._tf_off}')
         self._built = self.create_guard_condition(self.guard(self._on_plans_built))
         self.worker = PlanWorker(self._build, self._built.trigger, name=f'{NODE_NAME}-plans')
         #: Wall time of the worker's last build [s] (``nan``: none yet).
@@ -450,10 +456,40 @@ class TrajectoryPublisher(Node):
             self._apply(self.core.refuse_plan(PlanError('malformed', f'path: {err}'),
                                               received=True), self._now_ns())
             return
+        target = self.params.values['frame_id']
+        if frame and not same_frame(frame, target):
+            self._on_plan_elsewhere(raw, frame, count, target)
+            return
         outcome = self.core.admit_plan(count, frame)
         if outcome is None:
             outcome = self.core.request_plan(count, self._trajectory_ns())
         self._apply(outcome, self._now_ns(), raw)
+
+    def _on_plan_elsewhere(self, raw: bytes, frame: str, count: int, target: str) -> None:
+        """Take a plan in another frame through TF into ``frame_id``, or refuse it saying why."""
+        why = self._tf_off
+        transform = None
+        if self.tf is not None:
+            try:
+                transform = self.tf.planar(target, frame)
+            except TfError as err:
+                why = str(err)
+        if transform is None:
+            refusal = self.core.admit_plan(count, frame, untransformed=why)
+            if refusal is not None:  # always: the frames differ
+                self._apply(refusal, self._now_ns())
+            return
+        outcome = self.core.admit_plan(count, '')
+        if outcome is None:
+            try:
+                positions, quaternions = plan_arrays(raw)
+                poses = transform_poses(poses_from_orientations(positions, quaternions),
+                                        *transform)
+            except (ValueError, PlanError) as err:
+                outcome = self.core.refuse_plan(PlanError('malformed', f'path: {err}'))
+            else:
+                outcome = self.core.follow_plan(poses, self._trajectory_ns())
+        self._apply(outcome, self._now_ns())
 
     def _build(self, job: PlanJob) -> PlanResult:
         """Build ``job`` (on the worker thread; never raises: a failure is the result)."""
