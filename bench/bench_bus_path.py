@@ -30,8 +30,8 @@ import time
 import can
 import numpy as np
 
-from wheelchair_control.nodes.fault_availability import BurstLoad
-from wheelchair_control.nodes.fault_bus import enter_world_priority, LocalBusServer
+from wheelchair_control.faults.availability import BurstLoad
+from wheelchair_control.faults.bus import enter_world_priority, LocalBusServer
 
 SYNC_ID = 0x080
 RPDO_IDS = (0x201, 0x202)

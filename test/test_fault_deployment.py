@@ -24,8 +24,8 @@ from wheelchair_control.core.params import params_for_node, read_params_file
 
 
 def test_the_processes_get_the_chair_files_and_only_the_can_bus_and_pose_changed(tmp_path):
-    from wheelchair_control.nodes.fault_deployment import (CHAIR_FILES, chair_params,
-                                                           launch_commands, POSE_TOPIC)
+    from wheelchair_control.faults.deployment import (CHAIR_FILES, chair_params,
+                                                      launch_commands, POSE_TOPIC)
 
     params = chair_params('remote', 'ws://127.0.0.1:1/')
     for node, name in CHAIR_FILES.items():
@@ -53,8 +53,8 @@ def test_the_processes_get_the_chair_files_and_only_the_can_bus_and_pose_changed
 
 
 def test_reference_error_carries_the_reference_of_c_forward():
-    from wheelchair_control.nodes.fault_deployment import (reference_error_m,
-                                                           REFERENCE_MAX_AGE_S)
+    from wheelchair_control.faults.deployment import (reference_error_m,
+                                                      REFERENCE_MAX_AGE_S)
 
     a = 0.25
     # a reference of G at (1 + a, 0) heading +x at 0.5 m/s, 0.2 s old: C is at 1.1 now

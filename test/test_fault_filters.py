@@ -8,7 +8,7 @@ import os
 from nav_msgs.msg import Odometry
 import pytest
 
-from wheelchair_control.nodes import fault_harness as fh
+from wheelchair_control.faults import catalogue, filters, injectors
 
 
 def _odom(x: float = 0.0, v: float = 0.0) -> Odometry:
@@ -19,7 +19,7 @@ def _odom(x: float = 0.0, v: float = 0.0) -> Odometry:
 
 
 def test_drop_for_loses_the_gap_then_passes():
-    f = fh.DropFor(0.5)
+    f = filters.DropFor(0.5)
     assert f.process(_odom(), 10.0) == []
     assert f.process(_odom(), 10.49) == []
     assert len(f.process(_odom(), 10.5)) == 1
@@ -27,7 +27,7 @@ def test_drop_for_loses_the_gap_then_passes():
 
 
 def test_shift_moves_every_pose_and_keeps_the_rest():
-    f = fh.Shift(2.0, -1.0)
+    f = filters.Shift(2.0, -1.0)
     out = f.process(_odom(x=0.5, v=0.3), 0.0)[0]
     assert out.pose.pose.position.x == pytest.approx(2.5)
     assert out.pose.pose.position.y == pytest.approx(-1.0)
@@ -35,7 +35,7 @@ def test_shift_moves_every_pose_and_keeps_the_rest():
 
 
 def test_corrupt_once_glitches_one_sample():
-    f = fh.CorruptOnce(fh.set_twist_v, 9.0)
+    f = filters.CorruptOnce(filters.set_twist_v, 9.0)
     first = f.process(_odom(v=0.4), 0.0)[0]
     second = f.process(_odom(v=0.4), 0.01)[0]
     assert first.twist.twist.linear.x == 9.0 and second.twist.twist.linear.x == 0.4
@@ -43,22 +43,22 @@ def test_corrupt_once_glitches_one_sample():
 
 def test_new_classes_are_seeded_and_within_their_ranges():
     for seed in range(50):
-        gap = fh._command_gap(seed)
-        assert isinstance(gap, fh.StreamFault) and gap.stream == 'accel_cmd'
+        gap = injectors._command_gap(seed)
+        assert isinstance(gap, injectors.StreamFault) and gap.stream == 'accel_cmd'
         drop = gap.make()
         assert 0.2 <= drop.duration_s <= 1.0
-        assert drop.duration_s == fh._command_gap(seed).make().duration_s
-        jump = fh._pose_jump(seed).make()
+        assert drop.duration_s == injectors._command_gap(seed).make().duration_s
+        jump = injectors._pose_jump(seed).make()
         assert math.hypot(jump.dx_m, jump.dy_m) >= 2.0
-        both = fh._odom_glitch_then_pose_lost(seed)
+        both = injectors._odom_glitch_then_pose_lost(seed)
         assert [p.stream for p in both.parts] == ['odom', 'pose']
         assert both.parts[0].make().value in (1.5, 3.0, 9.0)
-        assert 1.0 <= fh.cpu_starvation_injector(seed).duration_s <= 3.0
+        assert 1.0 <= injectors.cpu_starvation_injector(seed).duration_s <= 3.0
     for name in ('command_gap', 'pose_jump', 'odom_glitch_before_stop', 'cpu_starvation'):
-        assert name in fh.CLASSES
+        assert name in catalogue.CLASSES
 
 
-class _Recorder(fh.Injector):
+class _Recorder(injectors.Injector):
 
     def __init__(self, log: list[str], name: str) -> None:
         self.log, self.name = log, name
@@ -75,7 +75,7 @@ class _Recorder(fh.Injector):
 
 def test_together_starts_in_order_and_stops_in_reverse():
     log: list[str] = []
-    both = fh.Together(_Recorder(log, 'a'), _Recorder(log, 'b'))
+    both = injectors.Together(_Recorder(log, 'a'), _Recorder(log, 'b'))
     both.start(None)
     both.stop(None)
     both.repair(None)
@@ -83,7 +83,7 @@ def test_together_starts_in_order_and_stops_in_reverse():
 
 
 def test_cpu_starvation_runs_a_busy_process_per_core_and_ends_them():
-    load = fh.CpuStarvation(5.0)
+    load = injectors.CpuStarvation(5.0)
     load.start(None)
     try:
         assert len(load._procs) == (os.cpu_count() or 1)

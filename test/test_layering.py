@@ -2,7 +2,9 @@
 The layers' import rules.
 
 The algorithm layers import with rclpy and every message package blocked, and no two modules
-of the package import each other, directly or round a cycle.
+of the package import each other, directly or round a cycle.  Every package is in one layer:
+ROS-free or a node layer (``nodes``, and ``faults`` over it); the others import a node layer
+only inside a function, and ``nodes`` never imports ``faults``.
 """
 
 from __future__ import annotations
@@ -13,10 +15,14 @@ import pkgutil
 import subprocess
 import sys
 import textwrap
+from typing import Iterable, Iterator
 
 import wheelchair_control
 
 ROS_FREE_LAYERS = ('core', 'can', 'offline', 'cli', 'chain')
+#: The node layers: their modules may import rclpy and the message packages.  ``faults`` (the
+#: fault campaign) runs over ``nodes``, never the other way round.
+NODE_LAYERS = ('nodes', 'faults')
 
 BLOCKER = r"""
 import importlib.abc, sys
@@ -89,9 +95,32 @@ def imported_names(module: str, source: str, is_package: bool = False) -> set[st
     under ``if TYPE_CHECKING:``.  ``from a import b`` gives ``a`` and ``a.b`` (``b`` may be a
     submodule); relative imports are resolved against ``module``.
     """
+    return _names_imported_by(module, ast.walk(ast.parse(source)), is_package)
+
+
+def import_time_names(module: str, source: str, is_package: bool = False) -> set[str]:
+    """
+    Return the absolute names ``source`` imports when it is imported.
+
+    As :func:`imported_names`, without the imports inside functions (an import under a
+    module-level ``if TYPE_CHECKING:`` still counts).
+    """
+    return _names_imported_by(module, _outside_functions(ast.parse(source)), is_package)
+
+
+def _outside_functions(node: ast.AST) -> Iterator[ast.AST]:
+    """Yield ``node`` and every node under it except the functions (and what they hold)."""
+    yield node
+    for child in ast.iter_child_nodes(node):
+        if not isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
+            yield from _outside_functions(child)
+
+
+def _names_imported_by(module: str, nodes: Iterable[ast.AST], is_package: bool) -> set[str]:
+    """Return the absolute names the import statements among ``nodes`` import."""
     names = set()
     package = module if is_package else module.rpartition('.')[0]
-    for node in ast.walk(ast.parse(source)):
+    for node in nodes:
         if isinstance(node, ast.Import):
             names.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -165,6 +194,41 @@ def test_no_import_cycle_between_package_modules():
         ' <-> '.join(group) for group in cycles)
 
 
+def test_every_package_is_in_one_layer():
+    packages = {path.parent.name for path in PACKAGE_ROOT.glob('*/__init__.py')}
+    assert not set(ROS_FREE_LAYERS) & set(NODE_LAYERS)
+    assert packages == set(ROS_FREE_LAYERS) | set(NODE_LAYERS)
+
+
+def _in_layers(name: str, layers: tuple[str, ...]) -> bool:
+    return any(name == f'wheelchair_control.{layer}'
+               or name.startswith(f'wheelchair_control.{layer}.') for layer in layers)
+
+
+def test_node_layers_are_imported_by_the_others_only_inside_functions():
+    eager = []
+    for module, path in package_modules().items():
+        if _in_layers(module, NODE_LAYERS):
+            continue
+        for name in import_time_names(module, path.read_text(encoding='utf-8'),
+                                      path.name == '__init__.py'):
+            if _in_layers(name, NODE_LAYERS):
+                eager.append(f'{module}: {name}')
+    assert not eager, 'node layers imported at import time:\n' + '\n'.join(sorted(eager))
+    # the front end of the campaign does import it, inside its functions
+    cli = PACKAGE_ROOT / 'cli' / 'faults.py'
+    lazy = imported_names('wheelchair_control.cli.faults', cli.read_text(encoding='utf-8'))
+    assert {'wheelchair_control.faults.runner', 'wheelchair_control.faults.deployment'} <= lazy
+
+
+def test_nodes_never_import_the_fault_campaign():
+    graph = import_graph(package_modules())
+    back = [f'{module} -> {target}' for module, targets in graph.items()
+            if _in_layers(module, ('nodes',)) for target in targets
+            if _in_layers(target, ('faults',))]
+    assert not back, back
+
+
 def test_function_level_type_checking_and_relative_imports_are_seen():
     source = textwrap.dedent("""
         from typing import TYPE_CHECKING
@@ -182,6 +246,9 @@ def test_function_level_type_checking_and_relative_imports_are_seen():
     assert {'pkg.nodes.sibling', 'pkg.core.params', 'pkg.nodes.bringup', 'pkg.can.drive',
             'pkg.nodes.backend'} <= names
     assert 'pkg.nodes.backend.config_dir' in names        # resolved to its module later
+    assert import_time_names('pkg.nodes.sim_can', source) == {
+        'typing', 'typing.TYPE_CHECKING', 'pkg.nodes', 'pkg.nodes.sibling', 'pkg.core',
+        'pkg.core.params', 'pkg.nodes.bringup', 'pkg.nodes.bringup.Bringup'}
 
 
 def test_a_cycle_is_found_and_named():

@@ -9,7 +9,10 @@ Layers, one direction only:
   python-can, no rclpy).
 - ``wheelchair_control.offline``: bag replay, identification and tuning (rosbags, no rclpy).
 - ``wheelchair_control.cli``: argparse front ends of the ROS-free tools.
-- ``wheelchair_control.nodes``: the rclpy nodes; the only layer that imports ROS.
+- ``wheelchair_control.nodes``: the rclpy nodes; with ``faults``, the only layers that import
+  ROS.
+- ``wheelchair_control.faults``: the fault campaign over the nodes (its chain, injectors,
+  classes and runner; its report is ROS-free, in ``core`` and ``offline``).
 """
 
 __version__ = '0.1.0'

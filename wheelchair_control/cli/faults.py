@@ -25,7 +25,7 @@ broke it) and worst margin, and each violating schedule as JSON; ``--json OUT`` 
 (shrunk first with ``--shrink``).
 
 ``--deployment processes [--ways three_processes,one_process]`` runs instead the classes of
-the deployment that ships (:mod:`wheelchair_control.nodes.fault_deployment`): the chair's nodes
+the deployment that ships (:mod:`wheelchair_control.faults.deployment`): the chair's nodes
 in their own processes as ``chair.launch.py`` starts them, both ways, with the chair's params
 files, the simulated drives and chair in this process on a localhost bus server; one class at
 a time (clock steps and CPU starvation take the whole machine); ``--report`` fills its own part
@@ -226,14 +226,14 @@ def print_class(name: str, c: dict[str, Any], wall_s: float) -> None:
 
 
 def availability_main(args: argparse.Namespace, ways: list[str]) -> int:
-    """Run ``--availability`` (:mod:`~wheelchair_control.nodes.fault_availability`)."""
+    """Run ``--availability`` (:mod:`~wheelchair_control.faults.availability`)."""
     import json
 
     import rclpy
     from rclpy.context import Context
 
-    from wheelchair_control.nodes.fault_availability import run_availability
-    from wheelchair_control.nodes.fault_bus import enter_world_priority
+    from wheelchair_control.faults.availability import run_availability
+    from wheelchair_control.faults.bus import enter_world_priority
 
     if args.availability <= 0.0:
         print('wheelchair-faults: --availability must be > 0 minutes', file=sys.stderr)
@@ -274,14 +274,15 @@ def deployment_main(args: argparse.Namespace) -> int:
     import rclpy
     from rclpy.context import Context
 
-    from wheelchair_control.nodes import fault_deployment as fd
-    from wheelchair_control.nodes.fault_bus import enter_world_priority
+    from wheelchair_control.faults import deployment
+    from wheelchair_control.faults.bus import enter_world_priority
     from wheelchair_control.offline.fault_report import (DEPLOYMENT_MARKS, plot_speed,
                                                          update_reliability, write_json)
 
     ways = [w.strip() for w in args.ways.split(',') if w.strip()]
     wanted = [n.strip() for n in args.classes.split(',') if n.strip()]
-    unknown = [w for w in ways if w not in fd.WAYS] + [n for n in wanted if n not in fd.CLASSES]
+    unknown = ([w for w in ways if w not in deployment.WAYS]
+               + [n for n in wanted if n not in deployment.CLASSES])
     if unknown or not ways or args.injections < 1:
         print(f'wheelchair-faults: unknown ways or classes {unknown} (see --list)' if unknown
               else 'wheelchair-faults: --ways must name one and --injections be >= 1',
@@ -289,11 +290,11 @@ def deployment_main(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     if args.availability is not None:
         return availability_main(args, ways)
-    plan = [(way, name) for way in ways for name in fd.class_names(way)
+    plan = [(way, name) for way in ways for name in deployment.class_names(way)
             if not wanted or name in wanted]
     if args.list:
         for way, name in plan:
-            cls = fd.CLASSES[name].fault
+            cls = deployment.CLASSES[name].fault
             print(f'{way}/{name:30s} {cls.expect.value:7s} {cls.description}')
         return 0
     out_dir = None if args.no_bags else args.out
@@ -313,11 +314,13 @@ def deployment_main(args: argparse.Namespace) -> int:
             key = f'{way}/{name}'
             print(f'{key}: {args.injections} injections', flush=True)
             try:
-                run = fd.run_deployment_class(fd.CLASSES[name], way, args.injections,
-                                              args.seed, out_dir, context,
-                                              log=lambda line: print(line, flush=True))
+                run = deployment.run_deployment_class(deployment.CLASSES[name], way,
+                                                      args.injections, args.seed, out_dir,
+                                                      context,
+                                                      log=lambda line: print(line, flush=True))
             except Exception as err:  # noqa: B902 - one class's harness error fails that class
-                summaries[key] = harness_error(key, err, fd.CLASSES[name].fault.description)
+                summaries[key] = harness_error(key, err,
+                                               deployment.CLASSES[name].fault.description)
                 continue
             summaries[key] = dict(run.summary, wall_s=round(run.wall_s, 1))
             windows[key] = run.windows
@@ -363,7 +366,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     import rclpy
 
-    from wheelchair_control.nodes.fault_harness import CLASSES, run_class
+    from wheelchair_control.faults.catalogue import CLASSES
+    from wheelchair_control.faults.runner import run_class
     from wheelchair_control.offline.fault_report import (plot_speed, update_reliability,
                                                          write_json)
 

@@ -1,7 +1,7 @@
 """
 What a fault campaign measures after each injection, from the simulated chair's ground truth.
 
-No ROS in here: the harness (:mod:`wheelchair_control.nodes.fault_harness`) samples the chain
+No ROS in here: the harness (:mod:`wheelchair_control.faults`) samples the chain
 into a :class:`Trace` and calls :func:`measure_injection` for each injection; the report
 (:mod:`wheelchair_control.offline.fault_report`) summarises with :func:`summarise_class`.
 Every time is a monotonic time in seconds, every quantity SI.

@@ -1,7 +1,7 @@
 """
 The fault campaign's outputs: the JSON, the table in RELIABILITY.md, the speed plot, bag checks.
 
-No ROS in here; the campaign (:mod:`wheelchair_control.nodes.fault_harness`) hands over plain
+No ROS in here; the campaign (:mod:`wheelchair_control.faults`) hands over plain
 dicts and arrays.
 """
 

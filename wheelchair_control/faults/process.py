@@ -41,8 +41,8 @@ from wheelchair_control.core.config_files import config_dir
 from wheelchair_control.core.fault_metrics import (InjectionResult, measure_injection,
                                                    StopBound, summarise_class, Trace)
 from wheelchair_control.core.params import params_for_node
+from wheelchair_control.faults.bus import LocalBusServer, normal_priority
 from wheelchair_control.nodes.common import poll_until
-from wheelchair_control.nodes.fault_bus import LocalBusServer, normal_priority
 
 #: The chair's bridge parameters, with the bus on the localhost server.
 BRIDGE_FILE = 'can_bridge.yaml'

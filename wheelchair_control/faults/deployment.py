@@ -23,7 +23,7 @@ mode from ``/diagnostics``).  The tracking error of a ride-through is the distan
 to the latest ``reference`` carried forward to now (the controller publishes its own only every
 ``debug_topics_every`` steps).
 
-Each injection is :func:`~.fault_harness.inject_once` of the in-process campaign: explicit
+Each injection is :func:`~.runner.inject_once` of the in-process campaign: explicit
 requests only (bridge ``~/recover`` or ``~/enable``, controller ``~/enable``, trajectory
 parameters over the ``set_parameters`` service, ``~/reset``, ``~/start``), a seeded speed and
 instant at cruise, the fault, a watch for unrequested motion, the measurement; ``repair``
@@ -62,9 +62,16 @@ from wheelchair_control.core.fault_metrics import Expect, summarise_class
 from wheelchair_control.core.geometry import c_from_g
 from wheelchair_control.core.param_specs import CONTROLLER, SIM_PLATFORM, TRAJECTORY_PUBLISHER
 from wheelchair_control.core.params import params_for_node, write_params_file
-from wheelchair_control.nodes import fault_harness as fh
+from wheelchair_control.faults import catalogue
+from wheelchair_control.faults.bus import LocalBusServer, normal_priority
+from wheelchair_control.faults.chain import (ChainError, LINE_S, SAMPLE_RATE_HZ, SampledChain,
+                                             SERVICE_TIMEOUT_S, STOP_WAIT_S)
+from wheelchair_control.faults.filters import DropFor
+from wheelchair_control.faults.harness_node import HarnessNode
+from wheelchair_control.faults.injectors import cpu_starvation_injector, Injector
+from wheelchair_control.faults.runner import (ClassRun, CRUISE_DELAY_S, fmt_s, inject_once,
+                                              MIN_SPEED_MPS)
 from wheelchair_control.nodes.common import freeze_heap, latched, poll_until, reliable
-from wheelchair_control.nodes.fault_bus import LocalBusServer, normal_priority
 from wheelchair_control.nodes.sim_can import SimChair
 
 #: The chair's params file of each node (``chair.launch.py``'s defaults).
@@ -143,7 +150,7 @@ def launch_commands(single_process: bool, params: dict[str, dict[str, Any]], wor
     return commands
 
 
-class ProbeNode(fh.HarnessNode):
+class ProbeNode(HarnessNode):
     """The harness node of the deployment: clients, relays, the nodes' states, the reference."""
 
     def __init__(self, streams: dict[str, tuple[str, str, Any]], **kwargs: Any) -> None:
@@ -206,7 +213,7 @@ def reference_error_m(reference: tuple[float, ...] | None, now_s: float, x_m: fl
     return math.hypot(x_m - x, y_m - y)
 
 
-class DeploymentChain(fh.SampledChain):
+class DeploymentChain(SampledChain):
     """
     The deployed chair (module docstring) with the world and the probe in this process.
 
@@ -271,11 +278,11 @@ class DeploymentChain(fh.SampledChain):
             # others' start-up); a bridge that faulted meanwhile is recovered by request
             for name in sorted(self.commands, key=lambda n: n == 'can_bridge'):
                 if not self.restart_process(name):
-                    raise fh.ChainError(f'{name} did not start in {RESTART_TIMEOUT_S:g} s')
+                    raise ChainError(f'{name} did not start in {RESTART_TIMEOUT_S:g} s')
             if not (self.wait_until(self.bridge_ready, START_TIMEOUT_S)
                     or self.enable_bridge()):
-                raise fh.ChainError(f'the stack did not enable the drives in '
-                                    f'{START_TIMEOUT_S:g} s: {self.last_state()}')
+                raise ChainError(f'the stack did not enable the drives in '
+                                 f'{START_TIMEOUT_S:g} s: {self.last_state()}')
         except BaseException:
             self.close()
             raise
@@ -349,7 +356,7 @@ class DeploymentChain(fh.SampledChain):
                 print(f'wheelchair-faults: executor: {type(err).__name__}: {err}')
 
     def _sample(self) -> None:
-        period = 1.0 / fh.SAMPLE_RATE_HZ
+        period = 1.0 / SAMPLE_RATE_HZ
         chair = self.chair
         ids = list(chair.drives.drives)
         a_m = float(self.controller_values['geometry.a_m'])
@@ -384,34 +391,34 @@ class DeploymentChain(fh.SampledChain):
         """Return True when the bridge's process runs (not held)."""
         return self.alive(self.process_of('can_bridge'))
 
-    def call(self, name: str, request: Any, timeout_s: float = fh.SERVICE_TIMEOUT_S) -> Any:
+    def call(self, name: str, request: Any, timeout_s: float = SERVICE_TIMEOUT_S) -> Any:
         """Call a service (:meth:`SampledChain.call`) of a node whose process runs."""
         node = ('can_bridge' if name.startswith('bridge') else 'controller'
                 if name.startswith('controller') else 'trajectory_publisher')
         if not self.alive(self.process_of(node)):
-            raise fh.ChainError(f'{name}: the {node} process is not running')
+            raise ChainError(f'{name}: the {node} process is not running')
         return super().call(name, request, timeout_s)
 
     def stop_chair(self) -> bool:
         """Bring a moving chair to rest by requests (a node that is gone is skipped)."""
         try:
             return super().stop_chair()
-        except fh.ChainError:
-            return self.wait_until(lambda: self.still_for(0.2), fh.STOP_WAIT_S)
+        except ChainError:
+            return self.wait_until(lambda: self.still_for(0.2), STOP_WAIT_S)
 
     def start_line(self, speed_mps: float) -> float:
         """
         Start a line at ``speed_mps`` from where the chair stands; return the ramp time [s].
 
         The trajectory's speed, ramp, length and start pose over its ``set_parameters``
-        service (as ``ros2 param set``), then the requests of :class:`~.fault_harness.FaultChain`.
+        service (as ``ros2 param set``), then the requests of :class:`~.chain.FaultChain`.
         """
         ramp_s = speed_mps / (RAMP_SHARE * self.bridge_values['limits.linear.x.max_acceleration'])
         x, y, theta = self.chair_pose()
         self.set_trajectory([
             Parameter('trajectory.speed_mps', value=float(speed_mps)),
             Parameter('trajectory.ramp_s', value=float(ramp_s)),
-            Parameter('trajectory.length_m', value=float(speed_mps * fh.LINE_S)),
+            Parameter('trajectory.length_m', value=float(speed_mps * LINE_S)),
             Parameter('trajectory.start_pose', value=[x, y, theta])])
         self.start_trajectory()
         return ramp_s
@@ -422,7 +429,7 @@ class DeploymentChain(fh.SampledChain):
         request.parameters = [p.to_parameter_msg() for p in parameters]
         results = self.call('trajectory_parameters', request).results
         if not all(r.successful for r in results):
-            raise fh.ChainError(f'trajectory parameters refused: {[r.reason for r in results]}')
+            raise ChainError(f'trajectory parameters refused: {[r.reason for r in results]}')
 
     # -- end -----------------------------------------------------------------------------
 
@@ -456,7 +463,7 @@ _TOPIC_TYPES = {'accel_cmd': AccelStamped, 'reference': Odometry, 'odom': Odomet
 
 # ------------------------------------------------------------------------------ injectors
 
-class ProcessSignal(fh.Injector):
+class ProcessSignal(Injector):
     """SIGSTOP a node's process for ``hang_s`` then SIGCONT, or SIGKILL it (``hang_s`` None)."""
 
     def __init__(self, node: str, hang_s: float | None) -> None:
@@ -482,23 +489,23 @@ class ProcessSignal(fh.Injector):
         if name in chain.stopped:
             chain.signal_process(name, signal.SIGCONT)
         if not chain.restart_process(name):
-            raise fh.ChainError(f'{name} did not come back after its restart')
+            raise ChainError(f'{name} did not come back after its restart')
 
 
-class RelayLoss(fh.Injector):
+class RelayLoss(Injector):
     """Every message on a node's relayed output topic lost for ``duration_s``."""
 
     def __init__(self, stream: str, duration_s: float) -> None:
         self.stream, self.duration_s = stream, duration_s
 
     def start(self, chain: Any) -> None:
-        chain.harness.set_filter(self.stream, fh.DropFor(self.duration_s))
+        chain.harness.set_filter(self.stream, DropFor(self.duration_s))
 
     def stop(self, chain: Any) -> None:
         chain.harness.set_filter(self.stream, None)
 
 
-class CanOutputLoss(fh.Injector):
+class CanOutputLoss(Injector):
     """Every frame the drives receive (the bridge's CAN output) lost for ``duration_s``."""
 
     def __init__(self, duration_s: float) -> None:
@@ -517,7 +524,7 @@ class CanOutputLoss(fh.Injector):
         chain.chair.drives.set_frame_loss(0.0)
 
 
-class FrameLoss(fh.Injector):
+class FrameLoss(Injector):
     """A share of the frames of both directions lost at the drives."""
 
     def __init__(self, probability: float, seed: int) -> None:
@@ -530,7 +537,7 @@ class FrameLoss(fh.Injector):
         chain.chair.drives.set_frame_loss(0.0)
 
 
-class SystemClockStep(fh.Injector):
+class SystemClockStep(Injector):
     """
     The computer's clock (``CLOCK_REALTIME``) steps by ``offset_s``; set right again after.
 
@@ -558,13 +565,13 @@ class SystemClockStep(fh.Injector):
 @dataclass(frozen=True)
 class DeploymentClass:
     """
-    A fault class of the deployment: a :class:`~.fault_harness.FaultClass` and what it needs.
+    A fault class of the deployment: a :class:`~.catalogue.FaultClass` and what it needs.
 
     ``remaps``: node -> (topic, relay topic) of the node's output that runs through the
     harness for this class; ``ways``: the deployments it applies to.
     """
 
-    fault: fh.FaultClass
+    fault: catalogue.FaultClass
     remaps: tuple[tuple[str, str, str], ...] = ()
     ways: tuple[str, ...] = tuple(WAYS)
 
@@ -575,7 +582,7 @@ def _uniform(bounds: tuple[float, float], seed: int) -> float:
 
 def _classes() -> dict[str, DeploymentClass]:
     """Return the deployment's classes by name."""
-    FC = fh.FaultClass
+    FC = catalogue.FaultClass
     out: list[DeploymentClass] = []
     victims = (('can_bridge', 'master_heartbeat'), ('controller', 'cmd'),
                ('trajectory_publisher', 'input'))
@@ -620,14 +627,14 @@ def _classes() -> dict[str, DeploymentClass]:
             release_after_watch=True)))
     out.append(DeploymentClass(FC(
         'cpu_starvation', 'a busy process per core at nice -10 for a random 1-3 s',
-        Expect.EITHER, 'cmd', fh.cpu_starvation_injector, active_s=3.0)))
+        Expect.EITHER, 'cmd', cpu_starvation_injector, active_s=3.0)))
     out.append(DeploymentClass(FC(
         'frame_loss_10pct', '10 % of the frames of both directions lost at the drives for '
         '1.5 s', Expect.EITHER, 'master_heartbeat', lambda seed: FrameLoss(0.10, seed),
         active_s=1.5)))
     for name in ('drive_heartbeat_lost', 'emcy', 'drive_fault', 'drive_leaves_op_enabled',
                  'drive_reboot', 'joystick_takeover'):
-        out.append(DeploymentClass(fh.CLASSES[name]))
+        out.append(DeploymentClass(catalogue.CLASSES[name]))
     return {c.fault.name: c for c in out}
 
 
@@ -641,7 +648,7 @@ def class_names(way: str) -> list[str]:
 
 def run_deployment_class(cls: DeploymentClass, way: str, injections: int, seed: int,
                          out_dir: Path | None, context: Context,
-                         log: Callable[[str], None] = print) -> fh.ClassRun:
+                         log: Callable[[str], None] = print) -> ClassRun:
     """Start the deployment ``way`` and inject ``cls`` ``injections`` times."""
     start_wall = time.monotonic()
     rng = random.Random(f'{seed}:{way}:{cls.fault.name}')
@@ -656,19 +663,19 @@ def run_deployment_class(cls: DeploymentClass, way: str, injections: int, seed: 
     results = []
     windows = []
     try:
-        bound = fh.stop_bound(cls.fault, chain.controller_values, chain.bridge_values)
-        v_max = fh.max_speed_mps(chain.controller_values, chain.bridge_values)
+        bound = catalogue.stop_bound(cls.fault, chain.controller_values, chain.bridge_values)
+        v_max = catalogue.max_speed_mps(chain.controller_values, chain.bridge_values)
         for i in range(injections):
-            v = rng.uniform(fh.MIN_SPEED_MPS, v_max)
-            delay = rng.uniform(*fh.CRUISE_DELAY_S)
-            r, _ = fh.inject_once(chain, cls.fault, i, v, delay, rng.randrange(1 << 30),
-                                  bound)
+            v = rng.uniform(MIN_SPEED_MPS, v_max)
+            delay = rng.uniform(*CRUISE_DELAY_S)
+            r, _ = inject_once(chain, cls.fault, i, v, delay, rng.randrange(1 << 30),
+                               bound)
             r.notes.append('no bag: the stack runs in its own processes')
             results.append(r)
             w = chain.trace(r.t_inject_s - 1.0).window(r.t_inject_s - 1.0, r.t_inject_s + 4.0)
             windows.append((w.t_s - r.t_inject_s, w.speed))
             log(f'  {way} {cls.fault.name} #{i}: v {r.v_inject_mps:.2f} m/s, detect '
-                f'{fh.fmt_s(r.detection_s)}, still {fh.fmt_s(r.time_to_standstill_s)}, '
+                f'{fmt_s(r.detection_s)}, still {fmt_s(r.time_to_standstill_s)}, '
                 f'{r.distance_m:.3f} m (d_max {r.d_max_m:.3f}), peak {r.peak_speed_mps:.2f}, '
                 f'{"PASS" if r.passed else "FAIL"}'
                 f'{": " + "; ".join(r.notes[:-1]) if r.notes[:-1] else ""}')
@@ -678,5 +685,5 @@ def run_deployment_class(cls: DeploymentClass, way: str, injections: int, seed: 
     summary['description'] = cls.fault.description
     summary['bags_intact'] = None
     summary['deployment'] = way
-    return fh.ClassRun(f'{way}/{cls.fault.name}', summary, results, windows,
-                       time.monotonic() - start_wall)
+    return ClassRun(f'{way}/{cls.fault.name}', summary, results, windows,
+                    time.monotonic() - start_wall)

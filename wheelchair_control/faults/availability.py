@@ -2,7 +2,7 @@
 Availability of the deployed chair under a competing load (issue 16).
 
 ``wheelchair-faults --deployment processes --availability MINUTES [--ways W] [--no-load]
-[--realtime-priority N]``: the deployment of :mod:`.fault_deployment` (the chair's files, the
+[--realtime-priority N]``: the deployment of :mod:`.deployment` (the chair's files, the
 chair's timeouts) drives the chair's trajectories in turn (the chair file's ``line``, ``arc``,
 ``figure_eight``, ``reversing``, ``waypoints``, each from where the chair stands: the
 waypoints moved and turned with it) for MINUTES,
@@ -36,8 +36,9 @@ from rclpy.context import Context
 from rclpy.parameter import Parameter
 
 from wheelchair_control.core.fault_metrics import path_length_m, standstill_time_s
-from wheelchair_control.nodes import fault_deployment as fd
-from wheelchair_control.nodes import fault_harness as fh
+from wheelchair_control.faults.chain import ChainError, STOP_WAIT_S
+from wheelchair_control.faults.deployment import DeploymentChain, WAYS
+from wheelchair_control.faults.injectors import CpuStarvation
 
 #: The chair file's trajectories driven in turn.
 TRAJECTORIES = ('line', 'arc', 'figure_eight', 'reversing', 'waypoints')
@@ -113,7 +114,7 @@ class BurstLoad:
 
     def _run(self) -> None:
         while not self._stop.is_set():
-            burst = fh.CpuStarvation(self.rng.uniform(*BURST_S))
+            burst = CpuStarvation(self.rng.uniform(*BURST_S))
             t0 = time.monotonic()
             burst.start(None)  # type: ignore[arg-type] - it needs no chain
             self._stop.wait(burst.duration_s)
@@ -147,7 +148,7 @@ def run_availability(duration_s: float, way: str, context: Context, seed: int,
         'can_bridge': {'realtime.priority': int(realtime_priority)},
         'controller': {'realtime.priority': max(0, int(realtime_priority) - 10)
                        if realtime_priority > 0 else 0}})
-    chain = fd.DeploymentChain(fd.WAYS[way], log_dir, context, overrides=overrides)
+    chain = DeploymentChain(WAYS[way], log_dir, context, overrides=overrides)
     values = dict(chain.params['trajectory_publisher'])
     ids = list(chain.chair.drives.drives)
     bus = BusTimes(chain.chair.drives.network, ids)
@@ -167,7 +168,7 @@ def run_availability(duration_s: float, way: str, context: Context, seed: int,
             chain.stop_chair()
             try:
                 _start(chain, kind)
-            except fh.ChainError as err:
+            except ChainError as err:
                 unrequested.append({'drive': i, 'trajectory': kind, 't_s': round(
                     time.monotonic() - t_start, 1), 'what': f'could not start: {err}'})
                 continue
@@ -187,7 +188,7 @@ def run_availability(duration_s: float, way: str, context: Context, seed: int,
             t_req = time.monotonic()
             (chain.enable_controller(False) if how == 'controller_disable'
              else chain.trigger('bridge_halt'))
-            chain.wait_until(lambda: chain.still_for(0.3), fh.STOP_WAIT_S)
+            chain.wait_until(lambda: chain.still_for(0.3), STOP_WAIT_S)
             w = chain.trace(t_req - 0.1).window(t_req, time.monotonic())
             still = standstill_time_s(w, t_req)
             stops.append({'drive': i, 'trajectory': kind, 'how': how, 'v_mps': round(v0, 3),
@@ -227,7 +228,7 @@ def waypoints_from(values: dict[str, Any], x: float, y: float, theta: float
     return out_x, out_y
 
 
-def _start(chain: fd.DeploymentChain, kind: str) -> None:
+def _start(chain: DeploymentChain, kind: str) -> None:
     """Start the chair file's trajectory ``kind`` from where the chair stands (requests)."""
     x, y, theta = chain.chair_pose()
     wx, wy = waypoints_from(chain.params['trajectory_publisher'], x, y, theta)
