@@ -43,14 +43,14 @@ def test_corrupt_once_glitches_one_sample():
 
 def test_new_classes_are_seeded_and_within_their_ranges():
     for seed in range(50):
-        gap = injectors._command_gap(seed)
+        gap = injectors.command_gap_injector(seed)
         assert isinstance(gap, injectors.StreamFault) and gap.stream == 'accel_cmd'
         drop = gap.make()
         assert 0.2 <= drop.duration_s <= 1.0
-        assert drop.duration_s == injectors._command_gap(seed).make().duration_s
-        jump = injectors._pose_jump(seed).make()
+        assert drop.duration_s == injectors.command_gap_injector(seed).make().duration_s
+        jump = injectors.pose_jump_injector(seed).make()
         assert math.hypot(jump.dx_m, jump.dy_m) >= 2.0
-        both = injectors._odom_glitch_then_pose_lost(seed)
+        both = injectors.odom_glitch_then_pose_lost_injector(seed)
         assert [p.stream for p in both.parts] == ['odom', 'pose']
         assert both.parts[0].make().value in (1.5, 3.0, 9.0)
         assert 1.0 <= injectors.cpu_starvation_injector(seed).duration_s <= 3.0

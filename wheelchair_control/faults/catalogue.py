@@ -20,13 +20,13 @@ from wheelchair_control.core.control_loop import BRAKING_TIME_CONSTANT_PERIODS
 from wheelchair_control.core.fault_metrics import Expect, StopBound
 from wheelchair_control.faults.filters import (Corrupt, Delay, Drop, Filter, FutureStamp, Hold,
                                                Repeat, set_pose_x, set_twist_v, Swap)
-from wheelchair_control.faults.injectors import (_command_gap, _odom_glitch_then_pose_lost,
-                                                 _pose_jump, BusWrap, ClockStep,
+from wheelchair_control.faults.injectors import (BusWrap, ClockStep, command_gap_injector,
                                                  ControllerCrash, ControllerHang,
-                                                 cpu_starvation_injector, DriveDisable,
-                                                 DriveFault, DriveHeartbeatLost, DriveReboot,
-                                                 Emcy, Flood, Injector, JoystickTakeover,
-                                                 StreamFault, SyncLoopFault)
+                                                 cpu_starvation_injector, DriveDisable, DriveFault,
+                                                 DriveHeartbeatLost, DriveReboot, Emcy, Flood,
+                                                 Injector, JoystickTakeover,
+                                                 odom_glitch_then_pose_lost_injector,
+                                                 pose_jump_injector, StreamFault, SyncLoopFault)
 
 #: Detection bounds: name -> (what it is, function of (controller, bridge values) -> s).
 BOUNDS: dict[str, tuple[str, Callable[[dict[str, Any], dict[str, Any]], float]]] = {
@@ -151,14 +151,14 @@ CLASSES: dict[str, FaultClass] = {c.name: c for c in [
     FaultClass('foreign_flood', 'a foreign node sends 3000 frames/s of id 0x001 for 1.5 s',
                Expect.EITHER, 'master_heartbeat', lambda seed: Flood(3000.0), active_s=1.5),
     FaultClass('command_gap', 'every accel_cmd lost for a random 0.2-1.0 s, then back',
-               Expect.EITHER, 'cmd', _command_gap, active_s=1.5,
+               Expect.EITHER, 'cmd', command_gap_injector, active_s=1.5,
                notes='issue 15: a watchdog stop latches; the commands that come back never '
                'take the chair over mid-ramp'),
     FaultClass('pose_jump', 'the pose jumps 2 m ahead, 2 m behind or 5 m sideways',
-               Expect.STOP, 'input', _pose_jump, active_s=1.0,
+               Expect.STOP, 'input', pose_jump_injector, active_s=1.0,
                notes='issue 15: a jump beyond max_pose_jump_m latches a braking stop'),
     FaultClass('odom_glitch_before_stop', 'one odometry sample of 1.5, 3 or 9 m/s, then every '
-               'pose lost', Expect.STOP, 'input', _odom_glitch_then_pose_lost,
+               'pose lost', Expect.STOP, 'input', odom_glitch_then_pose_lost_injector,
                notes='issue 15: the glitch is refused (beyond odom.max_linear_velocity) or '
                'outvoted, the braking never starts from it: no reversing'),
     FaultClass('cpu_starvation', 'a busy process per core at nice -10 for a random 1-3 s',

@@ -111,19 +111,19 @@ def cpu_starvation_injector(seed: int) -> Injector:
     return CpuStarvation(random.Random(seed).uniform(1.0, 3.0))
 
 
-def _command_gap(seed: int) -> Injector:
+def command_gap_injector(seed: int) -> Injector:
     """accel_cmd lost for a seeded 0.2-1.0 s, then back (a controller that hangs a moment)."""
     gap_s = random.Random(seed).uniform(0.2, 1.0)
     return StreamFault('accel_cmd', lambda: DropFor(gap_s))
 
 
-def _pose_jump(seed: int) -> Injector:
+def pose_jump_injector(seed: int) -> Injector:
     """Shift the pose 2 m ahead, 2 m behind or 5 m sideways (seeded) for the fault."""
     dx, dy = random.Random(seed).choice(((2.0, 0.0), (-2.0, 0.0), (0.0, 5.0)))
     return StreamFault('pose', lambda: Shift(dx, dy))
 
 
-def _odom_glitch_then_pose_lost(seed: int) -> Injector:
+def odom_glitch_then_pose_lost_injector(seed: int) -> Injector:
     """One odometry sample of 1.5, 3 or 9 m/s (seeded), then every pose lost (a stop)."""
     v = random.Random(seed).choice((1.5, 3.0, 9.0))
     return Together(StreamFault('odom', lambda: CorruptOnce(set_twist_v, v)),
@@ -266,7 +266,7 @@ class ClockStep(Injector):
         chain.restart_controller()  # its last stamps are from the other side of the step
 
 
-def _left_drive(chain: FaultChain) -> Any:
+def left_drive(chain: FaultChain) -> Any:
     return chain.chair.drives.drives[chain.bridge_values['drives.left.node_id']]
 
 
@@ -274,10 +274,10 @@ class DriveHeartbeatLost(Injector):
     """One drive stops producing its heartbeat (it keeps driving)."""
 
     def start(self, chain: FaultChain) -> None:
-        _left_drive(chain).node.nmt.stop_heartbeat()
+        left_drive(chain).node.nmt.stop_heartbeat()
 
     def stop(self, chain: FaultChain) -> None:
-        _left_drive(chain).node.nmt.start_heartbeat(
+        left_drive(chain).node.nmt.start_heartbeat(
             int(chain.bridge_values['drives.heartbeat_period_ms']))
 
 
@@ -285,34 +285,34 @@ class Emcy(Injector):
     """One drive sends an EMCY (DC link over-voltage) and carries on; EMCY reset at the end."""
 
     def start(self, chain: FaultChain) -> None:
-        _left_drive(chain).send_emcy(0x3210, 0x05)
+        left_drive(chain).send_emcy(0x3210, 0x05)
 
     def stop(self, chain: FaultChain) -> None:
-        _left_drive(chain).node.emcy.reset()
+        left_drive(chain).node.emcy.reset()
 
 
 class DriveFault(Injector):
     """One drive trips an over-current fault (Fault Reaction Active, EMCY, Fault)."""
 
     def start(self, chain: FaultChain) -> None:
-        _left_drive(chain).inject_fault(FaultKind.OVER_CURRENT)
+        left_drive(chain).inject_fault(FaultKind.OVER_CURRENT)
 
 
 class DriveDisable(Injector):
     """One drive leaves Operation Enabled without a fault (its STO / quick-stop input)."""
 
     def start(self, chain: FaultChain) -> None:
-        _left_drive(chain).inject_disable(DisableKind.STO)
+        left_drive(chain).inject_disable(DisableKind.STO)
 
     def stop(self, chain: FaultChain) -> None:
-        _left_drive(chain).release_disable()
+        left_drive(chain).release_disable()
 
 
 class DriveReboot(Injector):
     """One drive reboots (power dip): NMT reset of itself, boot-up frame, pre-operational."""
 
     def start(self, chain: FaultChain) -> None:
-        _left_drive(chain).reboot()
+        left_drive(chain).reboot()
 
 
 class BusWrap(Injector):
