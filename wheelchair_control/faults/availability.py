@@ -48,6 +48,8 @@ DRIVE_SHARE = (0.3, 0.9)
 MAX_DRIVE_S = 20.0
 #: Load bursts and the pauses between them [s].
 BURST_S = (1.0, 3.0)
+#: Wait past the bridge's cmd_timeout_s after a controller stop before the next drive [s].
+WATCHDOG_SLACK_S = 0.2
 #: Time after a start during which the chair may still be settling [s].
 SETTLE_S = 1.0
 #: COB-ID of SYNC and the base of RPDO1's.
@@ -189,6 +191,12 @@ def run_availability(duration_s: float, way: str, context: Context, seed: int,
             (chain.enable_controller(False) if how == 'controller_disable'
              else chain.trigger('bridge_halt'))
             chain.wait_until(lambda: chain.still_for(0.3), STOP_WAIT_S)
+            if how == 'controller_disable':
+                # the controller went idle after its braking: the bridge's watchdog latches
+                # STOPPED cmd_timeout_s after the last command; the next drive must not start
+                # (and count that latch as a stop nobody asked for) before it could have
+                quiet_s = float(chain.bridge_values['cmd_timeout_s']) + WATCHDOG_SLACK_S
+                chain.wait_until(lambda: chain.last_state()[1] != 'enabled', quiet_s)
             w = chain.trace(t_req - 0.1).window(t_req, time.monotonic())
             still = standstill_time_s(w, t_req)
             stops.append({'drive': i, 'trajectory': kind, 'how': how, 'v_mps': round(v0, 3),
