@@ -886,11 +886,10 @@ class BridgeCore:
         the chair rolling at the speed it had (issue 16's deployment campaign,
         ``can_bridge_odom_lost``).
         """
-        out = []
-        for axis in (self.limiter.linear, self.limiter.angular):
-            state = axis.state
-            out.append(state.acceleration if state.velocity * state.acceleration < 0.0 else 0.0)
-        return out[0], out[1]
+        linear, angular = (axis.state.acceleration
+                           if self._towards_rest(axis, axis.state.acceleration) else 0.0
+                           for axis in (self.limiter.linear, self.limiter.angular))
+        return linear, angular
 
     @staticmethod
     def _towards_rest(axis: AxisLimiter, accel: float) -> bool:

@@ -172,8 +172,7 @@ class LeanExecutor(Executor):
         timers, subscriptions = self._free(e.timers), self._free(e.subscriptions)
         clients, services = self._free(e.clients), self._free(e.services)
         waitables = self._free(e.waitables)
-        events = e.events if not held else [
-            (w, h) for w, h in e.events if w in self._free([w])]
+        events = e.events if not held else [(w, h) for w, h in e.events if self._free([w])]
         guard_handles = e.guard_handles
         if held:
             free_guards = self._free(list(e.node_guards.values()))
