@@ -40,6 +40,7 @@ from __future__ import annotations
 import argparse
 import os
 from pathlib import Path
+import signal
 import sys
 import time
 from typing import Any, Sequence
@@ -356,9 +357,17 @@ def deployment_main(args: argparse.Namespace) -> int:
     return EXIT_FAILED if failed else 0
 
 
+def _exit_on_sigterm(signum: int, frame: Any) -> None:
+    """SIGTERM as ``SystemExit``: the chains' ``finally`` stops the processes they started."""
+    raise SystemExit(128 + signum)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``wheelchair-faults``; return the exit status."""
     args = parse_args(argv)
+    # a default SIGTERM ended the campaign without its finally blocks and left the stack,
+    # the bus server and a bridge under SCHED_FIFO running, orphaned
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
     if args.search is not None:
         return search_main(args)
     if args.deployment == 'processes':
