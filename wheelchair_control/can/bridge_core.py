@@ -867,7 +867,7 @@ class BridgeCore:
             gate = self.gates['accel_cmd']
             acting = (gate.last is not None and now_mono_s - gate.last.arrival_mono_s
                       <= self.config.accel_cmd_period_s)
-            accel = self._accel if acting else (0.0, 0.0)
+            accel = self._accel if acting else self._after_command()
             if self.config.mode is Mode.PROFILE_TORQUE:
                 accel = self._braking_stays_at_zero(accel)
             # a command towards rest (the controller's stops, and a tracking deceleration) drops
@@ -918,6 +918,23 @@ class BridgeCore:
                     and abs(measured[i]) > REST_SETPOINT[i]):
                 held[i] = 0.0
         return held[0], held[1]
+
+    def _after_command(self) -> tuple[float, float]:
+        """
+        Return the acceleration once the command's period ran out, before the next command.
+
+        Each axis holds its speed, unless its setpoint is braking: then it goes on braking at
+        the limiter's present deceleration (to rest, never past it: the limiter stops at zero).
+        An accelerating command is not stretched (a late command must not speed the chair up),
+        and a braking one is not cut short: the controller's stop ends on a prediction of the
+        speed that runs ahead of the jerk-limited setpoint, and its last command must not leave
+        the chair rolling at the speed it had (issue 16's deployment campaign,
+        ``can_bridge_odom_lost``).
+        """
+        linear, angular = (axis.state.acceleration
+                           if self._towards_rest(axis, axis.state.acceleration) else 0.0
+                           for axis in (self.limiter.linear, self.limiter.angular))
+        return linear, angular
 
     @staticmethod
     def _towards_rest(axis: AxisLimiter, accel: float) -> bool:
