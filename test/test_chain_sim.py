@@ -282,8 +282,10 @@ SLOW_LINE = TrajectorySpec('line', 0.08, 0.0, 8.0, 0.5, start_s=0.3)
 
 
 @pytest.mark.parametrize('invariant, schedule, kwargs', [
+    # 0.6 s: past the watchdog, not so long that the controller stops on its tracking error
+    # (issue 18's chair file stops it at 1.2 s, and the broken bridge then moves nothing)
     ('no_motion_without_request',
-     Schedule(4.5, LINE, (Fault('stream', 'accel_cmd', 2.0, 1.2, 'drop'),)),
+     Schedule(4.5, LINE, (Fault('stream', 'accel_cmd', 2.0, 0.6, 'drop'),)),
      {'bridge_factory': AutoEnableBridge}),
     ('no_speedup_under_fault', Schedule(3.5, LINE, (ODOM_GAP,)),
      {'controller_factory': StaleOdomLoop}),
