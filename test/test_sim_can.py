@@ -140,3 +140,32 @@ def test_sim_can_tracks_the_paper_scenario_within_50_percent_of_the_sim_platform
         assert sim_can <= 1.5 * simulated, (
             f'{key}: sim-can {sim_can:.3e}, closed loop {simulated:.3e} (per seed {per_seed}; '
             f'{"; ".join(timing)})')
+
+
+@pytest.mark.ros
+def test_the_simulated_chair_reports_a_stall_of_its_physics():
+    """The deployment campaign says when the rig itself stalled (its drives wait with it)."""
+    import time
+
+    from wheelchair_control.can.bridge_params import CAN_BRIDGE
+    from wheelchair_control.core.param_specs import SIM_PLATFORM
+
+    values = CAN_BRIDGE.resolve(sim_can.bridge_values([], bringup.config_dir(), bringup.resolve(
+        'sim').params['controller']))
+    platform = SIM_PLATFORM.resolve(params_for_node([bringup.config_dir() / 'sim_platform.yaml'],
+                                                    SIM_PLATFORM.node_name))
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    chair = sim_can.SimChair(platform, values, context=context)
+    try:
+        time.sleep(0.3)
+        chair.reset_physics_gap()
+        with chair._lock:  # the physics thread waits here, as in a stalled process
+            time.sleep(0.25)
+        time.sleep(0.1)
+        assert chair.physics_gap_max_s >= 0.24
+        chair.reset_physics_gap()
+        assert chair.physics_gap_max_s == 0.0
+    finally:
+        chair.destroy_node()
+        rclpy.shutdown(context=context)

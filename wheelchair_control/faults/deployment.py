@@ -103,6 +103,10 @@ OUTPUT_LOSS_S = (0.1, 2.0)
 RAMP_SHARE = 0.5
 #: How far the computer's clock steps [s].
 CLOCK_STEP_S = 5.0
+#: A longer wait of the simulated chair's physics thread is said in the injection's notes: the
+#: rig itself stalled (the drives' frames and the wheels' motion wait with it), which hardware
+#: drives do not [s].
+HARNESS_STALL_S = 0.05
 
 
 def chair_params(can_interface: str, can_channel: str) -> dict[str, dict[str, Any]]:
@@ -668,8 +672,13 @@ def run_deployment_class(cls: DeploymentClass, way: str, injections: int, seed: 
         for i in range(injections):
             v = rng.uniform(MIN_SPEED_MPS, v_max)
             delay = rng.uniform(*CRUISE_DELAY_S)
+            chain.chair.reset_physics_gap()
             r, _ = inject_once(chain, cls.fault, i, v, delay, rng.randrange(1 << 30),
                                bound)
+            gap_s = chain.chair.physics_gap_max_s
+            if gap_s > HARNESS_STALL_S:
+                # said, not judged: the stop is measured as it happened
+                r.notes.insert(0, f'the simulated drives stalled {gap_s * 1000:.0f} ms (the rig)')
             r.notes.append('no bag: the stack runs in its own processes')
             results.append(r)
             w = chain.trace(r.t_inject_s - 1.0).window(r.t_inject_s - 1.0, r.t_inject_s + 4.0)

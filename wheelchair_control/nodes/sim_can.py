@@ -104,6 +104,9 @@ class SimChair(Node):
         self.platform.reset(tuple(platform_values['initial_pose']))
         self._lock = threading.Lock()
         self._stop = threading.Event()
+        #: Longest wait between two wake-ups of the physics thread since
+        #: :meth:`reset_physics_gap` [s]: the simulated hardware's own stall (a rig, not a chair).
+        self.physics_gap_max_s = 0.0
         self._truth_pub = self.create_publisher(Odometry, 'ground_truth', reliable(10))
         self._truth_period_ns = int(round(period_s * 1e9))
         self._thread = threading.Thread(target=self._physics, name='sim-chair-physics',
@@ -130,8 +133,11 @@ class SimChair(Node):
         offset_ns = self.get_clock().now().nanoseconds - time.monotonic_ns()
         last_ns = time.monotonic_ns()
         next_truth_ns = last_ns
+        woke_ns = last_ns
         while not self._stop.wait(period):
             now_ns = time.monotonic_ns()
+            self.physics_gap_max_s = max(self.physics_gap_max_s, (now_ns - woke_ns) / 1e9)
+            woke_ns = now_ns
             if self.stamps_follow_clock:
                 offset_ns = self.get_clock().now().nanoseconds - now_ns
             samples = []
@@ -149,6 +155,10 @@ class SimChair(Node):
                 stamp = Time(nanoseconds=stamp_ns, clock_type=self.get_clock().clock_type)
                 self._truth_pub.publish(platform_odometry(pose, v, w, stamp.to_msg(), 'odom',
                                                           'base_link'))
+
+    def reset_physics_gap(self) -> None:
+        """Start a new measurement of :attr:`physics_gap_max_s`."""
+        self.physics_gap_max_s = 0.0
 
     def _advance(self, dt_s: float) -> None:
         """Step the drives and the platform by ``dt_s`` [s] with the drives' wheel speeds."""
