@@ -87,7 +87,8 @@ def _nodes(context: LaunchContext) -> list[Node]:
         Node(package=PACKAGE, executable='trajectory_publisher', name='trajectory_publisher',
              namespace=namespace, output='screen',
              parameters=[_file_params(context, 'trajectory_params_file',
-                                      'trajectory_publisher'), sim_time]),
+                                      'trajectory_publisher'), sim_time],
+             remappings=[('pose', LaunchConfiguration('pose_topic'))]),
         Node(package=PACKAGE, executable='controller', name='controller', namespace=namespace,
              output='screen',
              parameters=[_file_params(context, 'controller_params_file', 'controller'),
@@ -127,7 +128,8 @@ def generate_launch_description() -> LaunchDescription:
                                           "(empty: the params file's can.channel)"),
         DeclareLaunchArgument('pose_topic', default_value='localization/pose',
                               description='nav_msgs/Odometry pose of base_link (C) from the '
-                                          "localisation, remapped to the controller's pose"),
+                                          "localisation, remapped to the controller's and the "
+                                          "trajectory publisher's pose"),
         DeclareLaunchArgument('single_process', default_value='false',
                               choices=['true', 'false'],
                               description='Run the three nodes in one chair_stack process on '

@@ -41,7 +41,7 @@ def test_the_processes_get_the_chair_files_and_only_the_can_bus_and_pose_changed
         file = Path(cmd[cmd.index('--params-file') + 1])
         assert read_params_file(file)[node] == params[node], node
         remaps = [cmd[i + 1] for i, arg in enumerate(cmd) if arg == '-r']
-        assert remaps == (([f'pose:={POSE_TOPIC}'] if node == 'controller' else [])
+        assert remaps == (([f'pose:={POSE_TOPIC}'] if node != 'can_bridge' else [])
                           + ['controller:accel_cmd:=faults/accel_cmd']), node
     one = launch_commands(True, params, tmp_path)
     (cmd,) = one.values()

@@ -142,6 +142,53 @@ def test_a_plan_after_the_end_starts_from_where_the_reference_stands():
     assert c.tick(*at(6.0)).references[-1].x_c == pytest.approx(2.0)
 
 
+def test_a_plan_after_the_end_starts_from_where_the_chair_is():
+    """Issue 17 item 3: the chair stopped 1.99 m from the reference, and nothing re-anchored it."""
+    c = core()
+    c.start(*at(0.0))
+    c.tick(*at(5.0))  # the reference ended at x_c = 2.0
+    c.note_chair_pose(0.5, 0.3, 0.2, at(5.8)[1])  # the chair stopped short of it, turned
+    out = c.on_plan(straight(0.5, 3.0), at(6.0)[1])
+    assert out.success and c.state is State.RUNNING
+    first = c.tick(*at(6.0)).references[-1]
+    assert (first.x_c, first.y_c, first.theta) == pytest.approx((0.5, 0.3, 0.2))
+    assert first.v == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_stale_chair_pose_leaves_the_start_at_the_reference():
+    c = core()
+    c.start(*at(0.0))
+    c.tick(*at(5.0))
+    c.note_chair_pose(0.5, 0.3, 0.2, at(4.0)[1])  # 2 s old at the plan
+    c.note_chair_pose(math.nan, 0.0, 0.0, at(6.0)[1])  # not a pose: ignored
+    c.on_plan(straight(2.0, 4.0), at(6.0)[1])
+    assert c.tick(*at(6.0)).references[-1].x_c == pytest.approx(2.0)
+
+
+def test_a_plan_while_waiting_or_with_the_chair_on_the_reference_starts_as_before():
+    c = core()
+    c.note_chair_pose(-0.4, 0.1, 0.0, at(0.0)[1])
+    c.on_plan(straight(0.0, 3.0), at(0.0)[1])
+    c.start(*at(0.1))
+    assert c.tick(*at(0.1)).references[-1].x_c == pytest.approx(0.0)
+    d = core()
+    d.start(*at(0.0))
+    d.tick(*at(5.0))
+    d.note_chair_pose(2.03, 0.0, 0.0, at(5.9)[1])  # within path.tolerance_m of the end
+    d.on_plan(straight(2.0, 4.0), at(6.0)[1])
+    assert d.tick(*at(6.0)).references[-1].x_c == pytest.approx(2.0)
+
+
+def test_a_plan_while_running_still_joins_the_reference_not_the_chair():
+    c = core(**{'trajectory.length_m': 10.0})
+    c.start(*at(0.0))
+    before = c.tick(*at(2.0)).references[-1]
+    c.note_chair_pose(before.x_c - 0.1, 0.05, 0.0, at(2.0)[1])  # tracking, a little behind
+    c.on_plan(straight(0.0, 6.0, n=31), at(2.0)[1])
+    after = c.tick(*at(2.0)).references[-1]
+    assert (after.x, after.y, after.v) == pytest.approx((before.x, before.y, before.v))
+
+
 def test_a_plan_while_paused_waits_for_start():
     c = core(**{'trajectory.length_m': 10.0})
     c.start(*at(0.0))

@@ -56,7 +56,13 @@ A path of C (:class:`~.path_reference.PathPose` s) in ``frame_id`` (an empty fra
 ``frame_id``; another frame is refused) becomes the trajectory
 (:class:`~.path_reference.PathReference`, limits ``path.*``): while running, joined from the
 reference (position, heading, v and omega continuous); while waiting or stopped it replaces the
-trajectory there; after the end it starts from where the reference stands.  While paused it is
+trajectory there; after the end it starts from where the reference stands.  A plan that starts
+after the reference stopped or ended starts from where the chair is instead when the chair is
+more than ``path.tolerance_m`` from the reference, and the node has given a pose of it younger
+than :data:`CHAIR_POSE_MAX_AGE_S` (:meth:`~ReferencePublisherCore.note_chair_pose`): a stop
+may have left the chair far from the reference (issue 17: after a watchdog stop the controller
+waited "pose 1.99 m from the reference" for ever, and nothing re-anchored it).  Before the
+start, a plan starts at its first pose (a planner's path starts at the robot).  While paused it is
 kept until ``start``, which starts it from where the reference stands (the pause does not end
 by a plan).  A plan in another frame, with fewer than 2 or more than
 :data:`~.path_reference.MAX_PLAN_POSES` poses, a pose that is not finite, a point further than
@@ -108,6 +114,7 @@ from typing import Any, Mapping, Sequence
 
 from wheelchair_control.core.config import make_trajectory
 from wheelchair_control.core.errors import ConfigError, TrajectoryError
+from wheelchair_control.core.geometry import g_from_c
 from wheelchair_control.core.path_reference import (check_plan, check_plan_size,
                                                     limits_from_values, load_waypoints,
                                                     PathPose, PathReference, PlanError)
@@ -116,6 +123,8 @@ from wheelchair_control.core.trajectory_clock import TrajectoryClock
 
 #: Most poses of ``reference_path``: a longer trajectory's path is sampled coarser.
 MAX_REFERENCE_PATH_POSES = 2000
+#: A pose of the chair older than this is not where a plan at rest starts [s].
+CHAIR_POSE_MAX_AGE_S = 1.0
 #: Lookahead of the join of a plan built elsewhere: a fixed part [s] ...
 PLAN_LOOKAHEAD_S = 0.5
 #: ... and a part per pose [s] (the largest plan is built in about 2.5 s on a small machine).
@@ -370,6 +379,8 @@ class ReferencePublisherCore:
         self._generation = 0
         self._plan_seq = 0
         self._staged: BuiltPlan | None = None
+        #: The chair's latest pose of C and when it came: (x [m], y [m], theta [rad], ns).
+        self._chair: tuple[float, float, float, int] | None = None
         self._resume_armed = False
         self._last_ref_ns: int | None = None
         self._path: tuple[Trajectory, tuple[Reference, ...]] | None = None
@@ -632,6 +643,27 @@ class ReferencePublisherCore:
             self._open = max(0, self._open - 1)
         self._counts['plans_superseded'] += 1
 
+    def note_chair_pose(self, x_c: float, y_c: float, theta: float, trajectory_ns: int) -> None:
+        """
+        Take the chair's pose of C (the localisation's ``pose``) at ``trajectory_ns``.
+
+        A plan after the reference stopped or ended starts there if the chair is off the
+        reference, while the pose is younger than :data:`CHAIR_POSE_MAX_AGE_S` (module
+        docstring, Plans); a pose not finite is ignored.
+        """
+        if all(math.isfinite(value) for value in (x_c, y_c, theta)):
+            self._chair = (x_c, y_c, theta, trajectory_ns)
+
+    def _chair_at_rest(self, t_s: float, trajectory_ns: int) -> Reference | None:
+        """Return a reference at rest at the chair's fresh pose (``None``: no fresh pose)."""
+        chair = self._chair
+        if chair is None or not (0 <= trajectory_ns - chair[3]
+                                 <= CHAIR_POSE_MAX_AGE_S * 1e9):
+            return None
+        x_c, y_c, theta, _ = chair
+        x_g, y_g = g_from_c(x_c, y_c, theta, self._values['geometry.a_m'])
+        return Reference(t_s, x_g, y_g, theta, 0.0, 0.0, 0.0, 0.0, x_c, y_c)
+
     def _at_rest_for_good(self, trajectory_ns: int) -> bool:
         """Return whether the reference rests and stays so while nothing is asked."""
         if self.state in (State.WAITING, State.STOPPED, State.FINISHED):
@@ -658,7 +690,13 @@ class ReferencePublisherCore:
         if keep or self.state is State.WAITING:
             pass
         elif self._at_rest_for_good(trajectory_ns):
+            # from where the chair is if a stop, a watchdog or a push left it off the
+            # reference (the controller would not resume there), else from the reference
             start = self._reference_at(trajectory_ns)
+            chair = self._chair_at_rest(start.t, trajectory_ns)
+            if chair is not None and math.hypot(chair.x_c - start.x_c, chair.y_c - start.y_c
+                                                ) > self._values['path.tolerance_m']:
+                start = chair
         else:
             if lookahead_ns is None:
                 lookahead_ns = 0 if self._inline else plan_lookahead_ns(count)

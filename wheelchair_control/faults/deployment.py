@@ -132,7 +132,8 @@ def launch_commands(single_process: bool, params: dict[str, dict[str, Any]], wor
     Return the processes' command lines, as ``chair.launch.py`` builds them.
 
     ``remaps``: node name -> extra (from, to) remappings of that node only
-    (``-r node:from:=to``); the controller's ``pose`` goes to :data:`POSE_TOPIC`.
+    (``-r node:from:=to``); the controller's and the trajectory publisher's ``pose`` go to
+    :data:`POSE_TOPIC`.
     """
     remaps = remaps or {}
     extra = [arg for node, pairs in remaps.items() for a, b in pairs
@@ -148,7 +149,7 @@ def launch_commands(single_process: bool, params: dict[str, dict[str, Any]], wor
         path = work / f'{node}.yaml'
         write_params_file(path, {node: values})
         cmd = [sys.executable, '-m', MODULES[node], '--ros-args', '--params-file', str(path)]
-        if node == 'controller':
+        if node in ('controller', 'trajectory_publisher'):
             cmd += ['-r', f'pose:={POSE_TOPIC}']
         commands[node] = cmd + extra
     return commands

@@ -431,7 +431,8 @@ def build_nodes(bringup: Bringup, context: Context | None = None
     backend = BACKENDS[bringup.backend](bringup, context)
     try:
         trajectory = TrajectoryPublisher(
-            context=context, parameter_overrides=bringup.parameters('trajectory_publisher'))
+            context=context, parameter_overrides=bringup.parameters('trajectory_publisher'),
+            cli_args=['--ros-args', '-r', 'pose:=ground_truth'])
         controller = Controller(context=context,
                                 parameter_overrides=bringup.parameters('controller'),
                                 cli_args=['--ros-args', '-r', 'pose:=ground_truth'])

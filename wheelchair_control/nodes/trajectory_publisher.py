@@ -16,6 +16,10 @@ Topics (relative names)
     when a plan takes over.
 ``~/finished`` (``std_msgs/Bool``, transient local)
     ``true`` once the trajectory has ended (it is also logged), ``false`` before.
+in ``pose`` (``nav_msgs/Odometry``, the controller's ``pose``: remap them together): the
+    chair's pose of C in ``frame_id`` (another frame is ignored, said once); a plan after the
+    reference stopped or ended starts where the chair is when it is off the reference (more
+    than ``path.tolerance_m``) and its last pose is younger than 1 s.
 in ``plan`` (``nav_msgs/Path``, as Nav2's planner publishes it; RViz): a path of C in
     ``frame_id`` (an empty frame is taken as ``frame_id``; another frame is refused with a
     warning).  It becomes the trajectory (``core.path_reference``, limits ``path.*``): while
@@ -101,8 +105,9 @@ from wheelchair_control.core.reference_publisher import (at_rest, build_plan, Bu
 from wheelchair_control.core.trajectories import Reference, Trajectory
 from wheelchair_control.nodes.common import (apply_process_realtime, CallbackGuard, latched,
                                              reliable, run_node)
-from wheelchair_control.nodes.conversions import (ns_to_stamp, reference_to_odometry,
-                                                  reference_to_pose, s_to_stamp)
+from wheelchair_control.nodes.conversions import (ns_to_stamp, odometry_to_pose_args,
+                                                  reference_to_odometry, reference_to_pose,
+                                                  s_to_stamp)
 from wheelchair_control.nodes.ros_params import SpecParameters
 from wheelchair_control.nodes.tf_lookup import make_tf_lookup, TfError
 
@@ -326,6 +331,8 @@ class TrajectoryPublisher(Node):
         self.create_service(Trigger, '~/reset', self.guard.service(self._reset_srv))
         self.create_subscription(Path, 'plan', self.guard(self._on_plan), reliable(depth),
                                  raw=True)
+        self.create_subscription(Odometry, 'pose', self.guard(self._on_pose), reliable(depth))
+        self._told_pose_frame = False
         self.tf, self._tf_off = make_tf_lookup(self)
         if self.tf is None:
             self.get_logger().info(f'TF off: {self._tf_off}')
@@ -447,6 +454,19 @@ class TrajectoryPublisher(Node):
         return outcome.success, outcome.message
 
     # -- plans -----------------------------------------------------------------------------
+
+    def _on_pose(self, msg: Odometry) -> None:
+        """Take the chair's pose (the controller's ``pose``): a plan from rest starts there."""
+        frame = msg.header.frame_id
+        if frame and not same_frame(frame, self.params.values['frame_id']):
+            if not self._told_pose_frame:
+                self._told_pose_frame = True
+                self.get_logger().warning(
+                    f"pose in frame {frame!r}, not frame_id {self.params.values['frame_id']!r}: "
+                    'plans from rest start where the reference stands, not at the chair')
+            return
+        _, x_c, y_c, theta = odometry_to_pose_args(msg)
+        self.core.note_chair_pose(x_c, y_c, theta, self._trajectory_ns())
 
     def _on_plan(self, raw: bytes) -> None:
         """Take a serialized plan: read its header, ask for its join, hand it to the worker."""
