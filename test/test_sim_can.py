@@ -157,15 +157,23 @@ def test_the_simulated_chair_reports_a_stall_of_its_physics():
     context = rclpy.Context()
     rclpy.init(context=context)
     chair = sim_can.SimChair(platform, values, context=context)
+
+    def until(condition) -> bool:
+        deadline = time.monotonic() + 10.0  # a wait for the thread, not a measurement
+        while not condition() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return condition()
+
     try:
-        time.sleep(0.3)
+        assert until(lambda: chair.physics_gap_max_s > 0.0)  # the thread runs
         chair.reset_physics_gap()
-        with chair._lock:  # the physics thread waits here, as in a stalled process
+        # the physics thread blocks on the lock for the whole hold (a lower bound of the gap
+        # it records, however the threads are scheduled), as in a stalled process
+        with chair._lock:
             time.sleep(0.25)
-        time.sleep(0.1)
-        assert chair.physics_gap_max_s >= 0.24
+        assert until(lambda: chair.physics_gap_max_s >= 0.24)
         chair.reset_physics_gap()
-        assert chair.physics_gap_max_s == 0.0
+        assert chair.physics_gap_max_s < 0.24  # the stall is forgotten (wake-ups go on)
     finally:
         chair.destroy_node()
         rclpy.shutdown(context=context)

@@ -34,6 +34,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from wheelchair_control.core.config import bias_config
 from wheelchair_control.core.simulate import step_count
 from wheelchair_control.core.trajectories import Trajectory
 from wheelchair_control.offline.errors import TuningError
@@ -146,8 +147,6 @@ def comfort_floor(trajectory: Trajectory, platform_values: Mapping[str, Any], dt
     breaks.
     """
     white = white_bias_floor(trajectory, platform_values, dt_s, seeds)
-    from wheelchair_control.core.config import bias_config
-
     bias = bias_config(platform_values)
     a_m = float(platform_values['geometry.a_m'])
     steps = step_count(trajectory.duration_s, dt_s)
