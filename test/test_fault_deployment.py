@@ -104,25 +104,6 @@ def test_quick_deployment_subset_stops_within_the_chairs_d_max(tmp_path, way):
     assert run.returncode == 0, run.stdout[-3000:]
 
 
-def _descendants(pid: int) -> set[int]:
-    """Return the pids below ``pid`` (from /proc)."""
-    children: dict[int, list[int]] = {}
-    for entry in Path('/proc').iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            fields = (entry / 'stat').read_text().rsplit(')', 1)[1].split()
-        except OSError:
-            continue
-        children.setdefault(int(fields[1]), []).append(int(entry.name))
-    found, todo = set(), [pid]
-    while todo:
-        for child in children.get(todo.pop(), []):
-            found.add(child)
-            todo.append(child)
-    return found
-
-
 def _alive(pid: int) -> bool:
     try:
         state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
@@ -138,6 +119,8 @@ def test_a_sigterm_ends_the_campaign_with_the_processes_it_started(tmp_path):
     """A default SIGTERM left the stack, the bus server and a bridge at SCHED_FIFO orphaned."""
     import time
 
+    from wheelchair_control.faults.children import descendants
+
     cmd = [sys.executable, '-m', 'wheelchair_control.cli.faults', '--deployment', 'processes',
            '--ways', 'three_processes', '--classes', 'controller_sigkill', '--injections', '5',
            '--seed', '3', '--no-bags', '--json', str(tmp_path / 'faults.json')]
@@ -148,7 +131,7 @@ def test_a_sigterm_ends_the_campaign_with_the_processes_it_started(tmp_path):
         deadline = time.monotonic() + 90.0
         while len(started) < 4 and time.monotonic() < deadline:  # bus server and three nodes
             time.sleep(0.5)
-            started |= _descendants(campaign.pid)
+            started |= descendants(campaign.pid)
         assert len(started) >= 4, started
         campaign.terminate()
         campaign.wait(timeout=60)
@@ -159,6 +142,6 @@ def test_a_sigterm_ends_the_campaign_with_the_processes_it_started(tmp_path):
     finally:
         if campaign.poll() is None:
             campaign.kill()
-        for pid in started | _descendants(campaign.pid):
+        for pid in started | descendants(campaign.pid):
             if _alive(pid):
                 os.kill(pid, 9)

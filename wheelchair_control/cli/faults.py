@@ -368,6 +368,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     # a default SIGTERM ended the campaign without its finally blocks and left the stack,
     # the bus server and a bridge under SCHED_FIFO running, orphaned
     signal.signal(signal.SIGTERM, _exit_on_sigterm)
+    from wheelchair_control.faults.children import stop_descendants
+
+    try:
+        return run(args)
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one must not cut this short
+        left = stop_descendants()
+        if left:
+            print(f'wheelchair-faults: stopped {len(left)} process(es) the campaign had left '
+                  f'running: {left}', file=sys.stderr)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the campaign ``args`` ask for; return the exit status."""
     if args.search is not None:
         return search_main(args)
     if args.deployment == 'processes':

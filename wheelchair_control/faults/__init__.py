@@ -27,6 +27,7 @@ The deployment that ships runs on the same parts: :mod:`.deployment` (the chair'
 their own processes as ``chair.launch.py`` starts them: its chain, injectors and classes),
 :mod:`.availability` (the deployed chair driven under a competing load), :mod:`.process` (the
 class whose bridge runs in a process of its own) and :mod:`.bus` (the localhost CAN bus
-server and the world's priority).  The front end is :mod:`wheelchair_control.cli.faults`,
+server and the world's priority); :mod:`.children` stops whatever the campaign left running as
+it ends.  The front end is :mod:`wheelchair_control.cli.faults`,
 which imports this package only inside its functions (the cli layer is ROS-free).
 """
