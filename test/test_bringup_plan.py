@@ -28,6 +28,8 @@ SAMPLE = CONFIG / 'paths' / 'waypoints_sample.yaml'
 RUN_TIMEOUT_S = 300
 #: The target of issue 11: max lateral error of C from the path [m].
 MAX_PATH_ERROR_M = 0.05
+#: Simulated time the chair has after the reference ended, to come to rest [s].
+SETTLE_S = 3.0
 #: Slack of the velocity-step check (float rounding of the stamps' arcs).
 SLACK = 1.001
 #: The chair's files: the physical chair model under the shipped controller and publisher.
@@ -111,7 +113,8 @@ def test_base_link_stays_in_the_corridor_of_a_sharp_cornered_path_on_the_chair(n
                             plan=CONFIG / 'paths' / f'{name}.yaml')
     tolerance = setup.params['trajectory_publisher']['path.tolerance_m']
     with ros_context(int(os.environ['ROS_DOMAIN_ID'])) as context:
-        result = bringup.run(setup, timeout_s=RUN_TIMEOUT_S, context=context)
+        result = bringup.run(setup, timeout_s=RUN_TIMEOUT_S, context=context,
+                             settle_s=SETTLE_S)
     assert result.path_lateral_error_m is not None
     assert result.path_lateral_error_m < tolerance
     last = max(result.samples.truth)

@@ -113,11 +113,6 @@ def test_tuned_file_beats_the_shipped_chair_file_on_the_held_out_half(path, caps
         assert table['after'][key] < table['before'][key], (key, table)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "open since 2026-12-24: with the chair file braking at the bridge's 1.5 m/s^2 (was 2.0; "
-    "the deployment campaign's odom-lost stops, RELIABILITY.md) the tuned file is 1.4 % worse "
-    'on MSE_x on the line (3.83e-4 against 3.78e-4; MSE_y, the held-out half and held-out '
-    'seeds still better): the recipe has to be tuned again on the new limit'))
 def test_tuned_file_beats_the_shipped_chair_file_on_the_chairs_line(path):
     _, _, tuned, _, _ = path
     files = [CHAIR, CONFIG / 'trajectory_publisher_chair.yaml', *TRUTH_FILES]

@@ -213,3 +213,27 @@ def test_at_rest_at_a_reference_that_stands_still_the_chair_stays(past_m):
     assert math.hypot(held.x, held.y) == 0.0
     # without it, the law moves the chair (the bias compensation alone: -v_b)
     assert max(abs(v) for v in law.speeds) > 0.005
+
+
+@pytest.mark.parametrize('short_m', [0.03, 0.06])
+def test_at_rest_short_of_a_reference_that_stopped_the_chair_goes_on_to_it(short_m):
+    """
+    A chair that came to rest short of the end of its path covers the rest, then holds.
+
+    Issue 18: the feed-forward lead brakes the chair early, and it came to rest 5-6 cm short of
+    a sharp-cornered path's end; the hold at rest kept it there.  It holds once the law asks
+    for less than ``standstill_velocity`` (K_x * x_e: within 1 cm at the chair file's K_x 1).
+    """
+    chair = Chair()
+    a_m = chair.loop.controller.config.a_m
+    chair.trajectory = _Standing(Reference(0.0, short_m + a_m, 0.0, 0.0, 0.0, 0.0,
+                                           x_c=short_m, y_c=0.0))
+    for _ in range(100):
+        chair.step()
+    assert chair.loop.mode is Mode.TRACKING and chair.loop.holds > 0
+    assert min(chair.speeds) >= 0.0  # forward only, never past it and back
+    k_x = chair.loop.controller.config.itc_gains.k_x
+    still = chair.loop._values['standstill_velocity']
+    assert abs(chair.x - short_m) <= 1.5 * still / k_x
+    # at rest and held in the last second: the hold brakes what is left of its speed
+    assert max(abs(v) for v in chair.speeds[-100:]) < 1e-6

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from wheelchair_control.core.controller import (braking_command, ControllerConfig,
-                                                ControllerType, Limits, Measurement,
+                                                ControllerType, lead_shift, Limits, Measurement,
                                                 TrackingController)
 from wheelchair_control.core.kinematic import ItcGains
 from wheelchair_control.core.runner import run_once
@@ -134,3 +134,15 @@ def test_lead_target_stays_inside_the_velocity_limits():
     _, diag = ctrl.step(0.1, Measurement(0.0, 0.0, 0.0, 1.1, 0.9), ref)
     assert diag.v_target == LIMITS.max_velocity_mps
     assert diag.omega_target == LIMITS.max_omega_radps
+
+
+@pytest.mark.parametrize('v, v_dot, lead, expected', [
+    (0.3, -0.5, 0.2, -0.1),     # braking far from rest: the full lead
+    (0.05, -0.5, 0.2, -0.05),   # rest is 0.1 s away: no further than rest
+    (-0.05, 0.5, 0.2, 0.05),    # the same reversing
+    (0.05, 0.5, 0.2, 0.1),      # speeding up: the full lead
+    (0.0, 0.5, 0.2, 0.1),       # starting from rest
+    (0.05, -0.5, 0.0, 0.0)])    # no lead
+def test_the_lead_predicts_the_reference_no_further_than_rest(v, v_dot, lead, expected):
+    """A 0.2 s lead at -0.5 m/s^2 set -0.085 m/s at the end of a path: the chair rolled back."""
+    assert lead_shift(lead, v, v_dot) == pytest.approx(expected, abs=1e-12)

@@ -866,11 +866,12 @@ class ControlLoop:
             self._fresh_start = False
         else:
             dt = stamp - self._prev_step_stamp if dt_s is None else dt_s
-        if self._holds(ref, v, w):
-            # a reference that stands still with the chair at rest: zero, never a creep
-            # towards it (ITC's -v_b, the last centimetres); the controller starts afresh
-            # when the reference moves
-            cmd, diag = self.controller.hold(Measurement(x, y, theta, v, w), ref)
+        if self._holds(ref, Measurement(x, y, theta, v, w)):
+            # a reference that stands still with the chair at rest: braking what is left of
+            # its speed, never a creep towards it (ITC's -v_b, the last centimetre); the
+            # controller starts afresh when the reference moves
+            tau = BRAKING_TIME_CONSTANT_PERIODS * self._values['control_period_s']
+            cmd, diag = self.controller.hold(Measurement(x, y, theta, v, w), ref, dt, tau)
             self._fresh_start = True
             self.holds += 1
         else:
@@ -884,13 +885,21 @@ class ControlLoop:
         return self._output(StepOutput(stamp, cmd, dt, Mode.TRACKING, diag, ref, ref_stamp),
                             now_s, now_mono_s)
 
-    def _holds(self, ref: Reference, v: float, w: float) -> bool:
-        """Return True if the reference stands still and the chair is at rest (hold at zero)."""
+    def _holds(self, ref: Reference, meas: Measurement) -> bool:
+        """
+        Return True if the reference stands still and the chair is at rest (hold at zero).
+
+        Not while the law still asks for more than ``standstill_velocity`` towards a reference
+        ahead (:meth:`TrackingController.approach_mps`): a chair that came to rest short of the
+        end of its path (the feed-forward lead brakes it early) goes on to the end.  Never
+        towards a reference it passed: that one stays held.
+        """
         if not self._values['hold_at_rest']:
             return False
         still = self._values['standstill_velocity']
         standing = ref.v == 0.0 and ref.omega == 0.0 and ref.v_dot == 0.0 and ref.omega_dot == 0.0
-        return standing and abs(v) <= still and self._values['geometry.a_m'] * abs(w) <= still
+        at_rest = abs(meas.v) <= still and self._values['geometry.a_m'] * abs(meas.omega) <= still
+        return standing and at_rest and self.controller.approach_mps(meas, ref) <= still
 
     def _output(self, out: StepOutput, now_s: float, now_mono_s: float) -> StepOutput:
         self.last_output = out

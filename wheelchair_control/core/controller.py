@@ -126,6 +126,23 @@ class ControllerConfig:
     lead_omega_s: float = 0.0
 
 
+def lead_shift(lead_s: float, velocity: float, acceleration: float) -> float:
+    """
+    Return the feed-forward lead's shift of a target: ``lead_s * acceleration``, not past rest.
+
+    The reference's velocity ``lead_s`` seconds on.  A reference that brakes to rest stops at
+    zero: while it slows down the shift goes no further than ``-velocity`` (a lead of 0.2 s at
+    -0.5 m/s^2 set a target of -0.085 m/s 0.2 s before the end of a path, and the chair rolled
+    back 1.2 cm, 6.2 cm short of it).  Units of ``velocity`` and ``acceleration``: either axis.
+    """
+    if lead_s <= 0.0:
+        return 0.0
+    shift = lead_s * acceleration
+    if velocity * acceleration < 0.0 and abs(shift) > abs(velocity):
+        return -velocity
+    return shift
+
+
 class TrackingController:
     """Kinematic law + MRAC with explicit state; :meth:`step` once per control period."""
 
@@ -154,10 +171,8 @@ class TrackingController:
         else:
             err = ktc_error(meas.x, meas.y, meas.theta, ref, cfg.a_m)
             v_t, w_t = ktc_law(err, ref, cfg.ktc_gains)
-        if cfg.lead_v_s > 0.0:
-            v_t += cfg.lead_v_s * ref.v_dot
-        if cfg.lead_omega_s > 0.0:
-            w_t += cfg.lead_omega_s * ref.omega_dot
+        v_t += lead_shift(cfg.lead_v_s, ref.v, ref.v_dot)
+        w_t += lead_shift(cfg.lead_omega_s, ref.omega, ref.omega_dot)
         # velocity limits on the targets
         v_t = min(max(v_t, lim.min_velocity_mps), lim.max_velocity_mps)
         w_t = min(max(w_t, -lim.max_omega_radps), lim.max_omega_radps)
@@ -184,23 +199,43 @@ class TrackingController:
                            saturated, self.itc.reversing)
         return Command(u_v, u_w), diag
 
-    def hold(self, meas: Measurement, ref: Reference) -> tuple[Command, Diagnostics]:
-        """
-        Return a zero command and this instant's diagnostics, without stepping any state.
-
-        What :class:`~wheelchair_control.core.control_loop.ControlLoop` sends while a reference
-        that stands still holds the chair at rest (``hold_at_rest``).
-        """
+    def error(self, meas: Measurement, ref: Reference) -> TrackingError:
+        """Return the law's tracking error at ``meas`` without stepping any state."""
         cfg = self.config
         if self._is_itc:
-            err = itc_error(meas.x, meas.y, meas.theta, ref, self.itc.offset_m, cfg.a_m)
-        else:
-            err = ktc_error(meas.x, meas.y, meas.theta, ref, cfg.a_m)
+            return itc_error(meas.x, meas.y, meas.theta, ref, self.itc.offset_m, cfg.a_m)
+        return ktc_error(meas.x, meas.y, meas.theta, ref, cfg.a_m)
+
+    def approach_mps(self, meas: Measurement, ref: Reference) -> float:
+        """
+        Return the speed [m/s] the law's position feedback asks for towards ``ref`` as it travels.
+
+        ``K_x * x_e``, positive while the reference lies ahead of the tracked point in the
+        direction of travel (behind it while ITC reverses).  What a chair left short of a
+        reference that stopped still has to cover; a reference it passed gives a negative one.
+        """
+        err = self.error(meas, ref)
+        k_x = self.config.itc_gains.k_x if self._is_itc else self.config.ktc_gains.k_x
+        return k_x * err.x_e * (-1.0 if self._is_itc and self.itc.reversing else 1.0)
+
+    def hold(self, meas: Measurement, ref: Reference, dt_s: float,
+             time_constant_s: float | None = None) -> tuple[Command, Diagnostics]:
+        """
+        Return the command that holds the chair at rest, without stepping any state.
+
+        What :class:`~wheelchair_control.core.control_loop.ControlLoop` sends while a reference
+        that stands still holds the chair at rest (``hold_at_rest``): the braking of
+        :func:`braking_command` on what is left of its speed (below ``standstill_velocity``;
+        zero acceleration kept a chair that came to rest at 0.009 m/s rolling on at it), and
+        this instant's diagnostics.
+        """
+        cfg = self.config
+        err = self.error(meas, ref)
         mv, mw = self.mrac_v, self.mrac_omega
         diag = Diagnostics(err, 0.0, 0.0, (mv.theta1, mv.theta2), (mw.theta1, mw.theta2),
                            mv.model, mw.model, self.itc.v_b_hat, self.itc.omega_b_hat, False,
                            self.itc.reversing)
-        return Command(0.0, 0.0), diag
+        return braking_command(dt_s, meas.v, meas.omega, cfg.limits, time_constant_s), diag
 
 
 def braking_command(dt_s: float, v_mps: float, omega_radps: float, limits: Limits,

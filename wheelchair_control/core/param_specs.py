@@ -123,9 +123,11 @@ CONTROLLER = NodeSpec('controller', _GEOMETRY + (
     P('standstill_velocity', 'double', 0.01, 'Encoder speed under which the chair stands '
       'still', 'm/s', 0.0, 0.5),
     P('hold_at_rest', 'bool', True, 'While the reference stands still (zero velocities and '
-      'accelerations) and the chair is at rest, command zero instead of the control law (no '
-      'creep towards the last centimetres, no ITC bias compensation at rest); false: the '
-      "paper's law throughout"),
+      'accelerations) and the chair is at rest, brake what is left of its speed instead of '
+      'the control law (no creep towards the last centimetre, no ITC bias compensation at '
+      'rest, never back to a reference it passed); not while the law asks for more than '
+      'standstill_velocity towards a reference ahead (a chair left short of the end of its '
+      "path goes on to it); false: the paper's law throughout"),
     P('max_step_s', 'double', 0.5, 'Largest accepted time between two pose messages; longer '
       'gaps restart the controller', 's', 0.001, 5.0),
     P('resume_position_tolerance_m', 'double', 0.3, 'After a stop, control resumes only when '

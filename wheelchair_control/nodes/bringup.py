@@ -443,10 +443,32 @@ def build_nodes(bringup: Bringup, context: Context | None = None
     return trajectory, controller, backend
 
 
+def settle(executor: Executor, node: Node, settle_s: float, deadline_mono_s: float) -> None:
+    """
+    Spin until ``node``'s clock has run ``settle_s`` seconds on, or stands still.
+
+    In lockstep the platform stops ``/clock`` once the chair stands still after the end
+    (:class:`~wheelchair_control.core.lockstep.FinishWatch`): a clock that has not moved for
+    :data:`LOCKSTEP_SYNC_WAIT_S` of wall time ends the wait.
+    """
+    clock = node.get_clock()
+    ended_ns = last_ns = clock.now().nanoseconds
+    moved_at = time.monotonic()
+    while last_ns - ended_ns < settle_s * 1e9:
+        now = time.monotonic()
+        if now > deadline_mono_s:
+            raise TimeoutError("the chair did not settle before the run's time-out")
+        if now - moved_at > LOCKSTEP_SYNC_WAIT_S:
+            return
+        executor.spin_once(timeout_sec=0.05)
+        if clock.now().nanoseconds != last_ns:
+            last_ns, moved_at = clock.now().nanoseconds, time.monotonic()
+
+
 def run(bringup: Bringup, record: Path | None = None, timeout_s: float = 600.0,
         executor: Executor | None = None, context: Context | None = None,
-        during: Callable[[TrajectoryPublisher, PlanPublisher | None], None] | None = None
-        ) -> RunResult:
+        during: Callable[[TrajectoryPublisher, PlanPublisher | None], None] | None = None,
+        settle_s: float = 0.0) -> RunResult:
     """
     Run the nodes on one executor until the trajectory ends; return the metrics.
 
@@ -457,6 +479,8 @@ def run(bringup: Bringup, record: Path | None = None, timeout_s: float = 600.0,
     with it (GIL against its listener mutex, seen here in ``bench/bench_can.py``).
     ``record``: the bag directory to write (must not exist).  ``during``: called after every
     spin with the trajectory publisher and the plan publisher (tests: a replan mid-run).
+    ``settle_s``: after the end the nodes run on for so many seconds of their clock (the
+    samples then show where the chair comes to rest, not where it was as the reference ended).
     """
     own_executor = executor is None
     executor = executor or SingleThreadedExecutor(context=context)
@@ -500,6 +524,7 @@ def run(bringup: Bringup, record: Path | None = None, timeout_s: float = 600.0,
                     raise RuntimeError(f'the trajectory publisher did not start: {message}')
             if during is not None:
                 during(trajectory, planner)
+        settle(executor, trajectory, settle_s, start + timeout_s)
         for _ in range(DRAIN_SPINS):
             executor.spin_once(timeout_sec=0.01)
         wall = time.monotonic() - start

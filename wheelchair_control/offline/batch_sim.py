@@ -43,6 +43,13 @@ METRIC_NAMES = ('mse_x', 'mse_y', 'mse_theta', 'max_lateral_error', 'rms_accel_v
                 'rms_accel_omega', 'rms_jerk_v', 'rms_jerk_omega', 'time_to_converge_s')
 
 
+def _lead_shift(lead_s: np.ndarray, velocity: Any, acceleration: Any) -> np.ndarray:
+    """:func:`~wheelchair_control.core.controller.lead_shift` per candidate."""
+    shift = np.where(lead_s > 0.0, lead_s * acceleration, 0.0)
+    past_rest = (velocity * acceleration < 0.0) & (np.abs(shift) > np.abs(velocity))
+    return np.where(past_rest, -velocity, shift)
+
+
 def _wrap(angle: Any) -> Any:
     return (angle + np.pi) % (2.0 * np.pi) - np.pi
 
@@ -453,9 +460,9 @@ def simulate_batch(controller_values: Mapping[str, Any], controller_type: str,
             v_t = rv * np.cos(th_e) + p['ktc.k_x'] * x_e
             w_t = rw + rv * (p['ktc.k_theta'] * np.sin(th_e) + p['ktc.k_y'] * y_e)
         if lead_v_on:
-            v_t = np.where(lead_v > 0.0, v_t + lead_v * ref_v_dot[k], v_t)
+            v_t = v_t + _lead_shift(lead_v, rv, ref_v_dot[k])
         if lead_w_on:
-            w_t = np.where(lead_w > 0.0, w_t + lead_w * ref_w_dot[k], w_t)
+            w_t = w_t + _lead_shift(lead_w, rw, ref_w_dot[k])
         v_t = np.minimum(np.maximum(v_t, v_min), v_max)
         w_t = np.minimum(np.maximum(w_t, -w_max), w_max)
         v_lo = np.where(v_m > 0.0, -dec, -acc)
