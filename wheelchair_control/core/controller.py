@@ -128,12 +128,14 @@ class ControllerConfig:
 
 def lead_shift(lead_s: float, velocity: float, acceleration: float) -> float:
     """
-    Return the feed-forward lead's shift of a target: ``lead_s * acceleration``, not past rest.
+    Return the linear feed-forward lead's shift of a target: ``lead_s * acceleration``.
 
-    The reference's velocity ``lead_s`` seconds on.  A reference that brakes to rest stops at
-    zero: while it slows down the shift goes no further than ``-velocity`` (a lead of 0.2 s at
-    -0.5 m/s^2 set a target of -0.085 m/s 0.2 s before the end of a path, and the chair rolled
-    back 1.2 cm, 6.2 cm short of it).  Units of ``velocity`` and ``acceleration``: either axis.
+    The reference's velocity ``lead_s`` seconds on, but not past rest: a reference that brakes
+    to rest stops at zero, so while it slows down the shift goes no further than ``-velocity``
+    (a lead of 0.2 s at -0.5 m/s^2 set a target of -0.085 m/s 0.2 s before the end of a path,
+    and the chair rolled back 1.2 cm, 6.2 cm short of it).  Linear axis only: a turn rate
+    crosses zero on every S-bend of a figure-eight, and the rule there cost 0.4 cm of its
+    lateral error.  Units: [s], [m/s], [m/s^2].
     """
     if lead_s <= 0.0:
         return 0.0
@@ -172,7 +174,8 @@ class TrackingController:
             err = ktc_error(meas.x, meas.y, meas.theta, ref, cfg.a_m)
             v_t, w_t = ktc_law(err, ref, cfg.ktc_gains)
         v_t += lead_shift(cfg.lead_v_s, ref.v, ref.v_dot)
-        w_t += lead_shift(cfg.lead_omega_s, ref.omega, ref.omega_dot)
+        if cfg.lead_omega_s > 0.0:  # a turn rate crosses zero on every S-bend: no rest rule
+            w_t += cfg.lead_omega_s * ref.omega_dot
         # velocity limits on the targets
         v_t = min(max(v_t, lim.min_velocity_mps), lim.max_velocity_mps)
         w_t = min(max(w_t, -lim.max_omega_radps), lim.max_omega_radps)

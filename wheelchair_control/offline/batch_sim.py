@@ -44,7 +44,7 @@ METRIC_NAMES = ('mse_x', 'mse_y', 'mse_theta', 'max_lateral_error', 'rms_accel_v
 
 
 def _lead_shift(lead_s: np.ndarray, velocity: Any, acceleration: Any) -> np.ndarray:
-    """:func:`~wheelchair_control.core.controller.lead_shift` per candidate."""
+    """:func:`~wheelchair_control.core.controller.lead_shift` per candidate (linear axis)."""
     shift = np.where(lead_s > 0.0, lead_s * acceleration, 0.0)
     past_rest = (velocity * acceleration < 0.0) & (np.abs(shift) > np.abs(velocity))
     return np.where(past_rest, -velocity, shift)
@@ -462,7 +462,7 @@ def simulate_batch(controller_values: Mapping[str, Any], controller_type: str,
         if lead_v_on:
             v_t = v_t + _lead_shift(lead_v, rv, ref_v_dot[k])
         if lead_w_on:
-            w_t = w_t + _lead_shift(lead_w, rw, ref_w_dot[k])
+            w_t = np.where(lead_w > 0.0, w_t + lead_w * ref_w_dot[k], w_t)
         v_t = np.minimum(np.maximum(v_t, v_min), v_max)
         w_t = np.minimum(np.maximum(w_t, -w_max), w_max)
         v_lo = np.where(v_m > 0.0, -dec, -acc)
