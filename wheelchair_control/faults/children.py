@@ -11,9 +11,9 @@ as the campaign ends and stops whatever still lives below it, found in ``/proc``
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import signal
 import time
-from pathlib import Path
 
 #: Seconds a leftover process has for its controlled stop before SIGKILL.
 GRACE_S = 10.0
