@@ -156,3 +156,46 @@ def test_bias_estimator_converges_to_a_constant_bias():
     assert law.v_b_hat == pytest.approx(true_v_b, abs=2e-3)
     assert law.omega_b_hat == pytest.approx(true_w_b, abs=5e-3)
     assert abs(err.x_e) < 1e-3 and abs(err.y_e) < 1e-3
+
+
+# -- a reference that turns on the spot (v_R = 0, omega_R != 0): C goes to the reference's C
+
+def _spin_reference(theta_r: float, a_m: float = 0.25, omega: float = 0.63) -> Reference:
+    """Return a reference whose C is at the origin, turning on the spot at ``theta_r``."""
+    return Reference(0.0, a_m * math.cos(theta_r), a_m * math.sin(theta_r), theta_r, 0.0, omega)
+
+
+@pytest.mark.parametrize('theta_e', [0.3, 0.8, -0.8])
+def test_a_turn_on_the_spot_does_not_back_the_chair_up(theta_e):
+    """
+    Keep C with the reference's C while the reference turns on the spot.
+
+    The search's finding: with the heading behind a reference that turned on the spot, eq. (13)
+    backed C up (G follows the reference's G round its circle).
+    """
+    law = ItcLaw(0.25, ItcGains(1.0, 3.0), 0.0, 0.0, BiasEstimatorConfig(enabled=False))
+    ref = _spin_reference(theta_e)
+    paper_v, _ = itc_law(itc_error(0.0, 0.0, 0.0, ref, 0.25, 0.25), ref, 0.25, law.gains, 0.0, 0.0)
+    v_t, w_t, _ = law.step(0.1, 0.0, 0.0, 0.0, ref)  # the chair's C on the reference's C
+    assert paper_v < -0.05 if theta_e > 0 else paper_v > -0.05  # what eq. (13) asked for
+    assert v_t == 0.0
+    assert w_t * theta_e > 0.0  # it turns towards the reference's heading
+
+
+def test_on_the_spot_the_linear_target_is_k_x_times_the_distance_to_the_reference_c():
+    law = ItcLaw(0.25, ItcGains(1.5, 3.0), 0.02, 0.0, BiasEstimatorConfig(enabled=False))
+    ref = _spin_reference(0.5)
+    # the chair's C 4 cm behind the reference's C along its heading 0.2 rad
+    theta = 0.2
+    x_c, y_c = -0.04 * math.cos(theta), -0.04 * math.sin(theta)
+    v_t, _, _ = law.step(0.1, x_c, y_c, theta, ref)
+    assert v_t == pytest.approx(1.5 * 0.04 - 0.02, abs=1e-12)  # less the bias
+
+
+def test_a_moving_or_standing_reference_keeps_the_papers_law():
+    law = ItcLaw(0.25, ItcGains(1.0, 3.0), 0.0, 0.0, BiasEstimatorConfig(enabled=False))
+    for ref in (Reference(0.0, 0.25, 0.05, 0.4, 0.3, 0.63),
+                Reference(0.0, 0.25, 0.05, 0.4, 0.0, 0.0)):
+        expected, _ = itc_law(itc_error(0.0, 0.0, 0.0, ref, 0.25, 0.25), ref, 0.25, law.gains,
+                              0.0, 0.0)
+        assert law.step(0.1, 0.0, 0.0, 0.0, ref)[0] == expected

@@ -33,6 +33,9 @@ CASES = {
         'controller': {'mrac.mode': 'robust', 'mrac.linear.drive_tau_s': 0.15,
                        'mrac.angular.drive_tau_s': 0.3, 'feedforward.linear.lead_s': 0.2,
                        'feedforward.angular.lead_s': 0.1}}),
+    # a reference turning on the spot (the calibration manoeuvre's turns): C to the reference's C
+    'turn-on-the-spot': ('paper-table1', 'itc', {
+        'trajectory_publisher': {'trajectory.type': 'calibration_floor'}}),
     'drive-model-lead-ktc': ('paper-table1', 'ktc', {
         'controller': {'mrac.linear.drive_tau_s': 0.2, 'feedforward.angular.lead_s': 0.3}}),
 }

@@ -116,6 +116,24 @@ def itc_law(err: TrackingError, ref: Reference, offset_m: float, gains: ItcGains
     return v_t, omega_t
 
 
+def spin_linear_target(x_c: float, y_c: float, theta: float, ref: Reference, a_m: float,
+                       k_x: float, v_b_hat: float) -> float:
+    """
+    Return v_T [m/s] while the reference turns on the spot (v_R = 0, omega_R != 0).
+
+    The reference's C point stands, so C goes to it: ``K_x`` times its distance ahead along
+    the chair's heading, less the bias.  Eq. (13) would have G follow the reference's G round
+    its circle of radius ``a``: ``-a omega_R sin(theta_e)`` plus G's along-heading error, which
+    with a heading behind the reference's backs C up (the search: -0.12 m/s with the reference's
+    C 2.3 cm behind, after recoveries while the reference went on turning); the turn rate's
+    target is eq. (13)'s.  Beyond the paper.
+    """
+    rx = ref.x - a_m * math.cos(ref.theta)
+    ry = ref.y - a_m * math.sin(ref.theta)
+    x_e = math.cos(theta) * (rx - x_c) + math.sin(theta) * (ry - y_c)
+    return k_x * x_e - v_b_hat
+
+
 def ktc_error(x_c: float, y_c: float, theta: float, ref: Reference, a_m: float
               ) -> TrackingError:
     """Return Kanayama's error of C against the reference platform's C point (``a_m`` behind G)."""
@@ -189,6 +207,9 @@ class ItcLaw:
         offset = self.offset_m
         err = itc_error(x_c, y_c, theta, ref, offset, self.a_m)
         v_t, omega_t = itc_law(err, ref, offset, self.gains, self.v_b_hat, self.omega_b_hat)
+        if ref.v == 0.0 and ref.omega != 0.0:
+            v_t = spin_linear_target(x_c, y_c, theta, ref, self.a_m, self.gains.k_x,
+                                     self.v_b_hat)
         est = self.estimator
         if est.enabled:
             sign = 1.0 if offset > 0.0 else -1.0

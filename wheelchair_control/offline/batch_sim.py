@@ -443,6 +443,10 @@ def simulate_batch(controller_values: Mapping[str, Any], controller_type: str,
             k_y = p['itc.k_y'] if off > 0.0 else -p['itc.k_y']
             v_t = rv * cos_e - off * rw * sin_e + p['itc.k_x'] * x_e - v_b_hat
             w_t = rw * cos_e + (rv / off) * sin_e + k_y * y_e - w_b_hat
+            if rv == 0.0 and rw != 0.0:  # a turn on the spot: core.kinematic.spin_linear_target
+                x_e_c = (cos_t * (rx - a * np.cos(rth) - x)
+                         + sin_t * (ry - a * np.sin(rth) - y))
+                v_t = p['itc.k_x'] * x_e_c - v_b_hat
             if estimator:
                 sign = 1.0 if off > 0.0 else -1.0
                 v_hat = v_b_hat - p['bias_estimator.gamma_v'] * x_e * dt_s
