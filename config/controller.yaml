@@ -17,7 +17,7 @@ controller:
       theta_init: [1.0, 1.0, 1.0, 1.0]
     bias: {v_b_mps: 0.0, omega_b_radps: 0.1}
     bias_estimator: {enabled: false, gamma_v: 0.5, gamma_omega: 0.5, max_v_mps: 0.2,
-      max_omega_radps: 0.5}
+      max_omega_radps: 0.5, max_error_m: 0.1}
     mrac:
       mode: paper
       linear: {lambda: 1.0, gamma: 1.0, drive_tau_s: 0.0}

@@ -199,3 +199,22 @@ def test_a_moving_or_standing_reference_keeps_the_papers_law():
         expected, _ = itc_law(itc_error(0.0, 0.0, 0.0, ref, 0.25, 0.25), ref, 0.25, law.gains,
                               0.0, 0.0)
         assert law.step(0.1, 0.0, 0.0, 0.0, ref)[0] == expected
+
+
+@pytest.mark.parametrize('x_e_m, learns', [(0.05, True), (0.25, False)])
+def test_the_bias_estimator_learns_only_within_its_band(x_e_m, learns):
+    """
+    A catch-up is not a bias: learned as one it wound the estimate to its bound (the search).
+
+    seed2_337: resumed 0.18-0.27 m behind, v_b_hat reached -0.2 m/s and sped the chair 0.2 m/s
+    past its reference.
+    """
+    est = BiasEstimatorConfig(enabled=True, gamma_v=0.5, gamma_omega=0.5, max_error_m=0.1)
+    law = ItcLaw(0.25, ItcGains(1.0, 3.0), 0.01, 0.0, est)
+    ref = Reference(0.0, 0.25 + x_e_m, 0.0, 0.0, 0.25, 0.0)  # G x_e_m ahead, heading 0
+    for _ in range(20):
+        law.step(0.1, 0.0, 0.0, 0.0, ref)
+    if learns:
+        assert law.v_b_hat == pytest.approx(0.01 - 0.5 * x_e_m * 0.1 * 20)
+    else:
+        assert law.v_b_hat == 0.01

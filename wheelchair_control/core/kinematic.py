@@ -67,7 +67,8 @@ class BiasEstimatorConfig:
     Online bias estimator (disabled by default, as in the paper).
 
     ``gamma_v`` [1/s^2], ``gamma_omega`` [1/(m s^2)]; estimates clamped to
-    ``|v_b| <= max_v_mps`` and ``|omega_b| <= max_omega_radps``.
+    ``|v_b| <= max_v_mps`` and ``|omega_b| <= max_omega_radps``; each axis learns only while its
+    error is within ``max_error_m`` [m] (a catch-up is not a bias: conditional integration).
     """
 
     enabled: bool = False
@@ -75,6 +76,7 @@ class BiasEstimatorConfig:
     gamma_omega: float = 0.5
     max_v_mps: float = 0.2
     max_omega_radps: float = 0.5
+    max_error_m: float = math.inf
 
 
 def itc_error(x_c: float, y_c: float, theta: float, ref: Reference, offset_m: float,
@@ -213,8 +215,10 @@ class ItcLaw:
         est = self.estimator
         if est.enabled:
             sign = 1.0 if offset > 0.0 else -1.0
-            v_hat = self.v_b_hat - est.gamma_v * err.x_e * dt_s
-            w_hat = self.omega_b_hat - est.gamma_omega * sign * err.y_e * dt_s
-            self.v_b_hat = min(max(v_hat, -est.max_v_mps), est.max_v_mps)
-            self.omega_b_hat = min(max(w_hat, -est.max_omega_radps), est.max_omega_radps)
+            if abs(err.x_e) <= est.max_error_m:
+                v_hat = self.v_b_hat - est.gamma_v * err.x_e * dt_s
+                self.v_b_hat = min(max(v_hat, -est.max_v_mps), est.max_v_mps)
+            if abs(err.y_e) <= est.max_error_m:
+                w_hat = self.omega_b_hat - est.gamma_omega * sign * err.y_e * dt_s
+                self.omega_b_hat = min(max(w_hat, -est.max_omega_radps), est.max_omega_radps)
         return v_t, omega_t, err
