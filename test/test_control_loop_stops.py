@@ -64,7 +64,7 @@ class Chair:
     def times(self):
         return {'now_s': T0 + self.t, 'now_mono_s': MONO0 + self.t}
 
-    def step(self, pose=True, odom=None, pose_offset=(0.0, 0.0)):
+    def step(self, pose=True, odom=None, pose_offset=(0.0, 0.0), send_odom=True):
         """One control period: inputs, the loop's output through the limiter, the motion."""
         stamp = T0 + self.t
         ref = self.trajectory.sample(self.t)
@@ -72,7 +72,8 @@ class Chair:
                                **self.times())
         v = self.limiter.linear.state.velocity
         w = self.limiter.angular.state.velocity
-        self.loop.on_odom(stamp, v if odom is None else odom, w, **self.times())
+        if send_odom:
+            self.loop.on_odom(stamp, v if odom is None else odom, w, **self.times())
         out = None
         if pose:
             out = self.loop.on_pose(stamp, self.x + pose_offset[0], self.y + pose_offset[1],

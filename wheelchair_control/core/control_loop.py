@@ -177,6 +177,9 @@ MAX_RATE_RADPS = 20.0
 BRAKING_TIME_CONSTANT_PERIODS = 2.0
 #: Encoder velocities whose predictions the braking combines (their median forgets a glitch).
 BRAKING_SAMPLES = 3
+#: While tracking, encoder velocities older than this many control periods at the pose's stamp
+#: are late: the law runs on the velocity the commands since then predict (as braking does).
+LATE_ODOM_PERIODS = 1.0
 #: Inputs kept per topic for the stamp lookup.
 BUFFER_LENGTH = 64
 
@@ -424,6 +427,8 @@ class ControlLoop:
         self.pose_stops = 0
         #: Steps that held the chair at zero at a reference that stands still.
         self.holds = 0
+        #: Tracking steps on a predicted velocity: the encoders were late (LATE_ODOM_PERIODS).
+        self.late_odom_steps = 0
         # drops as last seen by the health, and when (monotonic) [s]
         self._drops_seen = 0
         self._drop_seen_mono_s = -math.inf
@@ -859,6 +864,13 @@ class ControlLoop:
                odom: tuple[float, float], found: tuple[Reference, float], restart: bool,
                now_s: float, now_mono_s: float, dt_s: float | None = None) -> StepOutput:
         v, w = odom
+        if (not restart and self._odom and stamp - self._odom[-1][0]
+                > LATE_ODOM_PERIODS * self._values['control_period_s']):
+            # late encoders: on the newest velocity as it was, the adaptive law and its
+            # drive-lag model saw no effect of what they commanded and pushed on (the deployed
+            # chair sped up 0.055 m/s while its odometry was lost, and stopped 2 cm past d_max)
+            v, w = self._predicted_velocity(stamp)
+            self.late_odom_steps += 1
         ref, ref_stamp = found
         if restart:
             self.controller.reset(v, w)
