@@ -238,3 +238,22 @@ def test_at_rest_short_of_a_reference_that_stopped_the_chair_goes_on_to_it(short
     assert abs(chair.x - short_m) <= 1.5 * still / k_x
     # at rest and held in the last second: the hold brakes what is left of its speed
     assert max(abs(v) for v in chair.speeds[-100:]) < 1e-6
+
+
+def test_on_late_odometry_the_law_runs_on_the_predicted_velocity():
+    """
+    Encoders 0.4 s late while the chair speeds up: the chair does not outrun its reference.
+
+    On the last encoder velocity as it was, the law saw nothing of what it commanded and pushed
+    on (the deployment's can_bridge_odom_lost with issue 18's chair file: +0.055 m/s); the
+    velocity its commands predict (as braking uses) keeps it under the reference.
+    """
+    chair = Chair()
+    chair.track(0.6)  # on the line's ramp
+    start = len(chair.speeds)
+    for _ in range(4):
+        chair.step(send_odom=False)
+    reference_mps = chair.trajectory.sample(chair.t).v
+    assert max(chair.speeds[start:]) <= reference_mps  # before: 0.620 m/s against 0.600
+    assert chair.loop.late_odom_steps >= 3
+    assert chair.loop.mode is Mode.TRACKING  # within input_timeout_s: it rides through
