@@ -923,18 +923,15 @@ class BridgeCore:
         """
         Return the acceleration once the command's period ran out, before the next command.
 
-        Each axis holds its speed, unless its setpoint is braking: then it goes on braking, at
-        the deceleration limit (to rest, never past it: the limiter stops at zero; the jerk
-        limit takes it there from the present deceleration).  An accelerating command is not
-        stretched (a late command must not speed the chair up), and a braking one is not cut
-        short: the controller's stop ends on a prediction of the speed that runs ahead of the
-        jerk-limited setpoint, and its last command must not leave the chair rolling at the
-        speed it had (issue 16's deployment campaign, ``can_bridge_odom_lost``).  Not at the
-        present deceleration: the controller's last commands, ``-v / tau`` on a prediction near
-        rest, are a few tenths of a m/s^2, and the chair rolled on from 0.2 m/s at them (the
-        same class on issue 18's chair file: 0.53 m against d_max 0.52 m).
+        Each axis holds its speed, unless its setpoint is braking: then it goes on braking at
+        the limiter's present deceleration (to rest, never past it: the limiter stops at zero).
+        An accelerating command is not stretched (a late command must not speed the chair up),
+        and a braking one is not cut short: the controller's stop ends on a prediction of the
+        speed that runs ahead of the jerk-limited setpoint, and its last command must not leave
+        the chair rolling at the speed it had (issue 16's deployment campaign,
+        ``can_bridge_odom_lost``).
         """
-        linear, angular = (-math.copysign(axis.limits.max_deceleration, axis.state.velocity)
+        linear, angular = (axis.state.acceleration
                            if self._towards_rest(axis, axis.state.acceleration) else 0.0
                            for axis in (self.limiter.linear, self.limiter.angular))
         return linear, angular
