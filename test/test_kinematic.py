@@ -218,3 +218,16 @@ def test_the_bias_estimator_learns_only_within_its_band(x_e_m, learns):
         assert law.v_b_hat == pytest.approx(0.01 - 0.5 * x_e_m * 0.1 * 20)
     else:
         assert law.v_b_hat == 0.01
+
+
+def test_once_settled_the_bias_estimator_learns_whatever_the_error():
+    """A bias set with the wrong sign is unlearnt through errors beyond the band (calibration)."""
+    est = BiasEstimatorConfig(enabled=True, gamma_v=0.5, gamma_omega=0.5, max_error_m=0.1)
+    law = ItcLaw(0.25, ItcGains(1.0, 3.0), 0.01, 0.0, est)
+    law.step(0.1, 0.0, 0.0, 0.0, Reference(0.0, 0.25, 0.0, 0.0, 0.25, 0.0))  # on it: settled
+    far = Reference(0.0, 0.25 + 0.25, 0.0, 0.0, 0.25, 0.0)  # then 0.25 m behind
+    law.step(0.1, 0.0, 0.0, 0.0, far)
+    assert law.v_b_hat == pytest.approx(0.01 - 0.5 * 0.25 * 0.1)
+    law.reset()  # a restart 0.25 m behind: frozen until it comes within the band
+    law.step(0.1, 0.0, 0.0, 0.0, far)
+    assert law.v_b_hat == 0.01

@@ -36,9 +36,8 @@ def test_quick_subset_from_the_command_line(tmp_path, capsys):
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     # a cell is the plain simulation of its scenario on its plant, with the set's files
     cell = next(c for c in doc['cells'] if (c['set'], c['plant'], c['trajectory'])
-                == ('table2', 'lag-0.4', 'waypoints'))  # on `line` it meets the aim since the
-    # bias estimator's band (MSE_x 1.82e-3; 3.08e-3 when it learned the lag's catch-up as a bias)
-    params = resolve_scenario(get_scenario('waypoints'), [str(tuned)], plant='lag-0.4')
+                == ('table2', 'lag-0.4', 'line'))
+    params = resolve_scenario(get_scenario('line'), [str(tuned)], plant='lag-0.4')
     assert params['controller']['itc.k_x'] == 0.5
     direct = run_once(params, 'itc', 0).metrics
     assert cell['mean']['mse_x'] == pytest.approx(direct.mse_x, rel=1e-12)

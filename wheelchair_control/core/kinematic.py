@@ -67,8 +67,10 @@ class BiasEstimatorConfig:
     Online bias estimator (disabled by default, as in the paper).
 
     ``gamma_v`` [1/s^2], ``gamma_omega`` [1/(m s^2)]; estimates clamped to
-    ``|v_b| <= max_v_mps`` and ``|omega_b| <= max_omega_radps``; each axis learns only while its
-    error is within ``max_error_m`` [m] (a catch-up is not a bias: conditional integration).
+    ``|v_b| <= max_v_mps`` and ``|omega_b| <= max_omega_radps``; after a (re)start each axis
+    learns once its error has come within ``max_error_m`` [m] (the catch-up of a start behind
+    the reference is not a bias), then whatever its error (a bias set with the wrong sign has
+    to be unlearnt through errors beyond it).
     """
 
     enabled: bool = False
@@ -192,6 +194,8 @@ class ItcLaw:
         self.v_b_hat = self.v_b0
         self.omega_b_hat = self.omega_b0
         self.reversing = False
+        #: Per axis: its error has come within the estimator's max_error_m since the reset.
+        self.settled_v = self.settled_omega = False
 
     @property
     def offset_m(self) -> float:
@@ -215,10 +219,14 @@ class ItcLaw:
         est = self.estimator
         if est.enabled:
             sign = 1.0 if offset > 0.0 else -1.0
-            if abs(err.x_e) <= est.max_error_m:
+            # an axis learns once its error has come within max_error_m since the (re)start:
+            # the catch-up of a start behind the reference is not a bias
+            self.settled_v = self.settled_v or abs(err.x_e) <= est.max_error_m
+            self.settled_omega = self.settled_omega or abs(err.y_e) <= est.max_error_m
+            if self.settled_v:
                 v_hat = self.v_b_hat - est.gamma_v * err.x_e * dt_s
                 self.v_b_hat = min(max(v_hat, -est.max_v_mps), est.max_v_mps)
-            if abs(err.y_e) <= est.max_error_m:
+            if self.settled_omega:
                 w_hat = self.omega_b_hat - est.gamma_omega * sign * err.y_e * dt_s
                 self.omega_b_hat = min(max(w_hat, -est.max_omega_radps), est.max_omega_radps)
         return v_t, omega_t, err

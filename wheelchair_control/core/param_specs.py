@@ -66,11 +66,11 @@ CONTROLLER = NodeSpec('controller', _GEOMETRY + (
       0.0, 0.5),
     P('bias_estimator.max_omega_radps', 'double', 0.5, 'Bound of the angular bias estimate',
       'rad/s', 0.0, 1.0),
-    P('bias_estimator.max_error_m', 'double', 0.1, 'The estimator learns an axis only while '
-      "the tracked point's error on it (x_e, y_e) is within this: a bias leaves centimetres, "
-      'a catch-up after a resume leaves decimetres, and learning those as a bias wound the '
-      'estimate up to its bound and sped the chair 0.2 m/s past its reference', 'm', 0.01,
-      1.0),
+    P('bias_estimator.max_error_m', 'double', 0.1, 'After a (re)start the estimator learns an '
+      "axis once the tracked point's error on it (x_e, y_e) has come within this, then "
+      'whatever the error: the catch-up of a resume behind the reference, learnt as a bias, '
+      'wound the estimate up to its bound and sped the chair 0.2 m/s past its reference', 'm',
+      0.01, 1.0),
     P('mrac.mode', 'string', 'paper', "Adaptation law: the paper's, or normalised with "
       'projection and leakage', choices=('paper', 'robust')),
     P('mrac.linear.lambda', 'double', 1.0, 'Linear reference-model bandwidth lambda_v', '1/s',

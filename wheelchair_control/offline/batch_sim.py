@@ -403,6 +403,8 @@ def simulate_batch(controller_values: Mapping[str, Any], controller_type: str,
     est_v_max = cv['bias_estimator.max_v_mps']
     est_w_max = cv['bias_estimator.max_omega_radps']
     est_band = cv['bias_estimator.max_error_m']
+    settled_v = np.zeros(shape, dtype=bool)
+    settled_w = np.zeros(shape, dtype=bool)
     v_b_hat = np.broadcast_to(p['bias.v_b_mps'], shape).copy()
     w_b_hat = np.broadcast_to(p['bias.omega_b_radps'], shape).copy()
     reversing = reversing_flags(reference.v, cv['reverse.hysteresis_mps']) if itc \
@@ -452,9 +454,11 @@ def simulate_batch(controller_values: Mapping[str, Any], controller_type: str,
                 sign = 1.0 if off > 0.0 else -1.0
                 v_hat = v_b_hat - p['bias_estimator.gamma_v'] * x_e * dt_s
                 w_hat = w_b_hat - p['bias_estimator.gamma_omega'] * sign * y_e * dt_s
-                v_b_hat = np.where(np.abs(x_e) <= est_band,
+                settled_v |= np.abs(x_e) <= est_band  # core.kinematic.ItcLaw.settled_v
+                settled_w |= np.abs(y_e) <= est_band
+                v_b_hat = np.where(settled_v,
                                    np.minimum(np.maximum(v_hat, -est_v_max), est_v_max), v_b_hat)
-                w_b_hat = np.where(np.abs(y_e) <= est_band,
+                w_b_hat = np.where(settled_w,
                                    np.minimum(np.maximum(w_hat, -est_w_max), est_w_max), w_b_hat)
         else:
             cx = rx - a * np.cos(rth)
