@@ -39,8 +39,10 @@ controller:
       theta_max: [10.0, 20.0]
       leakage: 0.0
     limits:
-      linear: {max_velocity: 1.0, min_velocity: -0.5, max_acceleration: 1.5, max_deceleration: 1.5}
-      angular: {max_velocity: 1.2, max_acceleration: 3.0}
+      # max_jerk: config/can_bridge.yaml's, which a stop's predicted velocity follows
+      linear: {max_velocity: 1.0, min_velocity: -0.5, max_acceleration: 1.5, max_deceleration: 1.5,
+               max_jerk: 5.0}
+      angular: {max_velocity: 1.2, max_acceleration: 3.0, max_jerk: 20.0}
     feedforward:
       linear: {lead_s: 0.2}
       angular: {lead_s: 0.2}

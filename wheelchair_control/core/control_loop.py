@@ -157,6 +157,7 @@ import enum
 import math
 from typing import Any, Mapping
 
+from wheelchair_control.core.command_integral import executed_integral
 from wheelchair_control.core.config import make_controller
 from wheelchair_control.core.controller import (braking_command, Command, Diagnostics,
                                                 Measurement, TrackingController)
@@ -968,22 +969,24 @@ class ControlLoop:
 
         Each of the last :data:`BRAKING_SAMPLES` encoder velocities plus the integral, from its
         sample time to ``stamp_s``, of the commands sent (each acts for its ``dt_s`` from its
-        stamp); the median of these (of two: the one nearer zero), never farther from zero
-        than the newest one's (a sample too high is outvoted; one that says the chair
-        stopped ends the stop, which is safe).  None at all: rest.
+        stamp) as the bridge's jerk limit executes them (``limits.*.max_jerk``; 0: at once,
+        :func:`~wheelchair_control.core.command_integral.executed_integral`); the median of
+        these (of two: the one nearer zero), never farther from zero than the newest one's (a
+        sample too high is outvoted; one that says the chair stopped ends the stop, which is
+        safe).  None at all: rest.
         """
         samples = list(self._odom)[-BRAKING_SAMPLES:]
         if not samples:
             return 0.0, 0.0
         vs, ws = [], []
+        sent = list(self._sent)
+        linear = [(s, dt, v_dot) for s, dt, v_dot, _ in sent]
+        angular = [(s, dt, w_dot) for s, dt, _, w_dot in sent]
+        jerk_v = self._values['limits.linear.max_jerk']
+        jerk_w = self._values['limits.angular.max_jerk']
         for sampled_s, v, w in samples:
-            for sent_s, dt, v_dot, w_dot in self._sent:
-                overlap = min(sent_s + dt, stamp_s) - max(sent_s, sampled_s)
-                if overlap > 0.0:
-                    v += v_dot * overlap
-                    w += w_dot * overlap
-            vs.append(v)
-            ws.append(w)
+            vs.append(v + executed_integral(linear, sampled_s, stamp_s, jerk_v))
+            ws.append(w + executed_integral(angular, sampled_s, stamp_s, jerk_w))
         return _towards_zero(_middle(vs), vs[-1]), _towards_zero(_middle(ws), ws[-1])
 
     # -- health ----------------------------------------------------------------------------
