@@ -26,8 +26,9 @@ controller:
       theta_max: [10.0, 20.0]
       leakage: 0.0
     limits:
-      linear: {max_velocity: 1.5, min_velocity: -0.6, max_acceleration: 10.0, max_deceleration: 10.0}
-      angular: {max_velocity: 1.5, max_acceleration: 10.0}
+      linear: {max_velocity: 1.5, min_velocity: -0.6, max_acceleration: 10.0, max_deceleration: 10.0,
+               max_jerk: 0.0}
+      angular: {max_velocity: 1.5, max_acceleration: 10.0, max_jerk: 0.0}
     feedforward:
       linear: {lead_s: 0.0}
       angular: {lead_s: 0.0}
