@@ -31,7 +31,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from wheelchair_control.core.geometry import error_in_body_frame, wrap_angle
+from wheelchair_control.core.geometry import c_from_g, error_in_body_frame, wrap_angle
 from wheelchair_control.core.trajectories import Reference
 
 
@@ -132,9 +132,7 @@ def spin_linear_target(x_c: float, y_c: float, theta: float, ref: Reference, a_m
     C 2.3 cm behind, after recoveries while the reference went on turning); the turn rate's
     target is eq. (13)'s.  Beyond the paper.
     """
-    rx = ref.x - a_m * math.cos(ref.theta)
-    ry = ref.y - a_m * math.sin(ref.theta)
-    x_e = math.cos(theta) * (rx - x_c) + math.sin(theta) * (ry - y_c)
+    x_e, _ = error_in_body_frame(*c_from_g(ref.x, ref.y, ref.theta, a_m), x_c, y_c, theta)
     return k_x * x_e - v_b_hat
 
 
