@@ -30,6 +30,7 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
+from wheelchair_control.can.bridge_params import check_controller_matches_bridge
 from wheelchair_control.core.params import params_for_node, write_params_file
 
 PACKAGE = 'wheelchair_control'
@@ -51,18 +52,31 @@ def _file_params(context: LaunchContext, argument: str, node_name: str) -> dict[
     return params_for_node([LaunchConfiguration(argument).perform(context)], node_name)
 
 
+def _node_params(context: LaunchContext) -> dict[str, dict[str, object]]:
+    """
+    Return each node's parameters from its params file, checked against each other.
+
+    The controller's copy of the bridge's jerk limits must be the bridge's (its braking
+    prediction without odometry follows them): a pair of files that disagree stops the launch
+    with the parameter's name.
+    """
+    nodes = {
+        'can_bridge': _file_params(context, 'can_bridge_params_file', 'can_bridge'),
+        'trajectory_publisher': _file_params(context, 'trajectory_params_file',
+                                             'trajectory_publisher'),
+        'controller': _file_params(context, 'controller_params_file', 'controller'),
+    }
+    check_controller_matches_bridge(nodes['controller'], nodes['can_bridge'])
+    return nodes
+
+
 def _single_process(context: LaunchContext) -> list[Node]:
     """Return the one ``chair_stack`` process, its three nodes' parameters in one file."""
     namespace = LaunchConfiguration('namespace').perform(context).strip('/')
     prefix = f'/{namespace}/' if namespace else '/'
     sim_time = LaunchConfiguration('use_sim_time').perform(context).lower() == 'true'
-    nodes = {
-        'can_bridge': {**_file_params(context, 'can_bridge_params_file', 'can_bridge'),
-                       **_can_overrides(context)},
-        'trajectory_publisher': _file_params(context, 'trajectory_params_file',
-                                             'trajectory_publisher'),
-        'controller': _file_params(context, 'controller_params_file', 'controller'),
-    }
+    nodes = _node_params(context)
+    nodes['can_bridge'].update(_can_overrides(context))
     handle, path = tempfile.mkstemp(prefix='chair_stack_', suffix='.yaml')
     os.close(handle)
     write_params_file(path, {prefix + name: {**values, 'use_sim_time': sim_time}
@@ -79,20 +93,18 @@ def _nodes(context: LaunchContext) -> list[Node]:
     namespace = LaunchConfiguration('namespace')
     sim_time = {'use_sim_time': ParameterValue(LaunchConfiguration('use_sim_time'),
                                                value_type=bool)}
+    params = _node_params(context)
     return [
         Node(package=PACKAGE, executable='can_bridge', name='can_bridge', namespace=namespace,
              output='screen',
-             parameters=[_file_params(context, 'can_bridge_params_file', 'can_bridge'),
-                         sim_time, _can_overrides(context)]),
+             parameters=[params['can_bridge'], sim_time, _can_overrides(context)]),
         Node(package=PACKAGE, executable='trajectory_publisher', name='trajectory_publisher',
              namespace=namespace, output='screen',
-             parameters=[_file_params(context, 'trajectory_params_file',
-                                      'trajectory_publisher'), sim_time],
+             parameters=[params['trajectory_publisher'], sim_time],
              remappings=[('pose', LaunchConfiguration('pose_topic'))]),
         Node(package=PACKAGE, executable='controller', name='controller', namespace=namespace,
              output='screen',
-             parameters=[_file_params(context, 'controller_params_file', 'controller'),
-                         sim_time],
+             parameters=[params['controller'], sim_time],
              remappings=[('pose', LaunchConfiguration('pose_topic'))]),
     ]
 

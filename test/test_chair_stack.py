@@ -96,3 +96,16 @@ def test_bad_configuration_stops_it_naming_the_parameter():
                           timeout=DISCOVERY_TIMEOUT_S)
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert 'itc.k_x' in proc.stderr and 'Traceback' not in proc.stderr
+
+
+def test_a_controller_jerk_limit_that_is_not_the_bridges_stops_it_naming_both():
+    proc = subprocess.run(
+        STACK + ['--ros-args', '--params-file', str(CONFIG / 'controller_chair.yaml'),
+                 '--params-file', str(CONFIG / 'can_bridge_sim.yaml'),
+                 '-p', 'controller:limits.angular.max_jerk:=7.0'],
+        env=ros_env(fresh_domain()), capture_output=True, text=True,
+        timeout=DISCOVERY_TIMEOUT_S)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert ("'limits.angular.max_jerk' of the controller (7)" in proc.stderr
+            and "'limits.angular.z.max_jerk' (20)" in proc.stderr), proc.stderr
+    assert 'Traceback' not in proc.stderr

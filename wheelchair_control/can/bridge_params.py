@@ -21,6 +21,7 @@ from wheelchair_control.can.odometry import OdometryNoise
 from wheelchair_control.can.torque_loop import check_params as check_torque_params
 from wheelchair_control.can.units import DriveGeometry, TorqueModel
 from wheelchair_control.core.errors import ConfigError
+from wheelchair_control.core.param_specs import CONTROLLER
 from wheelchair_control.core.params import NodeSpec, ParamSpec
 
 NODE_NAME = 'can_bridge'
@@ -431,3 +432,28 @@ def bridge_config(values: Mapping[str, Any]) -> BridgeConfig:
         left_joint=v['joints.left'],
         right_joint=v['joints.right'], diagnostics_period_s=1.0 / v['diagnostics_rate_hz'],
         recover_max_attempts=v['recover.max_attempts'])
+
+
+#: The controller's parameters that must equal the bridge's (controller name: bridge name): the
+#: velocity the controller predicts for a stop without odometry follows the bridge's jerk limit.
+CONTROLLER_FOLLOWS_BRIDGE = {'limits.linear.max_jerk': 'limits.linear.x.max_jerk',
+                             'limits.angular.max_jerk': 'limits.angular.z.max_jerk'}
+
+
+def check_controller_matches_bridge(controller: Mapping[str, Any],
+                                    bridge: Mapping[str, Any]) -> None:
+    """
+    Raise ConfigError unless the controller's copy of the bridge's limits equals the bridge's.
+
+    Both mappings are a node's parameters as its params file gives them; a name a file leaves
+    out takes its spec's default.  What a chair launch checks before it starts the nodes.
+    """
+    defaults = {'controller': CONTROLLER.by_name(), 'can_bridge': CAN_BRIDGE.by_name()}
+    for mine, theirs in CONTROLLER_FOLLOWS_BRIDGE.items():
+        ours = float(controller.get(mine, defaults['controller'][mine].default))
+        bridge_value = float(bridge.get(theirs, defaults['can_bridge'][theirs].default))
+        if ours != bridge_value:
+            raise ConfigError(
+                f"parameter '{mine}' of the controller ({ours:g}) differs from the bridge's "
+                f"'{theirs}' ({bridge_value:g}): the controller's braking prediction without "
+                'odometry follows the jerk limit the bridge applies; set both to the same value')

@@ -108,14 +108,15 @@ CONTROLLER = NodeSpec('controller', _GEOMETRY + (
     P('limits.linear.max_jerk', 'double', 0.0, "The bridge's linear jerk limit, which the "
       'predicted velocity of a stop without odometry follows (0: commands act at once; a '
       'prediction that ran ahead of the jerk-limited setpoint faded the stop, 0.52 m against '
-      'd_max 0.51 m)', 'm/s^3', 0.0, 1000.0),
+      "d_max 0.51 m); chair.launch.py and chair_stack refuse a value that is not the bridge's "
+      'limits.linear.x.max_jerk', 'm/s^3', 0.0, 1000.0),
     P('limits.angular.max_velocity', 'double', 1.5, 'Largest angular velocity', 'rad/s', 0.01,
       5.0),
     P('limits.angular.max_acceleration', 'double', 10.0, 'Largest angular acceleration '
       'command, also the angular rate of every braking stop (its floor bounds the stop)',
       'rad/s^2', MIN_BRAKING_ALPHA, 30.0),
-    P('limits.angular.max_jerk', 'double', 0.0, "The bridge's angular jerk limit, as "
-      'limits.linear.max_jerk', 'rad/s^3', 0.0, 1000.0),
+    P('limits.angular.max_jerk', 'double', 0.0, "The bridge's angular jerk limit "
+      '(limits.angular.z.max_jerk), as limits.linear.max_jerk', 'rad/s^3', 0.0, 1000.0),
     P('reverse.offset_m', 'double', 0.25, 'Distance behind C of the point tracked while '
       'reversing', 'm', 0.01, 2.0, read_only=True),
     P('reverse.hysteresis_mps', 'double', 0.02, 'v_R past which the driving direction '

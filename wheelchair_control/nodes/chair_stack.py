@@ -27,7 +27,8 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from wheelchair_control.can.bridge_params import CAN_BRIDGE
+from wheelchair_control.can.bridge_params import (CAN_BRIDGE, check_controller_matches_bridge,
+                                                  CONTROLLER_FOLLOWS_BRIDGE)
 from wheelchair_control.core.param_specs import CONTROLLER, TRAJECTORY_PUBLISHER
 from wheelchair_control.nodes.can_bridge import CanBridge
 from wheelchair_control.nodes.common import spin_nodes, usage
@@ -73,6 +74,12 @@ class ChairStack:
             self.controller: Controller = build(Controller, CONTROLLER.node_name)
             self.trajectory: TrajectoryPublisher = build(TrajectoryPublisher,
                                                          TRAJECTORY_PUBLISHER.node_name)
+            # one process holds both: refuse a controller whose copy of the bridge's jerk
+            # limits is not the bridge's, as chair.launch.py does with the two files
+            check_controller_matches_bridge(
+                {n: self.controller.get_parameter(n).value for n in CONTROLLER_FOLLOWS_BRIDGE},
+                {n: self.bridge.get_parameter(n).value
+                 for n in CONTROLLER_FOLLOWS_BRIDGE.values()})
         except BaseException:
             self.destroy()
             raise
