@@ -410,6 +410,27 @@ def test_a_command_storm_sends_at_most_one_rpdo_between_syncs():
     assert len(rig.left.targets) == before + 1
 
 
+def test_a_command_feeds_no_rpdo_to_the_drives_while_the_sync_loop_stands():
+    # search case seed2_365: with the SYNC loop hung, the next command's RPDO restarted the
+    # drives' RPDO deadline and their own stop came a command period late
+    rig = Rig()
+    rig.tick(3)
+    before = len(rig.left.targets)
+    rig.mono_s += 0.5 * PERIOD_S  # between two SYNCs: the command acts at once
+    rig.now_s += 0.5 * PERIOD_S
+    rig.core.on_accel_cmd(rig.now_s, 0.5, 0.0, rig.now_s, rig.mono_s)
+    assert len(rig.left.targets) == before + 1
+    rig.tick()
+    before = len(rig.left.targets)
+    rig.mono_s += 3 * PERIOD_S  # no SYNC for three periods
+    rig.now_s += 3 * PERIOD_S
+    rig.core.on_accel_cmd(rig.now_s, 0.5, 0.0, rig.now_s, rig.mono_s)
+    assert len(rig.left.targets) == before
+    assert rig.core.counters['rpdos_withheld_sync_late'] == 1
+    rig.tick()  # the SYNC loop back: its step sends the setpoints
+    assert len(rig.left.targets) == before + 1
+
+
 def test_the_limiter_step_after_a_stall_is_bounded():
     rig = Rig()
     rig.tick(3)

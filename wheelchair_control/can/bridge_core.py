@@ -131,6 +131,11 @@ MAX_STEP_PERIODS = 5
 FEEDBACK_MAX_AGE_S = 0.1
 #: SYNC instants remembered to pair TPDOs with the SYNC they answer.
 SYNCS_KEPT = 16
+#: A command's RPDO between two SYNCs is sent only while the last SYNC is at most this many
+#: periods old: with the SYNC loop stalled, an RPDO from the command path would restart the
+#: drives' RPDO deadline and put off their own stop by up to a command period (search case
+#: ``seed2_365``: 0.428 m against d_max 0.412 m).
+SYNC_ALIVE_PERIODS = 1.5
 #: Heartbeat periods after activation during which a drive may still report its old NMT state.
 NMT_GRACE_PERIODS = 3
 #: Consecutive SYNC periods in which every drive must report Operation Enabled, on feedback
@@ -830,6 +835,10 @@ class BridgeCore:
             self.limiter.reset()
             self.setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         try:
+            if not send_sync and not self._rpdo_sent_between_syncs and \
+                    not self._sync_loop_alive(now_mono_s):
+                self._rpdo_sent_between_syncs = True  # the SYNC loop stands: the drives stop
+                self.counters['rpdos_withheld_sync_late'] += 1
             if send_sync or not self._rpdo_sent_between_syncs:
                 for drive, target in zip(self.drives, self.drive_targets()):
                     drive.send_setpoint(target)
@@ -844,6 +853,11 @@ class BridgeCore:
             self.counters['send_errors'] += 1
             self.master.stop_heartbeat()  # the drives stop by themselves if frames still flow
             self.latch_fault(f'CAN send error: {err}')
+
+    def _sync_loop_alive(self, now_mono_s: float) -> bool:
+        """Return True while the last SYNC is at most :data:`SYNC_ALIVE_PERIODS` old."""
+        return bool(self._syncs) and (now_mono_s - self._syncs[-1][1]
+                                      <= SYNC_ALIVE_PERIODS * self.config.sync_period_s)
 
     def _step_joystick(self, dt: float, now_s: float, now_mono_s: float) -> None:
         """MANUAL: the limiter towards the joystick's target, or (all stale) STOPPED at once."""
@@ -1289,6 +1303,7 @@ class BridgeCore:
                      'recover_attempts',
                      'callback_exceptions', 'feedback_unpaired', 'feedback_stale',
                      'feedback_implausible', 'feedback_same_sync', 'rpdos_sent',
+                     'rpdos_withheld_sync_late',
                      'joystick_takeovers', 'joystick_not_centred', 'joystick_axes_missing',
                      'joystick_buttons_missing'):
             out[name] = self.counters[name]
