@@ -311,6 +311,22 @@ def test_joy_axes_and_joystick_twists_reach_the_core_through_its_mapping():
     assert rig.core.setpoint.omega_rad_s == pytest.approx(-0.5)
 
 
+def test_an_absurd_joystick_twist_is_dropped_not_clipped_to_full_speed():
+    # search case seed2_141: a broken driver's 1e6 m/s was clipped to the user's maximum, took
+    # over and drove the chair at full joystick speed
+    rig = JoyRig()
+    rig.tick(3)
+    assert rig.core.on_joystick_twist(rig.now_s, 0.0, 0.0, rig.now_s, rig.mono_s)  # neutral
+    rig.tick()
+    assert not rig.core.on_joystick_twist(rig.now_s, 1e6, 0.0, rig.now_s, rig.mono_s)
+    assert not rig.core.on_joystick_twist(rig.now_s, 0.0, -1e6, rig.now_s, rig.mono_s)
+    assert rig.core.counter_values()['joystick.absurd'] == 2
+    assert rig.core.run_state is RunState.ENABLED
+    # faster than the user's maximum but plausible: clipped, and the occupant takes over
+    assert rig.core.on_joystick_twist(rig.now_s, 2.0, 0.0, rig.now_s, rig.mono_s)
+    assert rig.core.run_state is RunState.MANUAL
+
+
 def test_an_unstamped_joy_is_dropped_and_said_once(caplog):
     """Issue 17 item 7: a Joy from `ros2 topic pub` without a stamp was dropped silently."""
     rig = JoyRig()

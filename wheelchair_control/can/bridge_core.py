@@ -511,9 +511,14 @@ class BridgeCore:
 
     def on_joystick_twist(self, stamp_s: float, v_m_s: float, omega_rad_s: float,
                           now_s: float, now_mono_s: float) -> bool:
-        """Take a joystick velocity (``TwistStamped`` on ``joystick``); True if admitted."""
+        """
+        Take a joystick velocity (``TwistStamped`` on ``joystick``); True if admitted.
+
+        The gate judges the velocity as sent, not as clipped: 1e6 m/s from a broken driver is
+        absurd and dropped, not a full-speed deflection (search case ``seed2_141``).
+        """
         return self.on_joystick(stamp_s, self.joystick_mapping.from_twist(v_m_s, omega_rad_s),
-                                now_s, now_mono_s)
+                                now_s, now_mono_s, raw=(v_m_s, omega_rad_s))
 
     def joystick_deflected(self, now_s: float, now_mono_s: float) -> bool:
         """Return True while the latest message of some joystick source is fresh and deflected."""
