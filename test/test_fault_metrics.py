@@ -105,6 +105,23 @@ def test_going_faster_after_the_fault_is_a_runaway():
     assert_allclose(r.peak_speed_mps, 0.7)
 
 
+def test_back_to_the_references_speed_is_not_faster_beyond_it_is():
+    # the deployment's one_process cpu_starvation #5: 0.15 m/s at the injection (closing its
+    # position error), a 0.20 m/s reference, a 0.24 m/s peak 4 cm from the reference
+    def speed(t):
+        return 0.152 if t < 1.05 else 0.238
+    trace = trace_of(speed, error_fn=lambda t: 0.04)
+    alone = measure_injection(trace, 0, 1.0, 4.0, BOUND, Expect.EITHER, 0.3)
+    assert alone.runaway and not alone.passed  # judged on the speed at the injection alone
+    r = measure_injection(trace, 0, 1.0, 4.0, BOUND, Expect.EITHER, 0.3, v_reference_mps=0.204)
+    assert r.rode_through and r.passed and not r.runaway and r.v_reference_mps == 0.204
+    assert_allclose(r.d_max_m, alone.d_max_m)  # the bound is the speed's, not the reference's
+    faster = trace_of(lambda t: 0.152 if t < 1.05 else 0.26, error_fn=lambda t: 0.04)
+    r = measure_injection(faster, 0, 1.0, 4.0, BOUND, Expect.EITHER, 0.3, v_reference_mps=0.204)
+    assert r.runaway and not r.passed
+    assert any('0.260 > 0.204' in n for n in r.notes)
+
+
 def test_motion_after_the_standstill_before_a_request_is_an_unrequested_resume():
     def speed(t):
         if t < 1.2:

@@ -28,7 +28,11 @@ d_max
     (:class:`StopBound`), ``v`` the speed at the injection.
 runaway
     Not at a standstill within ``d_max`` (or never), or faster after the injection than at it
-    (by more than :data:`FASTER_TOLERANCE_MPS`).
+    and than its reference (by more than :data:`FASTER_TOLERANCE_MPS`): at cruise the chair's
+    speed swings a few cm/s about its reference's while it closes its position error, so the
+    speed at the injection alone would count a chair that went back to its reference's speed
+    as going faster (one ride-through under CPU starvation: 0.15 m/s at the injection, a
+    0.20 m/s reference, a 0.24 m/s peak, 4 cm from the reference).
 ride-through
     A class whose fault the chair should ride through passes when nothing detected a fault,
     the controller published a tracking error (G to its reference) for at least
@@ -237,6 +241,8 @@ class InjectionResult:
     bag_intact: bool = True
     passed: bool = False
     notes: list[str] = field(default_factory=list)
+    #: The reference's speed at the injection [m/s] (``None``: not known).
+    v_reference_mps: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """Return a JSON-ready dict."""
@@ -245,7 +251,8 @@ class InjectionResult:
 
 def measure_injection(trace: Trace, index: int, t_inject_s: float, t_request_s: float,
                       bound: StopBound, expect: Expect, tracking_bound_m: float,
-                      v_inject_mps: float | None = None) -> InjectionResult:
+                      v_inject_mps: float | None = None,
+                      v_reference_mps: float | None = None) -> InjectionResult:
     """
     Measure one injection on the samples up to the harness's next request.
 
@@ -268,6 +275,9 @@ def measure_injection(trace: Trace, index: int, t_inject_s: float, t_request_s: 
         Largest tracking error of a ride-through [m].
     v_inject_mps:
         The speed at the injection [m/s]; by default the trace's speed at ``t_inject_s``.
+    v_reference_mps:
+        The reference's speed at the injection [m/s]; a peak within the tolerance of it is not
+        "faster" (``None``: the speed at the injection alone).  ``d_max`` stays the speed's.
 
     """
     w = trace.window(t_inject_s, t_request_s)
@@ -287,7 +297,8 @@ def measure_injection(trace: Trace, index: int, t_inject_s: float, t_request_s: 
     errors = w.tracking_error_m[finite]
     max_error = float(np.max(errors)) if len(errors) else None
     coverage = float(np.mean(finite)) if len(finite) else 0.0
-    faster = peak > v0 + FASTER_TOLERANCE_MPS
+    baseline = v0 if v_reference_mps is None else max(v0, abs(float(v_reference_mps)))
+    faster = peak > baseline + FASTER_TOLERANCE_MPS
     rode = (expect is not Expect.STOP and detection is None and still is None
             and coverage >= MIN_TRACKING_COVERAGE and max_error is not None
             and max_error <= tracking_bound_m and not faster)
@@ -298,7 +309,7 @@ def measure_injection(trace: Trace, index: int, t_inject_s: float, t_request_s: 
     else:
         runaway = faster or (not stopped_in_bound and not (expect is Expect.EITHER and rode))
     if faster:
-        notes.append(f'faster after the fault: {peak:.3f} > {v0:.3f} m/s')
+        notes.append(f'faster after the fault: {peak:.3f} > {baseline:.3f} m/s')
     if still is None and not rode:
         notes.append('no standstill before the next request')
     elif still is not None and distance > d_max:
@@ -324,7 +335,7 @@ def measure_injection(trace: Trace, index: int, t_inject_s: float, t_request_s: 
                            time_to_standstill_s=None if still is None else still - t_inject_s,
                            distance_m=distance, peak_speed_mps=peak, unrequested_resume=resumed,
                            runaway=runaway, rode_through=rode, max_tracking_error_m=max_error,
-                           passed=passed, notes=notes)
+                           passed=passed, notes=notes, v_reference_mps=v_reference_mps)
 
 
 def _max_or_none(values: Sequence[float | None]) -> float | None:

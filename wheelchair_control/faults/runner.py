@@ -188,7 +188,8 @@ def inject_once(chain: SampledChain, cls: FaultClass, index: int, v: float, dela
         time.sleep(0.3)
     t_request = time.monotonic()
     result = measure_injection(chain.trace(t_inject - 0.5), index, t_inject, t_request, bound,
-                               cls.expect, cls.tracking_bound_m, v_inject_mps=v_inject)
+                               cls.expect, cls.tracking_bound_m, v_inject_mps=v_inject,
+                               v_reference_mps=v)
     result.notes[:0] = notes
     if not armed:  # nothing was measured: never a pass
         result.passed = False
