@@ -626,8 +626,13 @@ def test_main_stops_and_disables_the_drives_on_sigint():
     killer = threading.Thread(target=interrupt, daemon=True)
     killer.start()
     try:
+        # the drives share this process: the sim file's timeouts, as sim-can gives them (with
+        # the chair's 0.3 s a start-up stall latched FAULT before the drives enabled, once in a
+        # full make test); the stop below must then come from the shutdown, not a timeout
         main(['--ros-args', '-p', 'autostart:=true', '-p', 'can.interface:=virtual',
-              '-p', f'can.channel:={channel}'])
+              '-p', f'can.channel:={channel}', '-p', 'drives.heartbeat_timeout_s:=1.0',
+              '-p', 'drives.master_heartbeat_timeout_ms:=1000',
+              '-p', 'drives.rpdo_timeout_ms:=1000'])
         killer.join(timeout=10.0)
         assert moving.is_set()
         assert all(d.state is State.SWITCH_ON_DISABLED for d in sim.drives.values())
