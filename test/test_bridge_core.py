@@ -429,6 +429,12 @@ def test_a_command_feeds_no_rpdo_to_the_drives_while_the_sync_loop_stands():
     assert rig.core.counters['rpdos_withheld_sync_late'] == 1
     rig.tick()  # the SYNC loop back: its step sends the setpoints
     assert len(rig.left.targets) == before + 1
+    before = len(rig.left.targets)
+    rig.mono_s += 3 * PERIOD_S  # it stalls again: withheld again
+    rig.now_s += 3 * PERIOD_S
+    rig.core.on_accel_cmd(rig.now_s, 0.5, 0.0, rig.now_s, rig.mono_s)
+    assert len(rig.left.targets) == before
+    assert rig.core.counters['rpdos_withheld_sync_late'] == 2
 
 
 def test_the_limiter_step_after_a_stall_is_bounded():
