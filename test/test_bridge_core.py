@@ -490,6 +490,100 @@ def test_a_late_command_does_not_stretch_the_previous_acceleration():
     assert rig.core.run_state is RunState.ENABLED
 
 
+#: Limits under which an acceleration is a step (sim-can's: full acceleration within a SYNC);
+#: what each step of the acceleration changes in the velocity is at most this [m/s].
+STEP_LIMITS = {'limits.linear.x.max_acceleration': 5.0, 'limits.linear.x.max_deceleration': 5.0,
+               'limits.linear.x.max_jerk': 1000.0}
+STEP_TOLERANCE_M_S = 5.0 ** 2 / (2 * 1000.0)
+
+
+def test_an_early_command_does_not_cut_its_predecessor_short():
+    """
+    Every accel_cmd changes the velocity by its acceleration times its stamps' spacing.
+
+    The paper's start: 4.4 m/s^2 stamped 0, then 0.6 m/s^2 stamped 0.1 s that arrived after
+    50 ms (the first came late).  Cut short, the first left the chair 0.22 m/s slow
+    (test_sim_can: MSE_x 2.7x the closed loop's); carried, both periods give 0.5 m/s.
+    """
+    rig = Rig(**STEP_LIMITS)
+    rig.tick(3)
+    start = rig.now_s - 0.05  # the first arrives 50 ms late, the second on time
+    rig.accel(4.4, stamp_s=start)
+    rig.tick(5)
+    rig.accel(0.6, stamp_s=start + 0.1)
+    assert rig.core.carried_m_s[0] == pytest.approx(4.4 * 0.05)
+    rig.tick(10)
+    assert rig.v == pytest.approx(4.4 * 0.1 + 0.6 * 0.1, abs=2 * STEP_TOLERANCE_M_S)
+    v = rig.v
+    rig.tick(5)  # the period ran out: the speed holds
+    assert rig.v == pytest.approx(v, abs=STEP_TOLERANCE_M_S)
+
+
+def test_a_command_stream_faster_than_the_period_is_not_multiplied():
+    """Commands every 10 ms, stamped so, each act 10 ms: nothing is carried."""
+    rig = Rig(**STEP_LIMITS)
+    rig.tick(3)
+    rig.drive_at(0.5, 1.0)
+    assert rig.core.carried_m_s == pytest.approx((0.0, 0.0), abs=1e-12)
+    assert rig.v == pytest.approx(0.5, abs=STEP_TOLERANCE_M_S)
+
+
+def test_a_command_that_acted_longer_than_its_stamps_say_gives_the_excess_back():
+    """Stamps 50 ms apart, arrivals 80 ms apart: the second takes 30 ms of the first back."""
+    rig = Rig(**STEP_LIMITS)
+    rig.tick(3)
+    start = rig.now_s
+    rig.accel(1.0, stamp_s=start)
+    rig.tick(8)
+    rig.accel(1.0, stamp_s=start + 0.05)
+    assert rig.core.carried_m_s[0] == pytest.approx(-0.03)
+    rig.tick(10)
+    assert rig.v == pytest.approx(1.0 * 0.05 + 1.0 * 0.1, abs=2 * STEP_TOLERANCE_M_S)
+
+
+def test_a_carry_never_weakens_a_deceleration_and_is_bounded():
+    rig = Rig(**STEP_LIMITS)
+    rig.tick(3)
+    rig.drive_at(0.8, 0.5)  # 0.4 m/s
+    rig.tick(10)
+    start = rig.now_s - 0.08
+    rig.accel(0.8, stamp_s=start)
+    rig.tick(2)
+    v = rig.v
+    rig.accel(-0.5, stamp_s=start + 0.1)  # towards rest: 0.064 m/s of acceleration dropped
+    assert rig.core.carried_m_s == (0.0, 0.0)
+    rig.tick(10)
+    assert rig.v == pytest.approx(v - 0.05, abs=2 * STEP_TOLERANCE_M_S)
+    start = rig.now_s - 0.08
+    rig.accel(-0.5, stamp_s=start)
+    rig.tick(2)
+    rig.accel(-0.5, stamp_s=start + 0.1)  # a deceleration's carry towards rest is kept
+    assert rig.core.carried_m_s[0] == pytest.approx(-0.04)
+    limits = rig.config.limits.linear
+    bound = max(limits.max_acceleration, limits.max_deceleration) * 0.1
+    rig.tick(20)
+    start = rig.now_s - 0.2
+    rig.accel(limits.max_acceleration, stamp_s=start)
+    rig.tick(1)
+    rig.accel(limits.max_acceleration, stamp_s=start + 0.2)  # stamps far apart: the bound
+    assert abs(rig.core.carried_m_s[0]) <= bound + 1e-12
+
+
+def test_a_command_before_a_stop_carries_nothing_past_it():
+    """After a stop and a new ~/enable the first command starts afresh."""
+    rig = Rig(**STEP_LIMITS)
+    rig.tick(3)
+    start = rig.now_s - 0.08
+    rig.accel(1.0, stamp_s=start)
+    rig.tick(2)
+    assert rig.core.request_halt()[0]
+    rig.tick(100)
+    assert rig.core.request_enable(rig.mono_s, rig.now_s)[0]
+    rig.tick(3)
+    assert rig.accel(0.5)
+    assert rig.core.carried_m_s == (0.0, 0.0)
+
+
 def test_a_late_braking_command_goes_on_braking_to_rest_not_past_it():
     """Once a braking command's period ran out the setpoint keeps braking (issue 16)."""
     rig = Rig()

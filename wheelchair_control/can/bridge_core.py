@@ -26,8 +26,13 @@ Calls
     from its stamp, bounded by the monotonic time since its arrival, so a clock step cannot
     keep the chair going.  An accel_cmd acts for ``accel_cmd_period_s`` from its arrival (the
     controller's period), then the wheels hold their velocity: a late command does not stretch
-    the previous acceleration.  It also moves the wheels at once (at most one RPDO between two
-    SYNCs, so a command storm cannot flood the bus).
+    the previous acceleration.  Nor does an early command cut it short: every command changes
+    the velocity by its acceleration times the time to the next command's stamp (at most
+    ``accel_cmd_period_s``), as the controller's predictions assume, however DDS and the
+    executors space the arrivals; what a command still owed when the next one arrived is
+    carried into the next one's period (:meth:`_carried`: at most one period at the
+    acceleration limit, never weakening a deceleration or a stop).  It also moves the wheels
+    at once (at most one RPDO between two SYNCs, so a command storm cannot flood the bus).
 ``on_joystick(stamp_s, command, now_s, now_mono_s, source)``, ``on_joy_axes(...)``
     The occupant's joystick (a :class:`~wheelchair_control.can.joystick.JoystickCommand`),
     one gate per source (``joy``: ``sensor_msgs/Joy``, with the optional deadman button;
@@ -304,7 +309,11 @@ class BridgeCore:
                                         config.geometry.right_wheel_radius_m,
                                         config.geometry.wheel_separation_m, config.odom_noise)
         self.setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        #: The current accel_cmd's rate: its acceleration plus what it carried (per second
+        #: of its period) [m/s^2, rad/s^2].
         self._accel: tuple[float, float] = (0.0, 0.0)
+        #: What the current accel_cmd carried from the one it superseded [m/s, rad/s].
+        self.carried_m_s: tuple[float, float] = (0.0, 0.0)
         self._vel: tuple[float, float] = (0.0, 0.0)
         self._sticks = {source: NEUTRAL for source in JOYSTICK_SOURCES}
         #: A source drives the chair only once it was seen neutral since the last activation
@@ -424,13 +433,22 @@ class BridgeCore:
     def on_accel_cmd(self, stamp_s: float, accel_m_s2: float, alpha_rad_s2: float,
                      now_s: float, now_mono_s: float) -> bool:
         """Take an acceleration command; return True if admitted."""
-        if self.gates['accel_cmd'].admit(stamp_s, (accel_m_s2, alpha_rad_s2), now_s,
-                                         now_mono_s) is None:
+        gate = self.gates['accel_cmd']
+        previous = gate.last
+        admitted = gate.admit(stamp_s, (accel_m_s2, alpha_rad_s2), now_s, now_mono_s)
+        if admitted is None:
             return False
+        carried = (0.0, 0.0)
         if self.run_state is RunState.ENABLED and self._drives_enabled():
             # What was current acted until now, the new acceleration acts from now.
             self._control_step(now_s, now_mono_s, send_sync=False)
-        self._accel = (accel_m_s2, alpha_rad_s2)
+            if previous is not None and previous.arrival_mono_s >= self._enabled_mono_s:
+                carried = self._carried(admitted.stamp_s - previous.stamp_s,
+                                        now_mono_s - previous.arrival_mono_s,
+                                        (accel_m_s2, alpha_rad_s2))
+        self.carried_m_s = carried
+        period = self.config.accel_cmd_period_s
+        self._accel = (accel_m_s2 + carried[0] / period, alpha_rad_s2 + carried[1] / period)
         self._last_command_moves = _moves(self._accel)
         if self.run_state is RunState.ENABLED and self._drives_enabled():
             self._control_step(now_s, now_mono_s, send_sync=False)
@@ -938,6 +956,37 @@ class BridgeCore:
                 held[i] = 0.0
         return held[0], held[1]
 
+    def _carried(self, stamp_gap_s: float, elapsed_s: float,
+                 accel: tuple[float, float]) -> tuple[float, float]:
+        """
+        Return the velocity change (m/s, rad/s) the current command still owes as ``accel`` comes.
+
+        The current command (its rate: its acceleration plus what it carried) was meant to act
+        until the new command's stamp, ``stamp_gap_s`` after its own, and acted for
+        ``elapsed_s`` between their arrivals, each at most ``accel_cmd_period_s``; the
+        difference, times its rate, is carried into the new command's period (less when the
+        current one acted longer than its stamps say).  So every command changes the velocity by
+        its acceleration times the time to the next command's stamp, as the controller's
+        predictions assume, however the arrivals are spaced.  Without it a command that came
+        early (after a late one, executor jitter) cut its predecessor short: the paper's start
+        step, 4.4 m/s^2 for 0.1 s, cut to 52 ms left the chair 0.2 m/s slow, and ITC's feedback
+        took a second and 13 cm to catch up (``test_sim_can``: MSE_x 2.7x the closed loop's).
+        Per axis the carry is at most one period at the acceleration limit, and an axis whose new
+        command is towards rest keeps only a carry towards rest: it never weakens a deceleration
+        or a stop.
+        """
+        period = self.config.accel_cmd_period_s
+        left_s = min(max(stamp_gap_s, 0.0), period) - min(max(elapsed_s, 0.0), period)
+        carried = []
+        for axis, rate, new in zip((self.limiter.linear, self.limiter.angular), self._accel,
+                                   accel):
+            bound = max(axis.limits.max_acceleration, axis.limits.max_deceleration) * period
+            owed = min(max(rate * left_s, -bound), bound)
+            if self._towards_rest(axis, new) and not self._towards_rest(axis, owed):
+                owed = 0.0
+            carried.append(owed)
+        return carried[0], carried[1]
+
     def _after_command(self) -> tuple[float, float]:
         """
         Return the acceleration once the command's period ran out, before the next command.
@@ -1162,6 +1211,7 @@ class BridgeCore:
         self.limiter.angular.reset(omega)
         self.setpoint = WheelSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._accel = (0.0, 0.0)
+        self.carried_m_s = (0.0, 0.0)
         self._vel = (0.0, 0.0)
         self._last_command_moves = False
         self._sticks = {source: NEUTRAL for source in JOYSTICK_SOURCES}

@@ -200,8 +200,9 @@ PARAMS: tuple[ParamSpec, ...] = (
               'commands stamped further in the future than this are refused and counted', 's',
               min_value=0.0, max_value=1.0),
     ParamSpec('accel_cmd.period_s', 'double', 0.1,
-              "how long one accel_cmd acts from its arrival (the controller's control_period_s); "
-              'a command that is late leaves the wheels at their velocity, not accelerating',
+              "how long one accel_cmd acts from its arrival at most (the controller's "
+              'control_period_s); a command that is late leaves the wheels at their velocity, '
+              'not accelerating; one that is early gets what its predecessor still owed',
               's', min_value=0.001, max_value=1.0),
     ParamSpec('cmd_vel.enabled', 'bool', True,
               'accept velocity commands on cmd_vel (accel_cmd wins while fresh; a deflected '
