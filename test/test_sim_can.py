@@ -117,11 +117,12 @@ def test_sim_can_tracks_the_paper_scenario_within_50_percent_of_the_sim_platform
         assert all(abs(p - round(p)) < 1e-6 for p in periods)  # the truth is on a 0.1 s grid
         assert abs(result.metrics.samples - core.samples) <= 3
         assert result.metrics.max_lateral_error < 0.1
-    # What a failure needs to be read: how each run started, and how long the commands acted.
-    # The bridge applies each acceleration from its arrival to the next one's, so one late
-    # command at a step of the reference (the 4 m/s^2 start step, the turn at 10 s) leaves
-    # its acceleration on for longer: 80 ms more on the first command gives 3x that seed's
-    # MSE_x.  The stamps are on the pose grid whatever the delays; the arrivals show them.
+    # What a failure needs to be read: how each run started, and how the commands arrived.
+    # The bridge gives each acceleration the time to the next command's stamp (at most
+    # accel_cmd.period_s), carrying into the next command what one still owed when the next
+    # came early; before that carry, a second command 50 ms after the first cut the 4.4 m/s^2
+    # start step short and gave 2.7-5x that seed's MSE_x (CI, 2026-12-25).  The stamps are
+    # on the pose grid whatever the delays; the arrivals show them.
     timing = []
     for result in runs:
         stamps_ns = sorted(result.samples.accel)

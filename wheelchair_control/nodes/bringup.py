@@ -114,7 +114,8 @@ class TopicSamples:
     the reference at that stamp (``reference_at``: exact in lockstep, moved along its arc in
     real time), as ``core.simulate`` records one row per control step.  ``arrival_s`` holds
     when each command arrived (``time.monotonic()`` [s]): through a bus each acceleration acts
-    from its arrival to the next one's, so these gaps, not the stamps, show a late command.
+    from its arrival (for the time to the next command's stamp, what an early next command cut
+    short carried into it), so these gaps, not the stamps, show a late command.
     """
 
     accel: dict[int, tuple[float, float]] = field(default_factory=dict)
