@@ -520,11 +520,19 @@ def test_an_early_command_does_not_cut_its_predecessor_short():
 
 
 def test_a_command_stream_faster_than_the_period_is_not_multiplied():
-    """Commands every 10 ms, stamped so, each act 10 ms: nothing is carried."""
+    """
+    Commands every 10 ms, stamped so, each act 10 ms: nothing is carried.
+
+    Exactly nothing: the node clock and the monotonic clock round differently (here 1000 s and
+    50 s plus 10 ms steps), and a carry of that rounding made a zero command count as motion
+    (the torque loop's braking tests swung the chair back to -0.037 m/s).
+    """
     rig = Rig(**STEP_LIMITS)
     rig.tick(3)
     rig.drive_at(0.5, 1.0)
-    assert rig.core.carried_m_s == pytest.approx((0.0, 0.0), abs=1e-12)
+    assert rig.core.carried_m_s == (0.0, 0.0)
+    rig.drive_at(0.0, 0.1)
+    assert rig.core.carried_m_s == (0.0, 0.0) and not rig.core._last_command_moves
     assert rig.v == pytest.approx(0.5, abs=STEP_TOLERANCE_M_S)
 
 

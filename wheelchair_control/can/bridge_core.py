@@ -141,6 +141,9 @@ SYNCS_KEPT = 16
 #: drives' RPDO deadline and put off their own stop by up to a command period (search case
 #: ``seed2_365``: 0.428 m against d_max 0.412 m).
 SYNC_ALIVE_PERIODS = 1.5
+#: Differences between a command's stamp spacing and the time it acted below this are clock
+#: rounding, not a command cut short or stretched: nothing is carried [s].
+CARRY_RESOLUTION_S = 1e-6
 #: Heartbeat periods after activation during which a drive may still report its old NMT state.
 NMT_GRACE_PERIODS = 3
 #: Consecutive SYNC periods in which every drive must report Operation Enabled, on feedback
@@ -977,6 +980,8 @@ class BridgeCore:
         """
         period = self.config.accel_cmd_period_s
         left_s = min(max(stamp_gap_s, 0.0), period) - min(max(elapsed_s, 0.0), period)
+        if abs(left_s) < CARRY_RESOLUTION_S:
+            return 0.0, 0.0
         carried = []
         for axis, rate, new in zip((self.limiter.linear, self.limiter.angular), self._accel,
                                    accel):
