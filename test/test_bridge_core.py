@@ -590,6 +590,16 @@ def test_a_command_before_a_stop_carries_nothing_past_it():
     rig.tick(3)
     assert rig.accel(0.5)
     assert rig.core.carried_m_s == (0.0, 0.0)
+    start = rig.now_s - 0.08  # again, enabled within the command's period
+    rig.accel(1.0, stamp_s=start)
+    rig.tick(1)
+    assert rig.core.request_halt()[0]
+    rig.tick(1)
+    assert rig.core.request_enable(rig.mono_s, rig.now_s)[0]
+    rig.tick(2)
+    assert rig.core.run_state is RunState.ENABLED
+    assert rig.accel(0.5, stamp_s=start + 0.1)
+    assert rig.core.carried_m_s == (0.0, 0.0)
 
 
 def test_a_late_braking_command_goes_on_braking_to_rest_not_past_it():

@@ -445,7 +445,7 @@ class BridgeCore:
         if self.run_state is RunState.ENABLED and self._drives_enabled():
             # What was current acted until now, the new acceleration acts from now.
             self._control_step(now_s, now_mono_s, send_sync=False)
-            if previous is not None and previous.arrival_mono_s >= self._enabled_mono_s:
+            if previous is not None:  # every enable and recovery rearms the gate: none before
                 carried = self._carried(admitted.stamp_s - previous.stamp_s,
                                         now_mono_s - previous.arrival_mono_s,
                                         (accel_m_s2, alpha_rad_s2))
