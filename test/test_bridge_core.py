@@ -578,28 +578,20 @@ def test_a_carry_never_weakens_a_deceleration_and_is_bounded():
 
 
 def test_a_command_before_a_stop_carries_nothing_past_it():
-    """After a stop and a new ~/enable the first command starts afresh."""
+    """After a stop and a new ~/enable the first command starts afresh, even a quick one."""
     rig = Rig(**STEP_LIMITS)
     rig.tick(3)
-    start = rig.now_s - 0.08
-    rig.accel(1.0, stamp_s=start)
-    rig.tick(2)
-    assert rig.core.request_halt()[0]
-    rig.tick(100)
-    assert rig.core.request_enable(rig.mono_s, rig.now_s)[0]
-    rig.tick(3)
-    assert rig.accel(0.5)
-    assert rig.core.carried_m_s == (0.0, 0.0)
-    start = rig.now_s - 0.08  # again, enabled within the command's period
-    rig.accel(1.0, stamp_s=start)
-    rig.tick(1)
-    assert rig.core.request_halt()[0]
-    rig.tick(1)
-    assert rig.core.request_enable(rig.mono_s, rig.now_s)[0]
-    rig.tick(2)
-    assert rig.core.run_state is RunState.ENABLED
-    assert rig.accel(0.5, stamp_s=start + 0.1)
-    assert rig.core.carried_m_s == (0.0, 0.0)
+    for stopped_periods in (100, 1):  # long after, then within the command's period
+        start = rig.now_s - 0.08
+        rig.accel(1.0, stamp_s=start)
+        rig.tick(1)
+        assert rig.core.request_halt()[0]
+        rig.tick(stopped_periods)
+        assert rig.core.request_enable(rig.mono_s, rig.now_s)[0]
+        rig.tick(2)
+        assert rig.core.run_state is RunState.ENABLED
+        assert rig.accel(0.5)
+        assert rig.core.carried_m_s == (0.0, 0.0)
 
 
 def test_a_late_braking_command_goes_on_braking_to_rest_not_past_it():
